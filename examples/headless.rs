@@ -1,0 +1,157 @@
+//! Runs one surface through the plugin's real fixed-step schedule with no window and prints one
+//! JSON object with the results.
+//!
+//! ```text
+//! cargo run --release --no-default-features --example headless -- --width 200 --height 200 \
+//!     --steps 1000 --seed 1 --dt 0.05 --alpha 0.7 --damping 0.99 --shrink-rate 0.1 \
+//!     --k-min 0.5 --k-max 1.5 --strain-min 0.05 --strain-max 0.1 --mass 1 --spacing 1 --fixed rim
+//! ```
+//!
+//! The flags and the JSON field names are a contract other tools rely on: extend them, never
+//! rename them. A bad flag or value prints one line on stderr and exits with code 2.
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+use bevy_mudcrack::prelude::*;
+use clap::{Parser, ValueEnum};
+
+/// Which points of the grid are held in place.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Fixed {
+    /// The outer rim.
+    Rim,
+    /// None: the surface floats.
+    None,
+}
+
+/// Simulate one drying surface headless and print the results as JSON.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    /// Points per row.
+    #[arg(long, default_value_t = 200)]
+    width: usize,
+    /// Rows of points.
+    #[arg(long, default_value_t = 200)]
+    height: usize,
+    /// Fixed steps to run.
+    #[arg(long, default_value_t = 1000)]
+    steps: u64,
+    /// Seed of the per-spring stiffness and breaking strain.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Time step Δt of one model step.
+    #[arg(long, default_value_t = 0.05)]
+    dt: f32,
+    /// Minimum length factor α, in (0, 1].
+    #[arg(long, default_value_t = 0.7)]
+    alpha: f32,
+    /// Velocity damping μ per step, in (0, 1].
+    #[arg(long, default_value_t = 0.99)]
+    damping: f32,
+    /// Shrink rate s, ≥ 0.
+    #[arg(long, default_value_t = 0.1)]
+    shrink_rate: f32,
+    /// Smallest spring stiffness.
+    #[arg(long, default_value_t = 0.5)]
+    k_min: f32,
+    /// Largest spring stiffness.
+    #[arg(long, default_value_t = 1.5)]
+    k_max: f32,
+    /// Smallest breaking strain.
+    #[arg(long, default_value_t = 0.05)]
+    strain_min: f32,
+    /// Largest breaking strain.
+    #[arg(long, default_value_t = 0.1)]
+    strain_max: f32,
+    /// Mass of every point.
+    #[arg(long, default_value_t = 1.0)]
+    mass: f32,
+    /// Distance between neighbouring points.
+    #[arg(long, default_value_t = 1.0)]
+    spacing: f32,
+    /// Which points are fixed.
+    #[arg(long, value_enum, default_value_t = Fixed::Rim)]
+    fixed: Fixed,
+}
+
+/// Prints a one-line error and returns exit code 2.
+fn usage_error(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {message}");
+    ExitCode::from(2)
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version.
+            print!("{e}");
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let text = e.to_string();
+            let line = text.lines().next().unwrap_or("invalid arguments");
+            return usage_error(line.trim_start_matches("error: "));
+        }
+    };
+    let params = SimParams {
+        alpha: cli.alpha,
+        damping: cli.damping,
+        shrink_rate: cli.shrink_rate,
+        dt: cli.dt,
+        stiffness: ValueRange::new(cli.k_min, cli.k_max),
+        breaking_strain: ValueRange::new(cli.strain_min, cli.strain_max),
+        mass: cli.mass,
+        seed: cli.seed,
+    };
+    let fixed = match cli.fixed {
+        Fixed::Rim => FixedPoints::Rim,
+        Fixed::None => FixedPoints::None,
+    };
+    let bundle = match Lattice::grid(cli.width, cli.height)
+        .spacing(cli.spacing)
+        .fixed(fixed)
+        .build()
+        .map_err(SurfaceError::from)
+        .and_then(|lattice| MudSurface::bundle(lattice, params))
+    {
+        Ok(bundle) => bundle,
+        Err(e) => return usage_error(e),
+    };
+
+    let mut app = headless_app(MudcrackPlugin::default());
+    let surface = app.world_mut().spawn(bundle).id();
+
+    let start = Instant::now();
+    run_fixed_steps(&mut app, cli.steps);
+    let wall_seconds = start.elapsed().as_secs_f64();
+
+    let world = app.world();
+    let points = world.get::<SurfacePoints>(surface).expect("surface exists");
+    let springs = world.get::<SurfaceSprings>(surface).expect("surface exists");
+    let clock = world.get::<SurfaceClock>(surface).expect("surface exists");
+    let spring_count = springs.len();
+    let updates = spring_count as f64 * clock.steps as f64;
+    let json = serde_json::json!({
+        "points": points.len(),
+        "springs": spring_count,
+        "broken": springs.broken,
+        "live_springs": springs.live(),
+        "broken_fraction": if spring_count > 0 { springs.broken as f64 / spring_count as f64 } else { 0.0 },
+        "steps": clock.steps,
+        "sim_time": clock.time,
+        "wall_seconds": wall_seconds,
+        "spring_updates_per_second": if wall_seconds > 0.0 { updates / wall_seconds } else { 0.0 },
+        "max_strain": springs.max_strain(&points.positions),
+        "kinetic_energy": points.kinetic_energy(),
+        "seed": cli.seed,
+        "width": cli.width,
+        "height": cli.height,
+        "status": "ok",
+    });
+    println!("{json}");
+    ExitCode::SUCCESS
+}

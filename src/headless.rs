@@ -1,0 +1,51 @@
+//! Running the plugin without a window: a deterministic fixed-step [`App`] for tests, tools
+//! and servers.
+//!
+//! ```
+//! use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+//! use bevy_mudcrack::prelude::*;
+//!
+//! let mut app = headless_app(MudcrackPlugin::default());
+//! let lattice = Lattice::grid(16, 16).build().unwrap();
+//! let surface = app
+//!     .world_mut()
+//!     .spawn(MudSurface::bundle(lattice, SimParams::default()).unwrap())
+//!     .id();
+//! run_fixed_steps(&mut app, 10);
+//! assert_eq!(app.world().get::<SurfaceClock>(surface).unwrap().steps, 10);
+//! ```
+
+use std::time::Duration;
+
+use bevy::MinimalPlugins;
+use bevy::app::App;
+use bevy::time::{Real, Time, TimeUpdateStrategy, Virtual};
+
+use crate::plugin::MudcrackPlugin;
+
+/// An [`App`] with `MinimalPlugins` and `plugin`, whose every [`App::update`] runs exactly one
+/// tick of the fixed clock (`TimeUpdateStrategy::FixedTimesteps(1)`), from the first update on.
+pub fn headless_app(plugin: MudcrackPlugin) -> App {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, plugin))
+        .insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    app.finish();
+    app.cleanup();
+    // The real clock's first update only records its start, so seed it now: then the first
+    // `update` already advances by one fixed step.
+    let start = app.world().resource::<Time<Real>>().startup();
+    app.world_mut()
+        .resource_mut::<Time<Real>>()
+        .update_with_instant(start);
+    app.world_mut()
+        .resource_mut::<Time<Virtual>>()
+        .set_max_delta(Duration::from_secs(3600));
+    app
+}
+
+/// Runs `n` updates of an app made by [`headless_app`], so exactly `n` fixed ticks.
+pub fn run_fixed_steps(app: &mut App, n: u64) {
+    for _ in 0..n {
+        app.update();
+    }
+}

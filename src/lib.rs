@@ -1,0 +1,24 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod headless;
+pub mod model;
+pub mod plugin;
+
+pub use model::{
+    FixedPoints, Lattice, LatticeBuilder, LatticeError, ParamError, SimParams, Surface,
+    SurfaceError, ValueRange,
+};
+pub use plugin::{
+    MudSurface, MudSurfaceBundle, MudcrackPlugin, MudcrackSystems, SpringBroken, SurfaceBreaks,
+    SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
+};
+
+/// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
+pub mod prelude {
+    pub use crate::model::{FixedPoints, Lattice, SimParams, SurfaceError, ValueRange};
+    pub use crate::plugin::{
+        MudSurface, MudcrackPlugin, MudcrackSystems, SpringBroken, SurfaceClock, SurfaceControl,
+        SurfacePoints, SurfaceSprings,
+    };
+}

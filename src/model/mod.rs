@@ -1,0 +1,15 @@
+//! The drying-crack model in plain Rust and glam, with no Bevy types.
+//!
+//! Everything the simulation needs lives here so it can be tested and benchmarked without an
+//! [`App`](bevy::app::App): a [`Lattice`] describes where the points and springs are, a
+//! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
+//! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
+
+pub mod lattice;
+pub mod params;
+pub mod step;
+pub mod surface;
+
+pub use lattice::{FixedPoints, Lattice, LatticeBuilder, LatticeError};
+pub use params::{ParamError, SimParams, ValueRange};
+pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};

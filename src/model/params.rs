@@ -1,0 +1,143 @@
+//! Model parameters, their defaults and their validation.
+
+use std::fmt;
+
+/// A closed range `[min, max]` from which a per-spring value is drawn uniformly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueRange {
+    /// Smallest value.
+    pub min: f32,
+    /// Largest value.
+    pub max: f32,
+}
+
+impl ValueRange {
+    /// The range `[min, max]`.
+    pub const fn new(min: f32, max: f32) -> Self {
+        Self { min, max }
+    }
+
+    /// The range holding only `value`.
+    pub const fn constant(value: f32) -> Self {
+        Self {
+            min: value,
+            max: value,
+        }
+    }
+
+    /// Maps `u` in `[0, 1)` onto the range.
+    #[inline]
+    pub fn lerp(&self, u: f32) -> f32 {
+        self.min + (self.max - self.min) * u
+    }
+}
+
+/// Parameters of the drying-crack model for one surface.
+///
+/// Build one with struct-update syntax over [`SimParams::default`] and check it with
+/// [`SimParams::validate`] (surfaces validate at construction, so an invalid set never reaches a
+/// running simulation).
+///
+/// The defaults give a well-formed crack pattern at one model step per tick of Bevy's default
+/// 64 Hz fixed clock: a 64×64 rim-fixed patch starts cracking after about 2 s of game time and
+/// has finished after about 20 s.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimParams {
+    /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.
+    pub alpha: f32,
+    /// Velocity damping μ in (0, 1], applied once per step: `v ← μ(v + Δt·F/m)`.
+    pub damping: f32,
+    /// Shrink rate s ≥ 0 (per unit of simulated time): `L ← L + Δt·s·(αL0 − L)`.
+    pub shrink_rate: f32,
+    /// Time step Δt > 0 of one model step, in simulated seconds.
+    pub dt: f32,
+    /// Range the spring stiffness k is drawn from, `0 < k_min ≤ k_max`.
+    pub stiffness: ValueRange,
+    /// Range the breaking strain ε_T is drawn from, `0 ≤ ε_min ≤ ε_max`.
+    pub breaking_strain: ValueRange,
+    /// Mass m > 0 of every point.
+    pub mass: f32,
+    /// Seed of the generator that draws each spring's k and ε_T: the same seed gives the same
+    /// pattern.
+    pub seed: u64,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self {
+            alpha: 0.7,
+            damping: 0.99,
+            shrink_rate: 0.1,
+            dt: 0.05,
+            stiffness: ValueRange::new(0.5, 1.5),
+            breaking_strain: ValueRange::new(0.05, 0.1),
+            mass: 1.0,
+            seed: 1,
+        }
+    }
+}
+
+/// A parameter outside its allowed range.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamError {
+    /// Name of the field, as in [`SimParams`] (for example `"alpha"` or `"stiffness.min"`).
+    pub field: &'static str,
+    /// The rejected value.
+    pub value: f32,
+    /// The allowed range, in words (for example `"in (0, 1]"`).
+    pub allowed: &'static str,
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "parameter {} = {} is out of range: it must be {}",
+            self.field, self.value, self.allowed
+        )
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+impl SimParams {
+    /// Checks every field: α in (0, 1], μ in (0, 1], s ≥ 0, Δt > 0, 0 < k_min ≤ k_max,
+    /// 0 ≤ ε_min ≤ ε_max, m > 0, and every value finite.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let check = |field, value: f32, ok: bool, allowed| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(ParamError {
+                    field,
+                    value,
+                    allowed,
+                })
+            }
+        };
+        let finite = "finite";
+        let (k, e) = (self.stiffness, self.breaking_strain);
+        check("alpha", self.alpha, self.alpha > 0.0 && self.alpha <= 1.0, "in (0, 1]")?;
+        check(
+            "damping",
+            self.damping,
+            self.damping > 0.0 && self.damping <= 1.0,
+            "in (0, 1]",
+        )?;
+        check("shrink_rate", self.shrink_rate, self.shrink_rate >= 0.0, ">= 0")?;
+        check("dt", self.dt, self.dt > 0.0, "> 0")?;
+        check("stiffness.min", k.min, k.min > 0.0, "> 0")?;
+        check("stiffness.max", k.max, true, finite)?;
+        check("stiffness.max", k.max, k.max >= k.min, ">= stiffness.min")?;
+        check("breaking_strain.min", e.min, e.min >= 0.0, ">= 0")?;
+        check("breaking_strain.max", e.max, true, finite)?;
+        check(
+            "breaking_strain.max",
+            e.max,
+            e.max >= e.min,
+            ">= breaking_strain.min",
+        )?;
+        check("mass", self.mass, self.mass > 0.0, "> 0")?;
+        Ok(())
+    }
+}

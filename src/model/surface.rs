@@ -1,0 +1,267 @@
+//! The struct-of-arrays state of one surface.
+
+use std::fmt;
+use std::sync::Arc;
+
+use glam::Vec2;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+use super::lattice::{Lattice, LatticeError};
+use super::params::{ParamError, SimParams};
+use super::step;
+
+/// Point state, one entry per point in each array (struct of arrays).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PointArrays {
+    /// Positions x, in the surface's local XY plane.
+    pub positions: Vec<Vec2>,
+    /// Velocities v.
+    pub velocities: Vec<Vec2>,
+    /// Force accumulators F, zero between steps.
+    pub forces: Vec<Vec2>,
+    /// Masses m.
+    pub masses: Vec<f32>,
+    /// `true` where the point is held in place.
+    pub fixed: Vec<bool>,
+}
+
+impl PointArrays {
+    /// Points at the lattice's initial positions, at rest, each of mass `mass`.
+    pub fn from_lattice(lattice: &Lattice, mass: f32) -> Self {
+        let n = lattice.point_count();
+        Self {
+            positions: lattice.positions().to_vec(),
+            velocities: vec![Vec2::ZERO; n],
+            forces: vec![Vec2::ZERO; n],
+            masses: vec![mass; n],
+            fixed: lattice.fixed().to_vec(),
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// `true` when there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Total kinetic energy Σ ½·m·|v|² of the free points.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.velocities
+            .iter()
+            .zip(&self.masses)
+            .map(|(v, &m)| 0.5 * m as f64 * v.as_dvec2().length_squared())
+            .sum()
+    }
+
+    /// Total momentum Σ m·v.
+    pub fn momentum(&self) -> glam::DVec2 {
+        self.velocities
+            .iter()
+            .zip(&self.masses)
+            .map(|(v, &m)| v.as_dvec2() * m as f64)
+            .sum()
+    }
+}
+
+/// Spring state, one entry per spring in each array (struct of arrays).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SpringArrays {
+    /// The two point indices `[a, b]` of each spring.
+    pub ends: Vec<[u32; 2]>,
+    /// Current rest length L.
+    pub rest_lengths: Vec<f32>,
+    /// Initial rest length L0.
+    pub initial_lengths: Vec<f32>,
+    /// The length each rest length shrinks towards, α·L0.
+    pub target_lengths: Vec<f32>,
+    /// Stiffness k.
+    pub stiffness: Vec<f32>,
+    /// Breaking strain ε_T.
+    pub breaking_strain: Vec<f32>,
+    /// `false` once the spring has broken; a dead spring is never simulated again.
+    pub alive: Vec<bool>,
+    /// Number of dead springs.
+    pub broken: usize,
+}
+
+impl SpringArrays {
+    /// The lattice's springs at their initial lengths, with k and ε_T drawn per spring, in
+    /// spring order (k then ε_T), from a `Pcg64Mcg` seeded with `params.seed`.
+    pub fn from_lattice(lattice: &Lattice, params: &SimParams) -> Self {
+        let mut rng = Pcg64Mcg::seed_from_u64(params.seed);
+        let n = lattice.spring_count();
+        let mut stiffness = Vec::with_capacity(n);
+        let mut breaking_strain = Vec::with_capacity(n);
+        for _ in 0..n {
+            stiffness.push(params.stiffness.lerp(rng.random::<f32>()));
+            breaking_strain.push(params.breaking_strain.lerp(rng.random::<f32>()));
+        }
+        let positions = lattice.positions();
+        let initial_lengths: Vec<f32> = lattice
+            .springs()
+            .iter()
+            .map(|&[a, b]| positions[a as usize].distance(positions[b as usize]))
+            .collect();
+        Self {
+            ends: lattice.springs().to_vec(),
+            rest_lengths: initial_lengths.clone(),
+            target_lengths: initial_lengths.iter().map(|&l0| params.alpha * l0).collect(),
+            initial_lengths,
+            stiffness,
+            breaking_strain,
+            alive: vec![true; n],
+            broken: 0,
+        }
+    }
+
+    /// Number of springs, live or dead.
+    pub fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    /// `true` when there are no springs.
+    pub fn is_empty(&self) -> bool {
+        self.ends.is_empty()
+    }
+
+    /// Number of live springs.
+    pub fn live(&self) -> usize {
+        self.len() - self.broken
+    }
+
+    /// Strain ε = (ℓ − L)/L of spring `i` at the given point positions.
+    #[inline]
+    pub fn strain(&self, i: usize, positions: &[Vec2]) -> f32 {
+        let [a, b] = self.ends[i];
+        let l = positions[a as usize].distance(positions[b as usize]);
+        (l - self.rest_lengths[i]) / self.rest_lengths[i]
+    }
+
+    /// Largest strain over live springs (`None` if every spring is dead).
+    pub fn max_strain(&self, positions: &[Vec2]) -> Option<f32> {
+        (0..self.len())
+            .filter(|&i| self.alive[i])
+            .map(|i| self.strain(i, positions))
+            .reduce(f32::max)
+    }
+}
+
+/// Why a surface could not be built.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SurfaceError {
+    /// The lattice is invalid.
+    Lattice(LatticeError),
+    /// A parameter is out of range.
+    Params(ParamError),
+}
+
+impl fmt::Display for SurfaceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Lattice(e) => e.fmt(f),
+            Self::Params(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for SurfaceError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Lattice(e) => Some(e),
+            Self::Params(e) => Some(e),
+        }
+    }
+}
+
+impl From<LatticeError> for SurfaceError {
+    fn from(e: LatticeError) -> Self {
+        Self::Lattice(e)
+    }
+}
+
+impl From<ParamError> for SurfaceError {
+    fn from(e: ParamError) -> Self {
+        Self::Params(e)
+    }
+}
+
+/// One simulated surface outside of Bevy: its lattice, parameters and state.
+///
+/// The plugin keeps the same state in components of one entity; this type serves tests,
+/// benchmarks and programs that do not use an ECS.
+#[derive(Clone, Debug)]
+pub struct Surface {
+    lattice: Arc<Lattice>,
+    params: SimParams,
+    /// Point state.
+    pub points: PointArrays,
+    /// Spring state.
+    pub springs: SpringArrays,
+    /// Simulated time, in seconds (steps × Δt).
+    pub time: f64,
+    /// Steps taken since construction or the last reset.
+    pub steps: u64,
+    /// Springs that broke during the last step, in the order they broke.
+    pub last_breaks: Vec<u32>,
+}
+
+impl Surface {
+    /// A surface at rest on `lattice`, after validating `params`.
+    pub fn new(lattice: impl Into<Arc<Lattice>>, params: SimParams) -> Result<Self, SurfaceError> {
+        params.validate()?;
+        let lattice = lattice.into();
+        Ok(Self {
+            points: PointArrays::from_lattice(&lattice, params.mass),
+            springs: SpringArrays::from_lattice(&lattice, &params),
+            lattice,
+            params,
+            time: 0.0,
+            steps: 0,
+            last_breaks: Vec::new(),
+        })
+    }
+
+    /// The lattice the surface was built on.
+    pub fn lattice(&self) -> &Arc<Lattice> {
+        &self.lattice
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// Returns to the initial state, redrawing the springs from `seed` (or the current seed).
+    pub fn reset(&mut self, seed: Option<u64>) {
+        if let Some(seed) = seed {
+            self.params.seed = seed;
+        }
+        self.points = PointArrays::from_lattice(&self.lattice, self.params.mass);
+        self.springs = SpringArrays::from_lattice(&self.lattice, &self.params);
+        self.time = 0.0;
+        self.steps = 0;
+        self.last_breaks.clear();
+    }
+
+    /// Advances one step of the seed scheme: forces (and breaking), shrink, integrate.
+    pub fn step(&mut self) {
+        self.last_breaks.clear();
+        step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
+        step::shrink_rest_lengths(&mut self.springs, &self.params);
+        step::integrate(&mut self.points, &self.params);
+        self.steps += 1;
+        self.time += self.params.dt as f64;
+    }
+
+    /// Advances `n` steps.
+    pub fn run(&mut self, n: u64) {
+        for _ in 0..n {
+            self.step();
+        }
+    }
+}
