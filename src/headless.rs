@@ -18,7 +18,7 @@
 use std::time::Duration;
 
 use bevy::MinimalPlugins;
-use bevy::app::App;
+use bevy::app::{App, PluginGroup, PluginsState, TaskPoolOptions, TaskPoolPlugin};
 use bevy::time::{Real, Time, TimeUpdateStrategy, Virtual};
 
 use crate::plugin::MudcrackPlugin;
@@ -26,11 +26,22 @@ use crate::plugin::MudcrackPlugin;
 /// An [`App`] with `MinimalPlugins` and `plugin`, whose every [`App::update`] runs exactly one
 /// tick of the fixed clock (`TimeUpdateStrategy::FixedTimesteps(1)`), from the first update on.
 pub fn headless_app(plugin: MudcrackPlugin) -> App {
+    headless_app_with_threads(plugin, None)
+}
+
+/// Like [`headless_app`], with Bevy's task pools limited to `threads` threads in all
+/// (`None`: Bevy's default, one per core). Results do not depend on it.
+pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>) -> App {
+    let task_pool_options = match threads {
+        Some(n) => TaskPoolOptions::with_num_threads(n),
+        None => TaskPoolOptions::default(),
+    };
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, plugin))
-        .insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
-    app.finish();
-    app.cleanup();
+    app.add_plugins((
+        MinimalPlugins.set(TaskPoolPlugin { task_pool_options }),
+        plugin,
+    ))
+    .insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
     // The real clock's first update only records its start, so seed it now: then the first
     // `update` already advances by one fixed step.
     let start = app.world().resource::<Time<Real>>().startup();
@@ -44,7 +55,14 @@ pub fn headless_app(plugin: MudcrackPlugin) -> App {
 }
 
 /// Runs `n` updates of an app made by [`headless_app`], so exactly `n` fixed ticks.
+///
+/// Plugins can be added to the app until the first call, which finishes their setup
+/// ([`App::finish`], [`App::cleanup`]) as `App::run` would.
 pub fn run_fixed_steps(app: &mut App, n: u64) {
+    if app.plugins_state() == PluginsState::Ready {
+        app.finish();
+        app.cleanup();
+    }
     for _ in 0..n {
         app.update();
     }
