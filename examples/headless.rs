@@ -17,6 +17,9 @@ use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
+/// The library's default parameters, which every model flag defaults to.
+const DEFAULTS: SimParams = SimParams::DEFAULT;
+
 /// Which points of the grid are held in place.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum Fixed {
@@ -40,34 +43,34 @@ struct Cli {
     #[arg(long, default_value_t = 1000)]
     steps: u64,
     /// Seed of the per-spring stiffness and breaking strain.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = DEFAULTS.seed)]
     seed: u64,
     /// Time step Δt of one model step.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = DEFAULTS.dt)]
     dt: f32,
     /// Minimum length factor α, in (0, 1].
-    #[arg(long, default_value_t = 0.7)]
+    #[arg(long, default_value_t = DEFAULTS.alpha)]
     alpha: f32,
     /// Velocity damping μ per step, in (0, 1].
-    #[arg(long, default_value_t = 0.99)]
+    #[arg(long, default_value_t = DEFAULTS.damping)]
     damping: f32,
     /// Shrink rate s, ≥ 0.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = DEFAULTS.shrink_rate)]
     shrink_rate: f32,
     /// Smallest spring stiffness.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = DEFAULTS.stiffness.min)]
     k_min: f32,
     /// Largest spring stiffness.
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = DEFAULTS.stiffness.max)]
     k_max: f32,
     /// Smallest breaking strain.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = DEFAULTS.breaking_strain.min)]
     strain_min: f32,
     /// Largest breaking strain.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = DEFAULTS.breaking_strain.max)]
     strain_max: f32,
     /// Mass of every point.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = DEFAULTS.mass)]
     mass: f32,
     /// Distance between neighbouring points.
     #[arg(long, default_value_t = 1.0)]
@@ -131,7 +134,9 @@ fn main() -> ExitCode {
 
     let world = app.world();
     let points = world.get::<SurfacePoints>(surface).expect("surface exists");
-    let springs = world.get::<SurfaceSprings>(surface).expect("surface exists");
+    let springs = world
+        .get::<SurfaceSprings>(surface)
+        .expect("surface exists");
     let clock = world.get::<SurfaceClock>(surface).expect("surface exists");
     let spring_count = springs.len();
     let updates = spring_count as f64 * clock.steps as f64;

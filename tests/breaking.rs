@@ -42,7 +42,10 @@ fn spring_past_its_limit_dies_in_that_step_and_never_pulls() {
     surface.run(50);
     assert_eq!(surface.points.positions[1], Vec2::new(1.05, 0.0));
     assert_eq!(surface.points.velocities[1], Vec2::ZERO);
-    assert!(surface.last_breaks.is_empty(), "a dead spring breaks only once");
+    assert!(
+        surface.last_breaks.is_empty(),
+        "a dead spring breaks only once"
+    );
     assert_eq!(surface.springs.broken, 1);
 }
 
@@ -71,7 +74,10 @@ fn compressed_springs_push_and_never_break() {
     let mut surface = pair(Vec2::new(0.5, 0.0));
     surface.run(3);
     assert!(surface.springs.alive[0]);
-    assert!(surface.points.velocities[1].x > 0.0, "a compressed spring pushes out");
+    assert!(
+        surface.points.velocities[1].x > 0.0,
+        "a compressed spring pushes out"
+    );
 }
 
 #[test]

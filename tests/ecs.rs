@@ -11,18 +11,30 @@ fn lattice(w: usize, h: usize) -> Lattice {
     Lattice::grid(w, h).build().unwrap()
 }
 
-fn spawn(app: &mut App, w: usize, h: usize, seed: u64) -> Entity {
-    let params = SimParams {
+/// Parameters that crack within a few hundred steps (fast drying: s·Δt = 0.005 per step).
+fn quick(seed: u64) -> SimParams {
+    SimParams {
         seed,
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
         ..SimParams::default()
-    };
+    }
+}
+
+fn spawn(app: &mut App, w: usize, h: usize, seed: u64) -> Entity {
     app.world_mut()
-        .spawn(MudSurface::bundle(lattice(w, h), params).unwrap())
+        .spawn(MudSurface::bundle(lattice(w, h), quick(seed)).unwrap())
         .id()
 }
 
 fn positions(app: &App, e: Entity) -> Vec<Vec2> {
-    app.world().get::<SurfacePoints>(e).unwrap().positions.clone()
+    app.world()
+        .get::<SurfacePoints>(e)
+        .unwrap()
+        .positions
+        .clone()
 }
 
 fn alive(app: &App, e: Entity) -> Vec<bool> {
@@ -44,18 +56,21 @@ fn n_updates_run_exactly_n_steps_of_the_model() {
         assert_eq!(clock.steps, before + n);
     }
     let clock = *app.world().get::<SurfaceClock>(e).unwrap();
-    assert!((clock.time - 113.0 * f64::from(0.05f32)).abs() < 1e-9, "time {}", clock.time);
+    assert!(
+        (clock.time - 113.0 * f64::from(0.05f32)).abs() < 1e-9,
+        "time {}",
+        clock.time
+    );
 
     // The same 113 steps outside Bevy give bit-identical state: the plugin runs the model.
-    let params = SimParams {
-        seed: 5,
-        ..SimParams::default()
-    };
-    let mut model = Surface::new(lattice(24, 20), params).unwrap();
+    let mut model = Surface::new(lattice(24, 20), quick(5)).unwrap();
     model.run(113);
     assert_eq!(bits(&positions(&app, e)), bits(&model.points.positions));
     assert_eq!(alive(&app, e), model.springs.alive);
-    assert!(model.springs.broken > 0, "the run is long enough to break springs");
+    assert!(
+        model.springs.broken > 0,
+        "the run is long enough to break springs"
+    );
 }
 
 #[test]
@@ -142,13 +157,21 @@ fn one_break_message_per_broken_spring() {
         }
         assert!(springs.broken > 0);
         for (i, &n) in seen.iter().enumerate() {
-            assert_eq!(n, u32::from(!springs.alive[i]), "spring {i} heard {n} times");
+            assert_eq!(
+                n,
+                u32::from(!springs.alive[i]),
+                "spring {i} heard {n} times"
+            );
         }
     }
     // World positions follow the surface's transform.
     let m = heard.iter().find(|m| m.surface == b).unwrap();
     let world = m.local_position.extend(0.0) + offset;
-    assert!(m.position.distance(world) < 1e-4, "{} vs {world}", m.position);
+    assert!(
+        m.position.distance(world) < 1e-4,
+        "{} vs {world}",
+        m.position
+    );
 }
 
 #[test]
@@ -180,7 +203,12 @@ fn pause_single_step_resume_and_reset() {
     run_fixed_steps(&mut app, 400);
     let broken_before = app.world().get::<SurfaceSprings>(e).unwrap().broken;
     assert!(broken_before > 0);
-    let k_before = app.world().get::<SurfaceSprings>(e).unwrap().stiffness.clone();
+    let k_before = app
+        .world()
+        .get::<SurfaceSprings>(e)
+        .unwrap()
+        .stiffness
+        .clone();
 
     // Reset with the same seed: back to the start, the same springs.
     control(&mut app, e).pause();
@@ -199,7 +227,10 @@ fn pause_single_step_resume_and_reset() {
         app.world().get::<SurfaceSprings>(e).unwrap().stiffness,
         k_before
     );
-    assert_eq!(app.world().get::<MudSurface>(e).unwrap().params().seed, 1234);
+    assert_eq!(
+        app.world().get::<MudSurface>(e).unwrap().params().seed,
+        1234
+    );
 }
 
 #[test]

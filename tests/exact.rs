@@ -41,7 +41,11 @@ fn single_spring_settles_at_its_rest_length() {
     let p = surface.points.positions[1];
     assert!((p.length() - 1.0).abs() < 1e-5, "settled at {p}");
     assert!(surface.points.velocities[1].length() < 1e-5);
-    assert_eq!(surface.points.positions[0], Vec2::ZERO, "the fixed end never moves");
+    assert_eq!(
+        surface.points.positions[0],
+        Vec2::ZERO,
+        "the fixed end never moves"
+    );
 
     // With shrinking, it settles at the final rest length αL0.
     let mut surface = Surface::new(lattice, calm(ValueRange::constant(2.0))).unwrap();
@@ -88,7 +92,9 @@ fn series_chain_carries_the_exact_tension() {
     }
     // Stiffness really varies, so the strains differ from spring to spring.
     let k = &springs.stiffness;
-    assert!(k.iter().cloned().fold(0.0, f32::max) > 2.0 * k.iter().cloned().fold(f32::MAX, f32::min));
+    assert!(
+        k.iter().cloned().fold(0.0, f32::max) > 2.0 * k.iter().cloned().fold(f32::MAX, f32::min)
+    );
 }
 
 #[test]
@@ -107,12 +113,18 @@ fn uniform_patch_with_fixed_rim_shrinks_in_place_with_equal_strains() {
         let (lo, hi) = strains
             .iter()
             .fold((f32::MAX, f32::MIN), |(lo, hi), &s| (lo.min(s), hi.max(s)));
-        assert!(hi - lo < 1e-4 * hi.max(1e-3), "strains range over [{lo}, {hi}]");
+        assert!(
+            hi - lo < 1e-4 * hi.max(1e-3),
+            "strains range over [{lo}, {hi}]"
+        );
     }
     // The common strain is the one of a fully shrunk spring held at its initial length.
     let expected = (1.0 - 0.7) / 0.7;
     let s = surface.springs.strain(0, &surface.points.positions);
-    assert!((s - expected).abs() < 1e-4, "strain {s}, expected {expected}");
+    assert!(
+        (s - expected).abs() < 1e-4,
+        "strain {s}, expected {expected}"
+    );
     assert_eq!(surface.springs.broken, 0);
 }
 
@@ -151,7 +163,10 @@ fn free_mesh_contracts_without_breaking_and_keeps_zero_momentum() {
     // steps) and the mesh shrinks to α of its size.
     let centre = |p: &[Vec2]| p.iter().map(|v| v.as_dvec2()).sum::<glam::DVec2>() / p.len() as f64;
     let (c0, c1) = (centre(&start), centre(&surface.points.positions));
-    assert!(c0.distance(c1) < 1e-4 * 12.0, "centre moved from {c0} to {c1}");
+    assert!(
+        c0.distance(c1) < 1e-4 * 12.0,
+        "centre moved from {c0} to {c1}"
+    );
     let n = start.len() - 1;
     let ratio = surface.points.positions[0].distance(surface.points.positions[n])
         / start[0].distance(start[n]);

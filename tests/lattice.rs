@@ -14,7 +14,10 @@ fn spring_count_matches_the_formula() {
         let lattice = Lattice::grid(w, h).build().unwrap();
         assert_eq!(lattice.point_count(), w * h);
         assert_eq!(lattice.spring_count(), expected_springs(w, h), "{w}×{h}");
-        assert_eq!(Lattice::grid_spring_count(w, h), Some(expected_springs(w, h)));
+        assert_eq!(
+            Lattice::grid_spring_count(w, h),
+            Some(expected_springs(w, h))
+        );
         assert_eq!(lattice.triangles().len(), 2 * (w - 1) * (h - 1));
     }
 }
@@ -26,7 +29,10 @@ fn every_spring_is_as_long_as_the_spacing() {
         let p = lattice.positions();
         for &[a, b] in lattice.springs() {
             let l = p[a as usize].distance(p[b as usize]);
-            assert!((l - spacing).abs() <= 1e-6 * spacing * 12.0, "{l} vs {spacing}");
+            assert!(
+                (l - spacing).abs() <= 1e-6 * spacing * 12.0,
+                "{l} vs {spacing}"
+            );
         }
     }
 }
@@ -39,7 +45,10 @@ fn odd_rows_are_shifted_by_half_the_spacing() {
     assert_eq!(p[1], Vec2::new(2.0, 0.0));
     assert_eq!(p[4].x, 1.0, "row 1 starts half a spacing to the right");
     assert_eq!(p[8].x, 0.0, "row 2 is not shifted");
-    assert!((p[4].y - 3f32.sqrt()).abs() < 1e-6, "rows are √3/2 spacings apart");
+    assert!(
+        (p[4].y - 3f32.sqrt()).abs() < 1e-6,
+        "rows are √3/2 spacings apart"
+    );
 }
 
 #[test]
@@ -85,7 +94,10 @@ fn fixed_point_choices() {
     assert_eq!(fixed, 2 * 5 + 2 * 4 - 4);
     assert!(!rim.fixed()[5 + 1] && rim.fixed()[0] && rim.fixed()[19]);
 
-    let none = Lattice::grid(5, 4).fixed(FixedPoints::None).build().unwrap();
+    let none = Lattice::grid(5, 4)
+        .fixed(FixedPoints::None)
+        .build()
+        .unwrap();
     assert!(none.fixed().iter().all(|&f| !f));
 
     let mut mask = vec![false; 20];
@@ -129,7 +141,10 @@ fn a_lattice_too_large_for_memory_is_refused_before_allocating() {
     };
     assert!(bytes > MAX_LATTICE_BYTES);
     let text = err.to_string();
-    assert!(text.contains(&bytes.to_string()) && text.contains("bytes"), "{text}");
+    assert!(
+        text.contains(&bytes.to_string()) && text.contains("bytes"),
+        "{text}"
+    );
     // Overflowing counts too.
     assert!(matches!(
         Lattice::grid(usize::MAX, 3).build(),

@@ -6,8 +6,14 @@ fn rejected(params: SimParams, field: &str) {
     let err = params.validate().expect_err(field);
     assert_eq!(err.field, field);
     let text = err.to_string();
-    assert!(text.contains(field), "message {text:?} does not name {field}");
-    assert!(text.contains("must be"), "message {text:?} does not give the range");
+    assert!(
+        text.contains(field),
+        "message {text:?} does not name {field}"
+    );
+    assert!(
+        text.contains("must be"),
+        "message {text:?} does not give the range"
+    );
 }
 
 #[test]

@@ -371,8 +371,9 @@ impl LatticeBuilder {
     pub fn estimated_bytes(&self) -> Option<u64> {
         let points = (self.width as u64).checked_mul(self.height as u64)?;
         let springs = Lattice::grid_spring_count(self.width, self.height)? as u64;
-        let triangles = 2 * (self.width.saturating_sub(1) as u64)
-            .checked_mul(self.height.saturating_sub(1) as u64)?;
+        let triangles = 2
+            * (self.width.saturating_sub(1) as u64)
+                .checked_mul(self.height.saturating_sub(1) as u64)?;
         points
             .checked_mul(BYTES_PER_POINT)?
             .checked_add(springs.checked_mul(BYTES_PER_SPRING)?)?
@@ -398,7 +399,9 @@ impl LatticeBuilder {
             reason,
         };
         let bytes = self.estimated_bytes().unwrap_or(u64::MAX);
-        let points = w.checked_mul(h).ok_or(too_large(bytes, "the point count overflows"))?;
+        let points = w
+            .checked_mul(h)
+            .ok_or(too_large(bytes, "the point count overflows"))?;
         if points > u32::MAX as usize {
             return Err(too_large(bytes, "point indices must fit in 32 bits"));
         }

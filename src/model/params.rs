@@ -38,9 +38,12 @@ impl ValueRange {
 /// [`SimParams::validate`] (surfaces validate at construction, so an invalid set never reaches a
 /// running simulation).
 ///
-/// The defaults give a well-formed crack pattern at one model step per tick of Bevy's default
-/// 64 Hz fixed clock: a 64×64 rim-fixed patch starts cracking after about 2 s of game time and
-/// has finished after about 20 s.
+/// The defaults give a well-formed pattern of polygonal cells at one model step per tick of
+/// Bevy's default 64 Hz fixed clock: a 64×64 or 128×128 rim-fixed patch breaks its first spring
+/// at about step 160 (2.5 s of game time), has most of its cracks by step 1000 (16 s) and is
+/// done by step 1500 (23 s). Slow drying against fast elastic relaxation (s·Δt = 0.002 per
+/// step, Δt at about half the stable step) is what makes cracks run and join into cells rather
+/// than damage the whole surface at once.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimParams {
     /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.
@@ -62,18 +65,23 @@ pub struct SimParams {
     pub seed: u64,
 }
 
+impl SimParams {
+    /// The default parameters as a constant (see [`SimParams::default`]).
+    pub const DEFAULT: Self = Self {
+        alpha: 0.9,
+        damping: 0.9,
+        shrink_rate: 0.005,
+        dt: 0.4,
+        stiffness: ValueRange::new(0.5, 1.5),
+        breaking_strain: ValueRange::new(0.05, 0.1),
+        mass: 1.0,
+        seed: 1,
+    };
+}
+
 impl Default for SimParams {
     fn default() -> Self {
-        Self {
-            alpha: 0.7,
-            damping: 0.99,
-            shrink_rate: 0.1,
-            dt: 0.05,
-            stiffness: ValueRange::new(0.5, 1.5),
-            breaking_strain: ValueRange::new(0.05, 0.1),
-            mass: 1.0,
-            seed: 1,
-        }
+        Self::DEFAULT
     }
 }
 
@@ -117,14 +125,24 @@ impl SimParams {
         };
         let finite = "finite";
         let (k, e) = (self.stiffness, self.breaking_strain);
-        check("alpha", self.alpha, self.alpha > 0.0 && self.alpha <= 1.0, "in (0, 1]")?;
+        check(
+            "alpha",
+            self.alpha,
+            self.alpha > 0.0 && self.alpha <= 1.0,
+            "in (0, 1]",
+        )?;
         check(
             "damping",
             self.damping,
             self.damping > 0.0 && self.damping <= 1.0,
             "in (0, 1]",
         )?;
-        check("shrink_rate", self.shrink_rate, self.shrink_rate >= 0.0, ">= 0")?;
+        check(
+            "shrink_rate",
+            self.shrink_rate,
+            self.shrink_rate >= 0.0,
+            ">= 0",
+        )?;
         check("dt", self.dt, self.dt > 0.0, "> 0")?;
         check("stiffness.min", k.min, k.min > 0.0, "> 0")?;
         check("stiffness.max", k.max, true, finite)?;

@@ -17,7 +17,11 @@ use super::surface::{PointArrays, SpringArrays};
 /// Indices of springs that break are pushed onto `broken` in spring order. A spring whose two
 /// ends coincide (ℓ = 0) has no direction and applies no force, so meeting points never make a
 /// NaN.
-pub fn accumulate_forces(points: &mut PointArrays, springs: &mut SpringArrays, broken: &mut Vec<u32>) {
+pub fn accumulate_forces(
+    points: &mut PointArrays,
+    springs: &mut SpringArrays,
+    broken: &mut Vec<u32>,
+) {
     let positions = &points.positions;
     let forces = &mut points.forces;
     for i in 0..springs.ends.len() {

@@ -110,7 +110,10 @@ impl SpringArrays {
         Self {
             ends: lattice.springs().to_vec(),
             rest_lengths: initial_lengths.clone(),
-            target_lengths: initial_lengths.iter().map(|&l0| params.alpha * l0).collect(),
+            target_lengths: initial_lengths
+                .iter()
+                .map(|&l0| params.alpha * l0)
+                .collect(),
             initial_lengths,
             stiffness,
             breaking_strain,

@@ -8,9 +8,7 @@ use bevy::ecs::component::Component;
 use bevy::math::Vec2;
 use bevy::transform::components::Transform;
 
-use crate::model::{
-    Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError,
-};
+use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
 ///

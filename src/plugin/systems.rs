@@ -107,16 +107,19 @@ pub(crate) fn integrate(mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut 
         });
 }
 
+/// What [`finish_step`] reads and writes of each surface.
+type FinishData = (
+    Entity,
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static SurfaceBreaks,
+    &'static mut SurfaceClock,
+    Option<&'static GlobalTransform>,
+);
+
 /// Advances the clocks of the surfaces that stepped and reports their broken springs.
 pub(crate) fn finish_step(
-    mut surfaces: Query<(
-        Entity,
-        &MudSurface,
-        &SurfaceControl,
-        &SurfaceBreaks,
-        &mut SurfaceClock,
-        Option<&GlobalTransform>,
-    )>,
+    mut surfaces: Query<FinishData>,
     mut broken: MessageWriter<SpringBroken>,
 ) {
     for (entity, surface, control, breaks, mut clock, transform) in &mut surfaces {
