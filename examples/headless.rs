@@ -109,6 +109,7 @@ fn main() -> ExitCode {
         breaking_strain: ValueRange::new(cli.strain_min, cli.strain_max),
         mass: cli.mass,
         seed: cli.seed,
+        ..SimParams::default()
     };
     let fixed = match cli.fixed {
         Fixed::Rim => FixedPoints::Rim,

@@ -15,6 +15,7 @@ fn calm(k: ValueRange) -> SimParams {
         breaking_strain: ValueRange::constant(1e6),
         mass: 1.0,
         seed: 3,
+        ..SimParams::default()
     }
 }
 

@@ -11,5 +11,5 @@ pub mod step;
 pub mod surface;
 
 pub use lattice::{FixedPoints, Lattice, LatticeBuilder, LatticeError};
-pub use params::{ParamError, SimParams, ValueRange};
+pub use params::{ParamError, Scheme, SimParams, Substeps, ValueRange};
 pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};

@@ -32,6 +32,42 @@ impl ValueRange {
     }
 }
 
+/// How a surface advances in time.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Scheme {
+    /// The model's own step, exactly as specified: damping μ per step and the explicit shrink
+    /// `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt.
+    #[default]
+    Seed,
+    /// Damping given per second (μ = e^(−γΔt)) and the exact shrink
+    /// `L ← αL0 + (L − αL0)·e^(−sΔt)`, so that results converge as Δt shrinks.
+    Exact {
+        /// Damping rate γ, per second of simulated time.
+        damping_per_second: f32,
+    },
+    /// At every step the network is relaxed to static equilibrium (force residual below
+    /// `tolerance`), then springs over their limit break one at a time, most overstrained first.
+    Quasistatic {
+        /// Relative force residual at which a relaxation stops.
+        tolerance: f32,
+    },
+}
+
+/// How many substeps each step is split into.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Substeps {
+    /// Exactly this many substeps of Δt/n each (1: no splitting).
+    Fixed(u32),
+    /// As many as the surface's stable step requires.
+    Auto,
+}
+
+impl Default for Substeps {
+    fn default() -> Self {
+        Self::Fixed(1)
+    }
+}
+
 /// Parameters of the drying-crack model for one surface.
 ///
 /// Build one with struct-update syntax over [`SimParams::default`] and check it with
@@ -63,6 +99,10 @@ pub struct SimParams {
     /// Seed of the generator that draws each spring's k and ε_T: the same seed gives the same
     /// pattern.
     pub seed: u64,
+    /// Time-stepping scheme (default [`Scheme::Seed`], the model exactly as specified).
+    pub scheme: Scheme,
+    /// Substeps per step (default 1).
+    pub substeps: Substeps,
 }
 
 impl SimParams {
@@ -76,6 +116,8 @@ impl SimParams {
         breaking_strain: ValueRange::new(0.05, 0.1),
         mass: 1.0,
         seed: 1,
+        scheme: Scheme::Seed,
+        substeps: Substeps::Fixed(1),
     };
 }
 
