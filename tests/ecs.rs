@@ -96,8 +96,15 @@ fn two_surfaces_do_not_affect_each_other() {
 fn same_seed_is_bit_identical_whatever_the_thread_count() {
     let run = |threads| {
         let mut app = headless_app_with_threads(MudcrackPlugin::default(), threads);
-        let es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
-        run_fixed_steps(&mut app, 400);
+        // Four small surfaces stepped side by side, and one large enough to have its rows split
+        // across the compute pool.
+        let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
+        es.push(spawn(&mut app, 110, 110, 3));
+        assert!(
+            app.world().get::<SurfaceSprings>(es[4]).unwrap().len()
+                >= bevy_mudcrack::plugin::PARALLEL_SPRINGS
+        );
+        run_fixed_steps(&mut app, 300);
         es.iter()
             .map(|&e| (bits(&positions(&app, e)), alive(&app, e)))
             .collect::<Vec<_>>()

@@ -1,6 +1,7 @@
 //! The seed scheme against answers known exactly: a single spring, a series chain, a uniform
 //! patch with a fixed rim, and a free mesh that contracts with zero total momentum.
 
+use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
 use glam::Vec2;
 
@@ -100,9 +101,19 @@ fn series_chain_carries_the_exact_tension() {
 
 #[test]
 fn uniform_patch_with_fixed_rim_shrinks_in_place_with_equal_strains() {
+    for kernel in [Kernel::Plain, Kernel::Fast] {
+        uniform_patch(kernel);
+    }
+}
+
+fn uniform_patch(kernel: Kernel) {
     let lattice = Lattice::grid(10, 10).spacing(1.0).build().unwrap();
     let start = lattice.positions().to_vec();
-    let mut surface = Surface::new(lattice, calm(ValueRange::constant(1.0))).unwrap();
+    let params = SimParams {
+        kernel,
+        ..calm(ValueRange::constant(1.0))
+    };
+    let mut surface = Surface::new(lattice, params).unwrap();
     for _ in 0..20 {
         surface.run(100);
         for (p, q) in surface.points.positions.iter().zip(&start) {
@@ -131,20 +142,39 @@ fn uniform_patch_with_fixed_rim_shrinks_in_place_with_equal_strains() {
 
 #[test]
 fn free_mesh_contracts_without_breaking_and_keeps_zero_momentum() {
+    for kernel in [Kernel::Plain, Kernel::Fast] {
+        free_mesh(kernel);
+    }
+}
+
+fn free_mesh(kernel: Kernel) {
     let lattice = Lattice::grid(12, 10)
         .fixed(FixedPoints::None)
         .build()
         .unwrap();
     let start = lattice.positions().to_vec();
+    // The per-step damping acts like drag on the ground, so a contracting free mesh is pulled
+    // taut by its own drag (strain grows with μ's rate γ, s and the size squared). With light
+    // damping and slow drying the mesh follows closely: peak strain about 0.015, far below the
+    // limit of 0.3.
     let params = SimParams {
-        breaking_strain: ValueRange::constant(0.5),
-        shrink_rate: 0.2,
+        breaking_strain: ValueRange::constant(0.3),
+        shrink_rate: 0.02,
+        damping: 0.99,
+        kernel,
         ..calm(ValueRange::new(0.5, 1.5))
     };
     let mut surface = Surface::new(lattice, params).unwrap();
     let mut peak_speed_sum = 0.0f64;
+    let mut peak_strain = 0.0f32;
     for _ in 0..60 {
-        surface.run(100);
+        surface.run(200);
+        peak_strain = peak_strain.max(
+            surface
+                .springs
+                .max_strain(&surface.points.positions)
+                .unwrap(),
+        );
         let speed_sum: f64 = surface
             .points
             .velocities
@@ -159,6 +189,7 @@ fn free_mesh_contracts_without_breaking_and_keeps_zero_momentum() {
         );
     }
     assert_eq!(surface.springs.broken, 0, "no spring may break");
+    assert!(peak_strain < 0.05, "peak strain {peak_strain}");
     assert!(peak_speed_sum > 1e-3, "the mesh did move");
     // The centre stays put (to f32 rounding of the force sums, 1e-5 of the mesh size over 6000
     // steps) and the mesh shrinks to α of its size.

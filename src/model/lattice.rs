@@ -166,6 +166,7 @@ pub struct Lattice {
     positions: Vec<Vec2>,
     fixed: Vec<bool>,
     springs: Vec<[u32; 2]>,
+    initial_lengths: Vec<f32>,
     triangles: Vec<[u32; 3]>,
     triangle_springs: Vec<[u32; 3]>,
     grid: Option<(usize, usize)>,
@@ -174,7 +175,7 @@ pub struct Lattice {
 /// Bytes of simulation state per point and per spring, used to refuse lattices too large for
 /// memory before anything is allocated.
 const BYTES_PER_POINT: u64 = 4 * 8 + 4 + 1 + 8;
-const BYTES_PER_SPRING: u64 = 2 * 4 + 4 * 4 + 1 + 4 * 4;
+const BYTES_PER_SPRING: u64 = 2 * 4 + 6 * 4 + 1 + 2 * 4 + 4;
 /// The most memory a lattice may ask for (64 GiB): a larger request is refused with an error.
 pub const MAX_LATTICE_BYTES: u64 = 64 << 30;
 
@@ -269,10 +270,15 @@ impl Lattice {
             }
             triangle_springs.push(edges);
         }
+        let initial_lengths = springs
+            .iter()
+            .map(|&[a, b]| positions[a as usize].distance(positions[b as usize]))
+            .collect();
         Ok(Self {
             positions,
             fixed,
             springs,
+            initial_lengths,
             triangles,
             triangle_springs,
             grid: None,
@@ -297,6 +303,18 @@ impl Lattice {
     /// The triangles, each three point indices in counter-clockwise order.
     pub fn triangles(&self) -> &[[u32; 3]] {
         &self.triangles
+    }
+
+    /// Initial rest length L0 of each spring: the spacing for a grid, the distance between the
+    /// two points for a custom mesh.
+    pub fn initial_lengths(&self) -> &[f32] {
+        &self.initial_lengths
+    }
+
+    /// The grid's spring layout, when the lattice was built as a grid.
+    pub fn grid_layout(&self) -> Option<GridLayout> {
+        self.grid
+            .map(|(width, height)| GridLayout { width, height })
     }
 
     /// For each triangle, the indices of its three springs.
@@ -338,6 +356,48 @@ fn check_coincident(positions: &[Vec2]) -> Result<(), LatticeError> {
         }
     }
     Ok(())
+}
+
+/// Where each spring of a grid lattice sits in the spring arrays.
+///
+/// Springs are stored row by row. Row `r` holds, in order, `w − 1` horizontal springs
+/// (`(c, r)`–`(c+1, r)`), then, unless it is the last row, `w` springs up to the next row
+/// (`(c, r)`–`(c, r+1)`) and `w − 1` diagonals (`(c+1, r)`–`(c, r+1)` on even rows,
+/// `(c, r)`–`(c+1, r+1)` on odd rows). Each run is contiguous, which lets the fast step stream
+/// through them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GridLayout {
+    /// Points per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+}
+
+impl GridLayout {
+    /// Springs per full row: `3w − 2`.
+    pub fn springs_per_row(&self) -> usize {
+        3 * self.width - 2
+    }
+
+    /// Index of the first spring of row `r`.
+    pub fn row_start(&self, r: usize) -> usize {
+        r * self.springs_per_row()
+    }
+
+    /// Index of horizontal spring `(c, r)`–`(c+1, r)`.
+    pub fn horizontal(&self, r: usize, c: usize) -> usize {
+        self.row_start(r) + c
+    }
+
+    /// Index of the spring `(c, r)`–`(c, r+1)`.
+    pub fn vertical(&self, r: usize, c: usize) -> usize {
+        self.row_start(r) + self.width - 1 + c
+    }
+
+    /// Index of diagonal number `c` from row `r` to row `r + 1`.
+    pub fn diagonal(&self, r: usize, c: usize) -> usize {
+        self.row_start(r) + 2 * self.width - 1 + c
+    }
 }
 
 /// Builder for a triangular grid lattice; see [`Lattice::grid`].
@@ -450,9 +510,8 @@ impl LatticeBuilder {
             }
         }
         let id = |c: usize, r: usize| (r * w + c) as u32;
-        // Springs row by row: the row's horizontal springs, then the springs up to the next row
-        // (one per column, plus the diagonal of each cell), so neighbouring springs touch
-        // neighbouring points in memory.
+        // Springs row by row, each row in three contiguous runs (see [`GridLayout`]): the row's
+        // w−1 horizontal springs, its w springs up to the next row, and its w−1 diagonals.
         for r in 0..h {
             for c in 0..w - 1 {
                 springs.push([id(c, r), id(c + 1, r)]);
@@ -460,26 +519,27 @@ impl LatticeBuilder {
             if r + 1 == h {
                 break;
             }
-            let even = r % 2 == 0;
             for c in 0..w {
                 springs.push([id(c, r), id(c, r + 1)]);
-                if c + 1 < w {
-                    // Even rows are not shifted and the row above is: the diagonal runs from
-                    // (c+1, r) up-left to (c, r+1). Odd rows mirror that: (c, r) to (c+1, r+1).
-                    springs.push(if even {
-                        [id(c + 1, r), id(c, r + 1)]
-                    } else {
-                        [id(c, r), id(c + 1, r + 1)]
-                    });
-                }
+            }
+            for c in 0..w - 1 {
+                // Even rows are not shifted and the row above is: the diagonal runs from
+                // (c+1, r) up-left to (c, r+1). Odd rows mirror that: (c, r) to (c+1, r+1).
+                springs.push(if r % 2 == 0 {
+                    [id(c + 1, r), id(c, r + 1)]
+                } else {
+                    [id(c, r), id(c + 1, r + 1)]
+                });
             }
         }
         debug_assert_eq!(springs.len(), spring_count);
-        // Spring indices in the layout above, for the triangle → springs table.
-        let per_row = (w - 1) + w + (w - 1);
-        let horizontal = |c: usize, r: usize| (r * per_row + c) as u32;
-        let vertical = |c: usize, r: usize| (r * per_row + (w - 1) + 2 * c) as u32;
-        let diagonal = |c: usize, r: usize| (r * per_row + (w - 1) + 2 * c + 1) as u32;
+        let layout = GridLayout {
+            width: w,
+            height: h,
+        };
+        let horizontal = |c: usize, r: usize| layout.horizontal(r, c) as u32;
+        let vertical = |c: usize, r: usize| layout.vertical(r, c) as u32;
+        let diagonal = |c: usize, r: usize| layout.diagonal(r, c) as u32;
         for r in 0..h - 1 {
             for c in 0..w - 1 {
                 let (a, b, cc, d) = (id(c, r), id(c + 1, r), id(c, r + 1), id(c + 1, r + 1));
@@ -502,10 +562,18 @@ impl LatticeBuilder {
                 }
             }
         }
+        let mut initial_lengths = Vec::new();
+        initial_lengths
+            .try_reserve_exact(spring_count)
+            .map_err(|_| too_large(bytes, "the allocation failed"))?;
+        // Every rest length is exactly the spacing (the distances computed from the positions
+        // can differ from it in the last bit).
+        initial_lengths.resize(spring_count, self.spacing);
         Ok(Lattice {
             positions,
             fixed,
             springs,
+            initial_lengths,
             triangles,
             triangle_springs,
             grid: Some((w, h)),

@@ -5,11 +5,12 @@
 //! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 
+pub mod fast;
 pub mod lattice;
 pub mod params;
 pub mod step;
 pub mod surface;
 
-pub use lattice::{FixedPoints, Lattice, LatticeBuilder, LatticeError};
-pub use params::{ParamError, Scheme, SimParams, Substeps, ValueRange};
+pub use lattice::{FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError};
+pub use params::{Kernel, ParamError, Scheme, SimParams, Substeps, ValueRange};
 pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};

@@ -53,6 +53,20 @@ pub enum Scheme {
     },
 }
 
+/// Which implementation runs the seed scheme's step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
+    /// spring in spring order, then shrink, then integrate. Works on every lattice.
+    Plain,
+    /// The same model streamed row by row over a grid lattice ([`fast`](super::fast)), the
+    /// shrink fused into the force pass, rows split across threads; bit-identical at any thread
+    /// count, but with its own summation order. Custom meshes and the other schemes fall back to
+    /// [`Kernel::Plain`].
+    #[default]
+    Fast,
+}
+
 /// How many substeps each step is split into.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Substeps {
@@ -99,10 +113,12 @@ pub struct SimParams {
     /// Seed of the generator that draws each spring's k and ε_T: the same seed gives the same
     /// pattern.
     pub seed: u64,
-    /// Time-stepping scheme (default [`Scheme::Seed`], the model exactly as specified).
+    /// Time-stepping scheme (default [`Scheme::Seed`], the model as specified).
     pub scheme: Scheme,
     /// Substeps per step (default 1).
     pub substeps: Substeps,
+    /// Implementation of the seed scheme's step (default [`Kernel::Fast`] where it applies).
+    pub kernel: Kernel,
 }
 
 impl SimParams {
@@ -118,6 +134,7 @@ impl SimParams {
         seed: 1,
         scheme: Scheme::Seed,
         substeps: Substeps::Fixed(1),
+        kernel: Kernel::Fast,
     };
 }
 
@@ -152,7 +169,8 @@ impl std::error::Error for ParamError {}
 
 impl SimParams {
     /// Checks every field: α in (0, 1], μ in (0, 1], s ≥ 0, Δt > 0, 0 < k_min ≤ k_max,
-    /// 0 ≤ ε_min ≤ ε_max, m > 0, and every value finite.
+    /// 0 ≤ ε_min ≤ ε_max, m > 0, the exact scheme's damping rate ≥ 0, the quasistatic scheme's
+    /// tolerance > 0, at least one substep, and every value finite.
     pub fn validate(&self) -> Result<(), ParamError> {
         let check = |field, value: f32, ok: bool, allowed| {
             if value.is_finite() && ok {
@@ -198,6 +216,21 @@ impl SimParams {
             ">= breaking_strain.min",
         )?;
         check("mass", self.mass, self.mass > 0.0, "> 0")?;
+        match self.scheme {
+            Scheme::Seed => {}
+            Scheme::Exact { damping_per_second } => check(
+                "scheme.damping_per_second",
+                damping_per_second,
+                damping_per_second >= 0.0,
+                ">= 0",
+            )?,
+            Scheme::Quasistatic { tolerance } => {
+                check("scheme.tolerance", tolerance, tolerance > 0.0, "> 0")?
+            }
+        }
+        if let Substeps::Fixed(n) = self.substeps {
+            check("substeps", n as f32, n >= 1, ">= 1 (or auto)")?;
+        }
         Ok(())
     }
 }

@@ -7,8 +7,9 @@ use glam::Vec2;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
+use super::fast::{BandExecutor, FastGrid, Sequential};
 use super::lattice::{Lattice, LatticeError};
-use super::params::{ParamError, SimParams};
+use super::params::{Kernel, ParamError, Scheme, SimParams, Substeps};
 use super::step;
 
 /// Point state, one entry per point in each array (struct of arrays).
@@ -101,12 +102,7 @@ impl SpringArrays {
             stiffness.push(params.stiffness.lerp(rng.random::<f32>()));
             breaking_strain.push(params.breaking_strain.lerp(rng.random::<f32>()));
         }
-        let positions = lattice.positions();
-        let initial_lengths: Vec<f32> = lattice
-            .springs()
-            .iter()
-            .map(|&[a, b]| positions[a as usize].distance(positions[b as usize]))
-            .collect();
+        let initial_lengths = lattice.initial_lengths().to_vec();
         Self {
             ends: lattice.springs().to_vec(),
             rest_lengths: initial_lengths.clone(),
@@ -152,6 +148,33 @@ impl SpringArrays {
             .map(|i| self.strain(i, positions))
             .reduce(f32::max)
     }
+}
+
+/// The fast kernel's workspace for this surface, made on first use, when the parameters ask
+/// for the fast kernel and it applies (a grid lattice, the seed scheme, one substep); else
+/// `None`, and the plain passes run.
+pub fn fast_grid<'a>(
+    slot: &'a mut Option<FastGrid>,
+    lattice: &Lattice,
+    params: &SimParams,
+    bands: usize,
+) -> Option<&'a mut FastGrid> {
+    let layout = lattice.grid_layout().filter(|_| fast_applies(params))?;
+    if slot
+        .as_ref()
+        .is_none_or(|f| f.layout() != layout || f.requested_bands() != bands)
+    {
+        *slot = Some(FastGrid::new(layout, bands));
+    }
+    slot.as_mut()
+}
+
+/// `true` when the parameters ask for the fast kernel and it can run them: the seed scheme with
+/// one substep (on a grid lattice).
+pub fn fast_applies(params: &SimParams) -> bool {
+    params.kernel == Kernel::Fast
+        && params.scheme == Scheme::Seed
+        && params.substeps == Substeps::Fixed(1)
 }
 
 /// Why a surface could not be built.
@@ -211,6 +234,13 @@ pub struct Surface {
     pub steps: u64,
     /// Springs that broke during the last step, in the order they broke.
     pub last_breaks: Vec<u32>,
+    /// Scratch of the checked step ([`super::schemes::advance`]) used by the exact and
+    /// quasistatic schemes, substeps and [`Surface::try_step`].
+    workspace: super::schemes::SchemeWorkspace,
+    /// Why the surface stopped, once a checked step diverged (cleared by [`Surface::reset`]).
+    divergence: Option<super::stability::Divergence>,
+    /// Workspace of the fast kernel, made at its first step.
+    fast: Option<FastGrid>,
 }
 
 impl Surface {
@@ -226,6 +256,9 @@ impl Surface {
             time: 0.0,
             steps: 0,
             last_breaks: Vec::new(),
+            workspace: Default::default(),
+            divergence: None,
+            fast: None,
         })
     }
 
@@ -249,14 +282,40 @@ impl Surface {
         self.time = 0.0;
         self.steps = 0;
         self.last_breaks.clear();
+        self.workspace.clear();
+        self.divergence = None;
     }
 
-    /// Advances one step of the seed scheme: forces (and breaking), shrink, integrate.
+    /// Advances one step of the seed scheme: forces (and breaking), shrink, integrate, with
+    /// the [`Kernel`] the parameters choose, on the calling thread.
     pub fn step(&mut self) {
+        self.step_with(&Sequential);
+    }
+
+    /// Like [`Surface::step`], running the fast kernel's bands on `executor`.
+    pub fn step_with(&mut self, executor: &impl BandExecutor) {
+        if !matches!(self.params.scheme, super::params::Scheme::Seed)
+            || self.params.substeps != super::params::Substeps::Fixed(1)
+        {
+            // Other schemes and substep settings take the checked step; a surface that
+            // diverged stays where it was (see `Surface::divergence`).
+            let _ = self.try_step();
+            return;
+        }
         self.last_breaks.clear();
-        step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
-        step::shrink_rest_lengths(&mut self.springs, &self.params);
-        step::integrate(&mut self.points, &self.params);
+        if let Some(fast) = fast_grid(&mut self.fast, &self.lattice, &self.params, 1) {
+            fast.step(
+                &mut self.points,
+                &mut self.springs,
+                &self.params,
+                &mut self.last_breaks,
+                executor,
+            );
+        } else {
+            step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
+            step::shrink_rest_lengths(&mut self.springs, &self.params);
+            step::integrate(&mut self.points, &self.params);
+        }
         self.steps += 1;
         self.time += self.params.dt as f64;
     }
@@ -266,5 +325,43 @@ impl Surface {
         for _ in 0..n {
             self.step();
         }
+    }
+
+    /// One checked step of any scheme through [`super::schemes::advance`]: on success the
+    /// clock advances; on divergence the state stays the last good one, the surface stops
+    /// (every later step does nothing until [`Surface::reset`]) and the error is returned.
+    ///
+    /// With the seed scheme and one substep the new state is bit for bit that of the plain
+    /// passes ([`super::params::Kernel::Plain`]).
+    pub fn try_step(&mut self) -> Result<super::schemes::StepInfo, super::stability::Divergence> {
+        if let Some(d) = &self.divergence {
+            return Err(d.clone());
+        }
+        self.last_breaks.clear();
+        let result = super::schemes::advance(
+            &mut self.points,
+            &mut self.springs,
+            &self.params,
+            &mut self.workspace,
+            &mut self.last_breaks,
+        );
+        match &result {
+            Ok(_) => {
+                self.steps += 1;
+                self.time += self.params.dt as f64;
+            }
+            Err(d) => self.divergence = Some(d.clone()),
+        }
+        result
+    }
+
+    /// Why the surface stopped, if a checked step diverged.
+    pub fn divergence(&self) -> Option<&super::stability::Divergence> {
+        self.divergence.as_ref()
+    }
+
+    /// The stable step of the current state ([`super::stability::stable_step`]).
+    pub fn stable_step(&self) -> super::stability::StableStep {
+        super::stability::stable_step(&self.points, &self.springs, &self.params)
     }
 }

@@ -8,6 +8,7 @@ use bevy::ecs::component::Component;
 use bevy::math::Vec2;
 use bevy::transform::components::Transform;
 
+use crate::model::fast::FastGrid;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
@@ -45,6 +46,7 @@ impl MudSurface {
             clock: SurfaceClock::default(),
             control: SurfaceControl::default(),
             breaks: SurfaceBreaks::default(),
+            workspace: SurfaceWorkspace::default(),
         })
     }
 
@@ -84,6 +86,16 @@ pub struct MudSurfaceBundle {
     pub control: SurfaceControl,
     /// Springs broken in the last step.
     pub breaks: SurfaceBreaks,
+    /// Scratch state of the step kernels.
+    pub workspace: SurfaceWorkspace,
+}
+
+/// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and
+/// second position buffer). Made and resized by the plugin; nothing in it is part of the
+/// surface's state.
+#[derive(Component, Debug, Clone, Default)]
+pub struct SurfaceWorkspace {
+    pub(crate) fast: Option<FastGrid>,
 }
 
 /// The point arrays of a surface (positions, velocities, forces, masses, fixed flags).

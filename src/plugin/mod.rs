@@ -15,10 +15,11 @@ use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
 
 pub use components::{
     MudSurface, MudSurfaceBundle, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints,
-    SurfaceSprings,
+    SurfaceSprings, SurfaceWorkspace,
 };
 pub use messages::SpringBroken;
 pub use sets::MudcrackSystems;
+pub use systems::PARALLEL_SPRINGS;
 
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///

@@ -14,6 +14,12 @@ use super::components::{
     MudSurface, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
 };
 use super::messages::SpringBroken;
+use bevy::ecs::change_detection::Mut;
+use bevy::tasks::ComputeTaskPool;
+
+use super::components::SurfaceWorkspace;
+use crate::model::fast::{BandExecutor, BandJob, Sequential};
+use crate::model::surface::{fast_applies, fast_grid};
 use crate::model::{PointArrays, SpringArrays, step};
 
 /// Applies resets and parameter changes, and decides which surfaces step this tick.
@@ -59,52 +65,160 @@ pub(crate) fn prepare_step(
     }
 }
 
-/// Pass 1 on every stepping surface: forces, and springs past their limit break.
-pub(crate) fn accumulate_forces(
-    mut surfaces: Query<(
-        &SurfaceControl,
-        &mut SurfacePoints,
-        &mut SurfaceSprings,
-        &mut SurfaceBreaks,
-    )>,
-) {
-    surfaces
-        .par_iter_mut()
-        .for_each(|(control, mut points, mut springs, mut breaks)| {
-            if !control.stepping {
-                return;
-            }
-            let breaks = &mut *breaks;
-            step::accumulate_forces(&mut points, &mut springs, &mut breaks.springs);
-            breaks.midpoints.extend(breaks.springs.iter().map(|&i| {
-                let [a, b] = springs.ends[i as usize];
-                (points.positions[a as usize] + points.positions[b as usize]) * 0.5
-            }));
-        });
+/// Surfaces with at least this many springs have their rows split across the compute pool;
+/// smaller ones run whole, many at a time.
+pub const PARALLEL_SPRINGS: usize = 32_768;
+
+/// Where a surface's fast-kernel bands run: inline, or across Bevy's compute pool.
+enum Executor {
+    Inline,
+    Pool(&'static ComputeTaskPool),
 }
 
-/// Pass 2 on every stepping surface: rest lengths shrink.
+impl Executor {
+    /// Bands to split a surface's rows into.
+    fn bands(&self) -> usize {
+        match self {
+            Self::Inline => 1,
+            Self::Pool(pool) => pool.thread_num(),
+        }
+    }
+}
+
+impl BandExecutor for Executor {
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        match self {
+            Self::Inline => Sequential.run_all(jobs),
+            Self::Pool(pool) => {
+                pool.scope(|scope| {
+                    for job in jobs {
+                        scope.spawn(async move { job.run() });
+                    }
+                });
+            }
+        }
+    }
+}
+
+/// What the force and integrate passes read and write of each surface.
+type PassData = (
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static mut SurfacePoints,
+    &'static mut SurfaceSprings,
+    &'static mut SurfaceBreaks,
+    &'static mut SurfaceWorkspace,
+);
+
+/// One stepping surface, as a pass sees it.
+struct Pass<'a> {
+    surface: &'a MudSurface,
+    points: &'a mut PointArrays,
+    springs: &'a mut SpringArrays,
+    breaks: &'a mut SurfaceBreaks,
+    workspace: &'a mut SurfaceWorkspace,
+}
+
+/// Runs `pass` on every stepping surface: small ones in parallel with each other, each on one
+/// thread; large ones one after the other, each with its rows split across the compute pool.
+/// Either way the result is the same, bit for bit.
+fn for_each_stepping(surfaces: &mut Query<PassData>, pass: impl Fn(Pass<'_>, &Executor) + Sync) {
+    let pool = ComputeTaskPool::try_get().filter(|pool| pool.thread_num() > 1);
+    let large = |springs: &SpringArrays| pool.is_some() && springs.len() >= PARALLEL_SPRINGS;
+    let run = |item: (
+        &MudSurface,
+        &SurfaceControl,
+        Mut<SurfacePoints>,
+        Mut<SurfaceSprings>,
+        Mut<SurfaceBreaks>,
+        Mut<SurfaceWorkspace>,
+    ),
+               executor: &Executor| {
+        let (surface, _, mut points, mut springs, mut breaks, mut workspace) = item;
+        let pass_item = Pass {
+            surface,
+            points: &mut points,
+            springs: &mut springs,
+            breaks: &mut breaks,
+            workspace: &mut workspace,
+        };
+        pass(pass_item, executor);
+    };
+    surfaces.par_iter_mut().for_each(|item| {
+        if item.1.stepping && !large(&item.3) {
+            run(item, &Executor::Inline);
+        }
+    });
+    if let Some(pool) = pool {
+        for item in surfaces.iter_mut() {
+            if item.1.stepping && large(&item.3) {
+                run(item, &Executor::Pool(pool));
+            }
+        }
+    }
+}
+
+/// Pass 1 on every stepping surface: forces, and springs past their limit break. The fast
+/// kernel also shrinks the rest lengths here (fused; the result is unchanged).
+pub(crate) fn accumulate_forces(mut surfaces: Query<PassData>) {
+    for_each_stepping(&mut surfaces, |pass, executor| {
+        let Pass {
+            surface,
+            points,
+            springs,
+            breaks,
+            workspace,
+        } = pass;
+        let broken = &mut breaks.springs;
+        let fast = fast_grid(
+            &mut workspace.fast,
+            &surface.lattice,
+            &surface.params,
+            executor.bands(),
+        );
+        match fast {
+            Some(fast) => fast.spring_pass(points, springs, &surface.params, broken, executor),
+            None => step::accumulate_forces(points, springs, broken),
+        }
+        breaks.midpoints.extend(breaks.springs.iter().map(|&i| {
+            let [a, b] = springs.ends[i as usize];
+            (points.positions[a as usize] + points.positions[b as usize]) * 0.5
+        }));
+    });
+}
+
+/// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
 pub(crate) fn shrink_rest_lengths(
     mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings)>,
 ) {
     surfaces
         .par_iter_mut()
         .for_each(|(surface, control, mut springs)| {
-            if control.stepping {
+            let fused = fast_applies(&surface.params) && surface.lattice.grid_layout().is_some();
+            if control.stepping && !fused {
                 step::shrink_rest_lengths(&mut springs, &surface.params);
             }
         });
 }
 
 /// Pass 3 on every stepping surface: free points move, forces are cleared.
-pub(crate) fn integrate(mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfacePoints)>) {
-    surfaces
-        .par_iter_mut()
-        .for_each(|(surface, control, mut points)| {
-            if control.stepping {
-                step::integrate(&mut points, &surface.params);
-            }
-        });
+pub(crate) fn integrate(mut surfaces: Query<PassData>) {
+    for_each_stepping(&mut surfaces, |pass, executor| {
+        let Pass {
+            surface,
+            points,
+            workspace,
+            ..
+        } = pass;
+        match workspace
+            .fast
+            .as_mut()
+            .filter(|_| fast_applies(&surface.params))
+        {
+            Some(fast) => fast.point_pass(points, &surface.params, executor),
+            None => step::integrate(points, &surface.params),
+        }
+    });
 }
 
 /// What [`finish_step`] reads and writes of each surface.

@@ -1,0 +1,155 @@
+//! The fast kernel runs the same model as the plain passes: the same state before any spring
+//! breaks (to rounding), the same crack statistics after, and bit-identical results however its
+//! rows are split and whatever the number of threads.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use bevy_mudcrack::model::Kernel;
+use bevy_mudcrack::model::fast::{BandExecutor, BandJob, FastGrid};
+use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
+
+fn params(kernel: Kernel, seed: u64) -> SimParams {
+    SimParams {
+        kernel,
+        seed,
+        ..SimParams::default()
+    }
+}
+
+fn surface(w: usize, h: usize, fixed: FixedPoints, p: SimParams) -> Surface {
+    Surface::new(Lattice::grid(w, h).fixed(fixed).build().unwrap(), p).unwrap()
+}
+
+fn bits(s: &Surface) -> Vec<[u32; 2]> {
+    s.points
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect()
+}
+
+#[test]
+fn fast_and_plain_agree_before_anything_breaks() {
+    for fixed in [FixedPoints::Rim, FixedPoints::None] {
+        // A free mesh moves a lot; a rim-fixed one with random k deforms unevenly.
+        let mut plain = surface(23, 17, fixed.clone(), params(Kernel::Plain, 4));
+        let mut fast = surface(23, 17, fixed.clone(), params(Kernel::Fast, 4));
+        for _ in 0..120 {
+            plain.step();
+            fast.step();
+        }
+        assert_eq!(plain.springs.broken, 0, "still before the first break");
+        let mut moved = 0.0f32;
+        for ((p, q), p0) in plain
+            .points
+            .positions
+            .iter()
+            .zip(&fast.points.positions)
+            .zip(plain.lattice().positions())
+        {
+            assert!(p.distance(*q) < 1e-5, "{p} vs {q}");
+            moved = moved.max(p.distance(*p0));
+        }
+        assert!(moved > 1e-3, "the points did move ({moved})");
+        for (a, b) in plain
+            .springs
+            .rest_lengths
+            .iter()
+            .zip(&fast.springs.rest_lengths)
+        {
+            assert_eq!(a, b, "the fused shrink is the same update");
+        }
+        for (a, b) in plain.points.velocities.iter().zip(&fast.points.velocities) {
+            assert!(a.distance(*b) < 1e-5, "velocity {a} vs {b}");
+        }
+    }
+}
+
+/// Runs each job on its own scoped thread.
+struct Threads(AtomicUsize);
+
+impl BandExecutor for Threads {
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        std::thread::scope(|s| {
+            for job in jobs {
+                self.0.fetch_add(1, Ordering::Relaxed);
+                s.spawn(move || job.run());
+            }
+        });
+    }
+}
+
+#[test]
+fn bands_and_threads_do_not_change_a_bit() {
+    let lattice = Lattice::grid(41, 37).build().unwrap();
+    let p = SimParams {
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
+        ..params(Kernel::Fast, 9)
+    };
+    let mut reference = Surface::new(lattice.clone(), p.clone()).unwrap();
+    reference.run(300);
+    assert!(reference.springs.broken > 100);
+    for bands in [2usize, 3, 7, 37, 100] {
+        let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
+        let mut fast = FastGrid::new(lattice.grid_layout().unwrap(), bands);
+        let threads = Threads(AtomicUsize::new(0));
+        let mut breaks = Vec::new();
+        let mut all_breaks = Vec::new();
+        for _ in 0..300 {
+            breaks.clear();
+            fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &threads);
+            all_breaks.extend_from_slice(&breaks);
+        }
+        assert!(threads.0.load(Ordering::Relaxed) >= 300 * 2 * bands.min(37));
+        assert_eq!(bits(&s), bits(&reference), "{bands} bands");
+        assert_eq!(s.springs.alive, reference.springs.alive);
+        assert_eq!(s.springs.broken, reference.springs.broken);
+        assert_eq!(all_breaks.len(), s.springs.broken);
+        assert!(all_breaks.iter().all(|&i| !s.springs.alive[i as usize]));
+    }
+}
+
+#[test]
+fn crack_statistics_match_the_plain_kernel() {
+    // Broken fraction after the pattern has formed, mean over 8 seeds, 80×80.
+    let mean = |kernel| {
+        (0..8)
+            .map(|seed| {
+                let mut s = surface(80, 80, FixedPoints::Rim, params(kernel, seed));
+                s.run(1200);
+                s.springs.broken as f64 / s.springs.len() as f64
+            })
+            .sum::<f64>()
+            / 8.0
+    };
+    let (plain, fast) = (mean(Kernel::Plain), mean(Kernel::Fast));
+    eprintln!("broken fraction: plain {plain:.5}, fast {fast:.5}");
+    assert!(
+        (plain - fast).abs() <= 0.01 * plain,
+        "plain {plain}, fast {fast}: more than 1% apart"
+    );
+}
+
+#[test]
+fn tiny_grids_step_without_panicking() {
+    for (w, h) in [(1, 1), (1, 6), (6, 1), (2, 2), (3, 2)] {
+        for fixed in [FixedPoints::None, FixedPoints::Rim] {
+            let mut plain = surface(w, h, fixed.clone(), params(Kernel::Plain, 1));
+            let mut fast = surface(w, h, fixed.clone(), params(Kernel::Fast, 1));
+            // Disturb the points so there are forces.
+            for s in [&mut plain, &mut fast] {
+                for (i, p) in s.points.positions.iter_mut().enumerate() {
+                    p.x += 0.01 * (i % 3) as f32;
+                }
+            }
+            plain.run(50);
+            fast.run(50);
+            for (p, q) in plain.points.positions.iter().zip(&fast.points.positions) {
+                assert!(p.distance(*q) < 1e-4, "{w}×{h}: {p} vs {q}");
+            }
+        }
+    }
+}
