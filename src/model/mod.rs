@@ -8,9 +8,13 @@
 pub mod fast;
 pub mod lattice;
 pub mod params;
+pub mod schemes;
+pub mod stability;
 pub mod step;
 pub mod surface;
 
 pub use lattice::{FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError};
 pub use params::{Kernel, ParamError, Scheme, SimParams, Substeps, ValueRange};
+pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
+pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};
 pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};

@@ -14,7 +14,7 @@ use super::components::{
     MudSurface, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
 };
 use super::messages::SpringBroken;
-use bevy::ecs::change_detection::Mut;
+use bevy::ecs::query::QueryItem;
 use bevy::tasks::ComputeTaskPool;
 
 use super::components::SurfaceWorkspace;
@@ -125,15 +125,7 @@ struct Pass<'a> {
 fn for_each_stepping(surfaces: &mut Query<PassData>, pass: impl Fn(Pass<'_>, &Executor) + Sync) {
     let pool = ComputeTaskPool::try_get().filter(|pool| pool.thread_num() > 1);
     let large = |springs: &SpringArrays| pool.is_some() && springs.len() >= PARALLEL_SPRINGS;
-    let run = |item: (
-        &MudSurface,
-        &SurfaceControl,
-        Mut<SurfacePoints>,
-        Mut<SurfaceSprings>,
-        Mut<SurfaceBreaks>,
-        Mut<SurfaceWorkspace>,
-    ),
-               executor: &Executor| {
+    let run = |item: QueryItem<'_, '_, PassData>, executor: &Executor| {
         let (surface, _, mut points, mut springs, mut breaks, mut workspace) = item;
         let pass_item = Pass {
             surface,

@@ -1,0 +1,279 @@
+//! Time-stepping schemes: the seed step, the Δt-invariant exact scheme and the quasistatic one,
+//! each with substeps and a health check that keeps NaN out of the positions.
+//!
+//! [`advance`] takes one full step of Δt for whichever [`Scheme`] and [`Substeps`] the
+//! parameters name:
+//!
+//! - [`Scheme::Seed`]: the model's own step ([`step`](crate::model::step)'s three passes). With
+//!   `n` substeps each pass runs with Δt/n and damping μ^(1/n) per substep, so the damping over
+//!   a full step stays μ. With one substep it is bit for bit the same as `Surface::step`.
+//! - [`Scheme::Exact`]: the same force and integration passes with μ = e^(−γh) per substep of
+//!   length h and the exact shrink `L ← αL0 + (L − αL0)·e^(−s·h)`, so results converge as Δt
+//!   shrinks (to first order in Δt).
+//! - [`Scheme::Quasistatic`]: per substep, the exact shrink, then Newton relaxation to static
+//!   equilibrium (see [`quasistatic`]), then springs over their limit break one at a time, the
+//!   most overstrained first, relaxing after each. Velocities are zero.
+//!
+//! Before a step its state is saved into the [`SchemeWorkspace`]; after it,
+//! [`check_state_with_bound`] looks at the new state. A failed check restores the saved state
+//! (positions, velocities, rest lengths, and springs that broke during the step) and returns a
+//! [`Divergence`], so the caller never sees a non-finite position.
+
+pub mod exact;
+pub mod quasistatic;
+
+use glam::Vec2;
+
+use super::params::{Scheme, SimParams, Substeps};
+use super::stability::{
+    self, Divergence, POWER_ITERATIONS, PowerScratch, StableStep, check_state_with_bound,
+    substep_damping, substeps_of,
+};
+use super::step;
+use super::surface::{PointArrays, SpringArrays};
+
+/// Steps between two refreshes of the cached stable step and energy bound.
+pub const REFRESH_STEPS: u32 = 64;
+/// Power iterations of a warm refresh of the stable step.
+pub const WARM_POWER_ITERATIONS: usize = 20;
+
+/// What one [`advance`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// Substeps the step was split into.
+    pub substeps: u32,
+    /// Springs that broke.
+    pub breaks: u32,
+    /// The stable step Δt_crit, when the step needed it (`Substeps::Auto`).
+    pub dt_crit: Option<f32>,
+    /// Quasistatic scheme: relaxations run (one per substep plus one per break).
+    pub relaxations: u32,
+    /// Quasistatic scheme: Newton iterations over all relaxations.
+    pub iterations: u32,
+    /// Quasistatic scheme: conjugate-gradient iterations over all Newton iterations.
+    pub linear_iterations: u32,
+    /// Quasistatic scheme: the largest final relative force residual of the step's
+    /// relaxations (see [`quasistatic::residual_scale`]).
+    pub residual: Option<f32>,
+    /// Quasistatic scheme: `false` when a relaxation stopped (iteration cap or a line search
+    /// that found no decrease) above the tolerance. The state stays finite and usable.
+    pub converged: bool,
+}
+
+/// Scratch state reused between steps: the saved last good state, cached stability figures and
+/// the quasistatic solver's vectors. After their first step with a given lattice no step
+/// allocates.
+///
+/// One workspace belongs to one surface. Call [`SchemeWorkspace::clear`] after resetting the
+/// surface or replacing its arrays from outside.
+#[derive(Clone, Debug, Default)]
+pub struct SchemeWorkspace {
+    saved_positions: Vec<Vec2>,
+    saved_velocities: Vec<Vec2>,
+    saved_rest: Vec<f32>,
+    power: PowerScratch,
+    stable: Option<(StableKey, StableStep)>,
+    stable_age: u32,
+    bound: Option<(usize, f64)>,
+    bound_age: u32,
+    pub(crate) relax: quasistatic::Relaxer,
+}
+
+/// What the cached stable step depends on besides the state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct StableKey {
+    dt: f32,
+    damping: f32,
+    shrink_rate: f32,
+    mass: f32,
+    scheme: Scheme,
+    points: usize,
+    springs: usize,
+}
+
+impl StableKey {
+    fn of(points: &PointArrays, springs: &SpringArrays, params: &SimParams) -> Self {
+        Self {
+            dt: params.dt,
+            damping: params.damping,
+            shrink_rate: params.shrink_rate,
+            mass: params.mass,
+            scheme: params.scheme,
+            points: points.len(),
+            springs: springs.len(),
+        }
+    }
+}
+
+impl SchemeWorkspace {
+    /// Forgets cached figures and the solver's warm start (keeps the allocations).
+    pub fn clear(&mut self) {
+        self.stable = None;
+        self.bound = None;
+        self.power.v.clear();
+        self.relax.invalidate();
+    }
+
+    /// The stable step of the current state, cached for [`REFRESH_STEPS`] steps (or until Δt,
+    /// μ, s, the mass, the scheme or the array sizes change); refreshes warm-start the power
+    /// iteration.
+    pub fn stable_step(
+        &mut self,
+        points: &PointArrays,
+        springs: &SpringArrays,
+        params: &SimParams,
+    ) -> StableStep {
+        let key = StableKey::of(points, springs, params);
+        match self.stable {
+            Some((k, s)) if k == key && self.stable_age < REFRESH_STEPS => s,
+            _ => {
+                let warm = self.power.v.len() == points.len();
+                let iterations = if warm {
+                    WARM_POWER_ITERATIONS
+                } else {
+                    POWER_ITERATIONS
+                };
+                let s = stability::stable_step_with(
+                    points,
+                    springs,
+                    params,
+                    &mut self.power,
+                    iterations,
+                );
+                self.stable = Some((key, s));
+                self.stable_age = 0;
+                s
+            }
+        }
+    }
+
+    fn energy_bound(&mut self, springs: &SpringArrays) -> f64 {
+        match self.bound {
+            Some((len, b)) if len == springs.len() && self.bound_age < REFRESH_STEPS => b,
+            _ => {
+                let b = stability::energy_bound(springs);
+                self.bound = Some((springs.len(), b));
+                self.bound_age = 0;
+                b
+            }
+        }
+    }
+
+    fn save(&mut self, points: &PointArrays, springs: &SpringArrays) {
+        self.saved_positions.clone_from(&points.positions);
+        self.saved_velocities.clone_from(&points.velocities);
+        self.saved_rest.clone_from(&springs.rest_lengths);
+    }
+
+    fn restore(
+        &mut self,
+        points: &mut PointArrays,
+        springs: &mut SpringArrays,
+        broken: &mut Vec<u32>,
+        first_new: usize,
+    ) {
+        points.positions.clone_from(&self.saved_positions);
+        points.velocities.clone_from(&self.saved_velocities);
+        points.forces.fill(Vec2::ZERO);
+        springs.rest_lengths.clone_from(&self.saved_rest);
+        for &i in &broken[first_new..] {
+            springs.alive[i as usize] = true;
+        }
+        springs.broken -= broken.len() - first_new;
+        broken.truncate(first_new);
+        self.relax.invalidate();
+    }
+}
+
+/// One full step of Δt under `params.scheme` and `params.substeps`, with the health check.
+///
+/// Indices of springs that broke are pushed onto `broken`, in the order they broke. On
+/// `Err(Divergence)` the state is the one before the step (nothing pushed onto `broken`); the
+/// caller should stop the surface and show the message. `params` must be valid
+/// ([`SimParams::validate`]).
+pub fn advance(
+    points: &mut PointArrays,
+    springs: &mut SpringArrays,
+    params: &SimParams,
+    workspace: &mut SchemeWorkspace,
+    broken: &mut Vec<u32>,
+) -> Result<StepInfo, Divergence> {
+    let first_new = broken.len();
+    workspace.save(points, springs);
+    let quasistatic = matches!(params.scheme, Scheme::Quasistatic { .. });
+    let stable = (params.substeps == Substeps::Auto && !quasistatic)
+        .then(|| workspace.stable_step(points, springs, params));
+    let n = substeps_of(params, stable.as_ref());
+    let mut info = StepInfo {
+        substeps: n,
+        dt_crit: stable.map(|s| s.dt_crit),
+        converged: true,
+        ..StepInfo::default()
+    };
+    match params.scheme {
+        Scheme::Seed => {
+            if n == 1 {
+                step::accumulate_forces(points, springs, broken);
+                step::shrink_rest_lengths(springs, params);
+                step::integrate(points, params);
+            } else {
+                let sub = SimParams {
+                    dt: params.dt / n as f32,
+                    damping: substep_damping(params.damping, n),
+                    ..params.clone()
+                };
+                for _ in 0..n {
+                    step::accumulate_forces(points, springs, broken);
+                    step::shrink_rest_lengths(springs, &sub);
+                    step::integrate(points, &sub);
+                }
+            }
+        }
+        Scheme::Exact { damping_per_second } => {
+            exact::steps(points, springs, params, damping_per_second, n, broken);
+        }
+        Scheme::Quasistatic { tolerance } => {
+            quasistatic::steps(
+                points,
+                springs,
+                params,
+                tolerance,
+                n,
+                &mut workspace.relax,
+                broken,
+                &mut info,
+            );
+        }
+    }
+    workspace.stable_age = workspace.stable_age.saturating_add(1);
+    workspace.bound_age = workspace.bound_age.saturating_add(1);
+    let bound = workspace.energy_bound(springs);
+    if let Err(cause) = check_state_with_bound(points, springs, bound) {
+        workspace.restore(points, springs, broken, first_new);
+        return Err(Divergence::diagnose(cause, points, springs, params, n));
+    }
+    info.breaks = (broken.len() - first_new) as u32;
+    Ok(info)
+}
+
+/// The seed step (whatever `params.scheme` says, with `params.substeps`) with the health check
+/// of [`advance`]: on `Err` the state is restored to the one before the step, so no NaN is ever
+/// written into positions. With one substep the state it leaves is bit for bit that of
+/// `step::accumulate_forces`, `step::shrink_rest_lengths`, `step::integrate`.
+pub fn seed_step_checked(
+    points: &mut PointArrays,
+    springs: &mut SpringArrays,
+    params: &SimParams,
+    workspace: &mut SchemeWorkspace,
+    broken: &mut Vec<u32>,
+) -> Result<StepInfo, Divergence> {
+    if matches!(params.scheme, Scheme::Seed) {
+        advance(points, springs, params, workspace, broken)
+    } else {
+        let seed = SimParams {
+            scheme: Scheme::Seed,
+            ..params.clone()
+        };
+        advance(points, springs, &seed, workspace, broken)
+    }
+}
