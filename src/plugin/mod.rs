@@ -19,7 +19,7 @@ pub use components::{
 };
 pub use messages::SpringBroken;
 pub use sets::MudcrackSystems;
-pub use systems::PARALLEL_SPRINGS;
+pub use systems::{PARALLEL_SPRINGS, TaskPoolExecutor};
 
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///

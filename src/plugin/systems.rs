@@ -15,7 +15,7 @@ use super::components::{
 };
 use super::messages::SpringBroken;
 use bevy::ecs::query::QueryItem;
-use bevy::tasks::ComputeTaskPool;
+use bevy::tasks::{ComputeTaskPool, TaskPool};
 
 use super::components::SurfaceWorkspace;
 use crate::model::fast::{BandExecutor, BandJob, Sequential};
@@ -69,6 +69,21 @@ pub(crate) fn prepare_step(
 /// smaller ones run whole, many at a time.
 pub const PARALLEL_SPRINGS: usize = 32_768;
 
+/// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band, the calling thread
+/// helping.
+#[derive(Clone, Copy)]
+pub struct TaskPoolExecutor<'a>(pub &'a TaskPool);
+
+impl BandExecutor for TaskPoolExecutor<'_> {
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        self.0.scope(|scope| {
+            for job in jobs {
+                scope.spawn(async move { job.run() });
+            }
+        });
+    }
+}
+
 /// Where a surface's fast-kernel bands run: inline, or across Bevy's compute pool.
 enum Executor {
     Inline,
@@ -89,13 +104,7 @@ impl BandExecutor for Executor {
     fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
         match self {
             Self::Inline => Sequential.run_all(jobs),
-            Self::Pool(pool) => {
-                pool.scope(|scope| {
-                    for job in jobs {
-                        scope.spawn(async move { job.run() });
-                    }
-                });
-            }
+            Self::Pool(pool) => TaskPoolExecutor(pool).run_all(jobs),
         }
     }
 }
