@@ -133,12 +133,24 @@ pub struct SurfaceClock {
     pub steps: u64,
 }
 
+/// Marks a surface that has settled and sleeps: its passes skip it entirely (it is not even
+/// iterated) and its clock stops, until something wakes it (a parameter change, a reset, a
+/// pause or single step, or [`SurfaceControl::wake`]).
+///
+/// A surface falls asleep when, at one of the plugin's periodic checks, every rest length is
+/// within [`SleepSettings::rest_tolerance`] of its final length αL0 and the kinetic energy per
+/// point is below [`SleepSettings::kinetic_energy_per_point`]; see
+/// [`SleepSettings`](super::SleepSettings).
+#[derive(Component, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Sleeping;
+
 /// What a surface should do on the next ticks: run, pause, single-step or reset.
 #[derive(Component, Debug, Clone, Default, PartialEq)]
 pub struct SurfaceControl {
     paused: bool,
     pending_steps: u32,
     reset: Option<Option<u64>>,
+    wake_requests: u32,
     pub(crate) stepping: bool,
 }
 
@@ -166,6 +178,12 @@ impl SurfaceControl {
     /// Runs exactly one step on the next tick, even while paused (calls add up).
     pub fn step_once(&mut self) {
         self.pending_steps = self.pending_steps.saturating_add(1);
+    }
+
+    /// Wakes a sleeping surface (after moving its points by hand, say). Any change to this
+    /// component or to [`MudSurface`] wakes it too.
+    pub fn wake(&mut self) {
+        self.wake_requests = self.wake_requests.wrapping_add(1);
     }
 
     /// Returns the surface to its initial state on the next tick, with the same seed.

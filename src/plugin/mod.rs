@@ -11,15 +11,41 @@ mod systems;
 
 use bevy::app::{App, FixedUpdate, Plugin};
 use bevy::ecs::intern::Interned;
+use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
 
 pub use components::{
-    MudSurface, MudSurfaceBundle, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints,
-    SurfaceSprings, SurfaceWorkspace,
+    MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
+    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
 pub use messages::SpringBroken;
 pub use sets::MudcrackSystems;
 pub use systems::{PARALLEL_SPRINGS, TaskPoolExecutor};
+
+/// When settled surfaces fall asleep (see [`Sleeping`]). A resource; change it at any time.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct SleepSettings {
+    /// `false`: surfaces never sleep.
+    pub enabled: bool,
+    /// Largest `|L − αL0| / L0` over the springs for a surface to count as dried out.
+    pub rest_tolerance: f32,
+    /// Largest kinetic energy per point (in model units, ½·m·|v|²) for a surface to count as
+    /// at rest.
+    pub kinetic_energy_per_point: f64,
+    /// Steps between two checks of a surface (the check reads every spring and point once).
+    pub check_every: u64,
+}
+
+impl Default for SleepSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            rest_tolerance: 1e-5,
+            kinetic_energy_per_point: 1e-12,
+            check_every: 32,
+        }
+    }
+}
 
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///
@@ -52,7 +78,8 @@ impl MudcrackPlugin {
 
 impl Plugin for MudcrackPlugin {
     fn build(&self, app: &mut App) {
-        app.add_message::<SpringBroken>();
+        app.add_message::<SpringBroken>()
+            .init_resource::<SleepSettings>();
         app.configure_sets(
             self.schedule,
             (
@@ -67,11 +94,15 @@ impl Plugin for MudcrackPlugin {
         app.add_systems(
             self.schedule,
             (
-                systems::prepare_step.in_set(MudcrackSystems::Prepare),
+                (systems::wake_surfaces, systems::prepare_step)
+                    .chain()
+                    .in_set(MudcrackSystems::Prepare),
                 systems::accumulate_forces.in_set(MudcrackSystems::Forces),
                 systems::shrink_rest_lengths.in_set(MudcrackSystems::Shrink),
                 systems::integrate.in_set(MudcrackSystems::Integrate),
-                systems::finish_step.in_set(MudcrackSystems::Finish),
+                (systems::finish_step, systems::fall_asleep)
+                    .chain()
+                    .in_set(MudcrackSystems::Finish),
             ),
         );
     }

@@ -3,10 +3,12 @@
 //! Surfaces are independent, so each pass iterates them in parallel; within one surface a pass
 //! runs in its fixed order, so results do not depend on the number of threads.
 
-use bevy::ecs::change_detection::DetectChanges;
+use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut};
+use bevy::ecs::change_detection::Ref;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
-use bevy::ecs::system::Query;
+use bevy::ecs::query::{With, Without};
+use bevy::ecs::system::{Commands, Query, Res};
 use bevy::math::Vec3;
 use bevy::transform::components::GlobalTransform;
 
@@ -17,21 +19,25 @@ use super::messages::SpringBroken;
 use bevy::ecs::query::QueryItem;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
-use super::components::SurfaceWorkspace;
+use super::SleepSettings;
+use super::components::{Sleeping, SurfaceWorkspace};
 use crate::model::fast::{BandExecutor, BandJob, Sequential};
 use crate::model::surface::{fast_applies, fast_grid};
 use crate::model::{PointArrays, SpringArrays, step};
 
 /// Applies resets and parameter changes, and decides which surfaces step this tick.
 pub(crate) fn prepare_step(
-    mut surfaces: Query<(
-        &mut MudSurface,
-        &mut SurfaceControl,
-        &mut SurfacePoints,
-        &mut SurfaceSprings,
-        &mut SurfaceClock,
-        &mut SurfaceBreaks,
-    )>,
+    mut surfaces: Query<
+        (
+            &mut MudSurface,
+            &mut SurfaceControl,
+            &mut SurfacePoints,
+            &mut SurfaceSprings,
+            &mut SurfaceClock,
+            &mut SurfaceBreaks,
+        ),
+        Without<Sleeping>,
+    >,
 ) {
     for (mut surface, mut control, mut points, mut springs, mut clock, mut breaks) in &mut surfaces
     {
@@ -39,7 +45,7 @@ pub(crate) fn prepare_step(
             breaks.springs.clear();
             breaks.midpoints.clear();
         }
-        if let Some(seed) = control.take_reset() {
+        if let Some(seed) = control.bypass_change_detection().take_reset() {
             if let Some(seed) = seed {
                 surface.params.seed = seed;
             }
@@ -61,7 +67,8 @@ pub(crate) fn prepare_step(
                 points.masses.fill(mass);
             }
         }
-        control.begin_tick();
+        // Deciding whether to step is not a change a sleeping surface should wake for.
+        control.bypass_change_detection().begin_tick();
     }
 }
 
@@ -131,7 +138,10 @@ struct Pass<'a> {
 /// Runs `pass` on every stepping surface: small ones in parallel with each other, each on one
 /// thread; large ones one after the other, each with its rows split across the compute pool.
 /// Either way the result is the same, bit for bit.
-fn for_each_stepping(surfaces: &mut Query<PassData>, pass: impl Fn(Pass<'_>, &Executor) + Sync) {
+fn for_each_stepping(
+    surfaces: &mut Query<PassData, Without<Sleeping>>,
+    pass: impl Fn(Pass<'_>, &Executor) + Sync,
+) {
     let pool = ComputeTaskPool::try_get().filter(|pool| pool.thread_num() > 1);
     let large = |springs: &SpringArrays| pool.is_some() && springs.len() >= PARALLEL_SPRINGS;
     let run = |item: QueryItem<'_, '_, PassData>, executor: &Executor| {
@@ -161,7 +171,7 @@ fn for_each_stepping(surfaces: &mut Query<PassData>, pass: impl Fn(Pass<'_>, &Ex
 
 /// Pass 1 on every stepping surface: forces, and springs past their limit break. The fast
 /// kernel also shrinks the rest lengths here (fused; the result is unchanged).
-pub(crate) fn accumulate_forces(mut surfaces: Query<PassData>) {
+pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>) {
     for_each_stepping(&mut surfaces, |pass, executor| {
         let Pass {
             surface,
@@ -190,7 +200,7 @@ pub(crate) fn accumulate_forces(mut surfaces: Query<PassData>) {
 
 /// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
 pub(crate) fn shrink_rest_lengths(
-    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings)>,
+    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings), Without<Sleeping>>,
 ) {
     surfaces
         .par_iter_mut()
@@ -203,7 +213,7 @@ pub(crate) fn shrink_rest_lengths(
 }
 
 /// Pass 3 on every stepping surface: free points move, forces are cleared.
-pub(crate) fn integrate(mut surfaces: Query<PassData>) {
+pub(crate) fn integrate(mut surfaces: Query<PassData, Without<Sleeping>>) {
     for_each_stepping(&mut surfaces, |pass, executor| {
         let Pass {
             surface,
@@ -234,7 +244,7 @@ type FinishData = (
 
 /// Advances the clocks of the surfaces that stepped and reports their broken springs.
 pub(crate) fn finish_step(
-    mut surfaces: Query<FinishData>,
+    mut surfaces: Query<FinishData, Without<Sleeping>>,
     mut broken: MessageWriter<SpringBroken>,
 ) {
     for (entity, surface, control, breaks, mut clock, transform) in &mut surfaces {
@@ -259,4 +269,56 @@ pub(crate) fn finish_step(
         clock.steps += 1;
         clock.time += surface.params.dt as f64;
     }
+}
+
+/// Wakes sleeping surfaces whose parameters or controls changed.
+pub(crate) fn wake_surfaces(
+    sleepers: Query<(Entity, Ref<MudSurface>, Ref<SurfaceControl>), With<Sleeping>>,
+    settings: Res<SleepSettings>,
+    mut commands: Commands,
+) {
+    for (entity, surface, control) in &sleepers {
+        if !settings.enabled || surface.is_changed() || control.is_changed() {
+            commands.entity(entity).remove::<Sleeping>();
+        }
+    }
+}
+
+/// Puts surfaces to sleep that have dried out and come to rest, checking each one every
+/// [`SleepSettings::check_every`] steps.
+pub(crate) fn fall_asleep(
+    surfaces: Query<
+        (
+            Entity,
+            &SurfaceControl,
+            &SurfaceClock,
+            &SurfacePoints,
+            &SurfaceSprings,
+        ),
+        Without<Sleeping>,
+    >,
+    settings: Res<SleepSettings>,
+    mut commands: Commands,
+) {
+    if !settings.enabled {
+        return;
+    }
+    let every = settings.check_every.max(1);
+    for (entity, control, clock, points, springs) in &surfaces {
+        if control.stepping && clock.steps % every == 0 && is_settled(points, springs, &settings) {
+            commands.entity(entity).insert(Sleeping);
+        }
+    }
+}
+
+/// `true` when every rest length is within tolerance of its target and the points are at rest.
+fn is_settled(points: &PointArrays, springs: &SpringArrays, settings: &SleepSettings) -> bool {
+    let n = points.len().max(1) as f64;
+    points.kinetic_energy() <= settings.kinetic_energy_per_point * n
+        && springs
+            .rest_lengths
+            .iter()
+            .zip(&springs.target_lengths)
+            .zip(&springs.initial_lengths)
+            .all(|((&l, &t), &l0)| (l - t).abs() <= settings.rest_tolerance * l0)
 }

@@ -1,0 +1,121 @@
+//! Settled surfaces sleep (skipped by every pass, their clocks stopped) until something wakes
+//! them.
+
+use bevy::prelude::*;
+use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+use bevy_mudcrack::plugin::{SleepSettings, Sleeping};
+use bevy_mudcrack::prelude::*;
+
+fn spawn(app: &mut App, params: SimParams) -> Entity {
+    let lattice = Lattice::grid(20, 20).build().unwrap();
+    app.world_mut()
+        .spawn(MudSurface::bundle(lattice, params).unwrap())
+        .id()
+}
+
+/// α = 1: nothing shrinks, nothing moves, so the surface is settled from the start.
+fn settled() -> SimParams {
+    SimParams {
+        alpha: 1.0,
+        ..SimParams::default()
+    }
+}
+
+fn asleep(app: &App, e: Entity) -> bool {
+    app.world().get::<Sleeping>(e).is_some()
+}
+
+fn steps(app: &App, e: Entity) -> u64 {
+    app.world().get::<SurfaceClock>(e).unwrap().steps
+}
+
+#[test]
+fn a_settled_surface_sleeps_and_stops_its_clock() {
+    let mut app = headless_app(MudcrackPlugin::default());
+    let e = spawn(&mut app, settled());
+    let every = SleepSettings::default().check_every;
+    run_fixed_steps(&mut app, every);
+    assert!(asleep(&app, e), "asleep at the first check");
+    assert_eq!(steps(&app, e), every);
+    let positions = app.world().get::<SurfacePoints>(e).unwrap().positions.clone();
+    run_fixed_steps(&mut app, 100);
+    assert_eq!(steps(&app, e), every, "a sleeping surface does not step");
+    assert_eq!(
+        app.world().get::<SurfacePoints>(e).unwrap().positions,
+        positions
+    );
+}
+
+#[test]
+fn wake_parameter_change_and_reset_wake_it() {
+    let mut app = headless_app(MudcrackPlugin::default());
+    let e = spawn(&mut app, settled());
+    run_fixed_steps(&mut app, 32);
+    assert!(asleep(&app, e));
+
+    app.world_mut().get_mut::<SurfaceControl>(e).unwrap().wake();
+    run_fixed_steps(&mut app, 5);
+    assert!(!asleep(&app, e));
+    assert_eq!(steps(&app, e), 37);
+    run_fixed_steps(&mut app, 27);
+    assert!(asleep(&app, e), "and falls asleep again at the next check");
+
+    // Drying again: a parameter change wakes it and it stays awake while it dries.
+    let mut surface = app.world_mut().get_mut::<MudSurface>(e).unwrap();
+    let drying = SimParams {
+        alpha: 0.9,
+        ..surface.params().clone()
+    };
+    surface.set_params(drying).unwrap();
+    run_fixed_steps(&mut app, 200);
+    assert!(!asleep(&app, e));
+    assert_eq!(steps(&app, e), 264);
+
+    app.world_mut().get_mut::<SurfaceControl>(e).unwrap().pause();
+    run_fixed_steps(&mut app, 1);
+    app.world_mut().get_mut::<SurfaceControl>(e).unwrap().reset();
+    run_fixed_steps(&mut app, 1);
+    assert_eq!(steps(&app, e), 0, "reset");
+}
+
+#[test]
+fn a_drying_surface_sleeps_only_once_it_has_settled() {
+    let mut app = headless_app(MudcrackPlugin::default());
+    let params = SimParams {
+        shrink_rate: 0.05,
+        ..SimParams::default()
+    };
+    let e = spawn(&mut app, params);
+    let mut fell_asleep_at = None;
+    for _ in 0..300 {
+        run_fixed_steps(&mut app, 32);
+        if asleep(&app, e) {
+            fell_asleep_at = Some(steps(&app, e));
+            break;
+        }
+    }
+    let at = fell_asleep_at.expect("the surface settles and sleeps");
+    // L − αL0 decays by (1 − Δt·s) = 0.98 a step: under 1e-5·L0 from 0.1·L0 takes > 450 steps.
+    assert!(at > 450, "fell asleep at step {at}");
+    let springs = app.world().get::<SurfaceSprings>(e).unwrap();
+    let tolerance = SleepSettings::default().rest_tolerance;
+    assert!(
+        springs
+            .rest_lengths
+            .iter()
+            .zip(&springs.target_lengths)
+            .all(|(l, t)| (l - t).abs() <= tolerance)
+    );
+    let energy = app.world().get::<SurfacePoints>(e).unwrap().kinetic_energy();
+    assert!(energy <= 1e-12 * 400.0, "kinetic energy {energy}");
+}
+
+#[test]
+fn sleeping_can_be_switched_off() {
+    let mut app = headless_app(MudcrackPlugin::default());
+    app.world_mut().resource_mut::<SleepSettings>().enabled = false;
+    let e = spawn(&mut app, settled());
+    run_fixed_steps(&mut app, 100);
+    assert!(!asleep(&app, e));
+    assert_eq!(steps(&app, e), 100);
+}
