@@ -102,3 +102,50 @@ fn boundaries_are_allowed() {
     };
     ok.validate().unwrap();
 }
+
+#[test]
+fn scheme_and_substep_fields_are_validated() {
+    use bevy_mudcrack::model::{Scheme, Substeps};
+    let d = SimParams::default;
+    for damping_per_second in [-0.1, f32::NAN, f32::INFINITY] {
+        rejected(
+            SimParams {
+                scheme: Scheme::Exact { damping_per_second },
+                ..d()
+            },
+            "scheme.damping_per_second",
+        );
+    }
+    for tolerance in [0.0, -1e-6, f32::NAN, f32::INFINITY] {
+        rejected(
+            SimParams {
+                scheme: Scheme::Quasistatic { tolerance },
+                ..d()
+            },
+            "scheme.tolerance",
+        );
+    }
+    rejected(
+        SimParams {
+            substeps: Substeps::Fixed(0),
+            ..d()
+        },
+        "substeps",
+    );
+    for ok in [
+        SimParams {
+            scheme: Scheme::Exact {
+                damping_per_second: 0.0,
+            },
+            substeps: Substeps::Auto,
+            ..d()
+        },
+        SimParams {
+            scheme: Scheme::Quasistatic { tolerance: 1e-9 },
+            substeps: Substeps::Fixed(3),
+            ..d()
+        },
+    ] {
+        ok.validate().unwrap();
+    }
+}

@@ -47,6 +47,10 @@ pub struct StableStep {
     /// The estimate used: the power-iteration value times [`POWER_MARGIN`], capped at
     /// `lambda_bound`. Zero when no live spring touches a free point.
     pub lambda_max: f32,
+    /// The power-iteration Rayleigh quotient itself: a lower estimate of λ_max (0 when no
+    /// live spring touches a free point). A step is certainly unstable when it fails the
+    /// stability condition even for this value; see [`StableStep::unstable`].
+    pub lambda_power: f32,
     /// Largest stiffness among live springs that touch a free point (0 if none).
     pub k_max: f32,
     /// Smallest mass among free points (0 if none).
@@ -72,6 +76,16 @@ impl StableStep {
         let n = substeps.max(1);
         let h = dt / n as f32;
         h / crit_for(self.lambda_max, substep_damping(self.damping, n))
+    }
+
+    /// `Some(ratio)` when substeps of `dt/substeps` fail the stability condition even for the
+    /// power-iteration estimate [`StableStep::lambda_power`] (a lower bound on λ_max), so that
+    /// the step is certainly unstable; `ratio` is [`StableStep::ratio`].
+    pub fn unstable(&self, dt: f32, substeps: u32) -> Option<f32> {
+        let n = substeps.max(1);
+        let h = dt / n as f32;
+        (h > crit_for(self.lambda_power, substep_damping(self.damping, n)))
+            .then(|| self.ratio(dt, substeps))
     }
 }
 
@@ -196,6 +210,7 @@ pub fn stable_step_with(
     StableStep {
         lambda_bound: lambda_bound as f32,
         lambda_max,
+        lambda_power: lambda_power as f32,
         k_max,
         mass,
         damping,
@@ -313,8 +328,8 @@ fn power_iteration(
             u[i] = v[i] * scale(i);
         }
         stiffness_times(points, springs, u, w);
-        for i in 0..n {
-            w[i] *= scale(i);
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi *= scale(i);
         }
         lambda = v.iter().zip(w.iter()).map(|(a, b)| a.dot(*b)).sum::<f64>();
         std::mem::swap(v, w);
@@ -325,9 +340,21 @@ fn power_iteration(
     lambda.max(0.0)
 }
 
-/// Why a surface's state is no longer healthy.
+/// Why a surface's state is no longer healthy, or is about to turn unhealthy.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DivergenceCause {
+    /// The (sub)step fails the stability condition `(h·ω_max)² < 2(1 + μ)/μ`: refused before
+    /// it was taken.
+    UnstableStep {
+        /// Substep over stable step, `h/Δt_crit`.
+        ratio: f32,
+    },
+    /// The seed scheme's explicit shrink with `s·h ≥ 2`, which diverges: refused before it was
+    /// taken.
+    UnstableShrink {
+        /// `s·h`.
+        s_dt: f32,
+    },
     /// A position, velocity or rest length is NaN or infinite.
     NonFinite {
         /// `"position"`, `"velocity"` or `"rest length"`.
@@ -354,6 +381,14 @@ pub enum DivergenceCause {
 impl fmt::Display for DivergenceCause {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Self::UnstableStep { .. } => {
+                write!(f, "unstable step, refused before it was taken")
+            }
+            Self::UnstableShrink { s_dt } => write!(
+                f,
+                "the explicit shrink with s·Δt = {} ≥ 2 diverges: refused before it was taken",
+                num(*s_dt as f64)
+            ),
             Self::NonFinite { what, index } => {
                 let kind = if *what == "rest length" {
                     "spring"
@@ -444,11 +479,11 @@ impl Divergence {
                 ) as f64),
                 num(self.stable.k_max as f64),
                 num(self.stable.mass as f64),
-                num((largest * 0.999) as f64),
+                num((largest * SAFETY) as f64),
             )
-        } else if matches!(self.scheme, Scheme::Seed) && self.shrink_rate * h > 1.0 {
+        } else if matches!(self.scheme, Scheme::Seed) && self.shrink_rate * h >= 1.0 {
             format!(
-                "s·Δt = {} > 1 makes the explicit shrink overshoot (it diverges past 2): use the exact scheme, substeps auto or Δt ≤ {}",
+                "s·Δt = {} ≥ 1 makes the explicit shrink overshoot (it diverges past 2): use the exact scheme, substeps auto or Δt ≤ {}",
                 num((self.shrink_rate * h) as f64),
                 num(1.0 / self.shrink_rate as f64 * n as f64)
             )
@@ -492,21 +527,26 @@ pub fn num(x: f64) -> String {
 }
 
 /// The most kinetic energy a healthy surface may have:
-/// `ENERGY_FACTOR · Σ k·L0²·max(1, ε_T)²` over every spring.
+/// `ENERGY_FACTOR · Σ k·L0²·max(1, min(ε_T, 1/α))²` over every spring (α = αL0/L0 of each
+/// spring).
 ///
-/// From rest, the exact dynamics can hold at most about 1.5 times that sum before the factor:
-/// a live spring stores at most ½k·L²·max(1, ε_T)² (its strain stays below ε_T in tension and
-/// above −1 in compression), and shrinking does at most k·L0²·max(1, ε_T)·(1 − α) of work on
-/// it. Programs that displace points or set velocities from outside should keep within it.
+/// From rest, the exact dynamics hold far less: a live spring's strain stays above −1 in
+/// compression and below ε_T in tension, and in a surface driven only by its own drying below
+/// about the strain of a fully shrunk spring held at its initial length, 1/α − 1, so it stores
+/// at most about ½k·L0²·max(1, min(ε_T, 1/α))²; shrinking does at most k·L0²·max(1, ε_T)·(1 − α)
+/// of work on it. Programs that displace points or set velocities from outside (far beyond
+/// these strains, on many springs at once) can pass the bound.
 pub fn energy_bound(springs: &SpringArrays) -> f64 {
-    let sum: f64 = springs
-        .stiffness
-        .iter()
-        .zip(&springs.initial_lengths)
-        .zip(&springs.breaking_strain)
-        .map(|((&k, &l0), &e)| {
-            let s = (e as f64).max(1.0);
-            k as f64 * (l0 as f64 * s).powi(2)
+    let sum: f64 = (0..springs.len())
+        .map(|i| {
+            let (k, l0) = (
+                springs.stiffness[i] as f64,
+                springs.initial_lengths[i] as f64,
+            );
+            let target = springs.target_lengths[i] as f64;
+            let geometric = if target > 0.0 { l0 / target } else { 1.0 };
+            let s = (springs.breaking_strain[i] as f64).min(geometric).max(1.0);
+            k * (l0 * s).powi(2)
         })
         .sum();
     ENERGY_FACTOR * sum.max(f64::MIN_POSITIVE)

@@ -1,7 +1,8 @@
 //! Time-stepping schemes: the seed step, the Δt-invariant exact scheme and the quasistatic one,
 //! each with substeps and a health check that keeps NaN out of the positions.
 //!
-//! [`advance`] takes one full step of Δt for whichever [`Scheme`] and [`Substeps`] the
+//! [`advance`] takes one full step of Δt for whichever [`Scheme`] and
+//! [`Substeps`](crate::model::Substeps) the
 //! parameters name:
 //!
 //! - [`Scheme::Seed`]: the model's own step ([`step`](crate::model::step)'s three passes). With
@@ -14,8 +15,12 @@
 //!   equilibrium (see [`quasistatic`]), then springs over their limit break one at a time, the
 //!   most overstrained first, relaxing after each. Velocities are zero.
 //!
-//! Before a step its state is saved into the [`SchemeWorkspace`]; after it,
-//! [`check_state_with_bound`] looks at the new state. A failed check restores the saved state
+//! A step of a dynamic scheme that is certainly unstable (it fails the stability condition
+//! even for the power-iteration estimate of λ_max, see
+//! [`StableStep::unstable`](crate::model::stability::StableStep::unstable)), or a seed step whose
+//! explicit shrink has `s·h ≥ 2`, is refused before it is taken. Otherwise the state is saved
+//! into the [`SchemeWorkspace`] and, after the step, [`check_state_with_bound`] looks at the new
+//! state. A failed check restores the saved state
 //! (positions, velocities, rest lengths, and springs that broke during the step) and returns a
 //! [`Divergence`], so the caller never sees a non-finite position.
 
@@ -24,10 +29,10 @@ pub mod quasistatic;
 
 use glam::Vec2;
 
-use super::params::{Scheme, SimParams, Substeps};
+use super::params::{Scheme, SimParams};
 use super::stability::{
-    self, Divergence, POWER_ITERATIONS, PowerScratch, StableStep, check_state_with_bound,
-    substep_damping, substeps_of,
+    self, Divergence, DivergenceCause, POWER_ITERATIONS, PowerScratch, StableStep,
+    check_state_with_bound, substep_damping, substeps_of,
 };
 use super::step;
 use super::surface::{PointArrays, SpringArrays};
@@ -44,7 +49,8 @@ pub struct StepInfo {
     pub substeps: u32,
     /// Springs that broke.
     pub breaks: u32,
-    /// The stable step Δt_crit, when the step needed it (`Substeps::Auto`).
+    /// The stable step Δt_crit of one unsplit step (dynamic schemes; `None` for the
+    /// quasistatic scheme, which has no stability limit).
     pub dt_crit: Option<f32>,
     /// Quasistatic scheme: relaxations run (one per substep plus one per break).
     pub relaxations: u32,
@@ -201,9 +207,31 @@ pub fn advance(
     let first_new = broken.len();
     workspace.save(points, springs);
     let quasistatic = matches!(params.scheme, Scheme::Quasistatic { .. });
-    let stable = (params.substeps == Substeps::Auto && !quasistatic)
-        .then(|| workspace.stable_step(points, springs, params));
+    let stable = (!quasistatic).then(|| workspace.stable_step(points, springs, params));
     let n = substeps_of(params, stable.as_ref());
+    if let Some(stable) = &stable {
+        // Refuse a step that is certainly unstable before it is taken.
+        let h = params.dt / n as f32;
+        let cause = if let Some(ratio) = stable.unstable(params.dt, n) {
+            Some(DivergenceCause::UnstableStep { ratio })
+        } else if matches!(params.scheme, Scheme::Seed) && params.shrink_rate * h >= 2.0 {
+            Some(DivergenceCause::UnstableShrink {
+                s_dt: params.shrink_rate * h,
+            })
+        } else {
+            None
+        };
+        if let Some(cause) = cause {
+            return Err(Divergence {
+                cause,
+                scheme: params.scheme,
+                dt: params.dt,
+                substeps: n,
+                shrink_rate: params.shrink_rate,
+                stable: *stable,
+            });
+        }
+    }
     let mut info = StepInfo {
         substeps: n,
         dt_crit: stable.map(|s| s.dt_crit),
