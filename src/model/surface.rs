@@ -294,6 +294,12 @@ impl Surface {
 
     /// Like [`Surface::step`], running the fast kernel's bands on `executor`.
     pub fn step_with(&mut self, executor: &impl BandExecutor) {
+        self.step_with_bands(executor, 1);
+    }
+
+    /// Like [`Surface::step_with`], the fast kernel's rows split into `bands` bands (the result
+    /// does not depend on it).
+    pub fn step_with_bands(&mut self, executor: &impl BandExecutor, bands: usize) {
         if self.divergence.is_some() {
             // Stopped by a checked step that diverged: stays put until reset.
             return;
@@ -307,7 +313,7 @@ impl Surface {
             return;
         }
         self.last_breaks.clear();
-        if let Some(fast) = fast_grid(&mut self.fast, &self.lattice, &self.params, 1) {
+        if let Some(fast) = fast_grid(&mut self.fast, &self.lattice, &self.params, bands) {
             fast.step(
                 &mut self.points,
                 &mut self.springs,
