@@ -13,7 +13,8 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+use bevy_mudcrack::headless::{compute_threads, headless_app_with_threads, run_fixed_steps};
+use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
@@ -78,6 +79,23 @@ struct Cli {
     /// Which points are fixed.
     #[arg(long, value_enum, default_value_t = Fixed::Rim)]
     fixed: Fixed,
+    /// Threads of the compute pool that runs the simulation (default: one per core). Results
+    /// are bit-identical at any count.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    threads: Option<u32>,
+    /// Implementation of the seed step: `fast` (row-streamed, multi-threaded) or `plain` (the
+    /// three passes exactly as written).
+    #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
+    kernel: KernelArg,
+}
+
+/// The `--kernel` choices.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum KernelArg {
+    /// The fast kernel.
+    Fast,
+    /// The plain kernel.
+    Plain,
 }
 
 /// Prints a one-line error and returns exit code 2.
@@ -109,6 +127,10 @@ fn main() -> ExitCode {
         breaking_strain: ValueRange::new(cli.strain_min, cli.strain_max),
         mass: cli.mass,
         seed: cli.seed,
+        kernel: match cli.kernel {
+            KernelArg::Fast => Kernel::Fast,
+            KernelArg::Plain => Kernel::Plain,
+        },
         ..SimParams::default()
     };
     let fixed = match cli.fixed {
@@ -126,7 +148,8 @@ fn main() -> ExitCode {
         Err(e) => return usage_error(e),
     };
 
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app =
+        headless_app_with_threads(MudcrackPlugin::default(), cli.threads.map(|n| n as usize));
     let surface = app.world_mut().spawn(bundle).id();
 
     let start = Instant::now();
@@ -156,6 +179,11 @@ fn main() -> ExitCode {
         "seed": cli.seed,
         "width": cli.width,
         "height": cli.height,
+        "threads": compute_threads(),
+        "kernel": match cli.kernel {
+            KernelArg::Fast => "fast",
+            KernelArg::Plain => "plain",
+        },
         "status": "ok",
     });
     println!("{json}");

@@ -18,7 +18,9 @@
 use std::time::Duration;
 
 use bevy::MinimalPlugins;
-use bevy::app::{App, PluginGroup, PluginsState, TaskPoolOptions, TaskPoolPlugin};
+use bevy::app::{
+    App, PluginGroup, PluginsState, TaskPoolOptions, TaskPoolPlugin, TaskPoolThreadAssignmentPolicy,
+};
 use bevy::time::{Real, Time, TimeUpdateStrategy, Virtual};
 
 use crate::plugin::MudcrackPlugin;
@@ -29,11 +31,19 @@ pub fn headless_app(plugin: MudcrackPlugin) -> App {
     headless_app_with_threads(plugin, None)
 }
 
-/// Like [`headless_app`], with Bevy's task pools limited to `threads` threads in all
-/// (`None`: Bevy's default, one per core). Results do not depend on it.
+/// Like [`headless_app`], with Bevy's compute pool, which runs the simulation, given exactly
+/// `threads` threads (`None`: Bevy's default, one per core less the I/O and async threads).
+/// With one thread every surface steps on the calling thread. Results do not depend on it.
 pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>) -> App {
     let task_pool_options = match threads {
-        Some(n) => TaskPoolOptions::with_num_threads(n),
+        Some(n) => TaskPoolOptions {
+            compute: TaskPoolThreadAssignmentPolicy {
+                min_threads: n.max(1),
+                max_threads: n.max(1),
+                ..TaskPoolOptions::default().compute
+            },
+            ..TaskPoolOptions::default()
+        },
         None => TaskPoolOptions::default(),
     };
     let mut app = App::new();
@@ -52,6 +62,11 @@ pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>)
         .resource_mut::<Time<Virtual>>()
         .set_max_delta(Duration::from_secs(3600));
     app
+}
+
+/// Threads of the compute pool the simulation runs on (1 before the pool exists).
+pub fn compute_threads() -> usize {
+    bevy::tasks::ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num())
 }
 
 /// Runs `n` updates of an app made by [`headless_app`], so exactly `n` fixed ticks.

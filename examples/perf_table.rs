@@ -1,0 +1,224 @@
+//! Measures the performance ratios of the README side by side in one run and prints them as a
+//! Markdown table (and one JSON object per row on stderr).
+//!
+//! ```text
+//! cargo run --release --no-default-features --example perf_table [-- --quick]
+//! ```
+//!
+//! Every case is timed several times, the cases interleaved (A B C A B C …), and the fastest
+//! repeat of each is kept, so a noisy shared machine slows all of them alike.
+
+#[path = "../benches/aos_baseline.rs"]
+#[allow(dead_code, missing_docs)]
+mod aos_baseline;
+
+use std::time::{Duration, Instant};
+
+use aos_baseline::AosSurface;
+use bevy::prelude::*;
+use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
+use bevy_mudcrack::model::Kernel;
+use bevy_mudcrack::plugin::Sleeping;
+use bevy_mudcrack::prelude::*;
+use bevy_mudcrack::{Surface, ValueRange};
+
+/// The foundation issue's flags: `--dt 0.05 --alpha 0.7 --damping 0.99 --shrink-rate 0.1
+/// --k-min 0.5 --k-max 1.5 --strain-min 0.05 --strain-max 0.1 --mass 1`.
+fn foundation(kernel: Kernel) -> SimParams {
+    SimParams {
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
+        stiffness: ValueRange::new(0.5, 1.5),
+        breaking_strain: ValueRange::new(0.05, 0.1),
+        mass: 1.0,
+        seed: 1,
+        kernel,
+        ..SimParams::default()
+    }
+}
+
+fn grid(n: usize) -> Lattice {
+    Lattice::grid(n, n).build().unwrap()
+}
+
+/// Best of `repeats` timings of each case, the cases interleaved.
+fn best_of(repeats: usize, cases: &mut [&mut dyn FnMut() -> Duration]) -> Vec<f64> {
+    let mut best = vec![f64::INFINITY; cases.len()];
+    for _ in 0..repeats {
+        for (b, case) in best.iter_mut().zip(cases.iter_mut()) {
+            *b = b.min(case().as_secs_f64());
+        }
+    }
+    best
+}
+
+/// Wall time of `steps` fixed steps of one surface through the plugin, as the headless
+/// example runs it.
+fn plugin_run(n: usize, steps: u64, kernel: Kernel, threads: usize) -> Duration {
+    let mut app = headless_app_with_threads(MudcrackPlugin::default(), Some(threads));
+    app.world_mut()
+        .spawn(MudSurface::bundle(grid(n), foundation(kernel)).unwrap());
+    run_fixed_steps(&mut app, 1);
+    let start = Instant::now();
+    run_fixed_steps(&mut app, steps);
+    start.elapsed()
+}
+
+fn aos_run(n: usize, steps: u64) -> Duration {
+    let surface = Surface::new(grid(n), foundation(Kernel::Plain)).unwrap();
+    let mut aos = AosSurface::from_surface(&surface);
+    aos.step();
+    let start = Instant::now();
+    for _ in 0..steps {
+        aos.step();
+    }
+    start.elapsed()
+}
+
+/// Per-update time of an app, over `updates` updates after a warm-up.
+fn per_update(app: &mut App, updates: u64) -> Duration {
+    run_fixed_steps(app, 3);
+    let start = Instant::now();
+    run_fixed_steps(app, updates);
+    start.elapsed() / updates as u32
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 100) };
+    let mut rows = Vec::new();
+    let mut row = |name: String, value: f64, target: &str| {
+        eprintln!(
+            "{}",
+            serde_json::json!({"case": name, "value": value, "target": target})
+        );
+        rows.push((name, value, target.to_string()));
+    };
+
+    for (n, steps) in [(200usize, steps_small), (1000, steps_large)] {
+        let springs = Lattice::grid_spring_count(n, n).unwrap() as f64;
+        let t = best_of(
+            repeats,
+            &mut [
+                &mut || aos_run(n, steps),
+                &mut || plugin_run(n, steps, Kernel::Plain, 1),
+                &mut || plugin_run(n, steps, Kernel::Fast, 1),
+                &mut || plugin_run(n, steps, Kernel::Fast, 2),
+            ],
+        );
+        let rate = |t: f64| springs * steps as f64 / t / 1e6;
+        row(
+            format!("{n}²: AoS baseline, M spring updates/s"),
+            rate(t[0]),
+            "",
+        );
+        row(
+            format!("{n}²: plain kernel, 1 thread, ×AoS"),
+            t[0] / t[1],
+            "",
+        );
+        row(
+            format!("{n}²: fast kernel, 1 thread, ×AoS"),
+            t[0] / t[2],
+            "",
+        );
+        row(
+            format!("{n}²: fast kernel, 2 threads, ×AoS"),
+            t[0] / t[3],
+            "≥ 8",
+        );
+        row(
+            format!("{n}²: fast kernel, 2 threads ÷ 1 thread"),
+            t[2] / t[3],
+            if n == 1000 { "≥ 1.8" } else { "" },
+        );
+    }
+
+    // 100 surfaces of 32×32 against one of 320×320: the same number of points.
+    let updates = if quick { 50 } else { 200 };
+    let mut small = headless_app_with_threads(MudcrackPlugin::default(), None);
+    for seed in 0..100 {
+        small.world_mut().spawn(
+            MudSurface::bundle(
+                grid(32),
+                SimParams {
+                    seed,
+                    ..foundation(Kernel::Fast)
+                },
+            )
+            .unwrap(),
+        );
+    }
+    let mut large = headless_app_with_threads(MudcrackPlugin::default(), None);
+    large
+        .world_mut()
+        .spawn(MudSurface::bundle(grid(320), foundation(Kernel::Fast)).unwrap());
+    let t = best_of(
+        repeats,
+        &mut [&mut || per_update(&mut small, updates), &mut || {
+            per_update(&mut large, updates)
+        }],
+    );
+    row(
+        "100 × 32² ÷ 1 × 320², per step".into(),
+        t[0] / t[1],
+        "≤ 1.5",
+    );
+
+    // 1000 settled 32×32 surfaces beside one active 200×200 surface (drying so slowly that it
+    // never settles): their share of its cost.
+    let active = SimParams {
+        shrink_rate: 1e-4,
+        ..SimParams::default()
+    };
+    let mut alone = headless_app_with_threads(MudcrackPlugin::default(), None);
+    alone
+        .world_mut()
+        .spawn(MudSurface::bundle(grid(200), active.clone()).unwrap());
+    let mut crowd = headless_app_with_threads(MudcrackPlugin::default(), None);
+    crowd
+        .world_mut()
+        .spawn(MudSurface::bundle(grid(200), active).unwrap());
+    let settled = SimParams {
+        alpha: 1.0,
+        ..SimParams::default()
+    };
+    for seed in 0..1000 {
+        crowd.world_mut().spawn(
+            MudSurface::bundle(
+                grid(32),
+                SimParams {
+                    seed,
+                    ..settled.clone()
+                },
+            )
+            .unwrap(),
+        );
+    }
+    run_fixed_steps(&mut crowd, 64);
+    let sleeping = crowd
+        .world_mut()
+        .query::<&Sleeping>()
+        .iter(crowd.world())
+        .count();
+    assert_eq!(sleeping, 1000, "every settled surface is asleep");
+    let t = best_of(
+        repeats,
+        &mut [&mut || per_update(&mut alone, updates), &mut || {
+            per_update(&mut crowd, updates)
+        }],
+    );
+    row(
+        "1000 sleeping 32² beside one active 200²: extra cost, % of the active one".into(),
+        100.0 * (t[1] - t[0]).max(0.0) / t[0],
+        "< 5",
+    );
+
+    println!("| case | measured | target |");
+    println!("|---|---|---|");
+    for (name, value, target) in rows {
+        println!("| {name} | {value:.2} | {target} |");
+    }
+}
