@@ -8,9 +8,11 @@ mod aos_baseline;
 
 use aos_baseline::AosSurface;
 use bevy::tasks::TaskPoolBuilder;
+use bevy_mudcrack::Surface;
+use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::plugin::TaskPoolExecutor;
-use bevy_mudcrack::{Lattice, SimParams, Surface};
+use bevy_mudcrack::prelude::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
 /// The foundation issue's flags: fast drying that cracks within the measured steps.
@@ -53,5 +55,68 @@ fn throughput(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, throughput);
+/// One fixed step of a whole app: 100 surfaces of 32×32 against one of 320×320 (the same
+/// number of points), and one active 200×200 surface alone against the same beside 1000
+/// sleeping 32×32 surfaces.
+fn plugin(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plugin");
+    group.sample_size(20);
+    let app = |surfaces: &[(usize, SimParams)]| {
+        let mut app = headless_app(MudcrackPlugin::default());
+        for (n, p) in surfaces {
+            app.world_mut().spawn(
+                MudSurface::bundle(Lattice::grid(*n, *n).build().unwrap(), p.clone()).unwrap(),
+            );
+        }
+        run_fixed_steps(&mut app, 64);
+        app
+    };
+    let small: Vec<_> = (0..100)
+        .map(|seed| {
+            (
+                32,
+                SimParams {
+                    seed,
+                    ..params(Kernel::Fast)
+                },
+            )
+        })
+        .collect();
+    let mut many = app(&small);
+    let mut one = app(&[(320, params(Kernel::Fast))]);
+    group.bench_function("many_small_100x32", |b| {
+        b.iter(|| run_fixed_steps(&mut many, 1))
+    });
+    group.bench_function("one_large_320", |b| b.iter(|| run_fixed_steps(&mut one, 1)));
+
+    let active = SimParams {
+        shrink_rate: 1e-4,
+        ..SimParams::default()
+    };
+    let settled = SimParams {
+        alpha: 1.0,
+        ..SimParams::default()
+    };
+    let mut crowd: Vec<_> = (0..1000)
+        .map(|seed| {
+            (
+                32,
+                SimParams {
+                    seed,
+                    ..settled.clone()
+                },
+            )
+        })
+        .collect();
+    crowd.push((200, active.clone()));
+    let mut alone = app(&[(200, active)]);
+    let mut with_sleepers = app(&crowd);
+    group.bench_function("active_200", |b| b.iter(|| run_fixed_steps(&mut alone, 1)));
+    group.bench_function("active_200_plus_1000_sleeping", |b| {
+        b.iter(|| run_fixed_steps(&mut with_sleepers, 1))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, throughput, plugin);
 criterion_main!(benches);
