@@ -37,7 +37,12 @@ fn a_settled_surface_sleeps_and_stops_its_clock() {
     run_fixed_steps(&mut app, every);
     assert!(asleep(&app, e), "asleep at the first check");
     assert_eq!(steps(&app, e), every);
-    let positions = app.world().get::<SurfacePoints>(e).unwrap().positions.clone();
+    let positions = app
+        .world()
+        .get::<SurfacePoints>(e)
+        .unwrap()
+        .positions
+        .clone();
     run_fixed_steps(&mut app, 100);
     assert_eq!(steps(&app, e), every, "a sleeping surface does not step");
     assert_eq!(
@@ -71,9 +76,15 @@ fn wake_parameter_change_and_reset_wake_it() {
     assert!(!asleep(&app, e));
     assert_eq!(steps(&app, e), 264);
 
-    app.world_mut().get_mut::<SurfaceControl>(e).unwrap().pause();
+    app.world_mut()
+        .get_mut::<SurfaceControl>(e)
+        .unwrap()
+        .pause();
     run_fixed_steps(&mut app, 1);
-    app.world_mut().get_mut::<SurfaceControl>(e).unwrap().reset();
+    app.world_mut()
+        .get_mut::<SurfaceControl>(e)
+        .unwrap()
+        .reset();
     run_fixed_steps(&mut app, 1);
     assert_eq!(steps(&app, e), 0, "reset");
 }
@@ -106,7 +117,11 @@ fn a_drying_surface_sleeps_only_once_it_has_settled() {
             .zip(&springs.target_lengths)
             .all(|(l, t)| (l - t).abs() <= tolerance)
     );
-    let energy = app.world().get::<SurfacePoints>(e).unwrap().kinetic_energy();
+    let energy = app
+        .world()
+        .get::<SurfacePoints>(e)
+        .unwrap()
+        .kinetic_energy();
     assert!(energy <= 1e-12 * 400.0, "kinetic energy {energy}");
 }
 

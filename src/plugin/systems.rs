@@ -3,8 +3,8 @@
 //! Surfaces are independent, so each pass iterates them in parallel; within one surface a pass
 //! runs in its fixed order, so results do not depend on the number of threads.
 
-use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut};
 use bevy::ecs::change_detection::Ref;
+use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
 use bevy::ecs::query::{With, Without};
