@@ -15,6 +15,8 @@ use std::time::Instant;
 
 use bevy_mudcrack::headless::{compute_threads, headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
+use bevy_mudcrack::model::stability::check_step;
+use bevy_mudcrack::model::{Scheme, Substeps, check_state, stable_step};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
@@ -79,6 +81,20 @@ struct Cli {
     /// Which points are fixed.
     #[arg(long, value_enum, default_value_t = Fixed::Rim)]
     fixed: Fixed,
+    /// Time-stepping scheme: `seed` (the model's own step), `exact` (damping per second, exact
+    /// shrink) or `quasistatic` (relaxed to equilibrium every step).
+    #[arg(long, value_enum, default_value_t = SchemeArg::Seed)]
+    scheme: SchemeArg,
+    /// Substeps per step: a count ≥ 1, or `auto` (as many as the stable step needs).
+    #[arg(long, default_value = "1", value_parser = parse_substeps)]
+    substeps: Substeps,
+    /// Quasistatic scheme: relative force residual at which a relaxation stops.
+    #[arg(long, default_value_t = 1e-6)]
+    tolerance: f32,
+    /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the seed scheme's damping
+    /// at this Δt).
+    #[arg(long)]
+    damping_per_second: Option<f32>,
     /// Threads of the compute pool that runs the simulation (default: one per core). Results
     /// are bit-identical at any count.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
@@ -96,6 +112,45 @@ enum KernelArg {
     Fast,
     /// The plain kernel.
     Plain,
+}
+
+/// The `--scheme` choices.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum SchemeArg {
+    /// The model's own step.
+    Seed,
+    /// Damping per second and the exact shrink.
+    Exact,
+    /// Relaxed to equilibrium every step, one break at a time.
+    Quasistatic,
+}
+
+/// Parses `--substeps`: `auto` or a count ≥ 1.
+fn parse_substeps(text: &str) -> Result<Substeps, String> {
+    if text.eq_ignore_ascii_case("auto") {
+        return Ok(Substeps::Auto);
+    }
+    match text.parse::<u32>() {
+        Ok(n) if n >= 1 => Ok(Substeps::Fixed(n)),
+        _ => Err(format!("`{text}` is not a count >= 1 or `auto`")),
+    }
+}
+
+impl Cli {
+    /// The scheme the flags ask for.
+    fn scheme(&self) -> Scheme {
+        match self.scheme {
+            SchemeArg::Seed => Scheme::Seed,
+            SchemeArg::Exact => Scheme::Exact {
+                damping_per_second: self
+                    .damping_per_second
+                    .unwrap_or(-self.damping.ln() / self.dt),
+            },
+            SchemeArg::Quasistatic => Scheme::Quasistatic {
+                tolerance: self.tolerance,
+            },
+        }
+    }
 }
 
 /// Prints a one-line error and returns exit code 2.
@@ -133,6 +188,11 @@ fn main() -> ExitCode {
         },
         ..SimParams::default()
     };
+    let params = SimParams {
+        scheme: cli.scheme(),
+        substeps: cli.substeps,
+        ..params
+    };
     let fixed = match cli.fixed {
         Fixed::Rim => FixedPoints::Rim,
         Fixed::None => FixedPoints::None,
@@ -142,7 +202,7 @@ fn main() -> ExitCode {
         .fixed(fixed)
         .build()
         .map_err(SurfaceError::from)
-        .and_then(|lattice| MudSurface::bundle(lattice, params))
+        .and_then(|lattice| MudSurface::bundle(lattice, params.clone()))
     {
         Ok(bundle) => bundle,
         Err(e) => return usage_error(e),
@@ -151,6 +211,16 @@ fn main() -> ExitCode {
     let mut app =
         headless_app_with_threads(MudcrackPlugin::default(), cli.threads.map(|n| n as usize));
     let surface = app.world_mut().spawn(bundle).id();
+    // The stable step of the surface as spawned, and whether its steps are certainly unstable.
+    let stable = {
+        let world = app.world();
+        let points = world.get::<SurfacePoints>(surface).expect("surface exists");
+        let springs = world
+            .get::<SurfaceSprings>(surface)
+            .expect("surface exists");
+        stable_step(points, springs, &params)
+    };
+    let dt_crit = stable.dt_crit;
 
     let start = Instant::now();
     run_fixed_steps(&mut app, cli.steps);
@@ -164,7 +234,7 @@ fn main() -> ExitCode {
     let clock = world.get::<SurfaceClock>(surface).expect("surface exists");
     let spring_count = springs.len();
     let updates = spring_count as f64 * clock.steps as f64;
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "points": points.len(),
         "springs": spring_count,
         "broken": springs.broken,
@@ -186,6 +256,28 @@ fn main() -> ExitCode {
         },
         "status": "ok",
     });
+    json["scheme"] = serde_json::json!(match cli.scheme {
+        SchemeArg::Seed => "seed",
+        SchemeArg::Exact => "exact",
+        SchemeArg::Quasistatic => "quasistatic",
+    });
+    json["substeps"] = match cli.substeps {
+        Substeps::Fixed(n) => serde_json::json!(n),
+        Substeps::Auto => serde_json::json!("auto"),
+    };
+    json["dt_crit"] = serde_json::json!(dt_crit.is_finite().then_some(dt_crit));
+    // Divergence status. TODO(plugin): once the plugin runs the schemes through
+    // `model::schemes::advance` and records a stopped surface (a `SurfaceHealth`-like
+    // component), read its divergence here. Until then, check the final state.
+    let diverged = check_step(&params, &stable)
+        .err()
+        .or_else(|| check_state(points, springs, &params).err());
+    if let Some(reason) = diverged {
+        json["status"] = serde_json::json!("diverged");
+        json["reason"] = serde_json::json!(reason.to_string());
+        println!("{json}");
+        return ExitCode::from(3);
+    }
     println!("{json}");
     ExitCode::SUCCESS
 }

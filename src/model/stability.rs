@@ -381,12 +381,10 @@ pub enum DivergenceCause {
 impl fmt::Display for DivergenceCause {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::UnstableStep { .. } => {
-                write!(f, "unstable step, refused before it was taken")
-            }
+            Self::UnstableStep { .. } => write!(f, "the step is unstable"),
             Self::UnstableShrink { s_dt } => write!(
                 f,
-                "the explicit shrink with s·Δt = {} ≥ 2 diverges: refused before it was taken",
+                "the explicit shrink with s·Δt = {} ≥ 2 diverges",
                 num(*s_dt as f64)
             ),
             Self::NonFinite { what, index } => {
@@ -641,6 +639,38 @@ pub fn check_state(
             d.stable.dt_crit = crit_for(d.stable.lambda_max, d.stable.damping);
         }
         d
+    })
+}
+
+/// The substeps a step of a dynamic scheme uses, or why it must be refused before it is taken:
+/// [`DivergenceCause::UnstableStep`] when the (sub)step fails the stability condition even for
+/// the power-iteration estimate of λ_max ([`StableStep::unstable`]), and, for the seed scheme,
+/// [`DivergenceCause::UnstableShrink`] when `s·h ≥ 2`. The quasistatic scheme is never refused.
+///
+/// `stable` is the stable step of the current state ([`stable_step`]). Cheap: no pass over the
+/// arrays.
+pub fn check_step(params: &SimParams, stable: &StableStep) -> Result<u32, Divergence> {
+    let n = substeps_of(params, Some(stable));
+    if matches!(params.scheme, Scheme::Quasistatic { .. }) {
+        return Ok(n);
+    }
+    let h = params.dt / n as f32;
+    let cause = if let Some(ratio) = stable.unstable(params.dt, n) {
+        DivergenceCause::UnstableStep { ratio }
+    } else if matches!(params.scheme, Scheme::Seed) && params.shrink_rate * h >= 2.0 {
+        DivergenceCause::UnstableShrink {
+            s_dt: params.shrink_rate * h,
+        }
+    } else {
+        return Ok(n);
+    };
+    Err(Divergence {
+        cause,
+        scheme: params.scheme,
+        dt: params.dt,
+        substeps: n,
+        shrink_rate: params.shrink_rate,
+        stable: *stable,
     })
 }
 

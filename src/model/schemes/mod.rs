@@ -31,8 +31,8 @@ use glam::Vec2;
 
 use super::params::{Scheme, SimParams};
 use super::stability::{
-    self, Divergence, DivergenceCause, POWER_ITERATIONS, PowerScratch, StableStep,
-    check_state_with_bound, substep_damping, substeps_of,
+    self, Divergence, POWER_ITERATIONS, PowerScratch, StableStep, check_state_with_bound,
+    substep_damping, substeps_of,
 };
 use super::step;
 use super::surface::{PointArrays, SpringArrays};
@@ -208,30 +208,11 @@ pub fn advance(
     workspace.save(points, springs);
     let quasistatic = matches!(params.scheme, Scheme::Quasistatic { .. });
     let stable = (!quasistatic).then(|| workspace.stable_step(points, springs, params));
-    let n = substeps_of(params, stable.as_ref());
-    if let Some(stable) = &stable {
+    let n = match &stable {
         // Refuse a step that is certainly unstable before it is taken.
-        let h = params.dt / n as f32;
-        let cause = if let Some(ratio) = stable.unstable(params.dt, n) {
-            Some(DivergenceCause::UnstableStep { ratio })
-        } else if matches!(params.scheme, Scheme::Seed) && params.shrink_rate * h >= 2.0 {
-            Some(DivergenceCause::UnstableShrink {
-                s_dt: params.shrink_rate * h,
-            })
-        } else {
-            None
-        };
-        if let Some(cause) = cause {
-            return Err(Divergence {
-                cause,
-                scheme: params.scheme,
-                dt: params.dt,
-                substeps: n,
-                shrink_rate: params.shrink_rate,
-                stable: *stable,
-            });
-        }
-    }
+        Some(stable) => stability::check_step(params, stable)?,
+        None => substeps_of(params, None),
+    };
     let mut info = StepInfo {
         substeps: n,
         dt_crit: stable.map(|s| s.dt_crit),
