@@ -4,6 +4,8 @@
 //! `cargo bench --no-default-features --bench step`; the README's performance table comes from
 //! `examples/perf_table.rs`, which runs the same cases and prints the ratios.
 
+// Shared with tests/baseline.rs and examples/perf_table.rs, which use other parts of it.
+#[allow(dead_code)]
 mod aos_baseline;
 
 use aos_baseline::AosSurface;

@@ -25,20 +25,18 @@ use crate::model::fast::{BandExecutor, BandJob, Sequential};
 use crate::model::surface::{fast_applies, fast_grid};
 use crate::model::{PointArrays, SpringArrays, step};
 
+/// What [`prepare_step`] reads and writes of each surface.
+type PrepareData = (
+    &'static mut MudSurface,
+    &'static mut SurfaceControl,
+    &'static mut SurfacePoints,
+    &'static mut SurfaceSprings,
+    &'static mut SurfaceClock,
+    &'static mut SurfaceBreaks,
+);
+
 /// Applies resets and parameter changes, and decides which surfaces step this tick.
-pub(crate) fn prepare_step(
-    mut surfaces: Query<
-        (
-            &mut MudSurface,
-            &mut SurfaceControl,
-            &mut SurfacePoints,
-            &mut SurfaceSprings,
-            &mut SurfaceClock,
-            &mut SurfaceBreaks,
-        ),
-        Without<Sleeping>,
-    >,
-) {
+pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) {
     for (mut surface, mut control, mut points, mut springs, mut clock, mut breaks) in &mut surfaces
     {
         if !breaks.springs.is_empty() {
