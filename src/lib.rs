@@ -4,6 +4,10 @@
 pub mod headless;
 pub mod model;
 pub mod plugin;
+#[cfg(feature = "render")]
+pub mod render;
+#[cfg(feature = "egui")]
+pub mod ui;
 
 pub use model::{
     FixedPoints, Lattice, LatticeBuilder, LatticeError, ParamError, SimParams, Surface,
@@ -21,4 +25,8 @@ pub mod prelude {
         MudSurface, MudcrackPlugin, MudcrackSystems, SpringBroken, SurfaceClock, SurfaceControl,
         SurfacePoints, SurfaceSprings,
     };
+    #[cfg(feature = "render")]
+    pub use crate::render::{MudLayers, MudRenderPlugin, MudStatsPlugin, MudStyle};
+    #[cfg(feature = "egui")]
+    pub use crate::ui::{MudSurfaceLabel, MudcrackUiPlugin};
 }

@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Picture test for the drying_mud example: does the screenshot show dried mud AND open cracks?
+
+Usage: check_screenshot.py SHOT.png [--exclude X0,Y0,X1,Y1]...
+
+The example writes SHOT.png.json beside the screenshot with the four window-pixel corners of each
+mud patch. Inside each patch (its quad shrunk by 10% towards its centre, so the fixed rim and the
+ground around it stay out, and leaving out any --exclude rectangle, e.g. the egui panel) every
+pixel is classified by its sRGB colour:
+
+  mud:   brownish (R > B + 20, R >= G) and luma >= MUD_LUMA: lit, dried mud;
+  crack: luma <= CRACK_LUMA: the dark crack floor seen through an open crack.
+
+The check passes if, in every patch, the mud share is at least MIN_MUD and the crack share at
+least MIN_CRACK (see the constants below for why these values). Standard library only: the PNG
+is decoded with zlib (8-bit RGB or RGBA, not interlaced, as Bevy's screenshots are).
+"""
+
+import json
+import struct
+import sys
+import zlib
+
+# Luma (0-255, Rec. 709 weights on sRGB values) of a mud pixel at least / a crack pixel at most.
+# Lit mud in the example measures about 95-175, the crack floor about 10-40, the ground
+# around the patches about 50-75 (it is never inside a patch's shrunk quad).
+MUD_LUMA = 85
+CRACK_LUMA = 48
+# Before the first crack (about 2 s of simulated time) a patch is > 95% mud and < 1% crack;
+# once the pattern has formed, cracks cover several percent of it and mud most of the rest.
+# A patch that is not drawn at all (ground or sky) has ~0% mud; one drawn entirely dark has
+# ~0% mud too.
+MIN_MUD = 0.40
+MIN_CRACK = 0.03
+
+
+def read_png(path):
+    with open(path, "rb") as f:
+        data = f.read()
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        raise ValueError(f"{path}: not a PNG file")
+    pos, idat, header = 8, [], None
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        pos += 12 + length
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            break
+    width, height, depth, colour, _, _, interlace = header
+    if depth != 8 or colour not in (2, 6) or interlace != 0:
+        raise ValueError(f"{path}: unsupported PNG (depth {depth}, colour type {colour})")
+    bpp = 3 if colour == 2 else 4
+    raw = zlib.decompress(b"".join(idat))
+    stride = width * bpp
+    rows, prev = [], bytearray(stride)
+    for y in range(height):
+        start = y * (stride + 1)
+        ftype = raw[start]
+        line = bytearray(raw[start + 1 : start + 1 + stride])
+        if ftype == 1:
+            for i in range(bpp, stride):
+                line[i] = (line[i] + line[i - bpp]) & 0xFF
+        elif ftype == 2:
+            line = bytearray((a + b) & 0xFF for a, b in zip(line, prev))
+        elif ftype == 3:
+            for i in range(stride):
+                left = line[i - bpp] if i >= bpp else 0
+                line[i] = (line[i] + ((left + prev[i]) >> 1)) & 0xFF
+        elif ftype == 4:
+            for i in range(stride):
+                a = line[i - bpp] if i >= bpp else 0
+                b = prev[i]
+                c = prev[i - bpp] if i >= bpp else 0
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+                line[i] = (line[i] + pred) & 0xFF
+        rows.append(line)
+        prev = line
+    return width, height, bpp, rows
+
+
+def span(poly, y):
+    """x range of a convex polygon on the horizontal line y (None if it misses)."""
+    xs = []
+    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1]):
+        if (y0 <= y < y1) or (y1 <= y < y0):
+            xs.append(x0 + (y - y0) * (x1 - x0) / (y1 - y0))
+    return (min(xs), max(xs)) if len(xs) >= 2 else None
+
+
+def main(argv):
+    path, excludes = None, []
+    args = iter(argv[1:])
+    for a in args:
+        if a == "--exclude":
+            excludes.append([float(v) for v in next(args).split(",")])
+        else:
+            path = a
+    if path is None:
+        print(__doc__)
+        return 2
+    width, height, bpp, rows = read_png(path)
+    with open(path + ".json") as f:
+        patches = json.load(f)["patches"]
+    ok = True
+    print(f"{path}: {width}x{height}")
+    for n, quad in enumerate(patches, 1):
+        if len(quad) != 4:
+            print(f"patch {n}: not fully on screen, skipped")
+            continue
+        cx = sum(p[0] for p in quad) / 4
+        cy = sum(p[1] for p in quad) / 4
+        poly = [(cx + 0.9 * (x - cx), cy + 0.9 * (y - cy)) for x, y in quad]
+        total = mud = crack = 0
+        for y in range(max(0, int(min(p[1] for p in poly))), min(height, int(max(p[1] for p in poly)) + 1)):
+            s = span(poly, y + 0.5)
+            if s is None:
+                continue
+            row = rows[y]
+            for x in range(max(0, int(s[0] + 0.5)), min(width, int(s[1] + 0.5))):
+                if any(e[0] <= x < e[2] and e[1] <= y < e[3] for e in excludes):
+                    continue
+                r, g, b = row[x * bpp], row[x * bpp + 1], row[x * bpp + 2]
+                luma = 0.2126 * r + 0.7152 * g + 0.0722 * b
+                total += 1
+                if luma <= CRACK_LUMA:
+                    crack += 1
+                elif luma >= MUD_LUMA and r > b + 20 and r >= g:
+                    mud += 1
+        if total < 1000:
+            print(f"patch {n}: only {total} pixels visible, skipped")
+            continue
+        m, c = mud / total, crack / total
+        good = m >= MIN_MUD and c >= MIN_CRACK
+        ok &= good
+        print(
+            f"patch {n}: {total} pixels, mud {100 * m:.1f}% (min {100 * MIN_MUD:.0f}%), "
+            f"crack {100 * c:.1f}% (min {100 * MIN_CRACK:.0f}%): {'ok' if good else 'FAIL'}"
+        )
+    print("picture check:", "passed" if ok else "FAILED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

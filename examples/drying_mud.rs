@@ -1,0 +1,472 @@
+//! Patches of mud drying and cracking on the ground of a 3D scene.
+//!
+//! ```text
+//! cargo run --release --example drying_mud --features egui
+//! ```
+//!
+//! Drag with the left mouse button to orbit, with the right one to pan, scroll to zoom. Space
+//! pauses every patch, R resets them. With the `egui` feature a panel edits every parameter.
+//!
+//! Flags: `--frames N` exits after N frames; `--screenshot PATH` saves the last frame as a PNG
+//! just before exiting (and the patches' screen-space corners to `PATH.json`, for the picture
+//! test in CI). With `--frames`, the game clock advances exactly `1/--sim-fps` seconds per frame
+//! (default 1/30 s), so the picture does not depend on the machine's speed. At exit the example
+//! prints its mean frame time.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use bevy::app::AppExit;
+use bevy::asset::uuid_handle;
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::render::render_resource::AsBindGroup;
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
+use bevy::shader::ShaderRef;
+use bevy::time::TimeUpdateStrategy;
+use bevy_mudcrack::prelude::*;
+use bevy_mudcrack::render::{MudFrameStats, MudLayers, MudRenderPlugin, MudStatsPlugin};
+use clap::Parser;
+
+#[derive(Parser, Debug, Resource, Clone)]
+#[command(about = "Patches of drying mud cracking in a 3D scene")]
+struct Args {
+    /// Exit after this many frames.
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Save the last frame to this PNG file before exiting (needs --frames).
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
+    /// With --frames: game seconds per frame are 1/sim_fps.
+    #[arg(long, default_value_t = 30.0)]
+    sim_fps: f64,
+    /// Layers to draw on every patch, comma-separated: mud, springs, points.
+    #[arg(long, default_value = "mud", value_delimiter = ',')]
+    layers: Vec<String>,
+    /// Multisampling: 1 (off), 2 or 4 samples per pixel.
+    #[arg(long, default_value_t = 4)]
+    msaa: u32,
+    /// Print the frame time every this many frames (0: never).
+    #[arg(long, default_value_t = 0)]
+    progress: u64,
+}
+
+/// One patch of the scene: a grid, its spacing, its seed and where its centre lies.
+struct Patch {
+    name: &'static str,
+    size: (usize, usize),
+    spacing: f32,
+    seed: u64,
+    centre: Vec2,
+    turn: f32,
+}
+
+const PATCHES: [Patch; 3] = [
+    Patch {
+        name: "Large patch, 112 × 112",
+        size: (112, 112),
+        spacing: 0.05,
+        seed: 7,
+        centre: Vec2::new(-1.3, 0.0),
+        turn: 0.0,
+    },
+    Patch {
+        name: "Medium patch, 72 × 64",
+        size: (72, 64),
+        spacing: 0.05,
+        seed: 21,
+        centre: Vec2::new(3.7, -0.9),
+        turn: 0.35,
+    },
+    Patch {
+        name: "Small patch, 40 × 40",
+        size: (40, 40),
+        spacing: 0.05,
+        seed: 3,
+        centre: Vec2::new(3.2, 2.1),
+        turn: -0.2,
+    },
+];
+
+fn main() -> AppExit {
+    let args = Args::parse();
+    if args.screenshot.is_some() && args.frames.is_none() {
+        eprintln!("--screenshot needs --frames");
+        return AppExit::error();
+    }
+    let mut app = App::new();
+    app.add_plugins(DefaultPlugins.set(WindowPlugin {
+        primary_window: Some(Window {
+            title: "bevy_mudcrack: drying mud".into(),
+            resolution: (1280, 720).into(),
+            ..default()
+        }),
+        ..default()
+    }))
+    .add_plugins((
+        MudcrackPlugin::default(),
+        MudRenderPlugin,
+        MudStatsPlugin::default(),
+        MaterialPlugin::<GroundMaterial>::default(),
+    ))
+    .insert_resource(ClearColor(Color::srgb(0.55, 0.68, 0.82)))
+    .insert_resource(args.clone())
+    .init_resource::<ExitState>()
+    .add_systems(Startup, setup)
+    .add_systems(Update, (keys, orbit_camera, frame_limit));
+    #[cfg(feature = "egui")]
+    app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin);
+    if args.frames.is_some() {
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+            1.0 / args.sim_fps.max(1.0),
+        )));
+    }
+    app.run()
+}
+
+#[derive(Component)]
+struct Orbit {
+    target: Vec3,
+    yaw: f32,
+    pitch: f32,
+    distance: f32,
+}
+
+impl Orbit {
+    fn transform(&self) -> Transform {
+        let rot = Quat::from_euler(EulerRot::YXZ, self.yaw, -self.pitch, 0.0);
+        let eye = self.target + rot * Vec3::new(0.0, 0.0, self.distance);
+        Transform::from_translation(eye).looking_at(self.target, Vec3::Y)
+    }
+}
+
+/// Local corners of a grid patch (the lattice spans `[0, w·a] × [0, h·a·√3/2]`).
+fn patch_extent(p: &Patch) -> Vec2 {
+    Vec2::new(
+        (p.size.0 as f32 - 0.5) * p.spacing,
+        (p.size.1 as f32 - 1.0) * p.spacing * 0.866_025_4,
+    )
+}
+
+fn setup(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut grounds: ResMut<Assets<GroundMaterial>>,
+    mut shaders: ResMut<Assets<Shader>>,
+    args: Res<Args>,
+) -> Result {
+    // Ground: damp, darker soil around the drying patches.
+    shaders.insert(
+        GROUND_SHADER.id(),
+        Shader::from_wgsl(GROUND_WGSL, "drying_mud/ground.wgsl"),
+    )?;
+    commands.spawn((
+        Mesh3d(meshes.add(Plane3d::default().mesh().size(40.0, 40.0))),
+        MeshMaterial3d(grounds.add(GroundMaterial {
+            color: LinearRgba::from(Color::srgb(0.30, 0.25, 0.19)),
+        })),
+    ));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 5_000.0,
+            shadow_maps_enabled: false,
+            ..default()
+        },
+        Transform::from_xyz(-4.0, 8.0, 5.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 450.0,
+        ..default()
+    });
+    let orbit = Orbit {
+        target: Vec3::new(-0.4, 0.0, 0.3),
+        yaw: 0.0,
+        pitch: 1.0,
+        distance: 10.0,
+    };
+    let msaa = match args.msaa {
+        1 => Msaa::Off,
+        2 => Msaa::Sample2,
+        _ => Msaa::Sample4,
+    };
+    commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+
+    for p in &PATCHES {
+        let lattice = Lattice::grid(p.size.0, p.size.1)
+            .spacing(p.spacing)
+            .fixed(FixedPoints::Rim)
+            .build()?;
+        let ext = patch_extent(p);
+        // Local XY onto the ground (local +Z up), then turn about the vertical and move the
+        // patch's centre to `p.centre`.
+        let rotation = Quat::from_rotation_y(p.turn) * Quat::from_rotation_x(-FRAC_PI_2);
+        let centre_local = Vec3::new(ext.x * 0.5, ext.y * 0.5, 0.0);
+        let translation = Vec3::new(p.centre.x, 0.01, p.centre.y) - rotation * centre_local;
+        let mut e = commands.spawn((
+            MudSurface::bundle(
+                lattice,
+                SimParams {
+                    seed: p.seed,
+                    ..default()
+                },
+            )?,
+            Transform::from_translation(translation).with_rotation(rotation),
+            MudLayers {
+                mud: args.layers.iter().any(|l| l == "mud"),
+                springs: args.layers.iter().any(|l| l == "springs"),
+                points: args.layers.iter().any(|l| l == "points"),
+            },
+            PatchCorners(ext),
+        ));
+        #[cfg(feature = "egui")]
+        e.insert(bevy_mudcrack::ui::MudSurfaceLabel(p.name.to_string()));
+        #[cfg(not(feature = "egui"))]
+        let _ = (&mut e, p.name);
+    }
+    Ok(())
+}
+
+use std::f32::consts::FRAC_PI_2;
+
+/// The ground's shader: diffuse light from the scene's lights over a soil colour with some
+/// grain. Written for the example instead of a `StandardMaterial` because a software renderer
+/// (lavapipe, used by the picture test in CI) takes about ten times longer per pixel for the
+/// full PBR shader.
+const GROUND_SHADER: Handle<Shader> = uuid_handle!("0b6f4f0e-2d55-4c8e-9a3c-6f1d2b9e7a41");
+const GROUND_WGSL: &str = r"
+#import bevy_pbr::{forward_io::VertexOutput, mesh_view_bindings::{lights, view}}
+
+@group(#{MATERIAL_BIND_GROUP}) @binding(0) var<uniform> color: vec4<f32>;
+
+fn hash(p: vec2<f32>) -> f32 {
+    var q = fract(p * vec2<f32>(123.34, 456.21));
+    q += dot(q, q + 45.32);
+    return fract(q.x * q.y);
+}
+
+@fragment
+fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
+    let n = normalize(in.world_normal);
+    var light = lights.ambient_color.rgb;
+    for (var i = 0u; i < lights.n_directional_lights; i++) {
+        let l = lights.directional_lights[i].direction_to_light;
+        light += lights.directional_lights[i].color.rgb * 0.3183099 * max(dot(n, l), 0.0);
+    }
+    let grain = 0.85 + 0.3 * hash(floor(in.world_position.xz * 40.0));
+    return vec4<f32>(color.rgb * grain * light * view.exposure, 1.0);
+}
+";
+
+/// A flat-coloured, diffusely lit ground.
+#[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
+struct GroundMaterial {
+    #[uniform(0)]
+    color: LinearRgba,
+}
+
+impl Material for GroundMaterial {
+    fn fragment_shader() -> ShaderRef {
+        GROUND_SHADER.into()
+    }
+}
+
+/// The local extent of a patch, for the screenshot's sidecar file.
+#[derive(Component)]
+struct PatchCorners(Vec2);
+
+#[cfg(feature = "egui")]
+fn egui_wants(world_wants: Option<Res<bevy_egui::input::EguiWantsInput>>, pointer: bool) -> bool {
+    world_wants.is_some_and(|w| {
+        if pointer {
+            w.wants_any_pointer_input()
+        } else {
+            w.wants_any_keyboard_input()
+        }
+    })
+}
+
+#[cfg(feature = "egui")]
+type EguiInput<'w> = Option<Res<'w, bevy_egui::input::EguiWantsInput>>;
+#[cfg(not(feature = "egui"))]
+type EguiInput<'w> = Option<Res<'w, ExitState>>;
+
+#[cfg(not(feature = "egui"))]
+fn egui_wants(_: EguiInput, _: bool) -> bool {
+    false
+}
+
+fn keys(
+    input: Res<ButtonInput<KeyCode>>,
+    mut controls: Query<&mut SurfaceControl>,
+    egui: EguiInput,
+) {
+    if egui_wants(egui, false) {
+        return;
+    }
+    if input.just_pressed(KeyCode::Space) {
+        let all_paused = controls.iter().all(|c| c.is_paused());
+        for mut c in &mut controls {
+            if all_paused {
+                c.resume();
+            } else {
+                c.pause();
+            }
+        }
+    }
+    if input.just_pressed(KeyCode::KeyR) {
+        controls.iter_mut().for_each(|mut c| c.reset());
+    }
+}
+
+fn orbit_camera(
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+    mut camera: Query<(&mut Orbit, &mut Transform)>,
+    egui: EguiInput,
+) {
+    if egui_wants(egui, true) {
+        return;
+    }
+    for (mut orbit, mut transform) in &mut camera {
+        let d = motion.delta;
+        if buttons.pressed(MouseButton::Left) {
+            orbit.yaw -= d.x * 0.005;
+            orbit.pitch = (orbit.pitch + d.y * 0.005).clamp(0.1, 1.55);
+        }
+        if buttons.pressed(MouseButton::Right) {
+            let rot = Quat::from_rotation_y(orbit.yaw);
+            let k = orbit.distance * 0.0015;
+            orbit.target += rot * Vec3::new(-d.x * k, 0.0, -d.y * k);
+        }
+        if scroll.delta.y != 0.0 {
+            orbit.distance = (orbit.distance * (1.0 - 0.1 * scroll.delta.y)).clamp(1.0, 40.0);
+        }
+        *transform = orbit.transform();
+    }
+}
+
+#[derive(Resource, Default)]
+struct ExitState {
+    frame: u64,
+    requested_at: Option<u64>,
+    saved: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn frame_limit(
+    mut commands: Commands,
+    args: Res<Args>,
+    mut state: ResMut<ExitState>,
+    stats: Res<MudFrameStats>,
+    surfaces: Query<(
+        &SurfaceClock,
+        &SurfaceSprings,
+        &GlobalTransform,
+        &PatchCorners,
+    )>,
+    camera: Query<(&Camera, &GlobalTransform)>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    state.frame += 1;
+    if args.progress > 0 && state.frame.is_multiple_of(args.progress) {
+        eprintln!(
+            "drying_mud: frame {}, {:.1} ms, simulation {:.2} ms",
+            state.frame, stats.frame_ms, stats.sim_ms_per_frame
+        );
+    }
+    let Some(frames) = args.frames else {
+        return;
+    };
+    let report = |stats: &MudFrameStats| {
+        println!(
+            "drying_mud: {} frames, mean frame time {:.1} ms ({:.1} fps), simulation {:.2} ms per frame (means over frames 11 to {})",
+            stats.frames,
+            stats.mean_frame_ms(),
+            1e3 / stats.mean_frame_ms(),
+            stats.mean_sim_ms(),
+            stats.frames
+        );
+        for (i, (clock, springs, _, _)) in surfaces.iter().enumerate() {
+            println!(
+                "  surface {}: simulated {:.2} s in {} steps, {} live and {} broken springs",
+                i + 1,
+                clock.time,
+                clock.steps,
+                springs.live(),
+                springs.broken
+            );
+        }
+    };
+    if state.frame < frames {
+        return;
+    }
+    let Some(path) = &args.screenshot else {
+        report(&stats);
+        exit.write(AppExit::Success);
+        return;
+    };
+    match state.requested_at {
+        None => {
+            state.requested_at = Some(state.frame);
+            write_corners(path, &surfaces, &camera);
+            commands
+                .spawn(Screenshot::primary_window())
+                .observe(save_to_disk(path.clone()))
+                .observe(|_: On<ScreenshotCaptured>, mut state: ResMut<ExitState>| {
+                    state.saved = true;
+                });
+        }
+        Some(at) => {
+            // The file is written by the observer once the frame has been read back.
+            let on_disk = std::fs::metadata(path).is_ok_and(|m| m.len() > 0);
+            if state.saved && on_disk {
+                report(&stats);
+                println!("drying_mud: screenshot saved to {}", path.display());
+                exit.write(AppExit::Success);
+            } else if state.frame > at + 600 {
+                eprintln!("drying_mud: the screenshot was not saved");
+                exit.write(AppExit::error());
+            }
+        }
+    }
+}
+
+/// Writes each patch's four corners in window pixels to `PATH.json`.
+fn write_corners(
+    path: &std::path::Path,
+    surfaces: &Query<(
+        &SurfaceClock,
+        &SurfaceSprings,
+        &GlobalTransform,
+        &PatchCorners,
+    )>,
+    camera: &Query<(&Camera, &GlobalTransform)>,
+) {
+    let Ok((camera, cam_tf)) = camera.single() else {
+        return;
+    };
+    let mut patches = Vec::new();
+    for (_, _, tf, corners) in surfaces {
+        let e = corners.0;
+        let pts: Vec<String> = [Vec2::ZERO, Vec2::new(e.x, 0.0), e, Vec2::new(0.0, e.y)]
+            .iter()
+            .filter_map(|c| {
+                camera
+                    .world_to_viewport(cam_tf, tf.transform_point(c.extend(0.0)))
+                    .ok()
+            })
+            .map(|p| format!("[{:.1}, {:.1}]", p.x, p.y))
+            .collect();
+        patches.push(format!("[{}]", pts.join(", ")));
+    }
+    let json = format!("{{\"patches\": [{}]}}\n", patches.join(", "));
+    let mut side = path.as_os_str().to_owned();
+    side.push(".json");
+    if let Err(e) = std::fs::write(&side, json) {
+        eprintln!(
+            "drying_mud: cannot write {}: {e}",
+            PathBuf::from(side).display()
+        );
+    }
+}

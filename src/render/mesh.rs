@@ -1,0 +1,247 @@
+//! The index-only meshes of the three layers, built once per surface.
+
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Mesh, PrimitiveTopology};
+
+use super::material::{ATTRIBUTE_MUD_A, ATTRIBUTE_MUD_B};
+use crate::model::Lattice;
+
+const NONE: u32 = u32::MAX;
+const KIND_MUD: u32 = 0;
+const KIND_SPRING: u32 = 1;
+const KIND_POINT: u32 = 2;
+const KIND_FLOOR: u32 = 3;
+
+/// The lattice spacing: the mean initial length of (up to) the first 64 springs.
+pub(crate) fn spacing(lattice: &Lattice) -> f32 {
+    let p = lattice.positions();
+    let n = lattice.springs().len().min(64);
+    if n == 0 {
+        return 1.0;
+    }
+    let sum: f32 = lattice.springs()[..n]
+        .iter()
+        .map(|&[a, b]| p[a as usize].distance(p[b as usize]))
+        .sum();
+    let s = sum / n as f32;
+    if s.is_finite() && s > 0.0 { s } else { 1.0 }
+}
+
+fn build(positions: Vec<[f32; 3]>, a: Vec<[u32; 4]>, b: Vec<[u32; 4]>) -> Mesh {
+    Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::RENDER_WORLD,
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+    .with_inserted_attribute(ATTRIBUTE_MUD_A, a)
+    .with_inserted_attribute(ATTRIBUTE_MUD_B, b)
+}
+
+/// The crack floor (static, at the initial positions), then every triangle of the mud (moves,
+/// vanishes when a spring of the triangle breaks). Corner `i`'s `b[i]` is the triangle across
+/// the edge opposite corner `i`.
+///
+/// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
+/// exactly the union of its triangles), elsewhere a copy of every triangle: a software
+/// rasteriser pays per triangle, so the floor should not double the count.
+pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
+    let tris = lattice.triangles();
+    let tri_springs = lattice.triangle_springs();
+    let ends = lattice.springs();
+    let p = lattice.positions();
+
+    // The (up to) two triangles on each spring.
+    let mut sides = vec![[NONE; 2]; ends.len()];
+    for (t, springs) in tri_springs.iter().enumerate() {
+        for &s in springs {
+            let slot = &mut sides[s as usize];
+            if slot[0] == NONE {
+                slot[0] = t as u32;
+            } else {
+                slot[1] = t as u32;
+            }
+        }
+    }
+    let n = tris.len() * 3 + 6 * lattice.grid_size().map_or(tris.len(), |(_, h)| h);
+    let (mut pos, mut a, mut b) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    match grid_bands(lattice) {
+        Some(bands) => {
+            for quad in bands {
+                for (corner, i) in [0, 1, 2, 0, 2, 3].into_iter().enumerate() {
+                    let q = p[quad[i] as usize];
+                    pos.push([q.x, q.y, 0.0]);
+                    a.push([quad[i], NONE, corner as u32 % 3, KIND_FLOOR]);
+                    b.push([NONE; 4]);
+                }
+            }
+        }
+        None => {
+            for (t, corners) in tris.iter().enumerate() {
+                for (i, &corner) in corners.iter().enumerate() {
+                    let q = p[corner as usize];
+                    pos.push([q.x, q.y, 0.0]);
+                    a.push([corner, t as u32, i as u32, KIND_FLOOR]);
+                    b.push([NONE; 4]);
+                }
+            }
+        }
+    }
+    for (t, (corners, springs)) in tris.iter().zip(tri_springs).enumerate() {
+        let mut across = [NONE; 3];
+        for (i, &corner) in corners.iter().enumerate() {
+            // The spring opposite corner i is the one not touching it.
+            if let Some(&s) = springs
+                .iter()
+                .find(|&&s| !ends[s as usize].contains(&corner))
+            {
+                let [x, y] = sides[s as usize];
+                across[i] = if x == t as u32 { y } else { x };
+            }
+        }
+        for (i, &corner) in corners.iter().enumerate() {
+            let q = p[corner as usize];
+            pos.push([q.x, q.y, 0.0]);
+            a.push([corner, t as u32, i as u32, KIND_MUD]);
+            b.push([across[0], across[1], across[2], 0]);
+        }
+    }
+    build(pos, a, b)
+}
+
+/// For a grid lattice laid out row by row (point `r·w + c`, every row at one height), the four
+/// corners of each band between rows `r` and `r + 1`; `None` for other lattices.
+fn grid_bands(lattice: &Lattice) -> Option<Vec<[u32; 4]>> {
+    let (w, h) = lattice.grid_size()?;
+    let p = lattice.positions();
+    if w < 2 || h < 2 || p.len() != w * h {
+        return None;
+    }
+    let row_ok = |r: usize| (0..w).all(|c| p[r * w + c].y == p[r * w].y);
+    if !(0..h).all(row_ok) || lattice.triangles().len() != 2 * (w - 1) * (h - 1) {
+        return None;
+    }
+    let id = |c: usize, r: usize| (r * w + c) as u32;
+    Some(
+        (0..h - 1)
+            .map(|r| [id(0, r), id(w - 1, r), id(w - 1, r + 1), id(0, r + 1)])
+            .collect(),
+    )
+}
+
+/// A quad (six vertices) per spring.
+pub(crate) fn spring_mesh(lattice: &Lattice) -> Mesh {
+    let p = lattice.positions();
+    let n = lattice.springs().len() * 6;
+    let (mut pos, mut a, mut b) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for (s, &[e0, e1]) in lattice.springs().iter().enumerate() {
+        for corner in 0..6u32 {
+            let end = if matches!(corner, 1 | 2 | 4) { e1 } else { e0 };
+            let q = p[end as usize];
+            pos.push([q.x, q.y, 0.0]);
+            a.push([e0, s as u32, corner, KIND_SPRING]);
+            b.push([e1, 0, 0, 0]);
+        }
+    }
+    build(pos, a, b)
+}
+
+/// A quad (six vertices) per point; `b.x` is 1 for fixed points.
+pub(crate) fn point_mesh(lattice: &Lattice) -> Mesh {
+    let p = lattice.positions();
+    let n = p.len() * 6;
+    let (mut pos, mut a, mut b) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for (i, (q, &fixed)) in p.iter().zip(lattice.fixed()).enumerate() {
+        for corner in 0..6u32 {
+            pos.push([q.x, q.y, 0.0]);
+            a.push([i as u32, i as u32, corner, KIND_POINT]);
+            b.push([fixed as u32, 0, 0, 0]);
+        }
+    }
+    build(pos, a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use bevy::mesh::VertexAttributeValues;
+
+    use super::*;
+
+    fn attr(mesh: &Mesh, id: bevy::mesh::MeshVertexAttribute) -> Vec<[u32; 4]> {
+        match mesh.attribute(id) {
+            Some(VertexAttributeValues::Uint32x4(v)) => v.clone(),
+            _ => panic!("missing attribute"),
+        }
+    }
+
+    #[test]
+    fn mud_mesh_links_each_edge_to_the_triangle_across_it() {
+        let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
+        let mesh = mud_mesh(&lattice);
+        let tris = lattice.triangles();
+        // The floor: two triangles per band between rows.
+        let floor = 6 * 4;
+        assert_eq!(mesh.count_vertices(), floor + tris.len() * 3);
+        let (a, b) = (attr(&mesh, ATTRIBUTE_MUD_A), attr(&mesh, ATTRIBUTE_MUD_B));
+        let mut interior_edges = 0;
+        for v in (floor..a.len()).step_by(3) {
+            let t = a[v][1] as usize;
+            assert_eq!(a[v][3], KIND_MUD);
+            for i in 0..3 {
+                let n = b[v][i];
+                if n == NONE {
+                    continue;
+                }
+                interior_edges += 1;
+                // The neighbour shares exactly the two corners other than corner i.
+                let shared: Vec<u32> = tris[t]
+                    .iter()
+                    .copied()
+                    .filter(|c| tris[n as usize].contains(c))
+                    .collect();
+                assert_eq!(shared.len(), 2);
+                assert!(!shared.contains(&tris[t][i]));
+            }
+        }
+        // Every interior spring is seen from both of its triangles.
+        let boundary = lattice
+            .springs()
+            .iter()
+            .enumerate()
+            .filter(|(s, _)| {
+                lattice
+                    .triangle_springs()
+                    .iter()
+                    .filter(|ts| ts.contains(&(*s as u32)))
+                    .count()
+                    == 1
+            })
+            .count();
+        assert_eq!(interior_edges, 3 * tris.len() - boundary);
+    }
+
+    #[test]
+    fn spring_and_point_meshes_have_six_vertices_per_element() {
+        let lattice = Lattice::grid(4, 4).build().unwrap();
+        assert_eq!(
+            spring_mesh(&lattice).count_vertices(),
+            lattice.spring_count() * 6
+        );
+        assert_eq!(
+            point_mesh(&lattice).count_vertices(),
+            lattice.point_count() * 6
+        );
+        assert!((spacing(&lattice) - 1.0).abs() < 1e-5);
+    }
+}
