@@ -296,3 +296,76 @@ fn a_free_mesh_relaxes_under_the_quasistatic_scheme_too() {
     let info = surface.try_step().unwrap();
     assert!(info.converged, "{info:?}");
 }
+
+/// Counts allocations made on the current thread while `COUNTING` is set.
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        pub static COUNTING: Cell<bool> = const { Cell::new(false) };
+        pub static COUNT: Cell<usize> = const { Cell::new(0) };
+    }
+
+    pub struct Counter;
+
+    unsafe impl GlobalAlloc for Counter {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+                let _ = COUNT.try_with(|n| n.set(n.get() + 1));
+            }
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
+            if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+                let _ = COUNT.try_with(|n| n.set(n.get() + 1));
+            }
+            unsafe { System.realloc(ptr, layout, new) }
+        }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: counting::Counter = counting::Counter;
+
+#[test]
+fn advance_does_not_allocate_in_steady_state() {
+    let lattice = Lattice::grid(10, 10).build().unwrap();
+    for (scheme, substeps) in [
+        (Scheme::Seed, Substeps::Fixed(1)),
+        (Scheme::Seed, Substeps::Auto),
+        (
+            Scheme::Exact {
+                damping_per_second: 0.5,
+            },
+            Substeps::Fixed(3),
+        ),
+        (Scheme::Quasistatic { tolerance: 1e-6 }, Substeps::Fixed(1)),
+    ] {
+        let params = SimParams {
+            scheme,
+            substeps,
+            alpha: 0.85,
+            breaking_strain: ValueRange::new(0.05, 0.1),
+            dt: 0.4,
+            ..calm()
+        };
+        let (mut points, mut springs) = arrays(&lattice, &params);
+        let mut ws = SchemeWorkspace::default();
+        let mut broken = Vec::with_capacity(springs.len());
+        for _ in 0..5 {
+            advance(&mut points, &mut springs, &params, &mut ws, &mut broken).unwrap();
+        }
+        counting::COUNT.with(|n| n.set(0));
+        counting::COUNTING.with(|c| c.set(true));
+        for _ in 0..200 {
+            advance(&mut points, &mut springs, &params, &mut ws, &mut broken).unwrap();
+        }
+        counting::COUNTING.with(|c| c.set(false));
+        let count = counting::COUNT.with(|n| n.get());
+        assert_eq!(count, 0, "{scheme:?} {substeps:?} allocated {count} times");
+    }
+}
