@@ -22,16 +22,18 @@ import sys
 import zlib
 
 # Luma (0-255, Rec. 709 weights on sRGB values) of a mud pixel at least / a crack pixel at most.
-# Lit mud in the example measures about 95-175, the crack floor about 10-40, the ground
-# around the patches about 50-75 (it is never inside a patch's shrunk quad).
-MUD_LUMA = 85
-CRACK_LUMA = 48
-# Before the first crack (about 2 s of simulated time) a patch is > 95% mud and < 1% crack;
-# once the pattern has formed, cracks cover several percent of it and mud most of the rest.
-# A patch that is not drawn at all (ground or sky) has ~0% mud; one drawn entirely dark has
-# ~0% mud too.
+# Measured on the example's screenshots: lit mud 100-170 (plate rims next to a crack, darkened
+# on purpose, down to about 60), the crack floor 20-30, the ground around the patches 70-95.
+# The gap between the classes leaves room for other lighting; the ground falls in neither class,
+# so a patch that is not drawn cannot pass as mud or as crack.
+MUD_LUMA = 100
+CRACK_LUMA = 45
+# Measured inside the patches: before the first cracks (40 frames, 3 s of game time) 99.9% mud
+# and 0.1% crack; with the pattern formed (360 frames, 24 s) about 50% mud and 38-40% crack.
+# The thresholds sit well between: a patch must still be mostly intact mud and show crack
+# pixels a hundred times the uncracked level.
 MIN_MUD = 0.40
-MIN_CRACK = 0.03
+MIN_CRACK = 0.10
 
 
 def read_png(path):

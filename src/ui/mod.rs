@@ -1,8 +1,8 @@
 //! An egui control panel for every surface (feature `egui`).
 //!
-//! [`MudcrackUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters and
-//! seed (applied through [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next
-//! reset), play/pause, single step and reset buttons, the [`MudLayers`] toggles, and live
+//! [`MudcrackUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters, the
+//! time-stepping scheme, substeps and kernel, and the seed (applied through
+//! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), play/pause, single step and reset buttons, the [`MudLayers`] toggles, and live
 //! statistics from [`MudStatsPlugin`].
 
 use bevy::app::{App, Plugin};
@@ -10,7 +10,7 @@ use bevy::ecs::prelude::*;
 use bevy::ecs::query::QueryData;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 
-use crate::model::{SimParams, ValueRange};
+use crate::model::{Kernel, Scheme, SimParams, Substeps, ValueRange};
 use crate::plugin::{MudSurface, SurfaceClock, SurfaceControl, SurfaceSprings};
 use crate::render::{MudFrameStats, MudLayers, MudStatsPlugin, SurfaceStats};
 
@@ -47,24 +47,16 @@ struct PanelSurface {
     label: Option<&'static MudSurfaceLabel>,
 }
 
-fn range_sliders(ui: &mut egui::Ui, name: &str, r: &mut ValueRange, max: f32) -> bool {
+fn range_ui(ui: &mut egui::Ui, name: &str, r: &mut ValueRange) -> bool {
     let mut changed = false;
     ui.horizontal(|ui| {
         ui.label(name);
         changed |= ui
-            .add(
-                egui::DragValue::new(&mut r.min)
-                    .speed(0.005)
-                    .range(0.0..=max),
-            )
+            .add(egui::DragValue::new(&mut r.min).speed(0.005))
             .changed();
         ui.label("to");
         changed |= ui
-            .add(
-                egui::DragValue::new(&mut r.max)
-                    .speed(0.005)
-                    .range(0.0..=max),
-            )
+            .add(egui::DragValue::new(&mut r.max).speed(0.005))
             .changed();
     });
     changed
@@ -72,19 +64,106 @@ fn range_sliders(ui: &mut egui::Ui, name: &str, r: &mut ValueRange, max: f32) ->
 
 fn params_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
     let mut changed = false;
+    // Logarithmic sliders over wide ranges, never clamping: a value set in code outside a
+    // slider's range is shown as it is, not silently changed.
     let mut slider = |ui: &mut egui::Ui, v: &mut f32, r: std::ops::RangeInclusive<f32>, t: &str| {
-        changed |= ui.add(egui::Slider::new(v, r).text(t)).changed();
+        let s = egui::Slider::new(v, r)
+            .text(t)
+            .logarithmic(true)
+            .clamping(egui::SliderClamping::Never);
+        changed |= ui.add(s).changed();
     };
     slider(ui, &mut p.alpha, 0.05..=1.0, "α  minimum length factor");
-    slider(ui, &mut p.damping, 0.5..=1.0, "μ  damping");
-    slider(ui, &mut p.shrink_rate, 0.0..=2.0, "s  shrink rate");
-    slider(ui, &mut p.dt, 0.001..=0.2, "Δt  time step");
-    slider(ui, &mut p.mass, 0.05..=10.0, "m  mass");
-    changed |= range_sliders(ui, "k  stiffness", &mut p.stiffness, 20.0);
-    changed |= range_sliders(ui, "ε_T breaking strain", &mut p.breaking_strain, 2.0);
+    slider(ui, &mut p.damping, 0.05..=1.0, "μ  damping per step");
+    slider(ui, &mut p.shrink_rate, 1e-4..=1.0, "s  shrink rate");
+    slider(ui, &mut p.dt, 1e-3..=2.0, "Δt  time step");
+    slider(ui, &mut p.mass, 0.01..=100.0, "m  mass");
+    changed |= range_ui(ui, "k  stiffness", &mut p.stiffness);
+    changed |= range_ui(ui, "ε_T breaking strain", &mut p.breaking_strain);
     ui.horizontal(|ui| {
         ui.label("seed");
         changed |= ui.add(egui::DragValue::new(&mut p.seed)).changed();
+    });
+    changed |= scheme_ui(ui, p);
+    changed
+}
+
+fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
+    let mut changed = false;
+    let name = match p.scheme {
+        Scheme::Seed => "seed (as specified)",
+        Scheme::Exact { .. } => "exact shrink, damping per second",
+        Scheme::Quasistatic { .. } => "quasistatic",
+    };
+    ui.horizontal(|ui| {
+        ui.label("scheme");
+        egui::ComboBox::from_id_salt("scheme")
+            .selected_text(name)
+            .show_ui(ui, |ui| {
+                let options = [
+                    (Scheme::Seed, "seed (as specified)"),
+                    (
+                        Scheme::Exact {
+                            damping_per_second: 0.25,
+                        },
+                        "exact shrink, damping per second",
+                    ),
+                    (Scheme::Quasistatic { tolerance: 1e-4 }, "quasistatic"),
+                ];
+                for (scheme, label) in options {
+                    let same = std::mem::discriminant(&scheme) == std::mem::discriminant(&p.scheme);
+                    if ui.selectable_label(same, label).clicked() && !same {
+                        p.scheme = scheme;
+                        changed = true;
+                    }
+                }
+            });
+    });
+    match &mut p.scheme {
+        Scheme::Seed => {}
+        Scheme::Exact { damping_per_second } => {
+            changed |= ui
+                .add(
+                    egui::Slider::new(damping_per_second, 0.0..=10.0)
+                        .text("γ  damping per second")
+                        .clamping(egui::SliderClamping::Never),
+                )
+                .changed();
+        }
+        Scheme::Quasistatic { tolerance } => {
+            changed |= ui
+                .add(
+                    egui::Slider::new(tolerance, 1e-8..=1e-1)
+                        .logarithmic(true)
+                        .text("relaxation tolerance")
+                        .clamping(egui::SliderClamping::Never),
+                )
+                .changed();
+        }
+    }
+    ui.horizontal(|ui| {
+        ui.label("substeps");
+        let mut auto = p.substeps == Substeps::Auto;
+        if ui.checkbox(&mut auto, "auto").changed() {
+            p.substeps = if auto {
+                Substeps::Auto
+            } else {
+                Substeps::Fixed(1)
+            };
+            changed = true;
+        }
+        if let Substeps::Fixed(n) = &mut p.substeps {
+            changed |= ui.add(egui::DragValue::new(n).range(1..=64)).changed();
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.label("kernel");
+        changed |= ui
+            .radio_value(&mut p.kernel, Kernel::Fast, "fast (grids)")
+            .changed();
+        changed |= ui
+            .radio_value(&mut p.kernel, Kernel::Plain, "plain")
+            .changed();
     });
     changed
 }
@@ -188,7 +267,7 @@ fn surface_ui(
             errors.push((entity, e.to_string()));
         }
     }
-    ui.small("k, ε_T and the seed apply at the next reset.");
+    ui.small("k, ε_T and the seed apply at the next reset; an invalid value is reported in red and not applied.");
     for (_, e) in errors.iter().filter(|(e, _)| *e == entity) {
         ui.colored_label(egui::Color32::LIGHT_RED, e);
     }
