@@ -178,6 +178,7 @@ fn panel(
     egui::Window::new("Drying mud")
         .default_pos([10.0, 10.0])
         .default_width(330.0)
+        .default_height(640.0)
         .vscroll(true)
         .show(ctx, |ui| {
             if let Some(f) = &frame {
