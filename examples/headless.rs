@@ -15,8 +15,8 @@ use std::time::Instant;
 
 use bevy_mudcrack::headless::{compute_threads, headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
-use bevy_mudcrack::model::stability::check_step;
-use bevy_mudcrack::model::{Scheme, Substeps, check_state, stable_step};
+use bevy_mudcrack::model::{Scheme, Substeps, stable_step};
+use bevy_mudcrack::plugin::SurfaceHealth;
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
@@ -266,12 +266,11 @@ fn main() -> ExitCode {
         Substeps::Auto => serde_json::json!("auto"),
     };
     json["dt_crit"] = serde_json::json!(dt_crit.is_finite().then_some(dt_crit));
-    // Divergence status. TODO(plugin): once the plugin runs the schemes through
-    // `model::schemes::advance` and records a stopped surface (a `SurfaceHealth`-like
-    // component), read its divergence here. Until then, check the final state.
-    let diverged = check_step(&params, &stable)
-        .err()
-        .or_else(|| check_state(points, springs, &params).err());
+    // Divergence status: the plugin stops a surface whose state diverged (or whose step was
+    // certainly unstable) and records why in its `SurfaceHealth`.
+    let diverged = world
+        .get::<SurfaceHealth>(surface)
+        .and_then(|health| health.divergence().cloned());
     if let Some(reason) = diverged {
         json["status"] = serde_json::json!("diverged");
         json["reason"] = serde_json::json!(reason.to_string());

@@ -132,6 +132,11 @@ impl FastGrid {
         self.band_breaks.len()
     }
 
+    /// The positions before the last point pass (its second buffer), to undo a step.
+    pub fn previous_positions(&self) -> &[Vec2] {
+        &self.next_positions
+    }
+
     /// Number of bands asked for at construction.
     pub fn requested_bands(&self) -> usize {
         self.requested_bands

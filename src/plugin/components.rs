@@ -9,6 +9,8 @@ use bevy::math::Vec2;
 use bevy::transform::components::Transform;
 
 use crate::model::fast::FastGrid;
+use crate::model::schemes::SchemeWorkspace;
+use crate::model::stability::Divergence;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
@@ -47,6 +49,7 @@ impl MudSurface {
             control: SurfaceControl::default(),
             breaks: SurfaceBreaks::default(),
             workspace: SurfaceWorkspace::default(),
+            health: SurfaceHealth::default(),
         })
     }
 
@@ -88,14 +91,43 @@ pub struct MudSurfaceBundle {
     pub breaks: SurfaceBreaks,
     /// Scratch state of the step kernels.
     pub workspace: SurfaceWorkspace,
+    /// Running, or stopped on divergence.
+    pub health: SurfaceHealth,
 }
 
 /// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and
-/// second position buffer). Made and resized by the plugin; nothing in it is part of the
-/// surface's state.
+/// second position buffer, the other schemes' saved state and solver). Made and resized by the
+/// plugin; nothing in it is part of the surface's state.
 #[derive(Component, Debug, Clone, Default)]
 pub struct SurfaceWorkspace {
     pub(crate) fast: Option<FastGrid>,
+    pub(crate) scheme: SchemeWorkspace,
+    /// Positions before the current plain-kernel step, to restore if it diverges.
+    pub(crate) last_good: Vec<Vec2>,
+}
+
+/// Whether a surface is still running or was stopped because its state diverged (or would
+/// have: a step certainly unstable is refused before it is taken).
+///
+/// A stopped surface keeps its last good (finite) state and takes no step until it is reset
+/// ([`SurfaceControl::reset`]) or given new parameters ([`MudSurface::set_params`]). The
+/// plugin logs the reason as a warning and sends a
+/// [`SurfaceDiverged`](super::SurfaceDiverged) message; the game keeps running.
+#[derive(Component, Debug, Clone, Default, PartialEq)]
+pub struct SurfaceHealth {
+    pub(crate) divergence: Option<Divergence>,
+}
+
+impl SurfaceHealth {
+    /// Why the surface was stopped, if it was.
+    pub fn divergence(&self) -> Option<&Divergence> {
+        self.divergence.as_ref()
+    }
+
+    /// `true` once the surface was stopped.
+    pub fn is_stopped(&self) -> bool {
+        self.divergence.is_some()
+    }
 }
 
 /// The point arrays of a surface (positions, velocities, forces, masses, fixed flags).

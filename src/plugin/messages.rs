@@ -23,3 +23,15 @@ pub struct SpringBroken {
     /// past its limit (the start of the step).
     pub time: f64,
 }
+
+/// A surface was stopped because its state diverged, or because its next step was certainly
+/// unstable and was refused. Its [`SurfaceHealth`](super::SurfaceHealth) holds the details;
+/// the surface keeps its last good state until reset or given new parameters.
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct SurfaceDiverged {
+    /// The surface entity.
+    pub surface: Entity,
+    /// The cause and what to change, e.g. "the step is unstable: Δt 0.05 is 6.1× the stable
+    /// step 0.00825 for k_max = 1e4, m = 1: use substeps auto or Δt ≤ 0.00743".
+    pub reason: String,
+}

@@ -16,9 +16,9 @@ use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
 
 pub use components::{
     MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
-    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
-pub use messages::SpringBroken;
+pub use messages::{SpringBroken, SurfaceDiverged};
 pub use sets::MudcrackSystems;
 pub use systems::{PARALLEL_SPRINGS, TaskPoolExecutor};
 
@@ -79,6 +79,7 @@ impl MudcrackPlugin {
 impl Plugin for MudcrackPlugin {
     fn build(&self, app: &mut App) {
         app.add_message::<SpringBroken>()
+            .add_message::<SurfaceDiverged>()
             .init_resource::<SleepSettings>();
         app.configure_sets(
             self.schedule,
@@ -100,7 +101,11 @@ impl Plugin for MudcrackPlugin {
                 systems::accumulate_forces.in_set(MudcrackSystems::Forces),
                 systems::shrink_rest_lengths.in_set(MudcrackSystems::Shrink),
                 systems::integrate.in_set(MudcrackSystems::Integrate),
-                (systems::finish_step, systems::fall_asleep)
+                (
+                    systems::check_health,
+                    systems::finish_step,
+                    systems::fall_asleep,
+                )
                     .chain()
                     .in_set(MudcrackSystems::Finish),
             ),

@@ -3,13 +3,15 @@
 //! Surfaces are independent, so each pass iterates them in parallel; within one surface a pass
 //! runs in its fixed order, so results do not depend on the number of threads.
 
-use bevy::ecs::change_detection::Ref;
 use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut};
+use bevy::ecs::change_detection::{Mut, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
+use bevy::ecs::name::Name;
 use bevy::ecs::query::{With, Without};
 use bevy::ecs::system::{Commands, Query, Res};
-use bevy::math::Vec3;
+use bevy::log::warn;
+use bevy::math::{Vec2, Vec3};
 use bevy::transform::components::GlobalTransform;
 
 use super::components::{
@@ -20,10 +22,13 @@ use bevy::ecs::query::QueryItem;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
 use super::SleepSettings;
-use super::components::{Sleeping, SurfaceWorkspace};
+use super::components::{Sleeping, SurfaceHealth, SurfaceWorkspace};
+use super::messages::SurfaceDiverged;
 use crate::model::fast::{BandExecutor, BandJob, Sequential};
+use crate::model::schemes::advance;
+use crate::model::stability::{Divergence, DivergenceCause, check_state, check_step, stable_step};
 use crate::model::surface::{fast_applies, fast_grid};
-use crate::model::{PointArrays, SpringArrays, step};
+use crate::model::{PointArrays, Scheme, SimParams, SpringArrays, Substeps, step};
 
 /// What [`prepare_step`] reads and writes of each surface.
 type PrepareData = (
@@ -33,24 +38,37 @@ type PrepareData = (
     &'static mut SurfaceSprings,
     &'static mut SurfaceClock,
     &'static mut SurfaceBreaks,
+    &'static mut SurfaceWorkspace,
+    &'static mut SurfaceHealth,
 );
 
 /// Applies resets and parameter changes, and decides which surfaces step this tick.
 pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) {
-    for (mut surface, mut control, mut points, mut springs, mut clock, mut breaks) in &mut surfaces
+    for (
+        mut surface,
+        mut control,
+        mut points,
+        mut springs,
+        mut clock,
+        mut breaks,
+        mut workspace,
+        mut health,
+    ) in &mut surfaces
     {
         if !breaks.springs.is_empty() {
             breaks.springs.clear();
             breaks.midpoints.clear();
         }
-        if let Some(seed) = control.bypass_change_detection().take_reset() {
+        let reset = control.bypass_change_detection().take_reset();
+        let changed = surface.is_changed();
+        if let Some(seed) = reset {
             if let Some(seed) = seed {
                 surface.params.seed = seed;
             }
             points.0 = PointArrays::from_lattice(&surface.lattice, surface.params.mass);
             springs.0 = SpringArrays::from_lattice(&surface.lattice, &surface.params);
             *clock = SurfaceClock::default();
-        } else if surface.is_changed() && !surface.is_added() {
+        } else if changed && !surface.is_added() {
             // α and the mass live in per-spring and per-point arrays: refresh them.
             let (alpha, mass) = (surface.params.alpha, surface.params.mass);
             let springs = &mut springs.0;
@@ -65,9 +83,32 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
                 points.masses.fill(mass);
             }
         }
-        // Deciding whether to step is not a change a sleeping surface should wake for.
-        control.bypass_change_detection().begin_tick();
+        if reset.is_some() || changed {
+            // New state or parameters: forget cached figures, run again, and refuse up front
+            // a seed step that is certainly unstable (the other schemes check every step).
+            workspace.scheme.clear();
+            let params = &surface.params;
+            let refused = (!uses_advance(params))
+                .then(|| check_step(params, &stable_step(&points, &springs, params)).err())
+                .flatten();
+            if refused.is_some() || health.is_stopped() {
+                health.divergence = refused;
+            }
+        }
+        let stepping = control.bypass_change_detection().begin_tick() && !health.is_stopped();
+        control.bypass_change_detection().stepping = stepping;
+        if stepping && !uses_advance(&surface.params) && !fast_applies(&surface.params) {
+            // The plain kernel overwrites positions in place: keep the last good ones.
+            let workspace = workspace.bypass_change_detection();
+            workspace.last_good.clone_from(&points.positions);
+        }
     }
+}
+
+/// `true` when the surface's step goes through [`advance`] (every scheme and substep setting
+/// but the seed scheme with one substep, which runs the three passes).
+fn uses_advance(params: &SimParams) -> bool {
+    params.scheme != Scheme::Seed || params.substeps != Substeps::Fixed(1)
 }
 
 /// Surfaces with at least this many springs have their rows split across the compute pool;
@@ -122,6 +163,7 @@ type PassData = (
     &'static mut SurfaceSprings,
     &'static mut SurfaceBreaks,
     &'static mut SurfaceWorkspace,
+    &'static mut SurfaceHealth,
 );
 
 /// One stepping surface, as a pass sees it.
@@ -131,6 +173,8 @@ struct Pass<'a> {
     springs: &'a mut SpringArrays,
     breaks: &'a mut SurfaceBreaks,
     workspace: &'a mut SurfaceWorkspace,
+    /// Only written when the surface stops, so its change ticks mark that moment.
+    health: Mut<'a, SurfaceHealth>,
 }
 
 /// Runs `pass` on every stepping surface: small ones in parallel with each other, each on one
@@ -143,13 +187,14 @@ fn for_each_stepping(
     let pool = ComputeTaskPool::try_get().filter(|pool| pool.thread_num() > 1);
     let large = |springs: &SpringArrays| pool.is_some() && springs.len() >= PARALLEL_SPRINGS;
     let run = |item: QueryItem<'_, '_, PassData>, executor: &Executor| {
-        let (surface, _, mut points, mut springs, mut breaks, mut workspace) = item;
+        let (surface, _, mut points, mut springs, mut breaks, mut workspace, health) = item;
         let pass_item = Pass {
             surface,
             points: &mut points,
             springs: &mut springs,
             breaks: &mut breaks,
             workspace: &mut workspace,
+            health,
         };
         pass(pass_item, executor);
     };
@@ -177,17 +222,27 @@ pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>
             springs,
             breaks,
             workspace,
+            mut health,
         } = pass;
         let broken = &mut breaks.springs;
-        let fast = fast_grid(
-            &mut workspace.fast,
-            &surface.lattice,
-            &surface.params,
-            executor.bands(),
-        );
-        match fast {
-            Some(fast) => fast.spring_pass(points, springs, &surface.params, broken, executor),
-            None => step::accumulate_forces(points, springs, broken),
+        if uses_advance(&surface.params) {
+            // Any other scheme or substep setting: the whole checked step, here.
+            let params = &surface.params;
+            if let Err(divergence) = advance(points, springs, params, &mut workspace.scheme, broken)
+            {
+                health.divergence = Some(divergence);
+            }
+        } else {
+            let fast = fast_grid(
+                &mut workspace.fast,
+                &surface.lattice,
+                &surface.params,
+                executor.bands(),
+            );
+            match fast {
+                Some(fast) => fast.spring_pass(points, springs, &surface.params, broken, executor),
+                None => step::accumulate_forces(points, springs, broken),
+            }
         }
         breaks.midpoints.extend(breaks.springs.iter().map(|&i| {
             let [a, b] = springs.ends[i as usize];
@@ -203,8 +258,9 @@ pub(crate) fn shrink_rest_lengths(
     surfaces
         .par_iter_mut()
         .for_each(|(surface, control, mut springs)| {
-            let fused = fast_applies(&surface.params) && surface.lattice.grid_layout().is_some();
-            if control.stepping && !fused {
+            let params = &surface.params;
+            let fused = fast_applies(params) && surface.lattice.grid_layout().is_some();
+            if control.stepping && !fused && !uses_advance(params) {
                 step::shrink_rest_lengths(&mut springs, &surface.params);
             }
         });
@@ -219,6 +275,10 @@ pub(crate) fn integrate(mut surfaces: Query<PassData, Without<Sleeping>>) {
             workspace,
             ..
         } = pass;
+        if uses_advance(&surface.params) {
+            // Stepped whole in the force pass.
+            return;
+        }
         match workspace
             .fast
             .as_mut()
@@ -319,4 +379,97 @@ fn is_settled(points: &PointArrays, springs: &SpringArrays, settings: &SleepSett
             .zip(&springs.target_lengths)
             .zip(&springs.initial_lengths)
             .all(|((&l, &t), &l0)| (l - t).abs() <= settings.rest_tolerance * l0)
+}
+
+/// What [`check_health`] reads and writes of each surface.
+type HealthData = (
+    Entity,
+    Option<&'static Name>,
+    &'static MudSurface,
+    &'static mut SurfaceControl,
+    &'static mut SurfacePoints,
+    &'static SurfaceSprings,
+    &'static mut SurfaceBreaks,
+    &'static SurfaceWorkspace,
+    &'static mut SurfaceHealth,
+    &'static SurfaceClock,
+);
+
+/// Steps between two full checks (finite state and the energy bound) of a seed-scheme surface;
+/// in between, every step checks that positions and velocities are finite.
+const FULL_CHECK_EVERY: u64 = 16;
+
+/// Stops seed-scheme surfaces whose state turned non-finite or whose energy passed its bound,
+/// restoring their last good positions before anything else can read the bad ones, and reports
+/// every surface stopped this tick (by any scheme) as a warning and a [`SurfaceDiverged`]
+/// message.
+pub(crate) fn check_health(
+    mut surfaces: Query<HealthData, Without<Sleeping>>,
+    mut diverged: MessageWriter<SurfaceDiverged>,
+) {
+    for (
+        entity,
+        name,
+        surface,
+        mut control,
+        mut points,
+        springs,
+        mut breaks,
+        workspace,
+        mut health,
+        clock,
+    ) in &mut surfaces
+    {
+        let params = &surface.params;
+        if control.stepping && !uses_advance(params) && !health.is_stopped() {
+            let finite = all_finite(&points.positions) && all_finite(&points.velocities);
+            let bad = if !finite {
+                Some(DivergenceCause::NonFinite {
+                    what: "position or velocity",
+                    index: 0,
+                })
+            } else if (clock.steps + 1) % FULL_CHECK_EVERY == 0 {
+                check_state(&points, springs, params).err().map(|d| d.cause)
+            } else {
+                None
+            };
+            if let Some(cause) = bad {
+                // Undo the step: the positions it started from, at rest.
+                let previous = match workspace.fast.as_ref().filter(|_| fast_applies(params)) {
+                    Some(fast) => fast.previous_positions(),
+                    None => &workspace.last_good,
+                };
+                if previous.len() == points.positions.len() {
+                    points.positions.copy_from_slice(previous);
+                }
+                points.velocities.fill(Vec2::ZERO);
+                if !all_finite(&points.positions) {
+                    points
+                        .positions
+                        .copy_from_slice(surface.lattice.positions());
+                }
+                breaks.springs.clear();
+                breaks.midpoints.clear();
+                control.stepping = false;
+                health.divergence = Some(Divergence::diagnose(cause, &points, springs, params, 1));
+            }
+        }
+        if health.is_changed()
+            && let Some(divergence) = health.divergence()
+        {
+            let label = name.map_or_else(|| format!("{entity}"), |n| format!("{n} ({entity})"));
+            warn!("mud surface {label} stopped: {divergence}");
+            diverged.write(SurfaceDiverged {
+                surface: entity,
+                reason: divergence.to_string(),
+            });
+        }
+    }
+}
+
+/// `true` when every component is finite (one pass with no early exit, which vectorizes).
+fn all_finite(values: &[Vec2]) -> bool {
+    !values
+        .iter()
+        .fold(false, |bad, v| bad | !v.x.is_finite() | !v.y.is_finite())
 }

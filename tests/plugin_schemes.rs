@@ -1,0 +1,188 @@
+//! The plugin runs every scheme, stops a diverging surface before a NaN reaches its positions,
+//! reports it once, and keeps the rest of the world running.
+
+use bevy::prelude::*;
+use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+use bevy_mudcrack::model::{Scheme, Substeps};
+use bevy_mudcrack::plugin::{SurfaceDiverged, SurfaceHealth};
+use bevy_mudcrack::prelude::*;
+use bevy_mudcrack::{Surface, ValueRange};
+
+#[derive(Resource, Default)]
+struct Reports(Vec<SurfaceDiverged>);
+
+fn listen(mut reader: MessageReader<SurfaceDiverged>, mut reports: ResMut<Reports>) {
+    reports.0.extend(reader.read().cloned());
+}
+
+fn app() -> App {
+    let mut app = headless_app(MudcrackPlugin::default());
+    app.init_resource::<Reports>()
+        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Finish));
+    app
+}
+
+fn spawn(app: &mut App, n: usize, params: SimParams) -> Entity {
+    let lattice = Lattice::grid(n, n).build().unwrap();
+    app.world_mut()
+        .spawn(MudSurface::bundle(lattice, params).unwrap())
+        .id()
+}
+
+/// k = 1e4, m = 1: the stable step is about 0.008, so Δt = 0.08 is about 10× too long.
+fn stiff(substeps: Substeps) -> SimParams {
+    SimParams {
+        stiffness: ValueRange::constant(1e4),
+        dt: 0.08,
+        substeps,
+        ..SimParams::default()
+    }
+}
+
+fn health(app: &App, e: Entity) -> SurfaceHealth {
+    app.world().get::<SurfaceHealth>(e).unwrap().clone()
+}
+
+fn steps(app: &App, e: Entity) -> u64 {
+    app.world().get::<SurfaceClock>(e).unwrap().steps
+}
+
+#[test]
+fn a_step_ten_times_too_long_is_stopped_and_reported_once() {
+    let mut app = app();
+    let bad = spawn(&mut app, 20, stiff(Substeps::Fixed(1)));
+    let good = spawn(&mut app, 20, SimParams::default());
+    let start = app
+        .world()
+        .get::<SurfacePoints>(bad)
+        .unwrap()
+        .positions
+        .clone();
+    run_fixed_steps(&mut app, 50);
+
+    let h = health(&app, bad);
+    let reason = h.divergence().expect("stopped").to_string();
+    assert!(
+        reason.contains("stable step") && reason.contains("substeps auto"),
+        "{reason}"
+    );
+    assert_eq!(steps(&app, bad), 0, "refused before its first step");
+    assert_eq!(
+        app.world().get::<SurfacePoints>(bad).unwrap().positions,
+        start
+    );
+    let reports = &app.world().resource::<Reports>().0;
+    assert_eq!(reports.len(), 1, "reported once");
+    assert_eq!(reports[0].surface, bad);
+    assert_eq!(reports[0].reason, reason);
+    // The game and the other surface go on.
+    assert_eq!(steps(&app, good), 50);
+    assert!(!health(&app, good).is_stopped());
+
+    // New parameters run it again.
+    let mut surface = app.world_mut().get_mut::<MudSurface>(bad).unwrap();
+    let fixed = SimParams {
+        substeps: Substeps::Auto,
+        ..surface.params().clone()
+    };
+    surface.set_params(fixed).unwrap();
+    run_fixed_steps(&mut app, 20);
+    assert!(!health(&app, bad).is_stopped());
+    assert_eq!(steps(&app, bad), 20);
+}
+
+#[test]
+fn auto_substeps_run_the_stiff_surface_stably() {
+    let mut app = app();
+    let e = spawn(&mut app, 20, stiff(Substeps::Auto));
+    run_fixed_steps(&mut app, 100);
+    assert!(!health(&app, e).is_stopped());
+    assert_eq!(steps(&app, e), 100);
+    let points = app.world().get::<SurfacePoints>(e).unwrap();
+    assert!(points.positions.iter().all(|p| p.is_finite()));
+    assert!(app.world().resource::<Reports>().0.is_empty());
+}
+
+#[test]
+fn the_plugin_runs_each_scheme_as_the_model_does() {
+    for params in [
+        SimParams {
+            scheme: Scheme::Exact {
+                damping_per_second: 0.5,
+            },
+            ..SimParams::default()
+        },
+        SimParams {
+            scheme: Scheme::Quasistatic { tolerance: 1e-4 },
+            dt: 2.0,
+            ..SimParams::default()
+        },
+        SimParams {
+            substeps: Substeps::Fixed(3),
+            ..SimParams::default()
+        },
+    ] {
+        let mut app = app();
+        let e = spawn(&mut app, 16, params.clone());
+        run_fixed_steps(&mut app, 40);
+        let mut model =
+            Surface::new(Lattice::grid(16, 16).build().unwrap(), params.clone()).unwrap();
+        for _ in 0..40 {
+            model.try_step().unwrap();
+        }
+        let points = app.world().get::<SurfacePoints>(e).unwrap();
+        assert_eq!(
+            points.positions, model.points.positions,
+            "{:?}",
+            params.scheme
+        );
+        assert_eq!(
+            app.world().get::<SurfaceSprings>(e).unwrap().alive,
+            model.springs.alive
+        );
+        assert_eq!(steps(&app, e), 40);
+    }
+}
+
+#[test]
+fn a_state_turning_non_finite_is_undone_and_stopped() {
+    let mut app = app();
+    let e = spawn(&mut app, 24, SimParams::default());
+    run_fixed_steps(&mut app, 10);
+    // Something outside the model poisons a velocity.
+    app.world_mut()
+        .get_mut::<SurfacePoints>(e)
+        .unwrap()
+        .velocities[30]
+        .x = f32::NAN;
+    let before = app
+        .world()
+        .get::<SurfacePoints>(e)
+        .unwrap()
+        .positions
+        .clone();
+    run_fixed_steps(&mut app, 5);
+
+    let points = app.world().get::<SurfacePoints>(e).unwrap();
+    assert!(
+        points.positions.iter().all(|p| p.is_finite()),
+        "no NaN reaches positions"
+    );
+    assert_eq!(points.positions, before, "the bad step was undone");
+    assert!(health(&app, e).is_stopped());
+    assert_eq!(steps(&app, e), 10);
+    assert_eq!(app.world().resource::<Reports>().0.len(), 1);
+
+    // A reset runs it again.
+    app.world_mut()
+        .get_mut::<SurfaceControl>(e)
+        .unwrap()
+        .reset();
+    run_fixed_steps(&mut app, 3);
+    assert!(!health(&app, e).is_stopped());
+    assert_eq!(
+        steps(&app, e),
+        3,
+        "reset at the start of the first tick, then three steps"
+    );
+}
