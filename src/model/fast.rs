@@ -38,6 +38,34 @@ use super::surface::{PointArrays, SpringArrays};
 /// Velocity components below this magnitude are flushed to zero by the fast step.
 pub const VELOCITY_FLUSH: f32 = 1e-30;
 
+/// Implements [`BandJob`] for a job type with a `run_portable(self)` method: an AVX2 build of
+/// it where the CPU has AVX2 (the same operations, no FMA, so the same bits, with wider
+/// lanes), the portable build elsewhere.
+macro_rules! dispatch_by_cpu {
+    ($job:ident) => {
+        impl BandJob for $job<'_> {
+            fn run(self) {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    unsafe { self.run_avx2() };
+                    return;
+                }
+                self.run_portable();
+            }
+        }
+
+        impl $job<'_> {
+            /// [`BandJob::run`] compiled for AVX2.
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2")]
+            fn run_avx2(self) {
+                self.run_portable();
+            }
+        }
+    };
+}
+
 /// Runs a set of independent jobs, in any order and on any threads.
 ///
 /// [`Sequential`] runs them one after the other; the plugin runs them on Bevy's
@@ -329,27 +357,9 @@ pub struct SpringJob<'a> {
     lanes: [&'a mut [f32]; 4],
 }
 
-impl BandJob for SpringJob<'_> {
-    fn run(self) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            unsafe { self.run_avx2() };
-            return;
-        }
-        self.run_portable();
-    }
-}
+dispatch_by_cpu!(SpringJob);
 
 impl SpringJob<'_> {
-    /// [`BandJob::run`] compiled for AVX2: the same operations (no FMA), so the same bits,
-    /// eight lanes at a time.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn run_avx2(self) {
-        self.run_portable();
-    }
-
     /// The job's work, inlined into each instruction-set version.
     #[inline(always)]
     fn run_portable(self) {
@@ -575,27 +585,9 @@ struct Neighbours<'a> {
     diagonal: &'a [f32],
 }
 
-impl BandJob for PointJob<'_> {
-    fn run(self) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            unsafe { self.run_avx2() };
-            return;
-        }
-        self.run_portable();
-    }
-}
+dispatch_by_cpu!(PointJob);
 
 impl PointJob<'_> {
-    /// [`BandJob::run`] compiled for AVX2: the same operations (no FMA), so the same bits,
-    /// eight lanes at a time.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn run_avx2(self) {
-        self.run_portable();
-    }
-
     /// The job's work, inlined into each instruction-set version.
     #[inline(always)]
     fn run_portable(self) {
