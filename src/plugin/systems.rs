@@ -14,16 +14,15 @@ use bevy::log::warn;
 use bevy::math::{Vec2, Vec3};
 use bevy::transform::components::GlobalTransform;
 
-use super::components::{
-    MudSurface, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
-};
-use super::messages::SpringBroken;
 use bevy::ecs::query::QueryItem;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
 use super::SleepSettings;
-use super::components::{Sleeping, SurfaceHealth, SurfaceWorkspace};
-use super::messages::SurfaceDiverged;
+use super::components::{
+    MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
+    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+};
+use super::messages::{SpringBroken, SurfaceDiverged};
 use crate::model::fast::{BandExecutor, BandJob, Sequential};
 use crate::model::schemes::advance;
 use crate::model::stability::{Divergence, DivergenceCause, check_state, check_step, stable_step};
@@ -97,7 +96,7 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
         }
         let stepping = control.bypass_change_detection().begin_tick() && !health.is_stopped();
         control.bypass_change_detection().stepping = stepping;
-        if stepping && !uses_advance(&surface.params) && !fast_applies(&surface.params) {
+        if stepping && !uses_advance(&surface.params) && !runs_fast(&surface) {
             // The plain kernel overwrites positions in place: keep the last good ones.
             let workspace = workspace.bypass_change_detection();
             workspace.last_good.clone_from(&points.positions);
@@ -109,6 +108,11 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
 /// but the seed scheme with one substep, which runs the three passes).
 fn uses_advance(params: &SimParams) -> bool {
     params.scheme != Scheme::Seed || params.substeps != Substeps::Fixed(1)
+}
+
+/// `true` when the surface's seed step runs the fast kernel (asked for, and on a grid).
+fn runs_fast(surface: &MudSurface) -> bool {
+    fast_applies(&surface.params) && surface.lattice.grid_layout().is_some()
 }
 
 /// Surfaces with at least this many springs have their rows split across the compute pool;
@@ -259,8 +263,7 @@ pub(crate) fn shrink_rest_lengths(
         .par_iter_mut()
         .for_each(|(surface, control, mut springs)| {
             let params = &surface.params;
-            let fused = fast_applies(params) && surface.lattice.grid_layout().is_some();
-            if control.stepping && !fused && !uses_advance(params) {
+            if control.stepping && !runs_fast(surface) && !uses_advance(params) {
                 step::shrink_rest_lengths(&mut springs, &surface.params);
             }
         });
@@ -435,7 +438,7 @@ pub(crate) fn check_health(
             };
             if let Some(cause) = bad {
                 // Undo the step: the positions it started from, at rest.
-                let previous = match workspace.fast.as_ref().filter(|_| fast_applies(params)) {
+                let previous = match workspace.fast.as_ref().filter(|_| runs_fast(surface)) {
                     Some(fast) => fast.previous_positions(),
                     None => &workspace.last_good,
                 };
