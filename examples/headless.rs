@@ -95,7 +95,7 @@ struct Cli {
     /// at this Δt).
     #[arg(long)]
     damping_per_second: Option<f32>,
-    /// Threads of the compute pool that runs the simulation (default: one per core). Results
+    /// Threads of the compute pool that runs the simulation (default: Bevy's, 1 on 2 cores). Results
     /// are bit-identical at any count.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
