@@ -21,12 +21,16 @@ use bevy::MinimalPlugins;
 use bevy::app::{
     App, PluginGroup, PluginsState, TaskPoolOptions, TaskPoolPlugin, TaskPoolThreadAssignmentPolicy,
 };
+use bevy::ecs::schedule::{Schedules, SingleThreadedExecutor};
 use bevy::time::{Real, Time, TimeUpdateStrategy, Virtual};
 
 use crate::plugin::MudcrackPlugin;
 
 /// An [`App`] with `MinimalPlugins` and `plugin`, whose every [`App::update`] runs exactly one
 /// tick of the fixed clock (`TimeUpdateStrategy::FixedTimesteps(1)`), from the first update on.
+///
+/// Its schedules run on Bevy's single-threaded executor ([`single_threaded_schedules`]); the
+/// simulation still uses every thread of the compute pool inside its systems.
 pub fn headless_app(plugin: MudcrackPlugin) -> App {
     headless_app_with_threads(plugin, None)
 }
@@ -61,7 +65,27 @@ pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>)
     app.world_mut()
         .resource_mut::<Time<Virtual>>()
         .set_max_delta(Duration::from_secs(3600));
+    single_threaded_schedules(&mut app);
     app
+}
+
+/// Runs every schedule the app has on Bevy's [`SingleThreadedExecutor`]: its systems one after
+/// the other on the calling thread, instead of each one handed to a thread of the compute pool.
+///
+/// The simulation's systems form one chain, so the multi-threaded executor cannot run them side
+/// by side, and each hand-off to another thread and back costs a wake-up. With one 200×200
+/// surface that costs more than the step itself: the headless example measured 125 M spring
+/// updates/s with the multi-threaded executor against 302 M with this one (1 compute thread,
+/// the foundation flags). Surfaces still step in parallel, and large ones split their rows
+/// across the compute pool, inside the systems.
+///
+/// [`headless_app_with_threads`] calls it, and [`run_fixed_steps`] again on its first call, for
+/// schedules that plugins added in between.
+pub fn single_threaded_schedules(app: &mut App) {
+    let mut schedules = app.world_mut().resource_mut::<Schedules>();
+    for (_, schedule) in schedules.iter_mut() {
+        schedule.set_executor(SingleThreadedExecutor::new());
+    }
 }
 
 /// Threads of the compute pool the simulation runs on (1 before the pool exists).
@@ -77,6 +101,7 @@ pub fn run_fixed_steps(app: &mut App, n: u64) {
     if app.plugins_state() == PluginsState::Ready {
         app.finish();
         app.cleanup();
+        single_threaded_schedules(app);
     }
     for _ in 0..n {
         app.update();

@@ -103,7 +103,7 @@ fn bands_and_threads_do_not_change_a_bit() {
             fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &threads);
             all_breaks.extend_from_slice(&breaks);
         }
-        assert!(threads.0.load(Ordering::Relaxed) >= 300 * 2 * bands.min(37));
+        assert!(threads.0.load(Ordering::Relaxed) >= 300 * bands.min(37));
         assert_eq!(bits(&s), bits(&reference), "{bands} bands");
         assert_eq!(s.springs.alive, reference.springs.alive);
         assert_eq!(s.springs.broken, reference.springs.broken);

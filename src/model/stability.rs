@@ -556,6 +556,41 @@ pub fn check_state_with_bound(
     springs: &SpringArrays,
     bound: f64,
 ) -> Result<(), DivergenceCause> {
+    // One branch-free pass over each array; the exact cause is looked for only when it fails.
+    let mut bad = false;
+    let mut energy = [0.0f64; 4];
+    for (i, ((p, v), (&m, &fixed))) in points
+        .positions
+        .iter()
+        .zip(&points.velocities)
+        .zip(points.masses.iter().zip(&points.fixed))
+        .enumerate()
+    {
+        let free = !fixed;
+        bad |= free & !(p.is_finite() & v.is_finite());
+        let e = 0.5 * m as f64 * v.as_dvec2().length_squared();
+        energy[i % 4] += if free { e } else { 0.0 };
+    }
+    let dead_or_fine = springs
+        .rest_lengths
+        .iter()
+        .zip(&springs.alive)
+        .fold(true, |ok, (&l, &alive)| {
+            ok & (!alive | (l.is_finite() & (l > 0.0)))
+        });
+    let energy = (energy[0] + energy[1]) + (energy[2] + energy[3]);
+    if !bad && dead_or_fine && energy <= bound {
+        return Ok(());
+    }
+    check_state_slowly(points, springs, bound)
+}
+
+/// [`check_state_with_bound`] point by point and spring by spring, to name what failed.
+fn check_state_slowly(
+    points: &PointArrays,
+    springs: &SpringArrays,
+    bound: f64,
+) -> Result<(), DivergenceCause> {
     let mut energy = 0.0f64;
     for i in 0..points.len() {
         if points.fixed[i] {
@@ -672,6 +707,29 @@ pub fn check_step(params: &SimParams, stable: &StableStep) -> Result<u32, Diverg
         shrink_rate: params.shrink_rate,
         stable: *stable,
     })
+}
+
+/// [`check_step`] of the surface as it is now, as an error only: `Some` when its step is
+/// certainly unstable. Skips the power iteration (tens of passes over the springs) when the
+/// Gershgorin bound alone shows the step stable, as it does for every usual setting, so it is
+/// cheap enough to run whenever a surface is spawned or its parameters change.
+pub fn refuse_unstable_step(
+    points: &PointArrays,
+    springs: &SpringArrays,
+    params: &SimParams,
+) -> Option<Divergence> {
+    let n = substeps_of(params, None);
+    let bound_only = stable_step_with(points, springs, params, &mut PowerScratch::default(), 0);
+    let h = params.dt / n as f32;
+    let damping = substep_damping(bound_only.damping, n);
+    let shrink_ok = !matches!(params.scheme, Scheme::Seed) || params.shrink_rate * h < 2.0;
+    let certainly_stable = params.substeps != Substeps::Auto
+        && h <= crit_for(bound_only.lambda_bound, damping)
+        && shrink_ok;
+    if certainly_stable {
+        return None;
+    }
+    check_step(params, &stable_step(points, springs, params)).err()
 }
 
 /// Substeps a step uses under `params.substeps` (`Auto` needs the stable step; `None` counts 1).

@@ -104,6 +104,9 @@ pub struct SurfaceWorkspace {
     pub(crate) scheme: SchemeWorkspace,
     /// Positions before the current plain-kernel step, to restore if it diverges.
     pub(crate) last_good: Vec<Vec2>,
+    /// The surface's kinetic energy bound ([`energy_bound`](crate::model::stability::energy_bound)),
+    /// which only changes with its parameters; computed at its first full health check.
+    pub(crate) energy_bound: Option<f64>,
 }
 
 /// Whether a surface is still running or was stopped because its state diverged (or would

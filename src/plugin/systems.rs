@@ -25,7 +25,9 @@ use super::components::{
 use super::messages::{SpringBroken, SurfaceDiverged};
 use crate::model::fast::{BandExecutor, BandJob, Sequential};
 use crate::model::schemes::advance;
-use crate::model::stability::{Divergence, DivergenceCause, check_state, check_step, stable_step};
+use crate::model::stability::{
+    Divergence, DivergenceCause, check_state_with_bound, energy_bound, refuse_unstable_step,
+};
 use crate::model::surface::{fast_applies, fast_grid};
 use crate::model::{PointArrays, Scheme, SimParams, SpringArrays, Substeps, step};
 
@@ -86,9 +88,10 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
             // New state or parameters: forget cached figures, run again, and refuse up front
             // a seed step that is certainly unstable (the other schemes check every step).
             workspace.scheme.clear();
+            workspace.energy_bound = None;
             let params = &surface.params;
             let refused = (!uses_advance(params))
-                .then(|| check_step(params, &stable_step(&points, &springs, params)).err())
+                .then(|| refuse_unstable_step(&points, &springs, params))
                 .flatten();
             if refused.is_some() || health.is_stopped() {
                 health.divergence = refused;
@@ -216,8 +219,9 @@ fn for_each_stepping(
     }
 }
 
-/// Pass 1 on every stepping surface: forces, and springs past their limit break. The fast
-/// kernel also shrinks the rest lengths here (fused; the result is unchanged).
+/// Pass 1 on every stepping surface: forces, and springs past their limit break. A surface on
+/// the fast kernel takes its whole fused step here (forces, shrink and integration), as do the
+/// other schemes.
 pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>) {
     for_each_stepping(&mut surfaces, |pass, executor| {
         let Pass {
@@ -244,7 +248,8 @@ pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>
                 executor.bands(),
             );
             match fast {
-                Some(fast) => fast.spring_pass(points, springs, &surface.params, broken, executor),
+                // The whole fused step; the Shrink and Integrate passes skip this surface.
+                Some(fast) => fast.step(points, springs, &surface.params, broken, executor),
                 None => step::accumulate_forces(points, springs, broken),
             }
         }
@@ -269,28 +274,19 @@ pub(crate) fn shrink_rest_lengths(
         });
 }
 
-/// Pass 3 on every stepping surface: free points move, forces are cleared.
-pub(crate) fn integrate(mut surfaces: Query<PassData, Without<Sleeping>>) {
-    for_each_stepping(&mut surfaces, |pass, executor| {
-        let Pass {
-            surface,
-            points,
-            workspace,
-            ..
-        } = pass;
-        if uses_advance(&surface.params) {
-            // Stepped whole in the force pass.
-            return;
-        }
-        match workspace
-            .fast
-            .as_mut()
-            .filter(|_| fast_applies(&surface.params))
-        {
-            Some(fast) => fast.point_pass(points, &surface.params, executor),
-            None => step::integrate(points, &surface.params),
-        }
-    });
+/// Pass 3 on every stepping surface that runs the plain kernel: free points move, forces are
+/// cleared.
+pub(crate) fn integrate(
+    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfacePoints), Without<Sleeping>>,
+) {
+    surfaces
+        .par_iter_mut()
+        .for_each(|(surface, control, mut points)| {
+            let params = &surface.params;
+            if control.stepping && !runs_fast(surface) && !uses_advance(params) {
+                step::integrate(&mut points, params);
+            }
+        });
 }
 
 /// What [`finish_step`] reads and writes of each surface.
@@ -393,7 +389,7 @@ type HealthData = (
     &'static mut SurfacePoints,
     &'static SurfaceSprings,
     &'static mut SurfaceBreaks,
-    &'static SurfaceWorkspace,
+    &'static mut SurfaceWorkspace,
     &'static mut SurfaceHealth,
     &'static SurfaceClock,
 );
@@ -418,21 +414,28 @@ pub(crate) fn check_health(
         mut points,
         springs,
         mut breaks,
-        workspace,
+        mut workspace,
         mut health,
         clock,
     ) in &mut surfaces
     {
         let params = &surface.params;
         if control.stepping && !uses_advance(params) && !health.is_stopped() {
-            let finite = all_finite(&points.positions) && all_finite(&points.velocities);
+            let fast = workspace.fast.as_ref().filter(|_| runs_fast(surface));
+            let finite = match fast {
+                Some(fast) => fast.last_step_finite(),
+                None => all_finite(&points.positions) && all_finite(&points.velocities),
+            };
             let bad = if !finite {
                 Some(DivergenceCause::NonFinite {
                     what: "position or velocity",
                     index: 0,
                 })
             } else if (clock.steps + 1) % FULL_CHECK_EVERY == 0 {
-                check_state(&points, springs, params).err().map(|d| d.cause)
+                let bound = *workspace
+                    .energy_bound
+                    .get_or_insert_with(|| energy_bound(springs));
+                check_state_with_bound(&points, springs, bound).err()
             } else {
                 None
             };

@@ -1,0 +1,323 @@
+//! One band of rows of the fast step, fused: for each row, its springs' tensions, then its
+//! points' forces and integration, before moving on to the next row.
+//!
+//! A row's points need the tensions of the springs to the rows below and above, and those
+//! springs need the old positions of both rows. Walking the rows upwards, the springs between
+//! row `r` and `r + 1` are computed just before row `r`'s points and kept for row `r + 1`'s, so
+//! tensions and the x/y lanes of positions live in a few rows of scratch that stay in cache
+//! instead of arrays the size of the surface. New positions go to a second buffer, so every
+//! band reads the old positions of its neighbours' rows whatever has run before.
+//!
+//! The springs joining the last row of one band to the first row of the next are computed
+//! before the bands run ([`boundary`]) and read by both bands.
+
+use std::ops::Range;
+
+use glam::Vec2;
+
+use super::points::{Lanes, Neighbours, RowOut, point_row};
+use super::springs::{Ends, Rest, RunState, run_springs};
+use crate::model::lattice::GridLayout;
+
+/// The per-spring state of a range of springs, each slice starting at spring `first`.
+pub(super) struct SpringSlices<'a> {
+    pub first: usize,
+    pub rest_lengths: &'a mut [f32],
+    pub alive: &'a mut [bool],
+    pub target: &'a [f32],
+    pub stiffness: &'a [f32],
+    pub limit: &'a [f32],
+    /// Scratch for [`RunState::flags`], at least one row long.
+    pub flags: &'a mut [u8],
+}
+
+impl SpringSlices<'_> {
+    /// The state of springs `range` (global indices) and their tensions.
+    fn run<'t>(
+        &'t mut self,
+        range: Range<usize>,
+        tension: &'t mut [f32],
+    ) -> (RunState<'t>, &'t [f32]) {
+        let local = range.start - self.first..range.end - self.first;
+        (
+            RunState {
+                rest_lengths: &mut self.rest_lengths[local.clone()],
+                alive: &mut self.alive[local.clone()],
+                stiffness: &self.stiffness[local.clone()],
+                limit: &self.limit[local.clone()],
+                flags: &mut self.flags[..range.len()],
+                tension,
+            },
+            &self.target[local],
+        )
+    }
+}
+
+/// How rest lengths are read and shrunk this step.
+#[derive(Clone, Copy)]
+pub(super) enum RestMode {
+    /// `(L, L after the shrink)` shared by every spring.
+    Uniform(f32, f32),
+    /// Per spring, with shrink factor Δt·s.
+    PerSpring(f32),
+}
+
+impl RestMode {
+    fn with<'a>(self, target: &'a [f32]) -> Rest<'a> {
+        match self {
+            Self::Uniform(r, _) => Rest::Uniform(r),
+            Self::PerSpring(rate) => Rest::PerSpring(target, rate),
+        }
+    }
+}
+
+/// Scratch of one band, reused from step to step.
+#[derive(Clone, Debug, Default)]
+pub(super) struct BandScratch {
+    /// x and y lanes of three rows, row `r` in slot `r % 3`: `[x0, y0, x1, y1, x2, y2]`.
+    lanes: [Vec<f32>; 6],
+    /// Tensions of the springs of two rows (horizontals, verticals up, diagonals up: the
+    /// spring array's layout of one row), row `r` in slot `r % 2`.
+    tension: [Vec<f32>; 2],
+    /// Old velocity lanes of the row being integrated, then its new x, y, vx, vy.
+    old_velocity: [Vec<f32>; 2],
+    out: [Vec<f32>; 4],
+    /// Flags of springs breaking in one run.
+    pub flags: Vec<u8>,
+    /// Springs that broke in this band in the last step, in spring order.
+    pub breaks: Vec<u32>,
+    /// Whether every new position of the band in the last step was finite.
+    pub finite: bool,
+}
+
+impl BandScratch {
+    pub fn new(width: usize) -> Self {
+        let row = || vec![0.0; width];
+        Self {
+            lanes: std::array::from_fn(|_| row()),
+            tension: std::array::from_fn(|_| vec![0.0; 3 * width - 2]),
+            old_velocity: std::array::from_fn(|_| row()),
+            out: std::array::from_fn(|_| row()),
+            flags: vec![0; width],
+            breaks: Vec::new(),
+            finite: true,
+        }
+    }
+}
+
+/// Splits interleaved pairs into x and y lanes.
+#[inline(always)]
+pub(super) fn split_lanes(pairs: &[Vec2], xs: &mut [f32], ys: &mut [f32]) {
+    for ((x, y), p) in xs.iter_mut().zip(ys.iter_mut()).zip(pairs) {
+        (*x, *y) = (p.x, p.y);
+    }
+}
+
+/// `true` when every value is finite (no early exit, so it vectorizes).
+#[inline(always)]
+fn all_finite(values: &[f32]) -> bool {
+    values.iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
+/// Joins x and y lanes into interleaved pairs.
+#[inline(always)]
+fn join_lanes(xs: &[f32], ys: &[f32], pairs: &mut [Vec2]) {
+    for ((x, y), p) in xs.iter().zip(ys).zip(pairs.iter_mut()) {
+        *p = Vec2::new(*x, *y);
+    }
+}
+
+/// The springs from row `r` up to row `r + 1` (verticals, then diagonals, as stored), with
+/// both rows as lanes, into `tension` (`2w − 1` values). Even rows' diagonals lean left.
+#[inline(always)]
+pub(super) fn up_springs(
+    layout: GridLayout,
+    r: usize,
+    (row, up): (Lanes<'_>, Lanes<'_>),
+    springs: &mut SpringSlices<'_>,
+    rest: RestMode,
+    tension: &mut [f32],
+    breaks: &mut Vec<u32>,
+) {
+    let w = layout.width;
+    let (vertical, diagonal) = tension.split_at_mut(w);
+    let start = layout.vertical(r, 0);
+    let (state, target) = springs.run(start..start + w, vertical);
+    run_springs(Ends::of(row, up), state, rest.with(target), start, breaks);
+    if w < 2 {
+        return;
+    }
+    let start = layout.diagonal(r, 0);
+    let (a, b) = if r.is_multiple_of(2) {
+        (row.range(1..w), up.range(0..w - 1))
+    } else {
+        (row.range(0..w - 1), up.range(1..w))
+    };
+    let (state, target) = springs.run(start..start + w - 1, &mut diagonal[..w - 1]);
+    run_springs(Ends::of(a, b), state, rest.with(target), start, breaks);
+}
+
+/// The fused step of one band of rows.
+pub struct BandStep<'a> {
+    pub(super) layout: GridLayout,
+    pub(super) rows: Range<usize>,
+    /// Old positions of every point.
+    pub(super) positions: &'a [Vec2],
+    /// The band's rows of velocities (updated in place) and of new positions.
+    pub(super) velocities: &'a mut [Vec2],
+    pub(super) next: &'a mut [Vec2],
+    pub(super) masses: &'a [f32],
+    pub(super) fixed: &'a [bool],
+    /// The band's springs: from its first row's horizontals to its last row's horizontals.
+    pub(super) springs: SpringSlices<'a>,
+    /// Tensions of the springs from the row below the band to its first row, and from its last
+    /// row to the row above it (computed before the bands run), where those rows exist.
+    pub(super) below: Option<&'a [f32]>,
+    pub(super) above: Option<&'a [f32]>,
+    pub(super) rest: RestMode,
+    pub(super) scratch: &'a mut BandScratch,
+    pub(super) dt: f32,
+    pub(super) mu: f32,
+}
+
+super::dispatch_by_cpu!(BandStep);
+
+impl BandStep<'_> {
+    /// The job's work, inlined into each instruction-set version.
+    #[inline(always)]
+    fn run_portable(self) {
+        let BandStep {
+            layout,
+            rows,
+            positions,
+            velocities,
+            next,
+            masses,
+            fixed,
+            mut springs,
+            below,
+            above,
+            rest,
+            scratch,
+            dt,
+            mu,
+        } = self;
+        let (w, h) = (layout.width, layout.height);
+        let BandScratch {
+            lanes,
+            tension,
+            old_velocity,
+            out,
+            flags,
+            breaks,
+            finite,
+        } = scratch;
+        *finite = true;
+        springs.flags = &mut flags[..];
+        breaks.clear();
+        let band_start = rows.start * w;
+        let split = |lanes: &mut [Vec<f32>; 6], r: usize| {
+            let [x, y] = lanes_of(lanes, r % 3);
+            split_lanes(&positions[r * w..(r + 1) * w], x, y);
+        };
+        if rows.start > 0 {
+            split(lanes, rows.start - 1);
+        }
+        split(lanes, rows.start);
+        for r in rows.clone() {
+            let has_up = r + 1 < h;
+            if has_up {
+                split(lanes, r + 1);
+            }
+            let lane = |r: usize| {
+                let s = 2 * (r % 3);
+                Lanes {
+                    x: &lanes[s][..w],
+                    y: &lanes[s + 1][..w],
+                }
+            };
+            // This row's springs: horizontals, and the ones up to the next row.
+            let [t0, t1] = &mut *tension;
+            let (mine, previous) = if r.is_multiple_of(2) {
+                (t0, &*t1)
+            } else {
+                (t1, &*t0)
+            };
+            let (horizontal, up_buffer) = mine.split_at_mut(w - 1);
+            let start = layout.horizontal(r, 0);
+            let (state, target) = springs.run(start..start + w - 1, horizontal);
+            let row = lane(r);
+            let ends = Ends::of(row.range(0..w - 1), row.range(1..w));
+            run_springs(ends, state, rest.with(target), start, breaks);
+            let up_tension: &[f32] = match above {
+                _ if !has_up => &[],
+                Some(above) if r + 1 == rows.end => above,
+                _ => {
+                    let rows = (row, lane(r + 1));
+                    up_springs(layout, r, rows, &mut springs, rest, up_buffer, breaks);
+                    up_buffer
+                }
+            };
+            let down_tension: &[f32] = match below {
+                _ if r == 0 => &[],
+                Some(below) if r == rows.start => below,
+                _ => &previous[w - 1..],
+            };
+            // This row's points.
+            let up = has_up.then(|| neighbours(lane(r + 1), up_tension));
+            let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension));
+            let local = r * w - band_start;
+            let [ovx, ovy] = &mut *old_velocity;
+            split_lanes(&velocities[local..local + w], ovx, ovy);
+            let [nx, ny, nvx, nvy] = &mut *out;
+            let row_out = RowOut {
+                x: &mut nx[..w],
+                y: &mut ny[..w],
+                vx: &mut nvx[..w],
+                vy: &mut nvy[..w],
+                old_vx: &ovx[..w],
+                old_vy: &ovy[..w],
+                masses: &masses[r * w..(r + 1) * w],
+                fixed: &fixed[r * w..(r + 1) * w],
+                dt,
+                mu,
+            };
+            point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
+            *finite &= all_finite(&nx[..w]) & all_finite(&ny[..w]);
+            join_lanes(&nx[..w], &ny[..w], &mut next[local..local + w]);
+            join_lanes(&nvx[..w], &nvy[..w], &mut velocities[local..local + w]);
+        }
+        if let RestMode::Uniform(_, next) = rest {
+            // The shrink of every spring of the band, as one long fill.
+            springs.rest_lengths.fill(next);
+        }
+    }
+}
+
+impl<'a> Ends<'a> {
+    /// Springs from the points of `a` to those of `b`.
+    fn of(a: Lanes<'a>, b: Lanes<'a>) -> Self {
+        Self {
+            ax: a.x,
+            ay: a.y,
+            bx: b.x,
+            by: b.y,
+        }
+    }
+}
+
+/// A neighbour row and the tensions of the verticals and diagonals to it (`2w − 1`, as stored).
+fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32]) -> Neighbours<'a> {
+    let w = row.x.len();
+    Neighbours {
+        row,
+        vertical: &t[..w],
+        diagonal: &t[w..2 * w - 1],
+    }
+}
+
+/// Slot `slot` of the lane rows as `[x, y]`.
+fn lanes_of(lanes: &mut [Vec<f32>; 6], slot: usize) -> [&mut [f32]; 2] {
+    let (x, y) = lanes[2 * slot..2 * slot + 2].split_at_mut(1);
+    [&mut x[0][..], &mut y[0][..]]
+}

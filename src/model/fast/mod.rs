@@ -1,0 +1,337 @@
+//! The fast seed step for grid lattices: the same model, streamed row by row.
+//!
+//! On a grid every spring of one row and orientation joins two contiguous runs of points (see
+//! [`GridLayout`]), so the step can be written as loops over contiguous slices that LLVM turns
+//! into SIMD code, with no gather and no scatter. The rows are split into bands, and each band
+//! ([`band`]) walks its rows upwards doing, per row:
+//!
+//! 1. **Springs** ([`springs`]): for each spring of the row (its horizontals, and the ones up to
+//!    the next row), the strain test and breaking exactly as the model says, then the spring's
+//!    tension per unit length `t = k(ℓ − L)/ℓ` (zero for a dead spring), and the shrink of its
+//!    rest length (`L ← L + Δt·s·(αL0 − L)`: it does not depend on the forces, so fusing it
+//!    leaves the result unchanged).
+//! 2. **Points** ([`points`]): each point of the row sums `t·(x_n − x)` over its up to six
+//!    neighbours in a fixed order (left, right, up, up-diagonal, down, down-diagonal) and
+//!    integrates `v ← μ(v + Δt·F/m)`, `x ← x + Δt·v` into a second position buffer, which then
+//!    becomes the current one.
+//!
+//! Tensions and the x/y lanes of positions only ever exist for the few rows around the one
+//! being worked on, so they stay in cache: per step the kernel streams the points' positions,
+//! velocities and masses and the springs' stiffness, breaking strain, alive flags and rest
+//! lengths once each.
+//!
+//! Every value depends only on the state at the start of the step, and each spring's and
+//! point's arithmetic is fixed, so the result is bit-identical however the rows are split into
+//! bands and whatever the number of threads that runs them. The summation order differs from
+//! the plain passes in [`step`](super::step) (which add spring forces in spring order), so the
+//! two round differently; crack patterns amplify rounding, so they agree in distribution, not
+//! spring by spring.
+//!
+//! **Denormals.** A velocity component whose magnitude falls below [`VELOCITY_FLUSH`] after
+//! integration is set to zero. A settling surface decays its velocities geometrically; without
+//! the flush they would sink into the subnormal range, where x86 arithmetic is up to a hundred
+//! times slower, long before they stop mattering (1e-30 in model units is far below f32 rounding
+//! of any position).
+
+mod band;
+mod points;
+mod springs;
+
+use glam::Vec2;
+
+pub use band::BandStep;
+use band::{BandScratch, RestMode, SpringSlices, split_lanes, up_springs};
+use points::Lanes;
+
+use super::lattice::GridLayout;
+use super::params::SimParams;
+use super::surface::{PointArrays, SpringArrays};
+
+/// Velocity components below this magnitude are flushed to zero by the fast step.
+pub const VELOCITY_FLUSH: f32 = 1e-30;
+
+/// Implements [`BandJob`] for a job type with a `run_portable(self)` method: an AVX2 build of
+/// it where the CPU has AVX2 (the same operations, no FMA, so the same bits, with wider
+/// lanes), the portable build elsewhere.
+macro_rules! dispatch_by_cpu {
+    ($job:ident) => {
+        impl $crate::model::fast::BandJob for $job<'_> {
+            fn run(self) {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    unsafe { self.run_avx2() };
+                    return;
+                }
+                self.run_portable();
+            }
+        }
+
+        impl $job<'_> {
+            /// [`BandJob::run`](crate::model::fast::BandJob::run) compiled for AVX2.
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2")]
+            fn run_avx2(self) {
+                self.run_portable();
+            }
+        }
+    };
+}
+use dispatch_by_cpu;
+
+/// Runs a set of independent jobs, in any order and on any threads.
+///
+/// [`Sequential`] runs them one after the other; the plugin runs them on Bevy's
+/// `ComputeTaskPool`.
+pub trait BandExecutor {
+    /// Runs every job to completion before returning.
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>);
+}
+
+/// One job of a fast step: a band of rows.
+pub trait BandJob: Send {
+    /// Does the job's work.
+    fn run(self);
+}
+
+/// Runs jobs one after the other on the calling thread.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Sequential;
+
+impl BandExecutor for Sequential {
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        jobs.for_each(BandJob::run);
+    }
+}
+
+/// Workspace of the fast step for one grid surface.
+#[derive(Clone, Debug)]
+pub struct FastGrid {
+    layout: GridLayout,
+    /// Positions being written by the step; after it, the positions it started from.
+    next_positions: Vec<Vec2>,
+    /// Rows per band, and the number of bands asked for.
+    band_rows: usize,
+    requested_bands: usize,
+    /// Per band: its scratch rows and the springs that broke in it.
+    bands: Vec<BandScratch>,
+    /// Per boundary between two bands: the tensions of the springs across it, and those of
+    /// them that broke.
+    boundary_tension: Vec<Vec<f32>>,
+    boundary_breaks: Vec<Vec<u32>>,
+    /// x and y lanes of the two rows of a boundary, and flags of its breaking springs.
+    boundary_lanes: [Vec<f32>; 4],
+    boundary_flags: Vec<u8>,
+    /// `(L, αL0)` while every spring has the same rest length and target (always on a grid
+    /// whose parameters were not changed spring by spring): the springs then read one value
+    /// instead of two arrays. Checked against the arrays' first entries every step and
+    /// rescanned when they differ.
+    uniform_rest: Option<(f32, f32)>,
+}
+
+impl FastGrid {
+    /// A workspace for a grid of `layout`'s size, its rows split into `bands` bands (at least
+    /// 1; more bands than rows are merged).
+    pub fn new(layout: GridLayout, bands: usize) -> Self {
+        let (w, h) = (layout.width, layout.height);
+        let band_rows = h.div_ceil(bands.max(1)).max(1);
+        let band_count = h.div_ceil(band_rows).max(1);
+        let boundaries = band_count - 1;
+        Self {
+            layout,
+            next_positions: vec![Vec2::ZERO; w * h],
+            band_rows,
+            requested_bands: bands,
+            bands: (0..band_count).map(|_| BandScratch::new(w)).collect(),
+            boundary_tension: vec![vec![0.0; 2 * w - 1]; boundaries],
+            boundary_breaks: vec![Vec::new(); boundaries],
+            boundary_lanes: std::array::from_fn(|_| vec![0.0; w]),
+            boundary_flags: vec![0; w],
+            uniform_rest: None,
+        }
+    }
+
+    /// The grid's layout.
+    pub fn layout(&self) -> GridLayout {
+        self.layout
+    }
+
+    /// Number of bands the rows are split into (at most the number asked for).
+    pub fn bands(&self) -> usize {
+        self.bands.len()
+    }
+
+    /// Number of bands asked for at construction.
+    pub fn requested_bands(&self) -> usize {
+        self.requested_bands
+    }
+
+    /// The positions before the last step (its second buffer), to undo a step.
+    pub fn previous_positions(&self) -> &[Vec2] {
+        &self.next_positions
+    }
+
+    /// Whether every position the last step wrote is finite. A non-finite velocity makes its
+    /// point's new position non-finite in the same step (`x ← x + Δt·v`), so this covers both.
+    pub fn last_step_finite(&self) -> bool {
+        self.bands.iter().all(|band| band.finite)
+    }
+
+    /// Rows of band `i`.
+    fn band(&self, i: usize) -> std::ops::Range<usize> {
+        i * self.band_rows..((i + 1) * self.band_rows).min(self.layout.height)
+    }
+
+    /// One whole step. Indices of springs that broke are pushed onto `broken` in spring order.
+    pub fn step(
+        &mut self,
+        points: &mut PointArrays,
+        springs: &mut SpringArrays,
+        params: &SimParams,
+        broken: &mut Vec<u32>,
+        executor: &impl BandExecutor,
+    ) {
+        self.uniform_rest = uniform_rest(self.uniform_rest, springs);
+        let rate = params.dt * params.shrink_rate;
+        let rest = match self.uniform_rest {
+            Some((r, target)) => RestMode::Uniform(r, r + rate * (target - r)),
+            None => RestMode::PerSpring(rate),
+        };
+        self.boundaries(&points.positions, springs, rest);
+        self.run_bands(points, springs, params, rest, executor);
+        if let RestMode::Uniform(_, next) = rest
+            && let Some((r, _)) = &mut self.uniform_rest
+        {
+            *r = next;
+        }
+        for (i, band) in self.bands.iter().enumerate() {
+            springs.broken += band.breaks.len();
+            broken.extend_from_slice(&band.breaks);
+            if let Some(across) = self.boundary_breaks.get(i) {
+                springs.broken += across.len();
+                broken.extend_from_slice(across);
+            }
+        }
+        std::mem::swap(&mut points.positions, &mut self.next_positions);
+    }
+
+    /// The springs across each boundary between two bands, one after the other.
+    fn boundaries(&mut self, positions: &[Vec2], springs: &mut SpringArrays, rest: RestMode) {
+        let (w, layout) = (self.layout.width, self.layout);
+        for b in 0..self.boundary_tension.len() {
+            let r = self.band(b).end - 1;
+            let [x0, y0, x1, y1] = &mut self.boundary_lanes;
+            split_lanes(&positions[r * w..(r + 1) * w], x0, y0);
+            split_lanes(&positions[(r + 1) * w..(r + 2) * w], x1, y1);
+            let mut slices = SpringSlices {
+                first: 0,
+                rest_lengths: &mut springs.rest_lengths,
+                alive: &mut springs.alive,
+                target: &springs.target_lengths,
+                stiffness: &springs.stiffness,
+                limit: &springs.breaking_strain,
+                flags: &mut self.boundary_flags,
+            };
+            let breaks = &mut self.boundary_breaks[b];
+            breaks.clear();
+            let rows = (Lanes { x: x0, y: y0 }, Lanes { x: x1, y: y1 });
+            let tension = &mut self.boundary_tension[b];
+            up_springs(layout, r, rows, &mut slices, rest, tension, breaks);
+            if let RestMode::Uniform(_, next) = rest {
+                let start = layout.vertical(r, 0);
+                springs.rest_lengths[start..start + 2 * w - 1].fill(next);
+            }
+        }
+    }
+
+    /// Every band's fused rows, on `executor`.
+    fn run_bands(
+        &mut self,
+        points: &mut PointArrays,
+        springs: &mut SpringArrays,
+        params: &SimParams,
+        rest: RestMode,
+        executor: &impl BandExecutor,
+    ) {
+        let layout = self.layout;
+        let (w, h) = (layout.width, layout.height);
+        let (band_rows, band_count) = (self.band_rows, self.bands.len());
+        let total = springs.len();
+        let mut rest_lengths = &mut springs.rest_lengths[..total];
+        let mut alive = &mut springs.alive[..total];
+        let (mut target, mut stiffness) = (&springs.target_lengths[..], &springs.stiffness[..]);
+        let mut limit = &springs.breaking_strain[..];
+        let mut velocities = &mut points.velocities[..];
+        let mut next = &mut self.next_positions[..];
+        let positions = &points.positions[..];
+        let (masses, fixed) = (&points.masses[..], &points.fixed[..]);
+        let boundary = &self.boundary_tension;
+        let mut scratch = self.bands.iter_mut();
+        let jobs = (0..band_count).map(|i| {
+            let rows = i * band_rows..((i + 1) * band_rows).min(h);
+            let last = rows.end - 1;
+            let first = layout.row_start(rows.start);
+            let end = layout.row_start(last) + w - 1;
+            let skip = if rows.end < h { 2 * w - 1 } else { 0 };
+            // The band's springs, then (skipped) those across the boundary above it.
+            let (n, m) = (end - first, end - first + skip);
+            let springs = SpringSlices {
+                first,
+                rest_lengths: &mut take_mut(&mut rest_lengths, m)[..n],
+                alive: &mut take_mut(&mut alive, m)[..n],
+                target: &take(&mut target, m)[..n],
+                stiffness: &take(&mut stiffness, m)[..n],
+                limit: &take(&mut limit, m)[..n],
+                // Set to the band's scratch when it runs.
+                flags: &mut [],
+            };
+            let points = rows.len() * w;
+            BandStep {
+                layout,
+                rows,
+                positions,
+                velocities: take_mut(&mut velocities, points),
+                next: take_mut(&mut next, points),
+                masses,
+                fixed,
+                springs,
+                below: i.checked_sub(1).map(|b| &boundary[b][..]),
+                above: boundary.get(i).map(|b| &b[..]),
+                rest,
+                scratch: scratch.next().expect("one scratch per band"),
+                dt: params.dt,
+                mu: params.damping,
+            }
+        });
+        executor.run_all(jobs);
+    }
+}
+
+/// The first `n` items of `s`, leaving `s` the rest.
+fn take_mut<'a, T>(s: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+    let (head, tail) = std::mem::take(s).split_at_mut(n);
+    *s = tail;
+    head
+}
+
+/// The first `n` items of `s`, leaving `s` the rest.
+fn take<'a, T>(s: &mut &'a [T], n: usize) -> &'a [T] {
+    let (head, tail) = s.split_at(n);
+    *s = tail;
+    head
+}
+
+/// Whether every spring shares one rest length and one target, as `(L, αL0)`: trusted while
+/// the arrays' first entries still match `known`, else checked over every spring.
+fn uniform_rest(known: Option<(f32, f32)>, springs: &SpringArrays) -> Option<(f32, f32)> {
+    let first = (
+        *springs.rest_lengths.first()?,
+        *springs.target_lengths.first()?,
+    );
+    if known == Some(first) {
+        return known;
+    }
+    let same = springs.rest_lengths.iter().all(|&r| r == first.0)
+        && springs.target_lengths.iter().all(|&t| t == first.1);
+    same.then_some(first)
+}
