@@ -2,11 +2,16 @@
 //! Markdown table (and one JSON object per row on stderr).
 //!
 //! ```text
-//! cargo run --release --no-default-features --example perf_table [-- --quick]
+//! cargo build --release --no-default-features --examples
+//! target/release/examples/perf_table [--quick]
 //! ```
 //!
-//! Every case is timed several times, the cases interleaved (A B C A B C …), and the fastest
-//! repeat of each is kept, so a noisy shared machine slows all of them alike.
+//! The throughput rows run the headless example (`headless`, next to this program) with the
+//! foundation flags and read its `wall_seconds`, one process per run: Bevy's compute pool is
+//! made once per process, so a thread count can only be chosen in a fresh one. The baseline
+//! runs in this process, on the same steps. Every case is timed several times, the cases
+//! interleaved (A B C A B C …), and the fastest repeat of each is kept, so a noisy shared
+//! machine slows all of them alike.
 
 #[path = "../benches/aos_baseline.rs"]
 #[allow(dead_code, missing_docs)]
@@ -54,22 +59,64 @@ fn best_of(repeats: usize, cases: &mut [&mut dyn FnMut() -> Duration]) -> Vec<f6
     best
 }
 
-/// Wall time of `steps` fixed steps of one surface through the plugin, as the headless
-/// example runs it.
-fn plugin_run(n: usize, steps: u64, kernel: Kernel, threads: usize) -> Duration {
-    let mut app = headless_app_with_threads(MudcrackPlugin::default(), Some(threads));
-    app.world_mut()
-        .spawn(MudSurface::bundle(grid(n), foundation(kernel)).unwrap());
-    run_fixed_steps(&mut app, 1);
-    let start = Instant::now();
-    run_fixed_steps(&mut app, steps);
-    start.elapsed()
+/// The foundation issue's flags, as the headless example takes them.
+const FOUNDATION_FLAGS: &[&str] = &[
+    "--seed",
+    "1",
+    "--dt",
+    "0.05",
+    "--alpha",
+    "0.7",
+    "--damping",
+    "0.99",
+    "--shrink-rate",
+    "0.1",
+    "--k-min",
+    "0.5",
+    "--k-max",
+    "1.5",
+    "--strain-min",
+    "0.05",
+    "--strain-max",
+    "0.1",
+    "--mass",
+    "1",
+    "--spacing",
+    "1",
+    "--fixed",
+    "rim",
+];
+
+/// The headless example's `wall_seconds` for `steps` steps of an `n`×`n` surface.
+fn headless_run(n: usize, steps: u64, kernel: &str, threads: usize) -> Duration {
+    let exe = std::env::current_exe().expect("own path");
+    let headless = exe.with_file_name(format!("headless{}", std::env::consts::EXE_SUFFIX));
+    let (n, steps, threads) = (n.to_string(), steps.to_string(), threads.to_string());
+    let output = std::process::Command::new(&headless)
+        .args(FOUNDATION_FLAGS)
+        .args(["--width", &n, "--height", &n, "--steps", &steps])
+        .args(["--kernel", kernel, "--threads", &threads])
+        .output()
+        .unwrap_or_else(|e| {
+            panic!(
+                "cannot run {} ({e}): build it first with \
+                 `cargo build --release --no-default-features --examples`",
+                headless.display()
+            )
+        });
+    assert!(output.status.success(), "headless failed: {output:?}");
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).expect("headless JSON");
+    assert_eq!(
+        json["threads"],
+        threads.parse::<u64>().unwrap(),
+        "thread count taken"
+    );
+    Duration::from_secs_f64(json["wall_seconds"].as_f64().expect("wall_seconds"))
 }
 
 fn aos_run(n: usize, steps: u64) -> Duration {
     let surface = Surface::new(grid(n), foundation(Kernel::Plain)).unwrap();
     let mut aos = AosSurface::from_surface(&surface);
-    aos.step();
     let start = Instant::now();
     for _ in 0..steps {
         aos.step();
@@ -87,7 +134,7 @@ fn per_update(app: &mut App, updates: u64) -> Duration {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 100) };
+    let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
     let mut row = |name: String, value: f64, target: &str| {
         eprintln!(
@@ -99,13 +146,14 @@ fn main() {
 
     for (n, steps) in [(200usize, steps_small), (1000, steps_large)] {
         let springs = Lattice::grid_spring_count(n, n).unwrap() as f64;
+        let repeats = if n == 1000 { repeats.min(2) } else { repeats };
         let t = best_of(
             repeats,
             &mut [
                 &mut || aos_run(n, steps),
-                &mut || plugin_run(n, steps, Kernel::Plain, 1),
-                &mut || plugin_run(n, steps, Kernel::Fast, 1),
-                &mut || plugin_run(n, steps, Kernel::Fast, 2),
+                &mut || headless_run(n, steps, "plain", 1),
+                &mut || headless_run(n, steps, "fast", 1),
+                &mut || headless_run(n, steps, "fast", 2),
             ],
         );
         let rate = |t: f64| springs * steps as f64 / t / 1e6;

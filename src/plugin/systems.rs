@@ -122,16 +122,22 @@ fn runs_fast(surface: &MudSurface) -> bool {
 /// smaller ones run whole, many at a time.
 pub const PARALLEL_SPRINGS: usize = 32_768;
 
-/// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band, the calling thread
-/// helping.
+/// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band: the first on the calling
+/// thread, which needs no wake-up, the others on the pool's threads (the calling thread helps
+/// with them once its own is done).
 #[derive(Clone, Copy)]
 pub struct TaskPoolExecutor<'a>(pub &'a TaskPool);
 
 impl BandExecutor for TaskPoolExecutor<'_> {
     fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
         self.0.scope(|scope| {
+            let mut jobs = jobs;
+            let own = jobs.next();
             for job in jobs {
                 scope.spawn(async move { job.run() });
+            }
+            if let Some(job) = own {
+                scope.spawn_on_scope(async move { job.run() });
             }
         });
     }

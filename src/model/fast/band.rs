@@ -113,6 +113,31 @@ pub(super) fn split_lanes(pairs: &[Vec2], xs: &mut [f32], ys: &mut [f32]) {
     }
 }
 
+/// Sets every value of `values` to `value` with non-temporal stores on x86-64, which write
+/// memory without first reading each cache line in (the kernel never reads these values back).
+fn fill_streaming(values: &mut [f32], value: f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{__m128, _mm_set1_ps, _mm_sfence, _mm_stream_ps};
+        // SAFETY: `__m128` is four `f32`s, valid for any bits; `align_to_mut` only hands out
+        // the aligned middle as `__m128`s.
+        let (head, body, tail) = unsafe { values.align_to_mut::<__m128>() };
+        head.fill(value);
+        tail.fill(value);
+        // SAFETY: SSE is part of x86-64; each `chunk` is an aligned, writable `__m128`. The
+        // fence orders the streaming stores before whatever the thread writes next.
+        unsafe {
+            let v = _mm_set1_ps(value);
+            for chunk in body {
+                _mm_stream_ps(std::ptr::from_mut(chunk).cast(), v);
+            }
+            _mm_sfence();
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    values.fill(value);
+}
+
 /// `true` when every value is finite (no early exit, so it vectorizes).
 #[inline(always)]
 fn all_finite(values: &[f32]) -> bool {
@@ -289,7 +314,7 @@ impl BandStep<'_> {
         }
         if let RestMode::Uniform(_, next) = rest {
             // The shrink of every spring of the band, as one long fill.
-            springs.rest_lengths.fill(next);
+            fill_streaming(springs.rest_lengths, next);
         }
     }
 }

@@ -50,13 +50,19 @@ use super::surface::{PointArrays, SpringArrays};
 /// Velocity components below this magnitude are flushed to zero by the fast step.
 pub const VELOCITY_FLUSH: f32 = 1e-30;
 
-/// Implements [`BandJob`] for a job type with a `run_portable(self)` method: an AVX2 build of
-/// it where the CPU has AVX2 (the same operations, no FMA, so the same bits, with wider
-/// lanes), the portable build elsewhere.
+/// Implements [`BandJob`] for a job type with a `run_portable(self)` method: an AVX-512 or AVX2
+/// build of it where the CPU has them (the same operations, no FMA, so the same bits, with
+/// wider lanes), the portable build elsewhere.
 macro_rules! dispatch_by_cpu {
     ($job:ident) => {
         impl $crate::model::fast::BandJob for $job<'_> {
             fn run(self) {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has AVX-512F, checked just above.
+                    unsafe { self.run_avx512() };
+                    return;
+                }
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!("avx2") {
                     // SAFETY: the CPU has AVX2, checked just above.
@@ -72,6 +78,13 @@ macro_rules! dispatch_by_cpu {
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx2")]
             fn run_avx2(self) {
+                self.run_portable();
+            }
+
+            /// [`BandJob::run`](crate::model::fast::BandJob::run) compiled for AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f")]
+            fn run_avx512(self) {
                 self.run_portable();
             }
         }

@@ -1,6 +1,8 @@
 //! The spring half of the fast step: tensions, breaking and shrink of one contiguous run of
 //! springs whose ends lie in x/y lanes.
 
+use std::ops::Range;
+
 /// The rest lengths of a run of springs.
 #[derive(Clone, Copy)]
 pub(super) enum Rest<'a> {
@@ -33,15 +35,19 @@ pub(super) struct RunState<'a> {
 
 /// One spring from `a` to `a + (dx, dy)` at rest length `r`: its tension per unit length
 /// `k(ℓ − L)/ℓ` (0 when it is dead, breaks now, or has zero length), and whether it breaks now
-/// (alive, and its strain `(ℓ − L)/L` at least `limit`), exactly as the model computes them.
+/// (alive, and its strain `(ℓ − L)/L` at least `limit`).
+///
+/// The strain test is written `ℓ − L ≥ ε_T·L` (the same for `L > 0`), which costs a product
+/// instead of a division; the two can round differently when the strain is within an ulp of
+/// `ε_T`, like the kernel's summation order (see the module docs).
 #[inline(always)]
 pub(super) fn tension_of(dx: f32, dy: f32, r: f32, k: f32, limit: f32, alive: bool) -> (f32, bool) {
     let l = (dx * dx + dy * dy).sqrt();
-    let strain = (l - r) / r;
-    let breaks = alive & (strain >= limit);
+    let stretch = l - r;
+    let breaks = alive & (stretch >= limit * r);
     let live = alive & !breaks;
     let t = if live & (l > 0.0) {
-        k * (l - r) / l
+        k * stretch / l
     } else {
         0.0
     };
@@ -63,41 +69,86 @@ pub(super) fn run_springs(
     first: usize,
     breaks: &mut Vec<u32>,
 ) {
+    let n = state.tension.len();
     let any = match rest {
-        Rest::Uniform(r) => spring_loop::<false>(&ends, &mut state, r, &[], 0.0),
-        Rest::PerSpring(target, rate) => spring_loop::<true>(&ends, &mut state, 0.0, target, rate),
+        Rest::Uniform(r) => {
+            // The vectorized loop over whole chunks, then the last CHUNK springs again as one
+            // more (their results depend only on inputs the loop does not write).
+            let (main, tail) = split_for_tail(n);
+            let mut any = spring_loop::<false>(&ends, &mut state, main, r, &[], 0.0);
+            if let Some(tail) = tail {
+                any |= spring_loop::<false>(&ends, &mut state, tail, r, &[], 0.0);
+            }
+            any
+        }
+        Rest::PerSpring(target, rate) => {
+            spring_loop::<true>(&ends, &mut state, 0..n, 0.0, target, rate)
+        }
     };
     if any {
-        let broke = state.flags.iter().enumerate().filter(|&(_, &f)| f != 0);
-        breaks.extend(broke.map(|(i, _)| (first + i) as u32));
+        // Chunks with no flag set are skipped with one vectorized test each.
+        for (c, chunk) in state.flags.chunks(32).enumerate() {
+            if chunk.iter().fold(0, |any, &f| any | f) != 0 {
+                for (i, _) in chunk.iter().enumerate().filter(|&(_, &f)| f != 0) {
+                    let i = 32 * c + i;
+                    state.alive[i] = false;
+                    breaks.push((first + i) as u32);
+                }
+            }
+        }
     }
 }
 
-/// The loop of [`run_springs`], built once for a uniform rest length `uniform` and once
-/// (`PER_SPRING`) for per-spring rest lengths that shrink towards `target` by `rate`; each
-/// build is one branch-free loop. Returns whether any spring broke.
+/// Values per chunk of the vectorized loops: one AVX-512 vector, two AVX2 ones, four SSE ones.
+pub(super) const CHUNK: usize = 16;
+
+/// Splits `0..n` into the whole chunks `0..n − n % CHUNK`, which a vectorized loop covers with
+/// no scalar remainder, and, when there is a remainder and `n ≥ CHUNK`, the last `CHUNK`
+/// indices `n − CHUNK..n`: a loop of constant length, which compiles to straight vector code.
+/// Indices in both are computed twice, so the loop's results must depend only on inputs it does
+/// not write. Below `CHUNK` the whole range is the first part.
+#[inline(always)]
+pub(super) fn split_for_tail(n: usize) -> (Range<usize>, Option<Range<usize>>) {
+    if n < CHUNK || n.is_multiple_of(CHUNK) {
+        (0..n, None)
+    } else {
+        (0..n - n % CHUNK, Some(n - CHUNK..n))
+    }
+}
+
+/// The loop of [`run_springs`] over springs `range`, built once for a uniform rest length
+/// `uniform` and once (`PER_SPRING`) for per-spring rest lengths that shrink towards `target`
+/// by `rate`; each build is one branch-free loop. It reads the alive flags and writes the
+/// tensions and break flags (and per-spring rest lengths). Returns whether any spring broke.
 #[inline(always)]
 fn spring_loop<const PER_SPRING: bool>(
     ends: &Ends<'_>,
     state: &mut RunState<'_>,
+    range: Range<usize>,
     uniform: f32,
     target: &[f32],
     rate: f32,
 ) -> bool {
-    let n = state.tension.len();
-    let (ax, ay, bx, by) = (&ends.ax[..n], &ends.ay[..n], &ends.bx[..n], &ends.by[..n]);
-    let (stiffness, limit) = (&state.stiffness[..n], &state.limit[..n]);
-    let (alive, tension) = (&mut state.alive[..n], &mut state.tension[..n]);
-    let flags = &mut state.flags[..n];
-    let rest_lengths = &mut state.rest_lengths[..n];
-    let target = &target[..if PER_SPRING { n } else { 0 }];
+    let r = range;
+    let (ax, ay, bx, by) = (&ends.ax[r.clone()], &ends.ay[r.clone()], &ends.bx[r.clone()], &ends.by[r.clone()]);
+    let (stiffness, limit) = (&state.stiffness[r.clone()], &state.limit[r.clone()]);
+    let (alive, tension) = (&state.alive[r.clone()], &mut state.tension[r.clone()]);
+    let flags = &mut state.flags[r.clone()];
+    let n = tension.len();
+    let (ax, ay, bx, by) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
+    let (stiffness, limit, alive, flags) = (&stiffness[..n], &limit[..n], &alive[..n], &mut flags[..n]);
+    let (rest_lengths, target) = if PER_SPRING {
+        (&mut state.rest_lengths[r.clone()], &target[r])
+    } else {
+        (&mut [][..], &[][..])
+    };
+    let (rest_lengths, target) = (&mut rest_lengths[..if PER_SPRING { n } else { 0 }], &target[..if PER_SPRING { n } else { 0 }]);
     let mut any = false;
     for i in 0..n {
         let r = if PER_SPRING { rest_lengths[i] } else { uniform };
         let (dx, dy) = (bx[i] - ax[i], by[i] - ay[i]);
         let (t, b) = tension_of(dx, dy, r, stiffness[i], limit[i], alive[i]);
         tension[i] = t;
-        alive[i] &= !b;
         flags[i] = b as u8;
         any |= b;
         if PER_SPRING {
