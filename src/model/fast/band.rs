@@ -74,10 +74,12 @@ impl RestMode {
 /// Scratch of one band, reused from step to step.
 #[derive(Clone, Debug, Default)]
 pub(super) struct BandScratch {
-    /// x and y lanes of three rows, row `r` in slot `r % 3`: `[x0, y0, x1, y1, x2, y2]`.
+    /// x and y lanes of three rows, row `r` in slot `r % 3`: `[x0, y0, x1, y1, x2, y2]`, each
+    /// with a ghost column on both sides (see [`points`](super::points)).
     lanes: [Vec<f32>; 6],
-    /// Tensions of the springs of two rows (horizontals, verticals up, diagonals up: the
-    /// spring array's layout of one row), row `r` in slot `r % 2`.
+    /// Tensions of the springs of two rows, row `r` in slot `r % 2`: its horizontals (`w + 1`,
+    /// spring `c` at `c + 1`, zeros at the ends), then the springs up to the next row (see
+    /// [`up_springs`]).
     tension: [Vec<f32>; 2],
     /// Old velocity lanes of the row being integrated, then its new x, y, vx, vy.
     old_velocity: [Vec<f32>; 2],
@@ -94,8 +96,8 @@ impl BandScratch {
     pub fn new(width: usize) -> Self {
         let row = || vec![0.0; width];
         Self {
-            lanes: std::array::from_fn(|_| row()),
-            tension: std::array::from_fn(|_| vec![0.0; 3 * width - 2]),
+            lanes: std::array::from_fn(|_| vec![0.0; width + 2]),
+            tension: std::array::from_fn(|_| vec![0.0; 3 * width + 2]),
             old_velocity: std::array::from_fn(|_| row()),
             out: std::array::from_fn(|_| row()),
             flags: vec![0; width],
@@ -152,8 +154,9 @@ fn join_lanes(xs: &[f32], ys: &[f32], pairs: &mut [Vec2]) {
     }
 }
 
-/// The springs from row `r` up to row `r + 1` (verticals, then diagonals, as stored), with
-/// both rows as lanes, into `tension` (`2w − 1` values). Even rows' diagonals lean left.
+/// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
+/// included), into `tension` (`2w + 1` values: the `w` verticals, then the diagonals with a
+/// zero at each end, diagonal `j` at `w + 1 + j`). Even rows' diagonals lean left.
 #[inline(always)]
 pub(super) fn up_springs(
     layout: GridLayout,
@@ -168,17 +171,19 @@ pub(super) fn up_springs(
     let (vertical, diagonal) = tension.split_at_mut(w);
     let start = layout.vertical(r, 0);
     let (state, target) = springs.run(start..start + w, vertical);
-    run_springs(Ends::of(row, up), state, rest.with(target), start, breaks);
+    let ends = Ends::of(row.range(1..w + 1), up.range(1..w + 1));
+    run_springs(ends, state, rest.with(target), start, breaks);
     if w < 2 {
         return;
     }
     let start = layout.diagonal(r, 0);
+    // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
     let (a, b) = if r.is_multiple_of(2) {
-        (row.range(1..w), up.range(0..w - 1))
+        (row.range(2..w + 1), up.range(1..w))
     } else {
-        (row.range(0..w - 1), up.range(1..w))
+        (row.range(1..w), up.range(2..w + 1))
     };
-    let (state, target) = springs.run(start..start + w - 1, &mut diagonal[..w - 1]);
+    let (state, target) = springs.run(start..start + w - 1, &mut diagonal[1..w]);
     run_springs(Ends::of(a, b), state, rest.with(target), start, breaks);
 }
 
@@ -243,7 +248,7 @@ impl BandStep<'_> {
         let band_start = rows.start * w;
         let split = |lanes: &mut [Vec<f32>; 6], r: usize| {
             let [x, y] = lanes_of(lanes, r % 3);
-            split_lanes(&positions[r * w..(r + 1) * w], x, y);
+            split_lanes(&positions[r * w..(r + 1) * w], &mut x[1..], &mut y[1..]);
         };
         if rows.start > 0 {
             split(lanes, rows.start - 1);
@@ -257,8 +262,8 @@ impl BandStep<'_> {
             let lane = |r: usize| {
                 let s = 2 * (r % 3);
                 Lanes {
-                    x: &lanes[s][..w],
-                    y: &lanes[s + 1][..w],
+                    x: &lanes[s][..w + 2],
+                    y: &lanes[s + 1][..w + 2],
                 }
             };
             // This row's springs: horizontals, and the ones up to the next row.
@@ -268,11 +273,11 @@ impl BandStep<'_> {
             } else {
                 (t1, &*t0)
             };
-            let (horizontal, up_buffer) = mine.split_at_mut(w - 1);
+            let (horizontal, up_buffer) = mine.split_at_mut(w + 1);
             let start = layout.horizontal(r, 0);
-            let (state, target) = springs.run(start..start + w - 1, horizontal);
+            let (state, target) = springs.run(start..start + w - 1, &mut horizontal[1..w]);
             let row = lane(r);
-            let ends = Ends::of(row.range(0..w - 1), row.range(1..w));
+            let ends = Ends::of(row.range(1..w), row.range(2..w + 1));
             run_springs(ends, state, rest.with(target), start, breaks);
             let up_tension: &[f32] = match above {
                 _ if !has_up => &[],
@@ -286,7 +291,7 @@ impl BandStep<'_> {
             let down_tension: &[f32] = match below {
                 _ if r == 0 => &[],
                 Some(below) if r == rows.start => below,
-                _ => &previous[w - 1..],
+                _ => &previous[w + 1..],
             };
             // This row's points.
             let up = has_up.then(|| neighbours(lane(r + 1), up_tension));
@@ -331,13 +336,13 @@ impl<'a> Ends<'a> {
     }
 }
 
-/// A neighbour row and the tensions of the verticals and diagonals to it (`2w − 1`, as stored).
+/// A neighbour row and the tensions of the verticals and diagonals to it (see [`up_springs`]).
 fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32]) -> Neighbours<'a> {
-    let w = row.x.len();
+    let w = row.x.len() - 2;
     Neighbours {
         row,
         vertical: &t[..w],
-        diagonal: &t[w..2 * w - 1],
+        diagonal: &t[w..2 * w + 1],
     }
 }
 

@@ -156,9 +156,9 @@ impl FastGrid {
             band_rows,
             requested_bands: bands,
             bands: (0..band_count).map(|_| BandScratch::new(w)).collect(),
-            boundary_tension: vec![vec![0.0; 2 * w - 1]; boundaries],
+            boundary_tension: vec![vec![0.0; 2 * w + 1]; boundaries],
             boundary_breaks: vec![Vec::new(); boundaries],
-            boundary_lanes: std::array::from_fn(|_| vec![0.0; w]),
+            boundary_lanes: std::array::from_fn(|_| vec![0.0; w + 2]),
             boundary_flags: vec![0; w],
             uniform_rest: None,
         }
@@ -234,8 +234,12 @@ impl FastGrid {
         for b in 0..self.boundary_tension.len() {
             let r = self.band(b).end - 1;
             let [x0, y0, x1, y1] = &mut self.boundary_lanes;
-            split_lanes(&positions[r * w..(r + 1) * w], x0, y0);
-            split_lanes(&positions[(r + 1) * w..(r + 2) * w], x1, y1);
+            split_lanes(&positions[r * w..(r + 1) * w], &mut x0[1..], &mut y0[1..]);
+            split_lanes(
+                &positions[(r + 1) * w..(r + 2) * w],
+                &mut x1[1..],
+                &mut y1[1..],
+            );
             let mut slices = SpringSlices {
                 first: 0,
                 rest_lengths: &mut springs.rest_lengths,

@@ -130,19 +130,28 @@ fn spring_loop<const PER_SPRING: bool>(
     rate: f32,
 ) -> bool {
     let r = range;
-    let (ax, ay, bx, by) = (&ends.ax[r.clone()], &ends.ay[r.clone()], &ends.bx[r.clone()], &ends.by[r.clone()]);
+    let (ax, ay, bx, by) = (
+        &ends.ax[r.clone()],
+        &ends.ay[r.clone()],
+        &ends.bx[r.clone()],
+        &ends.by[r.clone()],
+    );
     let (stiffness, limit) = (&state.stiffness[r.clone()], &state.limit[r.clone()]);
     let (alive, tension) = (&state.alive[r.clone()], &mut state.tension[r.clone()]);
     let flags = &mut state.flags[r.clone()];
     let n = tension.len();
     let (ax, ay, bx, by) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
-    let (stiffness, limit, alive, flags) = (&stiffness[..n], &limit[..n], &alive[..n], &mut flags[..n]);
+    let (stiffness, limit, alive, flags) =
+        (&stiffness[..n], &limit[..n], &alive[..n], &mut flags[..n]);
     let (rest_lengths, target) = if PER_SPRING {
         (&mut state.rest_lengths[r.clone()], &target[r])
     } else {
         (&mut [][..], &[][..])
     };
-    let (rest_lengths, target) = (&mut rest_lengths[..if PER_SPRING { n } else { 0 }], &target[..if PER_SPRING { n } else { 0 }]);
+    let (rest_lengths, target) = (
+        &mut rest_lengths[..if PER_SPRING { n } else { 0 }],
+        &target[..if PER_SPRING { n } else { 0 }],
+    );
     let mut any = false;
     for i in 0..n {
         let r = if PER_SPRING { rest_lengths[i] } else { uniform };
