@@ -81,9 +81,6 @@ pub(super) struct BandScratch {
     /// spring `c` at `c + 1`, zeros at the ends), then the springs up to the next row (see
     /// [`up_springs`]).
     tension: [Vec<f32>; 2],
-    /// Old velocity lanes of the row being integrated, then its new x, y, vx, vy.
-    old_velocity: [Vec<f32>; 2],
-    out: [Vec<f32>; 4],
     /// Flags of springs breaking in one run.
     pub flags: Vec<u8>,
     /// Springs that broke in this band in the last step, in spring order.
@@ -94,12 +91,9 @@ pub(super) struct BandScratch {
 
 impl BandScratch {
     pub fn new(width: usize) -> Self {
-        let row = || vec![0.0; width];
         Self {
             lanes: std::array::from_fn(|_| vec![0.0; width + 2]),
             tension: std::array::from_fn(|_| vec![0.0; 3 * width + 2]),
-            old_velocity: std::array::from_fn(|_| row()),
-            out: std::array::from_fn(|_| row()),
             flags: vec![0; width],
             breaks: Vec::new(),
             finite: true,
@@ -138,20 +132,6 @@ fn fill_streaming(values: &mut [f32], value: f32) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     values.fill(value);
-}
-
-/// `true` when every value is finite (no early exit, so it vectorizes).
-#[inline(always)]
-fn all_finite(values: &[f32]) -> bool {
-    values.iter().fold(true, |ok, v| ok & v.is_finite())
-}
-
-/// Joins x and y lanes into interleaved pairs.
-#[inline(always)]
-fn join_lanes(xs: &[f32], ys: &[f32], pairs: &mut [Vec2]) {
-    for ((x, y), p) in xs.iter().zip(ys).zip(pairs.iter_mut()) {
-        *p = Vec2::new(*x, *y);
-    }
 }
 
 /// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
@@ -236,8 +216,6 @@ impl BandStep<'_> {
         let BandScratch {
             lanes,
             tension,
-            old_velocity,
-            out,
             flags,
             breaks,
             finite,
@@ -297,25 +275,15 @@ impl BandStep<'_> {
             let up = has_up.then(|| neighbours(lane(r + 1), up_tension));
             let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension));
             let local = r * w - band_start;
-            let [ovx, ovy] = &mut *old_velocity;
-            split_lanes(&velocities[local..local + w], ovx, ovy);
-            let [nx, ny, nvx, nvy] = &mut *out;
             let row_out = RowOut {
-                x: &mut nx[..w],
-                y: &mut ny[..w],
-                vx: &mut nvx[..w],
-                vy: &mut nvy[..w],
-                old_vx: &ovx[..w],
-                old_vy: &ovy[..w],
+                next: &mut next[local..local + w],
+                velocities: &mut velocities[local..local + w],
                 masses: &masses[r * w..(r + 1) * w],
                 fixed: &fixed[r * w..(r + 1) * w],
                 dt,
                 mu,
             };
-            point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
-            *finite &= all_finite(&nx[..w]) & all_finite(&ny[..w]);
-            join_lanes(&nx[..w], &ny[..w], &mut next[local..local + w]);
-            join_lanes(&nvx[..w], &nvy[..w], &mut velocities[local..local + w]);
+            *finite &= point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
         }
         if let RestMode::Uniform(_, next) = rest {
             // The shrink of every spring of the band, as one long fill.

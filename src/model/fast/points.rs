@@ -7,6 +7,8 @@
 //! a point on the edge of the grid has a "neighbour" joined by a spring of tension zero. Every
 //! column then runs the same branch-free loop, with no special case for the edges.
 
+use glam::Vec2;
+
 use super::VELOCITY_FLUSH;
 
 /// One row of points as x and y lanes with a ghost column on each side (`w + 2` values each).
@@ -43,15 +45,11 @@ pub(super) struct Neighbours<'a> {
     pub diagonal: &'a [f32],
 }
 
-/// Per-point outputs (new position and velocity lanes) and inputs of the integration of
-/// one row, `w` values each.
+/// The integration's per-point state of one row, `w` values each: new positions (written),
+/// velocities (read and written in place), masses and fixed flags.
 pub(super) struct RowOut<'a> {
-    pub x: &'a mut [f32],
-    pub y: &'a mut [f32],
-    pub vx: &'a mut [f32],
-    pub vy: &'a mut [f32],
-    pub old_vx: &'a [f32],
-    pub old_vy: &'a [f32],
+    pub next: &'a mut [Vec2],
+    pub velocities: &'a mut [Vec2],
     pub masses: &'a [f32],
     pub fixed: &'a [bool],
     pub dt: f32,
@@ -83,7 +81,8 @@ fn terms(nb: Neighbours<'_>, even: bool, w: usize) -> [Term<'_>; 2] {
     [(vx, vy, &nb.vertical[..w]), (dx, dy, dt)]
 }
 
-/// Sums the forces on every point of one row and integrates them.
+/// Sums the forces on every point of one row and integrates them; returns whether every new
+/// position is finite.
 ///
 /// `p` is the row, `horizontal` the tensions of its horizontals (`w + 1`: spring `c` at
 /// `c + 1`, zeros at both ends), `up` and `down` the rows above and below where they exist.
@@ -95,8 +94,8 @@ pub(super) fn point_row(
     down: Option<Neighbours<'_>>,
     even: bool,
     out: RowOut<'_>,
-) {
-    let w = out.x.len();
+) -> bool {
+    let w = out.next.len();
     let (lx, ly) = p.at(0, w);
     let (rx, ry) = p.at(2, w);
     let left = (lx, ly, &horizontal[..w]);
@@ -136,27 +135,23 @@ fn row_loop<const UP: bool, const DOWN: bool>(
     [up_v, up_d]: [Term<'_>; 2],
     [down_v, down_d]: [Term<'_>; 2],
     out: RowOut<'_>,
-) {
-    let n = out.x.len();
+) -> bool {
+    let n = out.next.len();
     let (cx, cy) = (&cx[..n], &cy[..n]);
     let ((lx, ly, lt), (rx, ry, rt)) = (first(left, n), first(right, n));
     let ((uvx, uvy, uvt), (udx, udy, udt)) = (first(up_v, n), first(up_d, n));
     let ((dvx, dvy, dvt), (ddx, ddy, ddt)) = (first(down_v, n), first(down_d, n));
     let RowOut {
-        x: nx,
-        y: ny,
-        vx: nvx,
-        vy: nvy,
-        old_vx,
-        old_vy,
+        next,
+        velocities,
         masses,
         fixed,
         dt,
         mu,
     } = out;
-    let (nx, ny, nvx, nvy) = (&mut nx[..n], &mut ny[..n], &mut nvx[..n], &mut nvy[..n]);
-    let (ovx, ovy) = (&old_vx[..n], &old_vy[..n]);
+    let (next, velocities) = (&mut next[..n], &mut velocities[..n]);
     let (masses, fixed) = (&masses[..n], &fixed[..n]);
+    let mut finite = true;
     // A plain loop over equal-length slices, no bound checks and no branches: LLVM vectorizes
     // it to the widest lanes the build has, each lane doing the scalar operations, so every
     // build gives the same bits.
@@ -178,13 +173,18 @@ fn row_loop<const UP: bool, const DOWN: bool>(
             fx += ddt[i] * (ddx[i] - px);
             fy += ddt[i] * (ddy[i] - py);
         }
-        let (ovx_i, ovy_i, m) = (ovx[i], ovy[i], masses[i]);
-        let vx = flush(mu * (ovx_i + dt * fx / m));
-        let vy = flush(mu * (ovy_i + dt * fy / m));
+        let (old, m) = (velocities[i], masses[i]);
+        let vx = flush(mu * (old.x + dt * fx / m));
+        let vy = flush(mu * (old.y + dt * fy / m));
         let held = fixed[i];
-        nx[i] = if held { px } else { px + dt * vx };
-        ny[i] = if held { py } else { py + dt * vy };
-        nvx[i] = if held { ovx_i } else { vx };
-        nvy[i] = if held { ovy_i } else { vy };
+        let (nx, ny) = if held {
+            (px, py)
+        } else {
+            (px + dt * vx, py + dt * vy)
+        };
+        finite &= nx.is_finite() & ny.is_finite();
+        next[i] = Vec2::new(nx, ny);
+        velocities[i] = if held { old } else { Vec2::new(vx, vy) };
     }
+    finite
 }
