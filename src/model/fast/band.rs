@@ -33,6 +33,7 @@ pub(super) struct SpringSlices<'a> {
 
 impl SpringSlices<'_> {
     /// The state of springs `range` (global indices) and their tensions.
+    #[inline(always)]
     fn run<'t>(
         &'t mut self,
         range: Range<usize>,
@@ -109,11 +110,16 @@ pub(super) fn split_lanes(pairs: &[Vec2], xs: &mut [f32], ys: &mut [f32]) {
     }
 }
 
-/// Sets every value of `values` to `value` with non-temporal stores on x86-64, which write
-/// memory without first reading each cache line in (the kernel never reads these values back).
+/// Values from which [`fill_streaming`] bypasses the caches (1 MiB): a smaller band's rest
+/// lengths stay in cache, where ordinary stores are faster.
+const STREAMING_FILL: usize = 1 << 18;
+
+/// Sets every value of `values` to `value`; from [`STREAMING_FILL`] values on x86-64 with
+/// non-temporal stores, which write memory without first reading each cache line in (the
+/// kernel never reads these values back).
 fn fill_streaming(values: &mut [f32], value: f32) {
     #[cfg(target_arch = "x86_64")]
-    {
+    if values.len() >= STREAMING_FILL {
         use std::arch::x86_64::{__m128, _mm_set1_ps, _mm_sfence, _mm_stream_ps};
         // SAFETY: `__m128` is four `f32`s, valid for any bits; `align_to_mut` only hands out
         // the aligned middle as `__m128`s.
@@ -129,8 +135,8 @@ fn fill_streaming(values: &mut [f32], value: f32) {
             }
             _mm_sfence();
         }
+        return;
     }
-    #[cfg(not(target_arch = "x86_64"))]
     values.fill(value);
 }
 
