@@ -16,7 +16,7 @@ use std::time::Instant;
 use bevy_mudcrack::headless::{compute_threads, headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::{Scheme, Substeps, stable_step};
-use bevy_mudcrack::plugin::SurfaceHealth;
+use bevy_mudcrack::plugin::{BandThreads, BandWorkers, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
@@ -95,14 +95,29 @@ struct Cli {
     /// at this Δt).
     #[arg(long)]
     damping_per_second: Option<f32>,
-    /// Threads of the compute pool that runs the simulation (default: Bevy's, 1 on 2 cores). Results
-    /// are bit-identical at any count.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    /// Threads that run the simulation (default: as many as Bevy's compute pool has, 1 on 2
+    /// cores): the compute pool's, and the spinning band threads'. Results are bit-identical at
+    /// any count.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
     threads: Option<u32>,
+    /// Which threads split a large surface's rows: `spinning` (threads of the plugin's own that
+    /// spin between back-to-back steps) or `pool` (Bevy's compute pool, whose idle threads
+    /// sleep).
+    #[arg(long, value_enum, default_value_t = BandThreadsArg::Spinning)]
+    band_threads: BandThreadsArg,
     /// Implementation of the seed step: `fast` (row-streamed, multi-threaded) or `plain` (the
     /// three passes exactly as written).
     #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
     kernel: KernelArg,
+}
+
+/// The `--band-threads` choices.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum BandThreadsArg {
+    /// `BandThreads::Spinning`.
+    Spinning,
+    /// `BandThreads::ComputePool`.
+    Pool,
 }
 
 /// The `--kernel` choices.
@@ -208,8 +223,14 @@ fn main() -> ExitCode {
         Err(e) => return usage_error(e),
     };
 
-    let mut app =
-        headless_app_with_threads(MudcrackPlugin::default(), cli.threads.map(|n| n as usize));
+    let threads = cli.threads.map(|n| n as usize);
+    let band_threads = match cli.band_threads {
+        // 0: as many as the compute pool has.
+        BandThreadsArg::Spinning => BandThreads::spinning(threads.unwrap_or(0)),
+        BandThreadsArg::Pool => BandThreads::ComputePool,
+    };
+    let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
+    let mut app = headless_app_with_threads(plugin, threads);
     let surface = app.world_mut().spawn(bundle).id();
     // The stable step of the surface as spawned, and whether its steps are certainly unstable.
     let stable = {
@@ -249,7 +270,11 @@ fn main() -> ExitCode {
         "seed": cli.seed,
         "width": cli.width,
         "height": cli.height,
-        "threads": compute_threads(),
+        "threads": app.world().get_resource::<BandWorkers>().map_or_else(compute_threads, |w| w.0.threads()),
+        "band_threads": match cli.band_threads {
+            BandThreadsArg::Spinning => "spinning",
+            BandThreadsArg::Pool => "pool",
+        },
         "kernel": match cli.kernel {
             KernelArg::Fast => "fast",
             KernelArg::Plain => "plain",

@@ -14,8 +14,8 @@ pub use model::{
     SurfaceError, ValueRange,
 };
 pub use plugin::{
-    MudSurface, MudSurfaceBundle, MudcrackPlugin, MudcrackSystems, SpringBroken, SurfaceBreaks,
-    SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
+    BandThreads, MudSurface, MudSurfaceBundle, MudcrackPlugin, MudcrackSystems, SpringBroken,
+    SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
 };
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.

@@ -3,6 +3,7 @@
 
 use bevy::prelude::*;
 use bevy::transform::TransformPlugin;
+use bevy_mudcrack::BandThreads;
 use bevy_mudcrack::headless::{headless_app, headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{MudcrackSystems, Surface};
@@ -94,8 +95,9 @@ fn two_surfaces_do_not_affect_each_other() {
 
 #[test]
 fn same_seed_is_bit_identical_whatever_the_thread_count() {
-    let run = |threads| {
-        let mut app = headless_app_with_threads(MudcrackPlugin::default(), threads);
+    let run_on = |threads, band_threads| {
+        let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
+        let mut app = headless_app_with_threads(plugin, threads);
         // Four small surfaces stepped side by side, and one large enough to have its rows split
         // across the compute pool.
         let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
@@ -109,10 +111,20 @@ fn same_seed_is_bit_identical_whatever_the_thread_count() {
             .map(|&e| (bits(&positions(&app, e)), alive(&app, e)))
             .collect::<Vec<_>>()
     };
+    let run = |threads: Option<usize>| run_on(threads, BandThreads::ComputePool);
     let one = run(Some(1));
     assert_eq!(one, run(Some(1)), "two runs of the same seed");
+    // Bevy's compute pool is made once per process, by whichever test gets there first, so
+    // these two may run on the same pool; the spinning threads below are the plugin's own.
     assert_eq!(one, run(Some(2)), "one thread against two");
     assert_eq!(one, run(None), "one thread against the default pool");
+    for threads in [2, 3] {
+        let spinning = run_on(Some(1), BandThreads::spinning(threads));
+        assert_eq!(
+            one, spinning,
+            "one thread against {threads} spinning threads"
+        );
+    }
 }
 
 #[test]

@@ -2,10 +2,12 @@
 //! breaks (to rounding), the same crack statistics after, and bit-identical results however its
 //! rows are split and whatever the number of threads.
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
 
 use bevy_mudcrack::model::Kernel;
-use bevy_mudcrack::model::fast::{BandExecutor, BandJob, FastGrid};
+use bevy_mudcrack::model::fast::{BandExecutor, BandJob, FastGrid, SpinningThreads};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
 
 fn params(kernel: Kernel, seed: u64) -> SimParams {
@@ -152,4 +154,67 @@ fn tiny_grids_step_without_panicking() {
             }
         }
     }
+}
+
+#[test]
+fn spinning_threads_do_not_change_a_bit() {
+    let lattice = Lattice::grid(41, 37).build().unwrap();
+    let p = SimParams {
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
+        ..params(Kernel::Fast, 9)
+    };
+    let mut reference = Surface::new(lattice.clone(), p.clone()).unwrap();
+    reference.run(300);
+    for threads in [2usize, 3, 5] {
+        let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
+        assert_eq!(spinning.threads(), threads);
+        let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
+        for step in 0..300 {
+            s.step_with_bands(&spinning, threads);
+            if step == 150 {
+                // Let the helpers fall asleep: they must wake for the next step.
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        assert_eq!(bits(&s), bits(&reference), "{threads} spinning threads");
+        assert_eq!(s.springs.alive, reference.springs.alive);
+    }
+}
+
+/// A job that panics on demand.
+struct Boom(bool, Arc<AtomicUsize>);
+
+impl BandJob for Boom {
+    fn run(self) {
+        self.1.fetch_add(1, Ordering::SeqCst);
+        assert!(!self.0, "boom");
+    }
+}
+
+#[test]
+fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
+    let spinning = SpinningThreads::new(3, Duration::from_millis(1)).unwrap();
+    for panicking in 0..3 {
+        let ran = Arc::new(AtomicUsize::new(0));
+        let jobs = (0..3).map(|i| Boom(i == panicking, Arc::clone(&ran)));
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            spinning.run_all(jobs);
+        }));
+        assert!(
+            result.is_err(),
+            "band {panicking}'s panic reaches the caller"
+        );
+        assert_eq!(ran.load(Ordering::SeqCst), 3, "every band ran");
+    }
+    // Still usable afterwards.
+    let ran = Arc::new(AtomicUsize::new(0));
+    spinning.run_all((0..5).map(|_| Boom(false, Arc::clone(&ran))));
+    assert_eq!(
+        ran.load(Ordering::SeqCst),
+        5,
+        "jobs beyond the threads run too"
+    );
 }

@@ -13,6 +13,11 @@ use bevy::app::{App, FixedUpdate, Plugin};
 use bevy::ecs::intern::Interned;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
+use bevy::log::warn;
+use bevy::tasks::ComputeTaskPool;
+
+use crate::model::fast::SpinningThreads;
+use std::time::Duration;
 
 pub use components::{
     MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
@@ -47,6 +52,42 @@ impl Default for SleepSettings {
     }
 }
 
+/// Which threads share the rows of a large surface (one of at least [`PARALLEL_SPRINGS`]
+/// springs on the fast kernel) between them. Results are bit-identical either way.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BandThreads {
+    /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, and waking one takes
+    /// tens of microseconds, so this pays for surfaces whose step takes well over that (about
+    /// 1000×1000), and costs nothing when the simulation is idle.
+    ComputePool,
+    /// `threads` threads of the plugin's own ([`SpinningThreads`]): the system's thread and
+    /// `threads − 1` helpers that, after each job, spin for `spin` before they sleep. Steps that
+    /// follow each other within `spin` (a headless run, several fixed steps in one frame) hand
+    /// a band over within a microsecond, which makes even a 200×200 surface faster on two
+    /// threads than on one; each helper burns up to `spin` of CPU time after each step.
+    Spinning {
+        /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
+        /// when the plugin is added.
+        threads: usize,
+        /// How long an idle helper spins before it sleeps.
+        spin: Duration,
+    },
+}
+
+impl BandThreads {
+    /// [`BandThreads::Spinning`] on `threads` threads with the default spin of 2 ms.
+    pub fn spinning(threads: usize) -> Self {
+        Self::Spinning {
+            threads,
+            spin: Duration::from_millis(2),
+        }
+    }
+}
+
+/// The plugin's spinning threads, when [`MudcrackPlugin::band_threads`] asks for them.
+#[derive(Resource, Debug)]
+pub struct BandWorkers(pub SpinningThreads);
+
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///
 /// Works under `MinimalPlugins` (no window, no renderer). By default the systems run in
@@ -57,12 +98,15 @@ impl Default for SleepSettings {
 pub struct MudcrackPlugin {
     /// The schedule the simulation runs in (default [`FixedUpdate`]).
     pub schedule: Interned<dyn ScheduleLabel>,
+    /// Which threads split large surfaces (default [`BandThreads::ComputePool`]).
+    pub band_threads: BandThreads,
 }
 
 impl Default for MudcrackPlugin {
     fn default() -> Self {
         Self {
             schedule: FixedUpdate.intern(),
+            band_threads: BandThreads::ComputePool,
         }
     }
 }
@@ -72,12 +116,33 @@ impl MudcrackPlugin {
     pub fn in_schedule(schedule: impl ScheduleLabel) -> Self {
         Self {
             schedule: schedule.intern(),
+            ..Self::default()
+        }
+    }
+
+    /// The plugin with large surfaces split across `band_threads`.
+    pub fn with_band_threads(self, band_threads: BandThreads) -> Self {
+        Self {
+            band_threads,
+            ..self
         }
     }
 }
 
 impl Plugin for MudcrackPlugin {
     fn build(&self, app: &mut App) {
+        if let BandThreads::Spinning { threads, spin } = self.band_threads {
+            let threads = match threads {
+                0 => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
+                n => n,
+            };
+            match SpinningThreads::new(threads, spin) {
+                Ok(workers) => {
+                    app.insert_resource(BandWorkers(workers));
+                }
+                Err(e) => warn!("mudcrack: no spinning band threads ({e}); using the compute pool"),
+            }
+        }
         app.add_message::<SpringBroken>()
             .add_message::<SurfaceDiverged>()
             .init_resource::<SleepSettings>();

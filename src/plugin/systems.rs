@@ -17,13 +17,13 @@ use bevy::transform::components::GlobalTransform;
 use bevy::ecs::query::QueryItem;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
-use super::SleepSettings;
 use super::components::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
     SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
 use super::messages::{SpringBroken, SurfaceDiverged};
-use crate::model::fast::{BandExecutor, BandJob, Sequential};
+use super::{BandWorkers, SleepSettings};
+use crate::model::fast::{BandExecutor, BandJob, Sequential, SpinningThreads};
 use crate::model::schemes::advance;
 use crate::model::stability::{
     Divergence, DivergenceCause, check_state_with_bound, energy_bound, refuse_unstable_step,
@@ -143,27 +143,32 @@ impl BandExecutor for TaskPoolExecutor<'_> {
     }
 }
 
-/// Where a surface's fast-kernel bands run: inline, or across Bevy's compute pool.
-enum Executor {
+/// Where a surface's fast-kernel bands run: inline, across Bevy's compute pool, or on the
+/// plugin's spinning threads.
+#[derive(Clone, Copy)]
+enum Executor<'a> {
     Inline,
     Pool(&'static ComputeTaskPool),
+    Spinning(&'a SpinningThreads),
 }
 
-impl Executor {
+impl Executor<'_> {
     /// Bands to split a surface's rows into.
     fn bands(&self) -> usize {
         match self {
             Self::Inline => 1,
             Self::Pool(pool) => pool.thread_num(),
+            Self::Spinning(threads) => threads.threads(),
         }
     }
 }
 
-impl BandExecutor for Executor {
+impl BandExecutor for Executor<'_> {
     fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
         match self {
             Self::Inline => Sequential.run_all(jobs),
             Self::Pool(pool) => TaskPoolExecutor(pool).run_all(jobs),
+            Self::Spinning(threads) => threads.run_all(jobs),
         }
     }
 }
@@ -195,10 +200,16 @@ struct Pass<'a> {
 /// Either way the result is the same, bit for bit.
 fn for_each_stepping(
     surfaces: &mut Query<PassData, Without<Sleeping>>,
+    spinning: Option<&SpinningThreads>,
     pass: impl Fn(Pass<'_>, &Executor) + Sync,
 ) {
-    let pool = ComputeTaskPool::try_get().filter(|pool| pool.thread_num() > 1);
-    let large = |springs: &SpringArrays| pool.is_some() && springs.len() >= PARALLEL_SPRINGS;
+    let parallel = match spinning.filter(|threads| threads.threads() > 1) {
+        Some(threads) => Some(Executor::Spinning(threads)),
+        None => ComputeTaskPool::try_get()
+            .filter(|pool| pool.thread_num() > 1)
+            .map(Executor::Pool),
+    };
+    let large = |springs: &SpringArrays| parallel.is_some() && springs.len() >= PARALLEL_SPRINGS;
     let run = |item: QueryItem<'_, '_, PassData>, executor: &Executor| {
         let (surface, _, mut points, mut springs, mut breaks, mut workspace, health) = item;
         let pass_item = Pass {
@@ -211,15 +222,31 @@ fn for_each_stepping(
         };
         pass(pass_item, executor);
     };
-    surfaces.par_iter_mut().for_each(|item| {
-        if item.1.stepping && !large(&item.3) {
-            run(item, &Executor::Inline);
+    let small = |item: &QueryItem<'_, '_, PassData>| item.1.stepping && !large(&item.3);
+    // Handing work to the compute pool wakes its threads, which costs more than a step of one
+    // small surface: only do it for several.
+    if surfaces
+        .iter_mut()
+        .filter(|item| small(item))
+        .nth(1)
+        .is_some()
+    {
+        surfaces.par_iter_mut().for_each(|item| {
+            if small(&item) {
+                run(item, &Executor::Inline);
+            }
+        });
+    } else {
+        for item in surfaces.iter_mut() {
+            if small(&item) {
+                run(item, &Executor::Inline);
+            }
         }
-    });
-    if let Some(pool) = pool {
+    }
+    if let Some(executor) = parallel {
         for item in surfaces.iter_mut() {
             if item.1.stepping && large(&item.3) {
-                run(item, &Executor::Pool(pool));
+                run(item, &executor);
             }
         }
     }
@@ -228,8 +255,12 @@ fn for_each_stepping(
 /// Pass 1 on every stepping surface: forces, and springs past their limit break. A surface on
 /// the fast kernel takes its whole fused step here (forces, shrink and integration), as do the
 /// other schemes.
-pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>) {
-    for_each_stepping(&mut surfaces, |pass, executor| {
+pub(crate) fn accumulate_forces(
+    mut surfaces: Query<PassData, Without<Sleeping>>,
+    band_threads: Option<Res<BandWorkers>>,
+) {
+    let spinning = band_threads.as_deref().map(|workers| &workers.0);
+    for_each_stepping(&mut surfaces, spinning, |pass, executor| {
         let Pass {
             surface,
             points,
@@ -267,32 +298,62 @@ pub(crate) fn accumulate_forces(mut surfaces: Query<PassData, Without<Sleeping>>
 }
 
 /// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
-pub(crate) fn shrink_rest_lengths(
-    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings), Without<Sleeping>>,
-) {
-    surfaces
-        .par_iter_mut()
-        .for_each(|(surface, control, mut springs)| {
-            let params = &surface.params;
-            if control.stepping && !runs_fast(surface) && !uses_advance(params) {
-                step::shrink_rest_lengths(&mut springs, &surface.params);
-            }
-        });
+/// What [`shrink_rest_lengths`] reads and writes of each surface.
+type ShrinkData = (
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static mut SurfaceSprings,
+);
+
+pub(crate) fn shrink_rest_lengths(mut surfaces: Query<ShrinkData, Without<Sleeping>>) {
+    let plain = |surface: &MudSurface, control: &SurfaceControl| {
+        control.stepping && !runs_fast(surface) && !uses_advance(&surface.params)
+    };
+    let count = surfaces
+        .iter()
+        .filter(|(s, c, _)| plain(s, c))
+        .take(2)
+        .count();
+    let shrink = |(surface, control, mut springs): QueryItem<'_, '_, ShrinkData>| {
+        if plain(surface, control) {
+            step::shrink_rest_lengths(&mut springs, &surface.params);
+        }
+    };
+    match count {
+        0 => {}
+        1 => surfaces.iter_mut().for_each(shrink),
+        _ => surfaces.par_iter_mut().for_each(shrink),
+    }
 }
 
 /// Pass 3 on every stepping surface that runs the plain kernel: free points move, forces are
 /// cleared.
-pub(crate) fn integrate(
-    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfacePoints), Without<Sleeping>>,
-) {
-    surfaces
-        .par_iter_mut()
-        .for_each(|(surface, control, mut points)| {
-            let params = &surface.params;
-            if control.stepping && !runs_fast(surface) && !uses_advance(params) {
-                step::integrate(&mut points, params);
-            }
-        });
+/// What [`integrate`] reads and writes of each surface.
+type IntegrateData = (
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static mut SurfacePoints,
+);
+
+pub(crate) fn integrate(mut surfaces: Query<IntegrateData, Without<Sleeping>>) {
+    let plain = |surface: &MudSurface, control: &SurfaceControl| {
+        control.stepping && !runs_fast(surface) && !uses_advance(&surface.params)
+    };
+    let count = surfaces
+        .iter()
+        .filter(|(s, c, _)| plain(s, c))
+        .take(2)
+        .count();
+    let integrate = |(surface, control, mut points): QueryItem<'_, '_, IntegrateData>| {
+        if plain(surface, control) {
+            step::integrate(&mut points, &surface.params);
+        }
+    };
+    match count {
+        0 => {}
+        1 => surfaces.iter_mut().for_each(integrate),
+        _ => surfaces.par_iter_mut().for_each(integrate),
+    }
 }
 
 /// What [`finish_step`] reads and writes of each surface.

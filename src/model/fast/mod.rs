@@ -35,6 +35,7 @@
 
 mod band;
 mod points;
+mod spinning;
 mod springs;
 
 use glam::Vec2;
@@ -42,6 +43,7 @@ use glam::Vec2;
 pub use band::BandStep;
 use band::{BandScratch, RestMode, SpringSlices, split_lanes, up_springs};
 use points::Lanes;
+pub use spinning::{MAX_SPINNING_THREADS, SpinningThreads};
 
 use super::lattice::GridLayout;
 use super::params::SimParams;
