@@ -88,14 +88,21 @@ const FOUNDATION_FLAGS: &[&str] = &[
 ];
 
 /// The headless example's `wall_seconds` for `steps` steps of an `n`×`n` surface.
-fn headless_run(n: usize, steps: u64, kernel: &str, threads: usize) -> Duration {
+fn headless_run(n: usize, steps: u64, kernel: &str, threads: usize, bands: &str) -> Duration {
     let exe = std::env::current_exe().expect("own path");
     let headless = exe.with_file_name(format!("headless{}", std::env::consts::EXE_SUFFIX));
     let (n, steps, threads) = (n.to_string(), steps.to_string(), threads.to_string());
     let output = std::process::Command::new(&headless)
         .args(FOUNDATION_FLAGS)
         .args(["--width", &n, "--height", &n, "--steps", &steps])
-        .args(["--kernel", kernel, "--threads", &threads])
+        .args([
+            "--kernel",
+            kernel,
+            "--threads",
+            &threads,
+            "--band-threads",
+            bands,
+        ])
         .output()
         .unwrap_or_else(|e| {
             panic!(
@@ -151,9 +158,10 @@ fn main() {
             repeats,
             &mut [
                 &mut || aos_run(n, steps),
-                &mut || headless_run(n, steps, "plain", 1),
-                &mut || headless_run(n, steps, "fast", 1),
-                &mut || headless_run(n, steps, "fast", 2),
+                &mut || headless_run(n, steps, "plain", 1, "spinning"),
+                &mut || headless_run(n, steps, "fast", 1, "spinning"),
+                &mut || headless_run(n, steps, "fast", 2, "spinning"),
+                &mut || headless_run(n, steps, "fast", 2, "pool"),
             ],
         );
         let rate = |t: f64| springs * steps as f64 / t / 1e6;
@@ -173,7 +181,7 @@ fn main() {
             "",
         );
         row(
-            format!("{n}²: fast kernel, 2 threads, ×AoS"),
+            format!("{n}²: fast kernel, 2 spinning threads, ×AoS"),
             t[0] / t[3],
             "≥ 8",
         );
@@ -181,6 +189,11 @@ fn main() {
             format!("{n}²: fast kernel, 2 threads ÷ 1 thread"),
             t[2] / t[3],
             if n == 1000 { "≥ 1.8" } else { "" },
+        );
+        row(
+            format!("{n}²: fast kernel, 2 threads of Bevy's compute pool, ×AoS"),
+            t[0] / t[4],
+            "",
         );
     }
 

@@ -557,19 +557,23 @@ pub fn check_state_with_bound(
     bound: f64,
 ) -> Result<(), DivergenceCause> {
     // One branch-free pass over each array; the exact cause is looked for only when it fails.
+    // Energies are summed in f32 over 16-point chunks (so the loop vectorizes) and in f64 over
+    // the chunks: far closer than the bound's factor of 100 needs.
     let mut bad = false;
-    let mut energy = [0.0f64; 4];
-    for (i, ((p, v), (&m, &fixed))) in points
-        .positions
-        .iter()
-        .zip(&points.velocities)
-        .zip(points.masses.iter().zip(&points.fixed))
-        .enumerate()
-    {
-        let free = !fixed;
-        bad |= free & !(p.is_finite() & v.is_finite());
-        let e = 0.5 * m as f64 * v.as_dvec2().length_squared();
-        energy[i % 4] += if free { e } else { 0.0 };
+    let mut energy = 0.0f64;
+    let n = points.len();
+    let (p, v) = (&points.positions[..n], &points.velocities[..n]);
+    let (masses, fixed) = (&points.masses[..n], &points.fixed[..n]);
+    for start in (0..n).step_by(16) {
+        let end = (start + 16).min(n);
+        let mut chunk = 0.0f32;
+        for i in start..end {
+            let free = !fixed[i];
+            bad |= free & !(p[i].is_finite() & v[i].is_finite());
+            let e = 0.5 * masses[i] * v[i].length_squared();
+            chunk += if free { e } else { 0.0 };
+        }
+        energy += chunk as f64;
     }
     let dead_or_fine = springs
         .rest_lengths
@@ -578,7 +582,6 @@ pub fn check_state_with_bound(
         .fold(true, |ok, (&l, &alive)| {
             ok & (!alive | (l.is_finite() & (l > 0.0)))
         });
-    let energy = (energy[0] + energy[1]) + (energy[2] + energy[3]);
     if !bad && dead_or_fine && energy <= bound {
         return Ok(());
     }

@@ -437,14 +437,15 @@ pub(crate) fn fall_asleep(
 
 /// `true` when every rest length is within tolerance of its target and the points are at rest.
 fn is_settled(points: &PointArrays, springs: &SpringArrays, settings: &SleepSettings) -> bool {
+    // The rest lengths first: while drying, the first spring already fails.
     let n = points.len().max(1) as f64;
-    points.kinetic_energy() <= settings.kinetic_energy_per_point * n
-        && springs
-            .rest_lengths
-            .iter()
-            .zip(&springs.target_lengths)
-            .zip(&springs.initial_lengths)
-            .all(|((&l, &t), &l0)| (l - t).abs() <= settings.rest_tolerance * l0)
+    springs
+        .rest_lengths
+        .iter()
+        .zip(&springs.target_lengths)
+        .zip(&springs.initial_lengths)
+        .all(|((&l, &t), &l0)| (l - t).abs() <= settings.rest_tolerance * l0)
+        && points.kinetic_energy() <= settings.kinetic_energy_per_point * n
 }
 
 /// What [`check_health`] reads and writes of each surface.
