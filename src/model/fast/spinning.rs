@@ -138,8 +138,10 @@ impl Helper {
     /// Waits until the helper's job is done, and returns its panic if it had one.
     fn wait(&self) -> Option<Box<dyn Any + Send>> {
         let start = Instant::now();
+        let mut spins = 0u32;
         while self.slot.state.load(Ordering::Acquire) != DONE {
-            if start.elapsed() < Duration::from_millis(1) {
+            spins = spins.wrapping_add(1);
+            if !spins.is_multiple_of(64) || start.elapsed() < Duration::from_millis(1) {
                 std::hint::spin_loop();
             } else {
                 std::thread::yield_now();
@@ -155,8 +157,11 @@ fn helper_loop(slot: &Slot, spin: Duration) {
         // Spin for `spin`, then sleep until handed a job.
         let start = Instant::now();
         let mut state = slot.state.load(Ordering::Acquire);
+        let mut spins = 0u32;
         while state != READY && state != SHUTDOWN {
-            if start.elapsed() < spin {
+            spins = spins.wrapping_add(1);
+            // The clock only every 64 turns: reading it costs far more than a pause.
+            if !spins.is_multiple_of(64) || start.elapsed() < spin {
                 std::hint::spin_loop();
             } else {
                 slot.sleeping.store(true, Ordering::SeqCst);
