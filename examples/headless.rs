@@ -96,9 +96,9 @@ struct Cli {
     #[arg(long)]
     damping_per_second: Option<f32>,
     /// Threads that run the simulation (default: as many as Bevy's compute pool has, 1 on 2
-    /// cores): the compute pool's, and the spinning band threads'. Results are bit-identical at
-    /// any count.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
+    /// cores): the compute pool's, and the spinning band threads' (at most 64). Results are
+    /// bit-identical at any count.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
     /// Which threads split a large surface's rows: `spinning` (threads of the plugin's own that
     /// spin between back-to-back steps) or `pool` (Bevy's compute pool, whose idle threads

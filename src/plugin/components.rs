@@ -173,8 +173,8 @@ pub struct SurfaceClock {
 /// pause or single step, or [`SurfaceControl::wake`]).
 ///
 /// A surface falls asleep when, at one of the plugin's periodic checks, every rest length is
-/// within [`SleepSettings::rest_tolerance`] of its final length αL0 and the kinetic energy per
-/// point is below [`SleepSettings::kinetic_energy_per_point`]; see
+/// within [`SleepSettings::rest_tolerance`](super::SleepSettings::rest_tolerance) of its final length αL0 and the kinetic energy per
+/// point is below [`SleepSettings::kinetic_energy_per_point`](super::SleepSettings::kinetic_energy_per_point); see
 /// [`SleepSettings`](super::SleepSettings).
 #[derive(Component, Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Sleeping;

@@ -3,14 +3,14 @@
 //! On a grid every spring of one row and orientation joins two contiguous runs of points (see
 //! [`GridLayout`]), so the step can be written as loops over contiguous slices that LLVM turns
 //! into SIMD code, with no gather and no scatter. The rows are split into bands, and each band
-//! ([`band`]) walks its rows upwards doing, per row:
+//! (`band.rs`) walks its rows upwards doing, per row:
 //!
-//! 1. **Springs** ([`springs`]): for each spring of the row (its horizontals, and the ones up to
+//! 1. **Springs** (`springs.rs`): for each spring of the row (its horizontals, and the ones up to
 //!    the next row), the strain test and breaking exactly as the model says, then the spring's
 //!    tension per unit length `t = k(ℓ − L)/ℓ` (zero for a dead spring), and the shrink of its
 //!    rest length (`L ← L + Δt·s·(αL0 − L)`: it does not depend on the forces, so fusing it
 //!    leaves the result unchanged).
-//! 2. **Points** ([`points`]): each point of the row sums `t·(x_n − x)` over its up to six
+//! 2. **Points** (`points.rs`): each point of the row sums `t·(x_n − x)` over its up to six
 //!    neighbours in a fixed order (left, right, up, up-diagonal, down, down-diagonal) and
 //!    integrates `v ← μ(v + Δt·F/m)`, `x ← x + Δt·v` into a second position buffer, which then
 //!    becomes the current one.

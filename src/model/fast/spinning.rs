@@ -60,7 +60,8 @@ struct Helper {
 
 /// A [`BandExecutor`] that runs the first job on the calling thread and each other one on a
 /// helper thread of its own, `threads − 1` of them, which spin for `spin` after each job
-/// before they sleep (see the [module docs](self)).
+/// before they sleep: back-to-back steps hand their bands over within a microsecond, where a
+/// pool whose idle threads sleep takes tens of microseconds to wake one.
 ///
 /// Jobs beyond the number of threads run on the calling thread after its own. A call made
 /// while another is running on the same threads (from another thread) runs its jobs on the

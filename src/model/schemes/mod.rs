@@ -5,7 +5,7 @@
 //! [`Substeps`](crate::model::Substeps) the
 //! parameters name:
 //!
-//! - [`Scheme::Seed`]: the model's own step ([`step`](crate::model::step)'s three passes). With
+//! - [`Scheme::Seed`]: the model's own step ([`step`]'s three passes). With
 //!   `n` substeps each pass runs with Δt/n and damping μ^(1/n) per substep, so the damping over
 //!   a full step stays μ. With one substep it is bit for bit the same as `Surface::step`.
 //! - [`Scheme::Exact`]: the same force and integration passes with μ = e^(−γh) per substep of
