@@ -81,8 +81,8 @@ impl BandExecutor for Threads {
     }
 }
 
-#[test]
-fn bands_and_threads_do_not_change_a_bit() {
+/// A 41×37 grid, fast drying parameters, and the surface after 300 single-threaded steps.
+fn cracked_reference() -> (Lattice, SimParams, Surface) {
     let lattice = Lattice::grid(41, 37).build().unwrap();
     let p = SimParams {
         dt: 0.05,
@@ -93,6 +93,12 @@ fn bands_and_threads_do_not_change_a_bit() {
     };
     let mut reference = Surface::new(lattice.clone(), p.clone()).unwrap();
     reference.run(300);
+    (lattice, p, reference)
+}
+
+#[test]
+fn bands_and_threads_do_not_change_a_bit() {
+    let (lattice, p, reference) = cracked_reference();
     assert!(reference.springs.broken > 100);
     for bands in [2usize, 3, 7, 37, 100] {
         let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
@@ -158,16 +164,7 @@ fn tiny_grids_step_without_panicking() {
 
 #[test]
 fn spinning_threads_do_not_change_a_bit() {
-    let lattice = Lattice::grid(41, 37).build().unwrap();
-    let p = SimParams {
-        dt: 0.05,
-        alpha: 0.7,
-        damping: 0.99,
-        shrink_rate: 0.1,
-        ..params(Kernel::Fast, 9)
-    };
-    let mut reference = Surface::new(lattice.clone(), p.clone()).unwrap();
-    reference.run(300);
+    let (lattice, p, reference) = cracked_reference();
     for threads in [2usize, 3, 5] {
         let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
         assert_eq!(spinning.threads(), threads);

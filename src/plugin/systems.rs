@@ -5,6 +5,7 @@
 
 use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut};
 use bevy::ecs::change_detection::{Mut, Ref};
+use bevy::ecs::component::{Component, Mutable};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
 use bevy::ecs::name::Name;
@@ -297,15 +298,12 @@ pub(crate) fn accumulate_forces(
     });
 }
 
-/// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
-/// What [`shrink_rest_lengths`] reads and writes of each surface.
-type ShrinkData = (
-    &'static MudSurface,
-    &'static SurfaceControl,
-    &'static mut SurfaceSprings,
-);
-
-pub(crate) fn shrink_rest_lengths(mut surfaces: Query<ShrinkData, Without<Sleeping>>) {
+/// Runs `pass` on the `C` of every stepping surface that runs the plain kernel's passes: in
+/// parallel when there are several (waking the compute pool costs more than one small pass).
+fn for_each_plain<C: Component<Mutability = Mutable>>(
+    surfaces: &mut Query<(&MudSurface, &SurfaceControl, &mut C), Without<Sleeping>>,
+    pass: impl Fn(&SimParams, &mut C) + Send + Sync,
+) {
     let plain = |surface: &MudSurface, control: &SurfaceControl| {
         control.stepping && !runs_fast(surface) && !uses_advance(&surface.params)
     };
@@ -314,46 +312,35 @@ pub(crate) fn shrink_rest_lengths(mut surfaces: Query<ShrinkData, Without<Sleepi
         .filter(|(s, c, _)| plain(s, c))
         .take(2)
         .count();
-    let shrink = |(surface, control, mut springs): QueryItem<'_, '_, ShrinkData>| {
+    let run = |(surface, control, mut state): (&MudSurface, &SurfaceControl, Mut<'_, C>)| {
         if plain(surface, control) {
-            step::shrink_rest_lengths(&mut springs, &surface.params);
+            pass(&surface.params, &mut state);
         }
     };
     match count {
         0 => {}
-        1 => surfaces.iter_mut().for_each(shrink),
-        _ => surfaces.par_iter_mut().for_each(shrink),
+        1 => surfaces.iter_mut().for_each(run),
+        _ => surfaces.par_iter_mut().for_each(run),
     }
+}
+
+/// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
+pub(crate) fn shrink_rest_lengths(
+    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings), Without<Sleeping>>,
+) {
+    for_each_plain(&mut surfaces, |params, springs| {
+        step::shrink_rest_lengths(springs, params);
+    });
 }
 
 /// Pass 3 on every stepping surface that runs the plain kernel: free points move, forces are
 /// cleared.
-/// What [`integrate`] reads and writes of each surface.
-type IntegrateData = (
-    &'static MudSurface,
-    &'static SurfaceControl,
-    &'static mut SurfacePoints,
-);
-
-pub(crate) fn integrate(mut surfaces: Query<IntegrateData, Without<Sleeping>>) {
-    let plain = |surface: &MudSurface, control: &SurfaceControl| {
-        control.stepping && !runs_fast(surface) && !uses_advance(&surface.params)
-    };
-    let count = surfaces
-        .iter()
-        .filter(|(s, c, _)| plain(s, c))
-        .take(2)
-        .count();
-    let integrate = |(surface, control, mut points): QueryItem<'_, '_, IntegrateData>| {
-        if plain(surface, control) {
-            step::integrate(&mut points, &surface.params);
-        }
-    };
-    match count {
-        0 => {}
-        1 => surfaces.iter_mut().for_each(integrate),
-        _ => surfaces.par_iter_mut().for_each(integrate),
-    }
+pub(crate) fn integrate(
+    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfacePoints), Without<Sleeping>>,
+) {
+    for_each_plain(&mut surfaces, |params, points| {
+        step::integrate(points, params)
+    });
 }
 
 /// What [`finish_step`] reads and writes of each surface.
