@@ -37,6 +37,7 @@ use bevy::app::{App, Plugin, PostUpdate};
 use bevy::asset::{Assets, Handle, RenderAssetUsages, embedded_asset};
 use bevy::camera::visibility::{NoFrustumCulling, Visibility};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
+use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
 use bevy::math::Vec4;
 use bevy::mesh::{Mesh, Mesh3d};
@@ -305,24 +306,35 @@ fn sync_style(
 }
 
 type UploadQuery<'a> = (
+    Entity,
     &'a MudSurface,
     &'a MudRenderState,
-    &'a MudLayers,
-    &'a SurfacePoints,
-    &'a SurfaceSprings,
+    Ref<'a, MudLayers>,
+    Ref<'a, SurfacePoints>,
+    Ref<'a, SurfaceSprings>,
 );
 
 /// Render world, during extraction: writes each visible surface's positions, spring strain
-/// ratios and triangle flags into its GPU buffers. The scratch arrays are reused across frames.
+/// ratios and triangle flags into its GPU buffers, when they changed since the last frame (a
+/// sleeping or paused surface costs nothing) or were never written. The scratch arrays are
+/// reused across frames.
 fn upload_surfaces(
     surfaces: Extract<Query<UploadQuery>>,
     gpu: Res<RenderAssets<GpuShaderBuffer>>,
     queue: Res<RenderQueue>,
     mut ratios: Local<Vec<f32>>,
     mut alive: Local<Vec<u32>>,
+    mut uploaded: Local<EntityHashSet>,
+    mut still_uploaded: Local<EntityHashSet>,
 ) {
-    for (surface, state, layers, points, springs) in &surfaces {
+    still_uploaded.clear();
+    for (entity, surface, state, layers, points, springs) in &surfaces {
         if !(layers.mud || layers.springs || layers.points) {
+            continue;
+        }
+        let changed = points.is_changed() || springs.is_changed() || layers.is_changed();
+        if uploaded.contains(&entity) && !changed {
+            still_uploaded.insert(entity);
             continue;
         }
         let write = |handle: &Handle<ShaderBuffer>, bytes: &[u8]| {
@@ -331,9 +343,14 @@ fn upload_surfaces(
                 && !bytes.is_empty()
             {
                 queue.write_buffer(&buffer.buffer, 0, bytes);
+                return true;
             }
+            false
         };
-        write(&state.positions, bytemuck::cast_slice(&points.positions));
+        // Until its buffers exist on the GPU, a surface is written again every frame.
+        if write(&state.positions, bytemuck::cast_slice(&points.positions)) {
+            still_uploaded.insert(entity);
+        }
         if layers.springs {
             ratios.clear();
             ratios.extend((0..springs.len()).map(|i| {
@@ -357,4 +374,5 @@ fn upload_surfaces(
             write(&state.triangles, bytemuck::cast_slice(&alive));
         }
     }
+    std::mem::swap(&mut *uploaded, &mut *still_uploaded);
 }
