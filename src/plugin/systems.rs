@@ -119,8 +119,8 @@ fn runs_fast(surface: &MudSurface) -> bool {
     fast_applies(&surface.params) && surface.lattice.grid_layout().is_some()
 }
 
-/// Surfaces with at least this many springs have their rows split across the compute pool;
-/// smaller ones run whole, many at a time.
+/// Surfaces with at least this many springs have their rows split across the band threads
+/// ([`BandThreads`](super::BandThreads)); smaller ones run whole, many at a time.
 pub const PARALLEL_SPRINGS: usize = 32_768;
 
 /// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band: the first on the calling
@@ -197,7 +197,8 @@ struct Pass<'a> {
 }
 
 /// Runs `pass` on every stepping surface: small ones in parallel with each other, each on one
-/// thread; large ones one after the other, each with its rows split across the compute pool.
+/// thread; large ones one after the other, each with its rows split across the band threads
+/// (the spinning ones when the plugin has them, else the compute pool).
 /// Either way the result is the same, bit for bit.
 fn for_each_stepping(
     surfaces: &mut Query<PassData, Without<Sleeping>>,
