@@ -59,33 +59,29 @@ fn best_of(repeats: usize, cases: &mut [&mut dyn FnMut() -> Duration]) -> Vec<f6
     best
 }
 
-/// The foundation issue's flags, as the headless example takes them.
-const FOUNDATION_FLAGS: &[&str] = &[
-    "--seed",
-    "1",
-    "--dt",
-    "0.05",
-    "--alpha",
-    "0.7",
-    "--damping",
-    "0.99",
-    "--shrink-rate",
-    "0.1",
-    "--k-min",
-    "0.5",
-    "--k-max",
-    "1.5",
-    "--strain-min",
-    "0.05",
-    "--strain-max",
-    "0.1",
-    "--mass",
-    "1",
-    "--spacing",
-    "1",
-    "--fixed",
-    "rim",
-];
+/// [`foundation`]'s parameters as the headless example's flags (on its default grid: spacing
+/// 1, the rim fixed).
+fn foundation_flags() -> Vec<String> {
+    let p = foundation(Kernel::Fast);
+    let flags = [
+        ("--seed", p.seed.to_string()),
+        ("--dt", p.dt.to_string()),
+        ("--alpha", p.alpha.to_string()),
+        ("--damping", p.damping.to_string()),
+        ("--shrink-rate", p.shrink_rate.to_string()),
+        ("--k-min", p.stiffness.min.to_string()),
+        ("--k-max", p.stiffness.max.to_string()),
+        ("--strain-min", p.breaking_strain.min.to_string()),
+        ("--strain-max", p.breaking_strain.max.to_string()),
+        ("--mass", p.mass.to_string()),
+        ("--spacing", "1".to_string()),
+        ("--fixed", "rim".to_string()),
+    ];
+    flags
+        .into_iter()
+        .flat_map(|(flag, value)| [flag.to_string(), value])
+        .collect()
+}
 
 /// The headless example's `wall_seconds` for `steps` steps of an `n`×`n` surface.
 fn headless_run(n: usize, steps: u64, kernel: &str, threads: usize, bands: &str) -> Duration {
@@ -93,7 +89,7 @@ fn headless_run(n: usize, steps: u64, kernel: &str, threads: usize, bands: &str)
     let headless = exe.with_file_name(format!("headless{}", std::env::consts::EXE_SUFFIX));
     let (n, steps, threads) = (n.to_string(), steps.to_string(), threads.to_string());
     let output = std::process::Command::new(&headless)
-        .args(FOUNDATION_FLAGS)
+        .args(foundation_flags())
         .args(["--width", &n, "--height", &n, "--steps", &steps])
         .args([
             "--kernel",

@@ -24,7 +24,7 @@ use super::components::{
 };
 use super::messages::{SpringBroken, SurfaceDiverged};
 use super::{BandWorkers, SleepSettings};
-use crate::model::fast::{BandExecutor, BandJob, Sequential, SpinningThreads};
+use crate::model::fast::{BandExecutor, BandJob, FastGrid, Sequential, SpinningThreads};
 use crate::model::schemes::advance;
 use crate::model::stability::{
     Divergence, DivergenceCause, check_state_with_bound, energy_bound, refuse_unstable_step,
@@ -117,6 +117,14 @@ fn uses_advance(params: &SimParams) -> bool {
 /// `true` when the surface's seed step runs the fast kernel (asked for, and on a grid).
 fn runs_fast(surface: &MudSurface) -> bool {
     fast_applies(&surface.params) && surface.lattice.grid_layout().is_some()
+}
+
+/// The fast kernel's workspace of a surface that runs it (its state is that kernel's).
+fn fast_workspace<'a>(
+    workspace: &'a SurfaceWorkspace,
+    surface: &MudSurface,
+) -> Option<&'a FastGrid> {
+    workspace.fast.as_ref().filter(|_| runs_fast(surface))
 }
 
 /// Surfaces with at least this many springs have their rows split across the band threads
@@ -477,8 +485,7 @@ pub(crate) fn check_health(
     {
         let params = &surface.params;
         if control.stepping && !uses_advance(params) && !health.is_stopped() {
-            let fast = workspace.fast.as_ref().filter(|_| runs_fast(surface));
-            let finite = match fast {
+            let finite = match fast_workspace(&workspace, surface) {
                 Some(fast) => fast.last_step_finite(),
                 None => all_finite(&points.positions) && all_finite(&points.velocities),
             };
@@ -497,7 +504,7 @@ pub(crate) fn check_health(
             };
             if let Some(cause) = bad {
                 // Undo the step: the positions it started from, at rest.
-                let previous = match workspace.fast.as_ref().filter(|_| runs_fast(surface)) {
+                let previous = match fast_workspace(&workspace, surface) {
                     Some(fast) => fast.previous_positions(),
                     None => &workspace.last_good,
                 };

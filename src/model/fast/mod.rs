@@ -194,7 +194,7 @@ impl FastGrid {
 
     /// Rows of band `i`.
     fn band(&self, i: usize) -> std::ops::Range<usize> {
-        i * self.band_rows..((i + 1) * self.band_rows).min(self.layout.height)
+        band_range(self.band_rows, self.layout.height, i)
     }
 
     /// One whole step. Indices of springs that broke are pushed onto `broken` in spring order.
@@ -287,7 +287,7 @@ impl FastGrid {
         let boundary = &self.boundary_tension;
         let mut scratch = self.bands.iter_mut();
         let jobs = (0..band_count).map(|i| {
-            let rows = i * band_rows..((i + 1) * band_rows).min(h);
+            let rows = band_range(band_rows, h, i);
             let last = rows.end - 1;
             let first = layout.row_start(rows.start);
             let end = layout.row_start(last) + w - 1;
@@ -324,6 +324,11 @@ impl FastGrid {
         });
         executor.run_all(jobs);
     }
+}
+
+/// Rows of band `i` of a grid of `height` rows split `band_rows` to a band.
+fn band_range(band_rows: usize, height: usize, i: usize) -> std::ops::Range<usize> {
+    i * band_rows..((i + 1) * band_rows).min(height)
 }
 
 /// The first `n` items of `s`, leaving `s` the rest.

@@ -138,13 +138,9 @@ impl Helper {
 
     /// Waits until the helper's job is done, and returns its panic if it had one.
     fn wait(&self) -> Option<Box<dyn Any + Send>> {
-        let start = Instant::now();
-        let mut spins = 0u32;
+        let mut spin = Spin::new(Duration::from_millis(1));
         while self.slot.state.load(Ordering::Acquire) != DONE {
-            spins = spins.wrapping_add(1);
-            if !spins.is_multiple_of(64) || start.elapsed() < Duration::from_millis(1) {
-                std::hint::spin_loop();
-            } else {
+            if !spin.pause() {
                 std::thread::yield_now();
             }
         }
@@ -153,18 +149,41 @@ impl Helper {
     }
 }
 
+/// A bounded spin: [`Spin::pause`] pauses the CPU for one turn until `limit` has passed.
+struct Spin {
+    start: Instant,
+    limit: Duration,
+    turns: u32,
+}
+
+impl Spin {
+    fn new(limit: Duration) -> Self {
+        Self {
+            start: Instant::now(),
+            limit,
+            turns: 0,
+        }
+    }
+
+    /// One turn of spinning; `false` (without pausing) once the time is up. The clock is only
+    /// read every 64 turns: reading it costs far more than a pause.
+    fn pause(&mut self) -> bool {
+        self.turns = self.turns.wrapping_add(1);
+        if self.turns.is_multiple_of(64) && self.start.elapsed() >= self.limit {
+            return false;
+        }
+        std::hint::spin_loop();
+        true
+    }
+}
+
 fn helper_loop(slot: &Slot, spin: Duration) {
     loop {
         // Spin for `spin`, then sleep until handed a job.
-        let start = Instant::now();
+        let mut spinning = Spin::new(spin);
         let mut state = slot.state.load(Ordering::Acquire);
-        let mut spins = 0u32;
         while state != READY && state != SHUTDOWN {
-            spins = spins.wrapping_add(1);
-            // The clock only every 64 turns: reading it costs far more than a pause.
-            if !spins.is_multiple_of(64) || start.elapsed() < spin {
-                std::hint::spin_loop();
-            } else {
+            if !spinning.pause() {
                 slot.sleeping.store(true, Ordering::SeqCst);
                 if !matches!(slot.state.load(Ordering::SeqCst), READY | SHUTDOWN) {
                     std::thread::park();
