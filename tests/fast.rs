@@ -215,3 +215,39 @@ fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
         "jobs beyond the threads run too"
     );
 }
+
+#[test]
+fn the_measured_kinetic_energy_is_the_points_own_on_every_measuring_step() {
+    use bevy_mudcrack::model::fast::{ENERGY_EVERY, Sequential};
+    let (lattice, p, _) = cracked_reference();
+    let mut grids: Vec<_> = [1usize, 4]
+        .iter()
+        .map(|&bands| {
+            let s = Surface::new(lattice.clone(), p.clone()).unwrap();
+            (s, FastGrid::new(lattice.grid_layout().unwrap(), bands))
+        })
+        .collect();
+    let mut breaks = Vec::new();
+    let mut measured = 0;
+    for step in 0..200u64 {
+        let mut energies = Vec::new();
+        for (s, fast) in &mut grids {
+            fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &Sequential);
+            let energy = fast.kinetic_energy();
+            assert_eq!(energy.is_some(), step % ENERGY_EVERY == 0, "step {step}");
+            if let Some(energy) = energy {
+                let exact = s.points.kinetic_energy();
+                assert!(
+                    (energy - exact).abs() <= 1e-5 * exact.max(1e-30),
+                    "step {step}: measured {energy}, points hold {exact}"
+                );
+                assert!(energy > 0.0 || step == 0);
+            }
+            energies.push(energy.map(f64::to_bits));
+        }
+        // The same figure, bit for bit, however the rows are split.
+        assert_eq!(energies[0], energies[1], "step {step}");
+        measured += energies[0].is_some() as u32;
+    }
+    assert_eq!(measured as u64, 200u64.div_ceil(ENERGY_EVERY));
+}

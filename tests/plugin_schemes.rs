@@ -3,7 +3,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use bevy_mudcrack::model::{Scheme, Substeps};
+use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
 use bevy_mudcrack::plugin::{SurfaceDiverged, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{Surface, ValueRange};
@@ -185,4 +185,45 @@ fn a_state_turning_non_finite_is_undone_and_stopped() {
         3,
         "reset at the start of the first tick, then three steps"
     );
+}
+
+#[test]
+fn energy_pumped_in_from_outside_is_caught_by_the_next_full_check() {
+    use bevy_mudcrack::model::DivergenceCause;
+    use bevy_mudcrack::model::fast::ENERGY_EVERY;
+    // Both kernels: the fast one measures the energy in its own step, the plain one in a pass.
+    for kernel in [Kernel::Fast, Kernel::Plain] {
+        let mut app = app();
+        let e = spawn(
+            &mut app,
+            24,
+            SimParams {
+                kernel,
+                ..SimParams::default()
+            },
+        );
+        run_fixed_steps(&mut app, 5);
+        // Something outside the model throws every point at a great (finite) speed.
+        for v in &mut app
+            .world_mut()
+            .get_mut::<SurfacePoints>(e)
+            .unwrap()
+            .velocities
+        {
+            *v = Vec2::new(1e6, -1e6);
+        }
+        run_fixed_steps(&mut app, ENERGY_EVERY);
+        let health = health(&app, e);
+        let divergence = health
+            .divergence()
+            .expect("stopped within one check period");
+        assert!(
+            matches!(divergence.cause, DivergenceCause::EnergyGrowth { .. }),
+            "{kernel:?}: {divergence}"
+        );
+        assert!(steps(&app, e) < 5 + ENERGY_EVERY, "{kernel:?}");
+        let points = app.world().get::<SurfacePoints>(e).unwrap();
+        assert!(points.velocities.iter().all(|v| *v == Vec2::ZERO));
+        assert_eq!(app.world().resource::<Reports>().0.len(), 1, "{kernel:?}");
+    }
 }

@@ -588,6 +588,33 @@ pub fn check_state_with_bound(
     check_state_slowly(points, springs, bound)
 }
 
+/// [`check_state_with_bound`] for a state whose positions are known to be finite and whose
+/// kinetic energy is already measured (the fast step does both as it goes; see
+/// [`FastGrid::kinetic_energy`](super::fast::FastGrid::kinetic_energy)): only the rest lengths
+/// are left to check, and when every spring shares `uniform_rest`, only that one value. Looks
+/// at every point and spring, to name what failed, only when something did.
+pub fn check_measured_state(
+    points: &PointArrays,
+    springs: &SpringArrays,
+    bound: f64,
+    energy: f64,
+    uniform_rest: Option<f32>,
+) -> Result<(), DivergenceCause> {
+    let fine = |l: f32| l.is_finite() & (l > 0.0);
+    let rest_fine = match uniform_rest {
+        Some(l) => fine(l),
+        None => springs
+            .rest_lengths
+            .iter()
+            .zip(&springs.alive)
+            .fold(true, |ok, (&l, &alive)| ok & (!alive | fine(l))),
+    };
+    if rest_fine && energy <= bound {
+        return Ok(());
+    }
+    check_state_slowly(points, springs, bound)
+}
+
 /// [`check_state_with_bound`] point by point and spring by spring, to name what failed.
 fn check_state_slowly(
     points: &PointArrays,

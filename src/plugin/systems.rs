@@ -27,7 +27,8 @@ use super::{BandWorkers, SleepSettings};
 use crate::model::fast::{BandExecutor, BandJob, FastGrid, Sequential, SpinningThreads};
 use crate::model::schemes::advance;
 use crate::model::stability::{
-    Divergence, DivergenceCause, check_state_with_bound, energy_bound, refuse_unstable_step,
+    Divergence, DivergenceCause, check_measured_state, check_state_with_bound, energy_bound,
+    refuse_unstable_step,
 };
 use crate::model::surface::{fast_applies, fast_grid};
 use crate::model::{PointArrays, Scheme, SimParams, SpringArrays, Substeps, step};
@@ -458,8 +459,10 @@ type HealthData = (
     &'static SurfaceClock,
 );
 
-/// Steps between two full checks (finite state and the energy bound) of a seed-scheme surface;
-/// in between, every step checks that positions and velocities are finite.
+/// Steps between two full checks (finite state and the energy bound) of a seed-scheme surface
+/// on the plain kernel; in between, every step checks that positions and velocities are finite.
+/// The fast kernel's surfaces have theirs every [`ENERGY_EVERY`](crate::model::fast::ENERGY_EVERY)
+/// steps, when it measures their kinetic energy.
 const FULL_CHECK_EVERY: u64 = 16;
 
 /// Stops seed-scheme surfaces whose state turned non-finite or whose energy passed its bound,
@@ -485,20 +488,32 @@ pub(crate) fn check_health(
     {
         let params = &surface.params;
         if control.stepping && !uses_advance(params) && !health.is_stopped() {
-            let finite = match fast_workspace(&workspace, surface) {
+            let fast = fast_workspace(&workspace, surface);
+            let finite = match fast {
                 Some(fast) => fast.last_step_finite(),
                 None => all_finite(&points.positions) && all_finite(&points.velocities),
+            };
+            // The fast kernel measures the kinetic energy itself, every ENERGY_EVERY steps.
+            let measured = fast.map(|fast| (fast.kinetic_energy(), fast.uniform_rest_length()));
+            let full_check = match measured {
+                Some((energy, _)) => energy.is_some(),
+                None => (clock.steps + 1) % FULL_CHECK_EVERY == 0,
             };
             let bad = if !finite {
                 Some(DivergenceCause::NonFinite {
                     what: "position or velocity",
                     index: 0,
                 })
-            } else if (clock.steps + 1) % FULL_CHECK_EVERY == 0 {
+            } else if full_check {
                 let bound = *workspace
                     .energy_bound
                     .get_or_insert_with(|| energy_bound(springs));
-                check_state_with_bound(&points, springs, bound).err()
+                match measured {
+                    Some((Some(energy), rest)) => {
+                        check_measured_state(&points, springs, bound, energy, rest).err()
+                    }
+                    _ => check_state_with_bound(&points, springs, bound).err(),
+                }
             } else {
                 None
             };

@@ -194,6 +194,8 @@ pub struct BandStep<'a> {
     pub(super) scratch: &'a mut BandScratch,
     pub(super) dt: f32,
     pub(super) mu: f32,
+    /// Where to write the kinetic energy of each of the band's rows, on a measuring step.
+    pub(super) energy: Option<&'a mut [f64]>,
 }
 
 super::dispatch_by_cpu!(BandStep);
@@ -217,6 +219,7 @@ impl BandStep<'_> {
             scratch,
             dt,
             mu,
+            mut energy,
         } = self;
         let (w, h) = (layout.width, layout.height);
         let BandScratch {
@@ -290,6 +293,14 @@ impl BandStep<'_> {
                 mu,
             };
             *finite &= point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
+            if let Some(energy) = energy.as_deref_mut() {
+                let (v, m, held) = (
+                    &velocities[local..local + w],
+                    &masses[r * w..(r + 1) * w],
+                    &fixed[r * w..(r + 1) * w],
+                );
+                energy[r - rows.start] = kinetic_energy(v, m, held);
+            }
         }
         if let RestMode::Uniform(_, next) = rest {
             // The shrink of every spring of the band, as one long fill.
@@ -318,6 +329,29 @@ fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32]) -> Neighbours<'a> {
         vertical: &t[..w],
         diagonal: &t[w..2 * w + 1],
     }
+}
+
+/// `Σ ½m|v|²` over the free points of one row: in f32 over chunks of 16 points (so the loop
+/// vectorizes), in f64 over the chunks.
+fn kinetic_energy(velocities: &[Vec2], masses: &[f32], fixed: &[bool]) -> f64 {
+    velocities
+        .chunks(16)
+        .zip(masses.chunks(16).zip(fixed.chunks(16)))
+        .map(|(v, (m, held))| {
+            let chunk: f32 = v
+                .iter()
+                .zip(m.iter().zip(held))
+                .map(|(v, (&m, &held))| {
+                    if held {
+                        0.0
+                    } else {
+                        0.5 * m * v.length_squared()
+                    }
+                })
+                .sum();
+            chunk as f64
+        })
+        .sum()
 }
 
 /// Slot `slot` of the lane rows as `[x, y]`.

@@ -52,6 +52,12 @@ use super::surface::{PointArrays, SpringArrays};
 /// Velocity components below this magnitude are flushed to zero by the fast step.
 pub const VELOCITY_FLUSH: f32 = 1e-30;
 
+/// Every this many steps (the 1st, the 17th, …) the fast step also measures the kinetic energy
+/// of the free points, in the bands, row by row, while the new velocities are still in cache
+/// ([`FastGrid::kinetic_energy`]). A health check that reads it costs nearly nothing, where a
+/// separate pass over every point would read them all back in on one thread.
+pub const ENERGY_EVERY: u64 = 16;
+
 /// Implements [`BandJob`] for a job type with a `run_portable(self)` method: an AVX-512 or AVX2
 /// build of it where the CPU has them (the same operations, no FMA, so the same bits, with
 /// wider lanes), the portable build elsewhere.
@@ -142,6 +148,12 @@ pub struct FastGrid {
     /// instead of two arrays. Checked against the arrays' first entries every step and
     /// rescanned when they differ.
     uniform_rest: Option<(f32, f32)>,
+    /// Steps taken with this workspace.
+    steps: u64,
+    /// Kinetic energy of each row's free points, written by the bands on measuring steps.
+    row_energy: Vec<f64>,
+    /// Whether the last step measured `row_energy`.
+    measured: bool,
 }
 
 impl FastGrid {
@@ -163,6 +175,9 @@ impl FastGrid {
             boundary_lanes: std::array::from_fn(|_| vec![0.0; w + 2]),
             boundary_flags: vec![0; w],
             uniform_rest: None,
+            steps: 0,
+            row_energy: vec![0.0; h],
+            measured: false,
         }
     }
 
@@ -192,6 +207,19 @@ impl FastGrid {
         self.bands.iter().all(|band| band.finite)
     }
 
+    /// The kinetic energy `Σ ½m|v|²` of the free points after the last step, when that step
+    /// measured it (one in every [`ENERGY_EVERY`], starting with the first); else `None`.
+    /// Rows are summed in order, so the figure is the same however the rows were split.
+    pub fn kinetic_energy(&self) -> Option<f64> {
+        self.measured.then(|| self.row_energy.iter().sum())
+    }
+
+    /// The rest length every spring shares, when the step reads one value for all of them
+    /// (see [`uniform_rest`]).
+    pub fn uniform_rest_length(&self) -> Option<f32> {
+        self.uniform_rest.map(|(r, _)| r)
+    }
+
     /// Rows of band `i`.
     fn band(&self, i: usize) -> std::ops::Range<usize> {
         band_range(self.band_rows, self.layout.height, i)
@@ -212,6 +240,8 @@ impl FastGrid {
             Some((r, target)) => RestMode::Uniform(r, r + rate * (target - r)),
             None => RestMode::PerSpring(rate),
         };
+        self.measured = self.steps.is_multiple_of(ENERGY_EVERY);
+        self.steps += 1;
         self.boundaries(&points.positions, springs, rest);
         self.run_bands(points, springs, params, rest, executor);
         if let RestMode::Uniform(_, next) = rest
@@ -286,6 +316,7 @@ impl FastGrid {
         let (masses, fixed) = (&points.masses[..], &points.fixed[..]);
         let boundary = &self.boundary_tension;
         let mut scratch = self.bands.iter_mut();
+        let mut energy = self.measured.then_some(&mut self.row_energy[..]);
         let jobs = (0..band_count).map(|i| {
             let rows = band_range(band_rows, h, i);
             let last = rows.end - 1;
@@ -305,6 +336,7 @@ impl FastGrid {
                 flags: &mut [],
             };
             let points = rows.len() * w;
+            let energy = energy.as_mut().map(|e| take_mut(e, rows.len()));
             BandStep {
                 layout,
                 rows,
@@ -320,6 +352,7 @@ impl FastGrid {
                 scratch: scratch.next().expect("one scratch per band"),
                 dt: params.dt,
                 mu: params.damping,
+                energy,
             }
         });
         executor.run_all(jobs);

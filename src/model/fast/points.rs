@@ -173,9 +173,11 @@ fn row_loop<const UP: bool, const DOWN: bool>(
             fx += ddt[i] * (ddx[i] - px);
             fy += ddt[i] * (ddy[i] - py);
         }
-        let (old, m) = (velocities[i], masses[i]);
-        let vx = flush(mu * (old.x + dt * fx / m));
-        let vy = flush(mu * (old.y + dt * fy / m));
+        // Δt/m once for both components: one division per point instead of two (the same
+        // bits as Δt·F/m when m = 1).
+        let (old, step) = (velocities[i], dt / masses[i]);
+        let vx = flush(mu * (old.x + step * fx));
+        let vy = flush(mu * (old.y + step * fy));
         let held = fixed[i];
         let (nx, ny) = if held {
             (px, py)
