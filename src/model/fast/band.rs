@@ -15,6 +15,7 @@ use std::ops::Range;
 
 use glam::Vec2;
 
+use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
 use super::springs::{Ends, Rest, RunState, run_springs};
 use crate::model::lattice::GridLayout;
@@ -77,11 +78,11 @@ impl RestMode {
 pub(super) struct BandScratch {
     /// x and y lanes of three rows, row `r` in slot `r % 3`: `[x0, y0, x1, y1, x2, y2]`, each
     /// with a ghost column on both sides (see [`points`](super::points)).
-    lanes: [Vec<f32>; 6],
+    lanes: [LineAligned; 6],
     /// Tensions of the springs of two rows, row `r` in slot `r % 2`: its horizontals (`w + 1`,
     /// spring `c` at `c + 1`, zeros at the ends), then the springs up to the next row (see
     /// [`up_springs`]).
-    tension: [Vec<f32>; 2],
+    tension: [LineAligned; 2],
     /// Flags of springs breaking in one run.
     pub flags: Vec<u8>,
     /// Springs that broke in this band in the last step, in spring order.
@@ -93,8 +94,8 @@ pub(super) struct BandScratch {
 impl BandScratch {
     pub fn new(width: usize) -> Self {
         Self {
-            lanes: std::array::from_fn(|_| vec![0.0; width + 2]),
-            tension: std::array::from_fn(|_| vec![0.0; 3 * width + 2]),
+            lanes: std::array::from_fn(|_| LineAligned::zeros(width + 2)),
+            tension: std::array::from_fn(|_| LineAligned::zeros(3 * width + 2)),
             flags: vec![0; width],
             breaks: Vec::new(),
             finite: true,
@@ -233,7 +234,7 @@ impl BandStep<'_> {
         springs.flags = &mut flags[..];
         breaks.clear();
         let band_start = rows.start * w;
-        let split = |lanes: &mut [Vec<f32>; 6], r: usize| {
+        let split = |lanes: &mut [LineAligned; 6], r: usize| {
             let [x, y] = lanes_of(lanes, r % 3);
             split_lanes(&positions[r * w..(r + 1) * w], &mut x[1..], &mut y[1..]);
         };
@@ -355,7 +356,7 @@ fn kinetic_energy(velocities: &[Vec2], masses: &[f32], fixed: &[bool]) -> f64 {
 }
 
 /// Slot `slot` of the lane rows as `[x, y]`.
-fn lanes_of(lanes: &mut [Vec<f32>; 6], slot: usize) -> [&mut [f32]; 2] {
+fn lanes_of(lanes: &mut [LineAligned; 6], slot: usize) -> [&mut [f32]; 2] {
     let (x, y) = lanes[2 * slot..2 * slot + 2].split_at_mut(1);
     [&mut x[0][..], &mut y[0][..]]
 }

@@ -33,6 +33,7 @@
 //! times slower, long before they stop mattering (1e-30 in model units is far below f32 rounding
 //! of any position).
 
+mod aligned;
 mod band;
 mod points;
 mod spinning;
@@ -40,6 +41,7 @@ mod springs;
 
 use glam::Vec2;
 
+use aligned::LineAligned;
 pub use band::BandStep;
 use band::{BandScratch, RestMode, SpringSlices, split_lanes, up_springs};
 use points::Lanes;
@@ -138,10 +140,10 @@ pub struct FastGrid {
     bands: Vec<BandScratch>,
     /// Per boundary between two bands: the tensions of the springs across it, and those of
     /// them that broke.
-    boundary_tension: Vec<Vec<f32>>,
+    boundary_tension: Vec<LineAligned>,
     boundary_breaks: Vec<Vec<u32>>,
     /// x and y lanes of the two rows of a boundary, and flags of its breaking springs.
-    boundary_lanes: [Vec<f32>; 4],
+    boundary_lanes: [LineAligned; 4],
     boundary_flags: Vec<u8>,
     /// `(L, αL0)` while every spring has the same rest length and target (always on a grid
     /// whose parameters were not changed spring by spring): the springs then read one value
@@ -170,9 +172,9 @@ impl FastGrid {
             band_rows,
             requested_bands: bands,
             bands: (0..band_count).map(|_| BandScratch::new(w)).collect(),
-            boundary_tension: vec![vec![0.0; 2 * w + 1]; boundaries],
+            boundary_tension: vec![LineAligned::zeros(2 * w + 1); boundaries],
             boundary_breaks: vec![Vec::new(); boundaries],
-            boundary_lanes: std::array::from_fn(|_| vec![0.0; w + 2]),
+            boundary_lanes: std::array::from_fn(|_| LineAligned::zeros(w + 2)),
             boundary_flags: vec![0; w],
             uniform_rest: None,
             steps: 0,
