@@ -29,6 +29,10 @@ use crate::plugin::MudcrackPlugin;
 /// An [`App`] with `MinimalPlugins` and `plugin`, whose every [`App::update`] runs exactly one
 /// tick of the fixed clock (`TimeUpdateStrategy::FixedTimesteps(1)`), from the first update on.
 ///
+/// Bevy's task pools are made as `TaskPoolPlugin` makes them, but without its per-update tick
+/// of main-thread tasks (`spawn_local`): a plugin added to this app that spawns such tasks must
+/// tick them itself (`bevy::tasks::tick_global_task_pools_on_main_thread`).
+///
 /// Its schedules run on Bevy's single-threaded executor ([`single_threaded_schedules`]); the
 /// simulation still uses every thread of the compute pool inside its systems.
 pub fn headless_app(plugin: MudcrackPlugin) -> App {
@@ -50,12 +54,14 @@ pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>)
         },
         None => TaskPoolOptions::default(),
     };
+    // The pools `TaskPoolPlugin` would make, without the system it adds to `Last`, which ticks
+    // tasks spawned to run on the main thread (`spawn_local`) on every update: nothing in a
+    // headless simulation spawns one, and the tick cost 2.6 µs of each update's 4.8 µs here,
+    // a few percent of a 200×200 step on two threads.
+    task_pool_options.create_default_pools();
     let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins.set(TaskPoolPlugin { task_pool_options }),
-        plugin,
-    ))
-    .insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    app.add_plugins((MinimalPlugins.build().disable::<TaskPoolPlugin>(), plugin))
+        .insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
     // The real clock's first update only records its start, so seed it now: then the first
     // `update` already advances by one fixed step.
     let start = app.world().resource::<Time<Real>>().startup();
