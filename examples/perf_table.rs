@@ -12,6 +12,10 @@
 //! runs in this process, on the same steps. Every case is timed several times, the cases
 //! interleaved (A B C A B C …), and the fastest repeat of each is kept, so a noisy shared
 //! machine slows all of them alike.
+//!
+//! Two rows under the small-surfaces ratio split it, with the model alone (no plugin): rows
+//! 32 points wide against rows 320 wide (one 32×3200 surface against one 320×320), then 100
+//! separate 32×32 surfaces against that one 32×3200 surface.
 
 #[path = "../benches/aos_baseline.rs"]
 #[allow(dead_code, missing_docs)]
@@ -222,6 +226,50 @@ fn main() {
         "100 × 32² ÷ 1 × 320², per step".into(),
         t[0] / t[1],
         "≤ 1.5",
+    );
+    // Where that ratio comes from, with the model alone (no plugin): rows 32 points wide
+    // against rows 320 wide (the same points), then 100 surfaces against one of their rows.
+    let model_step = |surfaces: &mut Vec<Surface>| {
+        let start = Instant::now();
+        for _ in 0..updates {
+            surfaces.iter_mut().for_each(Surface::step);
+        }
+        start.elapsed()
+    };
+    let surfaces = |count: u64, w: usize, h: usize| -> Vec<Surface> {
+        (0..count)
+            .map(|seed| {
+                let lattice = Lattice::grid(w, h).build().unwrap();
+                let p = SimParams {
+                    seed,
+                    ..foundation(Kernel::Fast)
+                };
+                Surface::new(lattice, p).unwrap()
+            })
+            .collect()
+    };
+    let (mut many, mut narrow, mut wide) = (
+        surfaces(100, 32, 32),
+        surfaces(1, 32, 3200),
+        surfaces(1, 320, 320),
+    );
+    let t = best_of(
+        repeats,
+        &mut [
+            &mut || model_step(&mut many),
+            &mut || model_step(&mut narrow),
+            &mut || model_step(&mut wide),
+        ],
+    );
+    row(
+        "  of which, model alone: 1 × 32×3200 ÷ 1 × 320² (rows 32 wide)".into(),
+        t[1] / t[2],
+        "",
+    );
+    row(
+        "  of which, model alone: 100 × 32² ÷ 1 × 32×3200 (separate surfaces)".into(),
+        t[0] / t[1],
+        "",
     );
 
     // 1000 settled 32×32 surfaces beside one active 200×200 surface (drying so slowly that it
