@@ -273,51 +273,53 @@ fn main() {
     );
 
     // 1000 settled 32×32 surfaces beside one active 200×200 surface (drying so slowly that it
-    // never settles): their share of its cost.
+    // never settles): their share of its cost. Both timings are of the same app and the same
+    // active surface, with the sleepers spawned (and left to fall asleep) and then despawned
+    // again: two apps would hold the active surface's arrays at different places in memory,
+    // and where they sit in their cache lines changes its step by several percent, more than
+    // the sleepers cost.
     let active = SimParams {
         shrink_rate: 1e-4,
         ..SimParams::default()
     };
-    let mut alone = headless_app_with_threads(MudcrackPlugin::default(), None);
-    alone
-        .world_mut()
-        .spawn(MudSurface::bundle(grid(200), active.clone()).unwrap());
-    let mut crowd = headless_app_with_threads(MudcrackPlugin::default(), None);
-    crowd
-        .world_mut()
-        .spawn(MudSurface::bundle(grid(200), active).unwrap());
     let settled = SimParams {
         alpha: 1.0,
         ..SimParams::default()
     };
-    for seed in 0..1000 {
-        crowd.world_mut().spawn(
-            MudSurface::bundle(
-                grid(32),
-                SimParams {
+    let mut app = headless_app_with_threads(MudcrackPlugin::default(), None);
+    app.world_mut()
+        .spawn(MudSurface::bundle(grid(200), active).unwrap());
+    let (mut with_sleepers, mut alone) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..2 * repeats {
+        let sleepers: Vec<Entity> = (0..1000)
+            .map(|seed| {
+                let p = SimParams {
                     seed,
                     ..settled.clone()
-                },
-            )
-            .unwrap(),
-        );
+                };
+                app.world_mut()
+                    .spawn(MudSurface::bundle(grid(32), p).unwrap())
+                    .id()
+            })
+            .collect();
+        run_fixed_steps(&mut app, 64);
+        let sleeping = app
+            .world_mut()
+            .query::<&Sleeping>()
+            .iter(app.world())
+            .count();
+        assert_eq!(sleeping, 1000, "every settled surface is asleep");
+        // The difference of two close timings: more updates than the other rows, so the
+        // machine's noise does not swamp it.
+        with_sleepers = with_sleepers.min(per_update(&mut app, 4 * updates).as_secs_f64());
+        for sleeper in sleepers {
+            app.world_mut().despawn(sleeper);
+        }
+        alone = alone.min(per_update(&mut app, 4 * updates).as_secs_f64());
     }
-    run_fixed_steps(&mut crowd, 64);
-    let sleeping = crowd
-        .world_mut()
-        .query::<&Sleeping>()
-        .iter(crowd.world())
-        .count();
-    assert_eq!(sleeping, 1000, "every settled surface is asleep");
-    let t = best_of(
-        repeats,
-        &mut [&mut || per_update(&mut alone, updates), &mut || {
-            per_update(&mut crowd, updates)
-        }],
-    );
     row(
         "1000 sleeping 32² beside one active 200²: extra cost, % of the active one".into(),
-        100.0 * (t[1] - t[0]).max(0.0) / t[0],
+        100.0 * (with_sleepers - alone).max(0.0) / alone,
         "< 5",
     );
 
