@@ -1,18 +1,14 @@
 //! Breaking: a spring past its limit dies in that step and applies no force then or later.
 
-use bevy_mudcrack::{Lattice, SimParams, Surface, ValueRange};
+mod common;
+
+use bevy_mudcrack::{SimParams, Surface, ValueRange};
 use glam::Vec2;
 
 /// One fixed point at the origin and one free point, one spring of rest length 1 with
 /// ε_T = 0.1 and k = 1, no shrinking.
 fn pair(free_at: Vec2) -> Surface {
-    let lattice = Lattice::from_parts(
-        vec![Vec2::ZERO, Vec2::new(1.0, 0.0)],
-        vec![true, false],
-        vec![[0, 1]],
-        vec![],
-    )
-    .unwrap();
+    let lattice = common::one_spring();
     let params = SimParams {
         shrink_rate: 0.0,
         stiffness: ValueRange::constant(1.0),

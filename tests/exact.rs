@@ -1,6 +1,8 @@
 //! The seed scheme against answers known exactly: a single spring, a series chain, a uniform
 //! patch with a fixed rim, and a free mesh that contracts with zero total momentum.
 
+mod common;
+
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
 use glam::Vec2;
@@ -22,13 +24,7 @@ fn calm(k: ValueRange) -> SimParams {
 
 #[test]
 fn single_spring_settles_at_its_rest_length() {
-    let lattice = Lattice::from_parts(
-        vec![Vec2::ZERO, Vec2::new(1.0, 0.0)],
-        vec![true, false],
-        vec![[0, 1]],
-        vec![],
-    )
-    .unwrap();
+    let lattice = common::one_spring();
     // No shrink: pulled out to 1.5 and let go, the free point comes back to L0 = 1.
     let mut surface = Surface::new(
         lattice.clone(),

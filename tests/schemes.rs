@@ -2,6 +2,8 @@
 //! the exact scheme converges as Δt shrinks, and the quasistatic scheme finds equilibrium and
 //! breaks springs one at a time.
 
+mod common;
+
 use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, seed_step_checked};
 use bevy_mudcrack::model::{PointArrays, SpringArrays, step};
 use bevy_mudcrack::model::{Scheme, Substeps};
@@ -69,13 +71,7 @@ fn seed_scheme_through_advance_is_the_plain_step_bit_for_bit() {
 fn seed_substeps_keep_the_damping_per_step() {
     // With n substeps of Δt/n and μ^(1/n) each, one free point on a spring relaxes like the
     // unsplit step to first order: after many steps both sit at the rest length.
-    let lattice = Lattice::from_parts(
-        vec![Vec2::ZERO, Vec2::new(1.0, 0.0)],
-        vec![true, false],
-        vec![[0, 1]],
-        vec![],
-    )
-    .unwrap();
+    let lattice = common::one_spring();
     for n in [1, 2, 7] {
         let params = SimParams {
             substeps: Substeps::Fixed(n),
