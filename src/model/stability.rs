@@ -575,17 +575,24 @@ pub fn check_state_with_bound(
         }
         energy += chunk as f64;
     }
-    let dead_or_fine = springs
-        .rest_lengths
-        .iter()
-        .zip(&springs.alive)
-        .fold(true, |ok, (&l, &alive)| {
-            ok & (!alive | (l.is_finite() & (l > 0.0)))
-        });
-    if !bad && dead_or_fine && energy <= bound {
+    if !bad && live_rest_lengths_fine(springs) && energy <= bound {
         return Ok(());
     }
     check_state_slowly(points, springs, bound)
+}
+
+/// Whether a rest length is finite and positive.
+fn rest_length_fine(l: f32) -> bool {
+    l.is_finite() & (l > 0.0)
+}
+
+/// Whether every live spring's rest length is finite and positive: one branch-free pass.
+fn live_rest_lengths_fine(springs: &SpringArrays) -> bool {
+    springs
+        .rest_lengths
+        .iter()
+        .zip(&springs.alive)
+        .fold(true, |ok, (&l, &alive)| ok & (!alive | rest_length_fine(l)))
 }
 
 /// [`check_state_with_bound`] for a state whose positions are known to be finite and whose
@@ -600,14 +607,9 @@ pub fn check_measured_state(
     energy: f64,
     uniform_rest: Option<f32>,
 ) -> Result<(), DivergenceCause> {
-    let fine = |l: f32| l.is_finite() & (l > 0.0);
     let rest_fine = match uniform_rest {
-        Some(l) => fine(l),
-        None => springs
-            .rest_lengths
-            .iter()
-            .zip(&springs.alive)
-            .fold(true, |ok, (&l, &alive)| ok & (!alive | fine(l))),
+        Some(l) => rest_length_fine(l),
+        None => live_rest_lengths_fine(springs),
     };
     if rest_fine && energy <= bound {
         return Ok(());

@@ -493,26 +493,28 @@ pub(crate) fn check_health(
                 Some(fast) => fast.last_step_finite(),
                 None => all_finite(&points.positions) && all_finite(&points.velocities),
             };
-            // The fast kernel measures the kinetic energy itself, every ENERGY_EVERY steps.
-            let measured = fast.map(|fast| (fast.kinetic_energy(), fast.uniform_rest_length()));
-            let full_check = match measured {
-                Some((energy, _)) => energy.is_some(),
-                None => (clock.steps + 1) % FULL_CHECK_EVERY == 0,
+            // A full check this step: on the fast kernel when it measured the kinetic energy
+            // (every ENERGY_EVERY steps), with that energy and its shared rest length.
+            let full_check = match fast {
+                Some(fast) => fast
+                    .kinetic_energy()
+                    .map(|energy| Some((energy, fast.uniform_rest_length()))),
+                None => ((clock.steps + 1) % FULL_CHECK_EVERY == 0).then_some(None),
             };
             let bad = if !finite {
                 Some(DivergenceCause::NonFinite {
                     what: "position or velocity",
                     index: 0,
                 })
-            } else if full_check {
+            } else if let Some(measured) = full_check {
                 let bound = *workspace
                     .energy_bound
                     .get_or_insert_with(|| energy_bound(springs));
                 match measured {
-                    Some((Some(energy), rest)) => {
+                    Some((energy, rest)) => {
                         check_measured_state(&points, springs, bound, energy, rest).err()
                     }
-                    _ => check_state_with_bound(&points, springs, bound).err(),
+                    None => check_state_with_bound(&points, springs, bound).err(),
                 }
             } else {
                 None
