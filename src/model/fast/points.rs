@@ -136,11 +136,6 @@ fn row_loop<const UP: bool, const DOWN: bool>(
     [down_v, down_d]: [Term<'_>; 2],
     out: RowOut<'_>,
 ) -> bool {
-    let n = out.next.len();
-    let (cx, cy) = (&cx[..n], &cy[..n]);
-    let ((lx, ly, lt), (rx, ry, rt)) = (first(left, n), first(right, n));
-    let ((uvx, uvy, uvt), (udx, udy, udt)) = (first(up_v, n), first(up_d, n));
-    let ((dvx, dvy, dvt), (ddx, ddy, ddt)) = (first(down_v, n), first(down_d, n));
     let RowOut {
         next,
         velocities,
@@ -149,8 +144,39 @@ fn row_loop<const UP: bool, const DOWN: bool>(
         dt,
         mu,
     } = out;
-    let (next, velocities) = (&mut next[..n], &mut velocities[..n]);
-    let (masses, fixed) = (&masses[..n], &fixed[..n]);
+    point_kernel::<UP, DOWN>(
+        (cx, cy),
+        [left, right],
+        [up_v, up_d],
+        [down_v, down_d],
+        (masses, fixed),
+        next,
+        velocities,
+        (dt, mu),
+    )
+}
+
+/// The loop of [`row_loop`], with the slices it writes as arguments of their own, so that the
+/// vectorized loop needs no runtime overlap checks (see `spring_kernel` in
+/// [`springs`](super::springs)).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn point_kernel<const UP: bool, const DOWN: bool>(
+    (cx, cy): (&[f32], &[f32]),
+    [left, right]: [Term<'_>; 2],
+    [up_v, up_d]: [Term<'_>; 2],
+    [down_v, down_d]: [Term<'_>; 2],
+    (masses, fixed): (&[f32], &[bool]),
+    next: &mut [Vec2],
+    velocities: &mut [Vec2],
+    (dt, mu): (f32, f32),
+) -> bool {
+    let n = next.len();
+    let (cx, cy) = (&cx[..n], &cy[..n]);
+    let ((lx, ly, lt), (rx, ry, rt)) = (first(left, n), first(right, n));
+    let ((uvx, uvy, uvt), (udx, udy, udt)) = (first(up_v, n), first(up_d, n));
+    let ((dvx, dvy, dvt), (ddx, ddy, ddt)) = (first(down_v, n), first(down_d, n));
+    let (velocities, masses, fixed) = (&mut velocities[..n], &masses[..n], &fixed[..n]);
     let mut finite = true;
     // A plain loop over equal-length slices, no bound checks and no branches: LLVM vectorizes
     // it to the widest lanes the build has, each lane doing the scalar operations, so every

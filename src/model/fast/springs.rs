@@ -139,19 +139,47 @@ fn spring_loop<const PER_SPRING: bool>(
     let (stiffness, limit) = (&state.stiffness[r.clone()], &state.limit[r.clone()]);
     let (alive, tension) = (&state.alive[r.clone()], &mut state.tension[r.clone()]);
     let flags = &mut state.flags[r.clone()];
-    let n = tension.len();
-    let (ax, ay, bx, by) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
-    let (stiffness, limit, alive, flags) =
-        (&stiffness[..n], &limit[..n], &alive[..n], &mut flags[..n]);
     let (rest_lengths, target) = if PER_SPRING {
         (&mut state.rest_lengths[r.clone()], &target[r])
     } else {
         (&mut [][..], &[][..])
     };
-    let (rest_lengths, target) = (
-        &mut rest_lengths[..if PER_SPRING { n } else { 0 }],
-        &target[..if PER_SPRING { n } else { 0 }],
-    );
+    spring_kernel::<PER_SPRING>(
+        [ax, ay, bx, by],
+        [stiffness, limit],
+        alive,
+        tension,
+        flags,
+        rest_lengths,
+        target,
+        (uniform, rate),
+    )
+}
+
+/// The loop itself, with the slices it writes as arguments of their own. Rust tells LLVM that
+/// a `&mut` argument overlaps no other memory the function touches, and LLVM keeps that when
+/// it inlines the function, so the vectorized loop needs no runtime overlap checks. Slices
+/// reached through a struct carry no such promise: LLVM then compares every written range
+/// with every read one before each loop (hundreds of compares per row of the band, which on
+/// rows 32 points wide cost about as much as the arithmetic).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn spring_kernel<const PER_SPRING: bool>(
+    [ax, ay, bx, by]: [&[f32]; 4],
+    [stiffness, limit]: [&[f32]; 2],
+    alive: &[bool],
+    tension: &mut [f32],
+    flags: &mut [u8],
+    rest_lengths: &mut [f32],
+    target: &[f32],
+    (uniform, rate): (f32, f32),
+) -> bool {
+    let n = tension.len();
+    let (ax, ay, bx, by) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
+    let (stiffness, limit, alive, flags) =
+        (&stiffness[..n], &limit[..n], &alive[..n], &mut flags[..n]);
+    let m = if PER_SPRING { n } else { 0 };
+    let (rest_lengths, target) = (&mut rest_lengths[..m], &target[..m]);
     let mut any = false;
     for i in 0..n {
         let r = if PER_SPRING { rest_lengths[i] } else { uniform };
