@@ -32,10 +32,14 @@ fn bits(s: &Surface) -> Vec<[u32; 2]> {
 
 #[test]
 fn fast_and_plain_agree_before_anything_breaks() {
-    for fixed in [FixedPoints::Rim, FixedPoints::None] {
+    // Rows of 12 points have runs of fewer than 16 springs, which the fast kernel pads.
+    let cases = [FixedPoints::Rim, FixedPoints::None]
+        .into_iter()
+        .flat_map(|fixed| [(23, 17, fixed.clone()), (12, 15, fixed)]);
+    for (w, h, fixed) in cases {
         // A free mesh moves a lot; a rim-fixed one with random k deforms unevenly.
-        let mut plain = surface(23, 17, fixed.clone(), params(Kernel::Plain, 4));
-        let mut fast = surface(23, 17, fixed.clone(), params(Kernel::Fast, 4));
+        let mut plain = surface(w, h, fixed.clone(), params(Kernel::Plain, 4));
+        let mut fast = surface(w, h, fixed.clone(), params(Kernel::Fast, 4));
         for _ in 0..120 {
             plain.step();
             fast.step();
@@ -81,9 +85,9 @@ impl BandExecutor for Threads {
     }
 }
 
-/// A 41×37 grid, fast drying parameters, and the surface after 300 single-threaded steps.
-fn cracked_reference() -> (Lattice, SimParams, Surface) {
-    let lattice = Lattice::grid(41, 37).build().unwrap();
+/// A `w`×`h` grid, fast drying parameters, and the surface after 300 single-threaded steps.
+fn cracked_reference(w: usize, h: usize) -> (Lattice, SimParams, Surface) {
+    let lattice = Lattice::grid(w, h).build().unwrap();
     let p = SimParams {
         dt: 0.05,
         alpha: 0.7,
@@ -98,8 +102,16 @@ fn cracked_reference() -> (Lattice, SimParams, Surface) {
 
 #[test]
 fn bands_and_threads_do_not_change_a_bit() {
-    let (lattice, p, reference) = cracked_reference();
-    assert!(reference.springs.broken > 100);
+    // Rows of 41 points, and rows of 12, whose runs of springs the kernel pads except where a
+    // band's springs end: splitting the rows differently changes which runs are padded.
+    for (w, h) in [(41, 37), (12, 37)] {
+        bands_do_not_change_a_bit(w, h);
+    }
+}
+
+fn bands_do_not_change_a_bit(w: usize, h: usize) {
+    let (lattice, p, reference) = cracked_reference(w, h);
+    assert!(reference.springs.broken > 3 * w, "{w}×{h} cracked");
     for bands in [2usize, 3, 7, 37, 100] {
         let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
         let mut fast = FastGrid::new(lattice.grid_layout().unwrap(), bands);
@@ -112,7 +124,7 @@ fn bands_and_threads_do_not_change_a_bit() {
             all_breaks.extend_from_slice(&breaks);
         }
         assert!(threads.0.load(Ordering::Relaxed) >= 300 * bands.min(37));
-        assert_eq!(bits(&s), bits(&reference), "{bands} bands");
+        assert_eq!(bits(&s), bits(&reference), "{w}×{h}, {bands} bands");
         assert_eq!(s.springs.alive, reference.springs.alive);
         assert_eq!(s.springs.broken, reference.springs.broken);
         assert_eq!(all_breaks.len(), s.springs.broken);
@@ -164,7 +176,7 @@ fn tiny_grids_step_without_panicking() {
 
 #[test]
 fn spinning_threads_do_not_change_a_bit() {
-    let (lattice, p, reference) = cracked_reference();
+    let (lattice, p, reference) = cracked_reference(41, 37);
     for threads in [2usize, 3, 5] {
         let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
         assert_eq!(spinning.threads(), threads);
@@ -219,7 +231,7 @@ fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
 #[test]
 fn the_measured_kinetic_energy_is_the_points_own_on_every_measuring_step() {
     use bevy_mudcrack::model::fast::{ENERGY_EVERY, Sequential};
-    let (lattice, p, _) = cracked_reference();
+    let (lattice, p, _) = cracked_reference(41, 37);
     let mut grids: Vec<_> = [1usize, 4]
         .iter()
         .map(|&bands| {

@@ -17,7 +17,7 @@ use glam::Vec2;
 
 use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
-use super::springs::{Ends, Rest, RunState, run_springs};
+use super::springs::{CHUNK, Ends, Rest, RunState, run_springs};
 use crate::model::lattice::GridLayout;
 
 /// The per-spring state of a range of springs, each slice starting at spring `first`.
@@ -33,24 +33,34 @@ pub(super) struct SpringSlices<'a> {
 }
 
 impl SpringSlices<'_> {
-    /// The state of springs `range` (global indices) and their tensions.
+    /// The state of the `n` springs from `start` (a global index) and their tensions. A run of
+    /// fewer than [`CHUNK`] springs with uniform rest lengths is padded to `CHUNK` with the
+    /// springs after it, where the slices have them, so that it runs as one vector (see
+    /// [`run_springs`]); any other run is exactly `n` long.
     #[inline(always)]
     fn run<'t>(
         &'t mut self,
-        range: Range<usize>,
+        start: usize,
+        n: usize,
+        rest: RestMode,
         tension: &'t mut [f32],
-    ) -> (RunState<'t>, &'t [f32]) {
-        let local = range.start - self.first..range.end - self.first;
+    ) -> (RunState<'t>, Rest<'t>) {
+        let local = start - self.first;
+        let len = match rest {
+            RestMode::Uniform(..) if n < CHUNK && local + CHUNK <= self.stiffness.len() => CHUNK,
+            _ => n,
+        };
+        let local = local..local + len;
         (
             RunState {
                 rest_lengths: &mut self.rest_lengths[local.clone()],
                 alive: &mut self.alive[local.clone()],
                 stiffness: &self.stiffness[local.clone()],
                 limit: &self.limit[local.clone()],
-                flags: &mut self.flags[..range.len()],
-                tension,
+                flags: &mut self.flags[..len],
+                tension: &mut tension[..len],
             },
-            &self.target[local],
+            rest.with(&self.target[local]),
         )
     }
 }
@@ -73,6 +83,10 @@ impl RestMode {
     }
 }
 
+/// Room past the end of each scratch row for the springs a padded run computes beyond its own
+/// (see [`run_springs`]).
+pub(super) const PADDING: usize = CHUNK;
+
 /// Scratch of one band, reused from step to step.
 #[derive(Clone, Debug, Default)]
 pub(super) struct BandScratch {
@@ -81,7 +95,8 @@ pub(super) struct BandScratch {
     lanes: [LineAligned; 6],
     /// Tensions of the springs of two rows, row `r` in slot `r % 2`: its horizontals (`w + 1`,
     /// spring `c` at `c + 1`, zeros at the ends), then the springs up to the next row (see
-    /// [`up_springs`]).
+    /// [`up_springs`]). Lanes, tensions and flags have [`PADDING`] values of room past their
+    /// ends.
     tension: [LineAligned; 2],
     /// Flags of springs breaking in one run.
     pub flags: Vec<u8>,
@@ -94,9 +109,9 @@ pub(super) struct BandScratch {
 impl BandScratch {
     pub fn new(width: usize) -> Self {
         Self {
-            lanes: std::array::from_fn(|_| LineAligned::zeros(width + 2)),
-            tension: std::array::from_fn(|_| LineAligned::zeros(3 * width + 2)),
-            flags: vec![0; width],
+            lanes: std::array::from_fn(|_| LineAligned::zeros(width + 2 + PADDING)),
+            tension: std::array::from_fn(|_| LineAligned::zeros(3 * width + 2 + PADDING)),
+            flags: vec![0; width + PADDING],
             breaks: Vec::new(),
             finite: true,
         }
@@ -144,6 +159,9 @@ fn fill_streaming(values: &mut [f32], value: f32) {
 /// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
 /// included), into `tension` (`2w + 1` values: the `w` verticals, then the diagonals with a
 /// zero at each end, diagonal `j` at `w + 1 + j`). Even rows' diagonals lean left.
+///
+/// Runs shorter than [`CHUNK`] are padded (see [`run_springs`]), so the lanes and `tension`
+/// need `CHUNK` values of room past their ends ([`PADDING`]).
 #[inline(always)]
 pub(super) fn up_springs(
     layout: GridLayout,
@@ -155,23 +173,26 @@ pub(super) fn up_springs(
     breaks: &mut Vec<u32>,
 ) {
     let w = layout.width;
-    let (vertical, diagonal) = tension.split_at_mut(w);
     let start = layout.vertical(r, 0);
-    let (state, target) = springs.run(start..start + w, vertical);
-    let ends = Ends::of(row.range(1..w + 1), up.range(1..w + 1));
-    run_springs(ends, state, rest.with(target), start, breaks);
-    if w < 2 {
-        return;
+    let (state, rest_of) = springs.run(start, w, rest, tension);
+    let len = state.tension.len();
+    let ends = Ends::of(row.range(1..len + 1), up.range(1..len + 1));
+    run_springs(ends, state, rest_of, start, w, breaks);
+    if w >= 2 {
+        let start = layout.diagonal(r, 0);
+        let (state, rest_of) = springs.run(start, w - 1, rest, &mut tension[w + 1..]);
+        let len = state.tension.len();
+        // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
+        let (a, b) = if r.is_multiple_of(2) {
+            (row.range(2..len + 2), up.range(1..len + 1))
+        } else {
+            (row.range(1..len + 1), up.range(2..len + 2))
+        };
+        run_springs(Ends::of(a, b), state, rest_of, start, w - 1, breaks);
     }
-    let start = layout.diagonal(r, 0);
-    // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
-    let (a, b) = if r.is_multiple_of(2) {
-        (row.range(2..w + 1), up.range(1..w))
-    } else {
-        (row.range(1..w), up.range(2..w + 1))
-    };
-    let (state, target) = springs.run(start..start + w - 1, &mut diagonal[1..w]);
-    run_springs(Ends::of(a, b), state, rest.with(target), start, breaks);
+    // The zeros at the diagonals' ends, which padded runs wrote over.
+    tension[w] = 0.0;
+    tension[2 * w] = 0.0;
 }
 
 /// The fused step of one band of rows.
@@ -250,8 +271,8 @@ impl BandStep<'_> {
             let lane = |r: usize| {
                 let s = 2 * (r % 3);
                 Lanes {
-                    x: &lanes[s][..w + 2],
-                    y: &lanes[s + 1][..w + 2],
+                    x: &lanes[s][..],
+                    y: &lanes[s + 1][..],
                 }
             };
             // This row's springs: horizontals, and the ones up to the next row.
@@ -261,12 +282,15 @@ impl BandStep<'_> {
             } else {
                 (t1, &*t0)
             };
-            let (horizontal, up_buffer) = mine.split_at_mut(w + 1);
             let start = layout.horizontal(r, 0);
-            let (state, target) = springs.run(start..start + w - 1, &mut horizontal[1..w]);
+            let (state, rest_of) = springs.run(start, w - 1, rest, &mut mine[1..]);
+            let len = state.tension.len();
             let row = lane(r);
-            let ends = Ends::of(row.range(1..w), row.range(2..w + 1));
-            run_springs(ends, state, rest.with(target), start, breaks);
+            let ends = Ends::of(row.range(1..len + 1), row.range(2..len + 2));
+            run_springs(ends, state, rest_of, start, w - 1, breaks);
+            // The zero at the horizontals' end, which a padded run wrote over.
+            mine[w] = 0.0;
+            let (horizontal, up_buffer) = mine.split_at_mut(w + 1);
             let up_tension: &[f32] = match above {
                 _ if !has_up => &[],
                 Some(above) if r + 1 == rows.end => above,
@@ -282,8 +306,8 @@ impl BandStep<'_> {
                 _ => &previous[w + 1..],
             };
             // This row's points.
-            let up = has_up.then(|| neighbours(lane(r + 1), up_tension));
-            let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension));
+            let up = has_up.then(|| neighbours(lane(r + 1), up_tension, w));
+            let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension, w));
             let local = r * w - band_start;
             let row_out = RowOut {
                 next: &mut next[local..local + w],
@@ -323,8 +347,7 @@ impl<'a> Ends<'a> {
 }
 
 /// A neighbour row and the tensions of the verticals and diagonals to it (see [`up_springs`]).
-fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32]) -> Neighbours<'a> {
-    let w = row.x.len() - 2;
+fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32], w: usize) -> Neighbours<'a> {
     Neighbours {
         row,
         vertical: &t[..w],

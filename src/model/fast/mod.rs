@@ -43,7 +43,7 @@ use glam::Vec2;
 
 use aligned::LineAligned;
 pub use band::BandStep;
-use band::{BandScratch, RestMode, SpringSlices, split_lanes, up_springs};
+use band::{BandScratch, PADDING, RestMode, SpringSlices, split_lanes, up_springs};
 use points::Lanes;
 pub use spinning::{MAX_SPINNING_THREADS, SpinningThreads};
 
@@ -172,10 +172,10 @@ impl FastGrid {
             band_rows,
             requested_bands: bands,
             bands: (0..band_count).map(|_| BandScratch::new(w)).collect(),
-            boundary_tension: vec![LineAligned::zeros(2 * w + 1); boundaries],
+            boundary_tension: vec![LineAligned::zeros(2 * w + 1 + PADDING); boundaries],
             boundary_breaks: vec![Vec::new(); boundaries],
-            boundary_lanes: std::array::from_fn(|_| LineAligned::zeros(w + 2)),
-            boundary_flags: vec![0; w],
+            boundary_lanes: std::array::from_fn(|_| LineAligned::zeros(w + 2 + PADDING)),
+            boundary_flags: vec![0; w + PADDING],
             uniform_rest: None,
             steps: 0,
             row_energy: vec![0.0; h],

@@ -61,16 +61,29 @@ pub(super) fn tension_of(dx: f32, dy: f32, r: f32, k: f32, limit: f32, alive: bo
 ///
 /// One branch-free loop that LLVM vectorizes; it flags the springs that break in `flags`, which
 /// are only walked when one did.
+///
+/// The run is the first `n` springs of `state` and `ends`. Where they are longer (`CHUNK`
+/// values, for a run of uniform rest lengths shorter than that), the values past `n` belong
+/// to other springs: they are read, and their tensions and flags computed, so that the run is
+/// one constant-length vector loop instead of scalar code, but nothing of theirs is written
+/// back (uniform rest lengths are not written here) and their flags are ignored. The caller
+/// restores whatever of its tension buffer the extra values overwrote.
 #[inline(always)]
 pub(super) fn run_springs(
     ends: Ends<'_>,
     mut state: RunState<'_>,
     rest: Rest<'_>,
     first: usize,
+    n: usize,
     breaks: &mut Vec<u32>,
 ) {
-    let n = state.tension.len();
+    let len = state.tension.len();
     let any = match rest {
+        // Padded past the run to one constant-length chunk (see above).
+        Rest::Uniform(r) if len > n => {
+            spring_loop::<false>(&ends, &mut state, 0..CHUNK, r, &[], 0.0);
+            state.flags[..n].iter().fold(0, |any, &f| any | f) != 0
+        }
         Rest::Uniform(r) => {
             // The vectorized loop over whole chunks, then the last CHUNK springs again as one
             // more (their results depend only on inputs the loop does not write).
@@ -87,7 +100,7 @@ pub(super) fn run_springs(
     };
     if any {
         // Chunks with no flag set are skipped with one vectorized test each.
-        for (c, chunk) in state.flags.chunks(32).enumerate() {
+        for (c, chunk) in state.flags[..n].chunks(32).enumerate() {
             if chunk.iter().fold(0, |any, &f| any | f) != 0 {
                 for (i, _) in chunk.iter().enumerate().filter(|&(_, &f)| f != 0) {
                     let i = 32 * c + i;
