@@ -9,7 +9,7 @@
 //! band reads the old positions of its neighbours' rows whatever has run before.
 //!
 //! The springs joining the last row of one band to the first row of the next are computed
-//! before the bands run ([`boundary`]) and read by both bands.
+//! before the bands run (`FastGrid::boundaries`) and read by both bands.
 
 use std::ops::Range;
 

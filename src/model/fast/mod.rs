@@ -216,8 +216,9 @@ impl FastGrid {
         self.measured.then(|| self.row_energy.iter().sum())
     }
 
-    /// The rest length every spring shares, when the step reads one value for all of them
-    /// (see [`uniform_rest`]).
+    /// The rest length every spring shares, when the step reads one value for all of them: while
+    /// every spring has the same rest length and target, which the step checks against the
+    /// arrays' first entries every step and rescans when they differ.
     pub fn uniform_rest_length(&self) -> Option<f32> {
         self.uniform_rest.map(|(r, _)| r)
     }
