@@ -11,7 +11,8 @@ use glam::Vec2;
 
 use super::VELOCITY_FLUSH;
 
-/// One row of points as x and y lanes with a ghost column on each side (`w + 2` values each).
+/// One row of points as x and y lanes with a ghost column on each side (`w + 2` values each, and
+/// in the bands' scratch room past them for padded spring runs).
 #[derive(Clone, Copy)]
 pub(super) struct Lanes<'a> {
     pub x: &'a [f32],
