@@ -82,7 +82,7 @@ pub(super) fn run_springs(
         // Padded past the run to one constant-length chunk (see above).
         Rest::Uniform(r) if len > n => {
             spring_loop::<false>(&ends, &mut state, 0..CHUNK, r, &[], 0.0);
-            state.flags[..n].iter().fold(0, |any, &f| any | f) != 0
+            any_flag(&state.flags[..n])
         }
         Rest::Uniform(r) => {
             // The vectorized loop over whole chunks, then the last CHUNK springs again as one
@@ -101,7 +101,7 @@ pub(super) fn run_springs(
     if any {
         // Chunks with no flag set are skipped with one vectorized test each.
         for (c, chunk) in state.flags[..n].chunks(32).enumerate() {
-            if chunk.iter().fold(0, |any, &f| any | f) != 0 {
+            if any_flag(chunk) {
                 for (i, _) in chunk.iter().enumerate().filter(|&(_, &f)| f != 0) {
                     let i = 32 * c + i;
                     state.alive[i] = false;
@@ -110,6 +110,12 @@ pub(super) fn run_springs(
             }
         }
     }
+}
+
+/// Whether any flag is set: one branch-free OR over the bytes, which vectorizes.
+#[inline(always)]
+fn any_flag(flags: &[u8]) -> bool {
+    flags.iter().fold(0, |any, &f| any | f) != 0
 }
 
 /// Values per chunk of the vectorized loops: one AVX-512 vector, two AVX2 ones, four SSE ones.
