@@ -465,6 +465,18 @@ type HealthData = (
 /// steps, when it measures their kinetic energy.
 const FULL_CHECK_EVERY: u64 = 16;
 
+/// The full health check of one step, when one is due (see [`check_health`]).
+enum FullCheck {
+    /// The fast kernel measured the kinetic energy this step: check it and the rest lengths
+    /// (just the shared one, when they are uniform).
+    Measured {
+        energy: f64,
+        uniform_rest: Option<f32>,
+    },
+    /// Scan every point and spring.
+    Scan,
+}
+
 /// Stops seed-scheme surfaces whose state turned non-finite or whose energy passed its bound,
 /// restoring their last good positions before anything else can read the bad ones, and reports
 /// every surface stopped this tick (by any scheme) as a warning and a [`SurfaceDiverged`]
@@ -496,25 +508,27 @@ pub(crate) fn check_health(
             // A full check this step: on the fast kernel when it measured the kinetic energy
             // (every ENERGY_EVERY steps), with that energy and its shared rest length.
             let full_check = match fast {
-                Some(fast) => fast
-                    .kinetic_energy()
-                    .map(|energy| Some((energy, fast.uniform_rest_length()))),
-                None => ((clock.steps + 1) % FULL_CHECK_EVERY == 0).then_some(None),
+                Some(fast) => fast.kinetic_energy().map(|energy| FullCheck::Measured {
+                    energy,
+                    uniform_rest: fast.uniform_rest_length(),
+                }),
+                None => ((clock.steps + 1) % FULL_CHECK_EVERY == 0).then_some(FullCheck::Scan),
             };
             let bad = if !finite {
                 Some(DivergenceCause::NonFinite {
                     what: "position or velocity",
                     index: 0,
                 })
-            } else if let Some(measured) = full_check {
+            } else if let Some(check) = full_check {
                 let bound = *workspace
                     .energy_bound
                     .get_or_insert_with(|| energy_bound(springs));
-                match measured {
-                    Some((energy, rest)) => {
-                        check_measured_state(&points, springs, bound, energy, rest).err()
-                    }
-                    None => check_state_with_bound(&points, springs, bound).err(),
+                match check {
+                    FullCheck::Measured {
+                        energy,
+                        uniform_rest,
+                    } => check_measured_state(&points, springs, bound, energy, uniform_rest).err(),
+                    FullCheck::Scan => check_state_with_bound(&points, springs, bound).err(),
                 }
             } else {
                 None
