@@ -74,9 +74,8 @@ fn plugin(c: &mut Criterion) {
     let app = |surfaces: &[(usize, SimParams)]| {
         let mut app = headless_app(MudcrackPlugin::default());
         for (n, p) in surfaces {
-            app.world_mut().spawn(
-                MudSurface::bundle(Lattice::grid(*n, *n).build().unwrap(), p.clone()).unwrap(),
-            );
+            app.world_mut()
+                .spawn(MudSurface::new(Lattice::grid(*n, *n).build().unwrap(), p.clone()).unwrap());
         }
         run_fixed_steps(&mut app, 64);
         app

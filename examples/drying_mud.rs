@@ -203,7 +203,7 @@ fn setup(
         let centre_local = Vec3::new(ext.x * 0.5, ext.y * 0.5, 0.0);
         let translation = Vec3::new(p.centre.x, 0.01, p.centre.y) - rotation * centre_local;
         let mut e = commands.spawn((
-            MudSurface::bundle(
+            MudSurface::new(
                 lattice,
                 SimParams {
                     seed: p.seed,

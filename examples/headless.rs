@@ -217,7 +217,7 @@ fn main() -> ExitCode {
         .fixed(fixed)
         .build()
         .map_err(SurfaceError::from)
-        .and_then(|lattice| MudSurface::bundle(lattice, params.clone()))
+        .and_then(|lattice| MudSurface::new(lattice, params.clone()))
     {
         Ok(bundle) => bundle,
         Err(e) => return usage_error(e),

@@ -202,7 +202,7 @@ fn main() {
     let mut small = headless_app_with_threads(MudcrackPlugin::default(), None);
     for seed in 0..100 {
         small.world_mut().spawn(
-            MudSurface::bundle(
+            MudSurface::new(
                 grid(32),
                 SimParams {
                     seed,
@@ -215,7 +215,7 @@ fn main() {
     let mut large = headless_app_with_threads(MudcrackPlugin::default(), None);
     large
         .world_mut()
-        .spawn(MudSurface::bundle(grid(320), foundation(Kernel::Fast)).unwrap());
+        .spawn(MudSurface::new(grid(320), foundation(Kernel::Fast)).unwrap());
     let t = best_of(
         repeats,
         &mut [&mut || per_update(&mut small, updates), &mut || {
@@ -288,7 +288,7 @@ fn main() {
     };
     let mut app = headless_app_with_threads(MudcrackPlugin::default(), None);
     app.world_mut()
-        .spawn(MudSurface::bundle(grid(200), active).unwrap());
+        .spawn(MudSurface::new(grid(200), active).unwrap());
     let (mut with_sleepers, mut alone) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..2 * repeats {
         let sleepers: Vec<Entity> = (0..1000)
@@ -298,7 +298,7 @@ fn main() {
                     ..settled.clone()
                 };
                 app.world_mut()
-                    .spawn(MudSurface::bundle(grid(32), p).unwrap())
+                    .spawn(MudSurface::new(grid(32), p).unwrap())
                     .id()
             })
             .collect();

@@ -9,7 +9,7 @@
 //! let lattice = Lattice::grid(16, 16).build().unwrap();
 //! let surface = app
 //!     .world_mut()
-//!     .spawn(MudSurface::bundle(lattice, SimParams::default()).unwrap())
+//!     .spawn(MudSurface::new(lattice, SimParams::default()).unwrap())
 //!     .id();
 //! run_fixed_steps(&mut app, 10);
 //! assert_eq!(app.world().get::<SurfaceClock>(surface).unwrap().steps, 10);

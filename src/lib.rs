@@ -10,20 +10,21 @@ pub mod render;
 pub mod ui;
 
 pub use model::{
-    FixedPoints, Lattice, LatticeBuilder, LatticeError, ParamError, SimParams, Surface,
-    SurfaceError, ValueRange,
+    FixedPoints, Lattice, LatticeBuilder, LatticeError, ParamError, SimParams, StateError,
+    StopReason, Surface, SurfaceError, ValueRange,
 };
 pub use plugin::{
     BandThreads, MudSurface, MudSurfaceBundle, MudcrackPlugin, MudcrackSystems, SpringBroken,
-    SurfaceBreaks, SurfaceClock, SurfaceControl, SurfacePoints, SurfaceSprings,
+    StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth, SurfacePoints,
+    SurfaceSprings,
 };
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
 pub mod prelude {
     pub use crate::model::{FixedPoints, Lattice, SimParams, SurfaceError, ValueRange};
     pub use crate::plugin::{
-        MudSurface, MudcrackPlugin, MudcrackSystems, SpringBroken, SurfaceClock, SurfaceControl,
-        SurfacePoints, SurfaceSprings,
+        MudSurface, MudcrackPlugin, MudcrackSystems, SpringBroken, StepBudget, SurfaceClock,
+        SurfaceControl, SurfaceHealth, SurfacePoints, SurfaceSprings,
     };
     #[cfg(feature = "render")]
     pub use crate::render::{MudLayers, MudRenderPlugin, MudStatsPlugin, MudStyle};

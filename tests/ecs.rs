@@ -26,7 +26,7 @@ fn quick(seed: u64) -> SimParams {
 
 fn spawn(app: &mut App, w: usize, h: usize, seed: u64) -> Entity {
     app.world_mut()
-        .spawn(MudSurface::bundle(lattice(w, h), quick(seed)).unwrap())
+        .spawn(MudSurface::new(lattice(w, h), quick(seed)).unwrap())
         .id()
 }
 

@@ -25,7 +25,7 @@ fn app() -> App {
 fn spawn(app: &mut App, n: usize, params: SimParams) -> Entity {
     let lattice = Lattice::grid(n, n).build().unwrap();
     app.world_mut()
-        .spawn(MudSurface::bundle(lattice, params).unwrap())
+        .spawn(MudSurface::new(lattice, params).unwrap())
         .id()
 }
 
@@ -153,7 +153,7 @@ fn a_state_turning_non_finite_is_undone_and_stopped() {
     app.world_mut()
         .get_mut::<SurfacePoints>(e)
         .unwrap()
-        .velocities[30]
+        .velocities_mut()[30]
         .x = f32::NAN;
     let before = app
         .world()
@@ -204,11 +204,11 @@ fn energy_pumped_in_from_outside_is_caught_by_the_next_full_check() {
         );
         run_fixed_steps(&mut app, 5);
         // Something outside the model throws every point at a great (finite) speed.
-        for v in &mut app
+        for v in app
             .world_mut()
             .get_mut::<SurfacePoints>(e)
             .unwrap()
-            .velocities
+            .velocities_mut()
         {
             *v = Vec2::new(1e6, -1e6);
         }
@@ -223,7 +223,15 @@ fn energy_pumped_in_from_outside_is_caught_by_the_next_full_check() {
         );
         assert!(steps(&app, e) < 5 + ENERGY_EVERY, "{kernel:?}");
         let points = app.world().get::<SurfacePoints>(e).unwrap();
-        assert!(points.velocities.iter().all(|v| *v == Vec2::ZERO));
+        match kernel {
+            // The fast kernel keeps no copy of the velocities: it stops at rest.
+            Kernel::Fast => assert!(points.velocities.iter().all(|v| *v == Vec2::ZERO)),
+            // The plain kernel puts back the velocities from before the bad step.
+            Kernel::Plain => assert!(
+                points.velocities.iter().all(|v| v.is_finite())
+                    && points.velocities.iter().any(|v| *v != Vec2::ZERO)
+            ),
+        }
         assert_eq!(app.world().resource::<Reports>().0.len(), 1, "{kernel:?}");
     }
 }

@@ -9,7 +9,7 @@ use bevy_mudcrack::prelude::*;
 fn spawn(app: &mut App, params: SimParams) -> Entity {
     let lattice = Lattice::grid(20, 20).build().unwrap();
     app.world_mut()
-        .spawn(MudSurface::bundle(lattice, params).unwrap())
+        .spawn(MudSurface::new(lattice, params).unwrap())
         .id()
 }
 

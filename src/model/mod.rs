@@ -6,6 +6,7 @@
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 
 pub mod fast;
+pub mod health;
 pub mod lattice;
 pub mod params;
 pub mod schemes;
@@ -13,8 +14,12 @@ pub mod stability;
 pub mod step;
 pub mod surface;
 
+pub use health::{StateError, StopReason, check_shapes};
 pub use lattice::{FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError};
-pub use params::{Kernel, ParamError, Scheme, SimParams, Substeps, ValueRange};
+pub use params::{
+    DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
+    ValueRange,
+};
 pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
 pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};
 pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};

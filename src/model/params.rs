@@ -119,7 +119,19 @@ pub struct SimParams {
     pub substeps: Substeps,
     /// Implementation of the seed scheme's step (default [`Kernel::Fast`] where it applies).
     pub kernel: Kernel,
+    /// Quasistatic scheme: most relaxations one call of the step runs (default
+    /// [`DEFAULT_RELAXATION_BUDGET`], at least 1). An avalanche that needs more goes on at the
+    /// next call, and the step completes (the clock advances) when it ends, so one tick never
+    /// runs an unbounded avalanche; the result does not depend on the budget.
+    pub relaxation_budget: u32,
 }
+
+/// Most substeps a step may be split into, fixed or automatic: a step that needs more is refused
+/// as unstable, so one tick never runs more than this many substeps.
+pub const MAX_SUBSTEPS: u32 = 1024;
+
+/// Default [`SimParams::relaxation_budget`].
+pub const DEFAULT_RELAXATION_BUDGET: u32 = 64;
 
 impl SimParams {
     /// The default parameters as a constant (see [`SimParams::default`]).
@@ -135,6 +147,7 @@ impl SimParams {
         scheme: Scheme::Seed,
         substeps: Substeps::Fixed(1),
         kernel: Kernel::Fast,
+        relaxation_budget: DEFAULT_RELAXATION_BUDGET,
     };
 }
 
@@ -170,7 +183,8 @@ impl std::error::Error for ParamError {}
 impl SimParams {
     /// Checks every field: α in (0, 1], μ in (0, 1], s ≥ 0, Δt > 0, 0 < k_min ≤ k_max,
     /// 0 ≤ ε_min ≤ ε_max, m > 0, the exact scheme's damping rate ≥ 0, the quasistatic scheme's
-    /// tolerance > 0, at least one substep, and every value finite.
+    /// tolerance > 0, 1 to [`MAX_SUBSTEPS`] substeps, a relaxation budget of at least 1, and
+    /// every value finite.
     pub fn validate(&self) -> Result<(), ParamError> {
         let check = |field, value: f32, ok: bool, allowed| {
             if value.is_finite() && ok {
@@ -229,8 +243,19 @@ impl SimParams {
             }
         }
         if let Substeps::Fixed(n) = self.substeps {
-            check("substeps", n as f32, n >= 1, ">= 1 (or auto)")?;
+            check(
+                "substeps",
+                n as f32,
+                (1..=MAX_SUBSTEPS).contains(&n),
+                "in 1..=1024 (MAX_SUBSTEPS), or auto",
+            )?;
         }
+        check(
+            "relaxation_budget",
+            self.relaxation_budget as f32,
+            self.relaxation_budget >= 1,
+            ">= 1",
+        )?;
         Ok(())
     }
 }

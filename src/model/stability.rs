@@ -35,8 +35,9 @@ pub const POWER_MARGIN: f32 = 1.05;
 pub const POWER_ITERATIONS: usize = 60;
 /// The kinetic energy bound is this many times the most energy the exact dynamics can hold.
 pub const ENERGY_FACTOR: f64 = 100.0;
-/// Most substeps `Substeps::Auto` will use for one step.
-pub const MAX_AUTO_SUBSTEPS: u32 = 1 << 16;
+/// Most substeps `Substeps::Auto` will use for one step ([`MAX_SUBSTEPS`](super::params::MAX_SUBSTEPS)):
+/// a step that would need more is refused as unstable.
+pub const MAX_AUTO_SUBSTEPS: u32 = super::params::MAX_SUBSTEPS;
 
 /// What [`stable_step`] found.
 #[derive(Clone, Copy, Debug, PartialEq)]

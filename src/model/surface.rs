@@ -300,8 +300,9 @@ impl Surface {
     /// Like [`Surface::step_with`], the fast kernel's rows split into `bands` bands (the result
     /// does not depend on it).
     pub fn step_with_bands(&mut self, executor: &impl BandExecutor, bands: usize) {
-        if self.divergence.is_some() {
-            // Stopped by a checked step that diverged: stays put until reset.
+        if self.divergence.is_some() || self.state_error().is_some() {
+            // Stopped by a checked step that diverged, or arrays that no longer fit the
+            // lattice: stays put until reset.
             return;
         }
         if !matches!(self.params.scheme, super::params::Scheme::Seed)
@@ -348,6 +349,11 @@ impl Surface {
             return Err(d.clone());
         }
         self.last_breaks.clear();
+        if self.state_error().is_some() {
+            // Arrays replaced from outside by ones that do not fit the lattice: no step (see
+            // `Surface::state_error`).
+            return Ok(super::schemes::StepInfo::default());
+        }
         let result = super::schemes::advance(
             &mut self.points,
             &mut self.springs,
@@ -356,6 +362,8 @@ impl Surface {
             &mut self.last_breaks,
         );
         match &result {
+            // A quasistatic step still under way completes (and advances the clock) later.
+            Ok(info) if !info.complete => {}
             Ok(_) => {
                 self.steps += 1;
                 self.time += self.params.dt as f64;
@@ -363,6 +371,15 @@ impl Surface {
             Err(d) => self.divergence = Some(d.clone()),
         }
         result
+    }
+
+    /// Why the surface takes no step, if its public arrays were changed to lengths that do not
+    /// fit its lattice ([`check_shapes`](super::health::check_shapes)); [`Surface::reset`]
+    /// rebuilds them. While this is `Some`, [`Surface::step`] does nothing and
+    /// [`Surface::try_step`] returns a [`StepInfo`](super::schemes::StepInfo) with
+    /// `complete: false` and no substeps.
+    pub fn state_error(&self) -> Option<super::health::StateError> {
+        super::health::check_shapes(&self.lattice, &self.points, &self.springs).err()
     }
 
     /// Why the surface stopped, if a checked step diverged.

@@ -5,46 +5,81 @@ use std::sync::Arc;
 
 use bevy::ecs::bundle::Bundle;
 use bevy::ecs::component::Component;
+use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::world::DeferredWorld;
 use bevy::math::Vec2;
 use bevy::transform::components::Transform;
 
 use crate::model::fast::FastGrid;
+use crate::model::health::StopReason;
 use crate::model::schemes::SchemeWorkspace;
 use crate::model::stability::Divergence;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
 ///
-/// Spawn it through [`MudSurface::bundle`], which builds the state components beside it:
+/// Spawn it as one component (with a [`Transform`] where it should lie); its state components
+/// ([`SurfacePoints`], [`SurfaceSprings`], [`SurfaceClock`], [`SurfaceControl`],
+/// [`SurfaceBreaks`], [`SurfaceHealth`] and the kernels' workspace) are required components, and
+/// a hook builds the state from the lattice whenever a `MudSurface` is inserted, so inserting a
+/// new one on a live entity starts that entity over on the new lattice:
 ///
 /// ```
 /// # use bevy::prelude::*;
 /// # use bevy_mudcrack::prelude::*;
 /// # fn spawn(mut commands: Commands) -> Result<(), SurfaceError> {
 /// let lattice = Lattice::grid(64, 64).spacing(0.1).build()?;
-/// commands.spawn((MudSurface::bundle(lattice, SimParams { seed: 7, ..default() })?,
+/// commands.spawn((MudSurface::new(lattice, SimParams { seed: 7, ..default() })?,
 ///                 Transform::from_xyz(0.0, 0.0, 0.0)));
 /// # Ok(()) }
 /// ```
 #[derive(Component, Debug, Clone)]
-#[require(Transform)]
+#[require(
+    Transform,
+    SurfacePoints,
+    SurfaceSprings,
+    SurfaceClock,
+    SurfaceControl,
+    SurfaceBreaks,
+    SurfaceWorkspace,
+    SurfaceHealth
+)]
+#[component(on_insert = rebuild_state)]
 pub struct MudSurface {
     pub(crate) lattice: Arc<Lattice>,
     pub(crate) params: SimParams,
+    /// Bumped by every accepted [`MudSurface::set_params`]: the systems compare it with the
+    /// one they last applied, so a mutable access that changes nothing (or a rejected change)
+    /// neither wakes nor restarts the surface.
+    pub(crate) generation: u64,
 }
 
 impl MudSurface {
+    /// A surface on `lattice` with `params`, after validating them. Spawn it (see the type's
+    /// docs); its state is built when it is inserted.
+    pub fn new(lattice: impl Into<Arc<Lattice>>, params: SimParams) -> Result<Self, SurfaceError> {
+        params.validate()?;
+        Ok(Self {
+            lattice: lattice.into(),
+            params,
+            generation: 0,
+        })
+    }
+
     /// Validates `params` and builds every component of a surface entity at rest.
+    #[deprecated(
+        since = "0.2.0",
+        note = "spawn `MudSurface::new(lattice, params)?` instead: the state components are required components built when it is inserted"
+    )]
     pub fn bundle(
         lattice: impl Into<Arc<Lattice>>,
         params: SimParams,
     ) -> Result<MudSurfaceBundle, SurfaceError> {
-        params.validate()?;
-        let lattice = lattice.into();
+        // The arrays are left empty: the insert hook builds them from the lattice.
         Ok(MudSurfaceBundle {
-            points: SurfacePoints(PointArrays::from_lattice(&lattice, params.mass)),
-            springs: SurfaceSprings(SpringArrays::from_lattice(&lattice, &params)),
-            surface: MudSurface { lattice, params },
+            surface: Self::new(lattice, params)?,
+            points: SurfacePoints::default(),
+            springs: SurfaceSprings::default(),
             clock: SurfaceClock::default(),
             control: SurfaceControl::default(),
             breaks: SurfaceBreaks::default(),
@@ -63,18 +98,76 @@ impl MudSurface {
         &self.params
     }
 
-    /// Replaces the parameters after validating them.
+    /// Replaces the parameters after validating them; on `Err` nothing changes (the surface is
+    /// neither woken nor restarted).
     ///
     /// α, μ, s, Δt and the mass apply from the next step; the k and ε_T ranges and the seed
     /// apply at the next reset ([`SurfaceControl::reset`]), since they are drawn per spring.
+    /// Accepted parameters wake a sleeping surface and restart a stopped one.
     pub fn set_params(&mut self, params: SimParams) -> Result<(), ParamError> {
         params.validate()?;
         self.params = params;
+        self.generation = self.generation.wrapping_add(1);
         Ok(())
     }
 }
 
-/// Every component of a surface entity; made by [`MudSurface::bundle`].
+/// The state arrays of a surface on `lattice`, at rest; `Err` names what could not be
+/// allocated.
+pub(crate) fn initial_state(
+    lattice: &Lattice,
+    params: &SimParams,
+) -> Result<(PointArrays, SpringArrays), StopReason> {
+    Ok((
+        PointArrays::from_lattice(lattice, params.mass),
+        SpringArrays::from_lattice(lattice, params),
+    ))
+}
+
+/// The insert hook of [`MudSurface`]: (re)builds the entity's state from the lattice, at rest,
+/// so the state always fits the lattice of the `MudSurface` it sits beside.
+fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
+    let entity = context.entity;
+    let Some(surface) = world.get::<MudSurface>(entity) else {
+        return;
+    };
+    let (lattice, params) = (Arc::clone(&surface.lattice), surface.params.clone());
+    let state = initial_state(&lattice, &params);
+    let stop = match state {
+        Ok((points, springs)) => {
+            if let Some(mut p) = world.get_mut::<SurfacePoints>(entity) {
+                p.0 = points;
+            }
+            if let Some(mut s) = world.get_mut::<SurfaceSprings>(entity) {
+                *s = SurfaceSprings::new(springs);
+            }
+            None
+        }
+        Err(reason) => Some(reason),
+    };
+    if let Some(mut clock) = world.get_mut::<SurfaceClock>(entity) {
+        *clock = SurfaceClock::default();
+    }
+    if let Some(mut breaks) = world.get_mut::<SurfaceBreaks>(entity) {
+        breaks.springs.clear();
+        breaks.midpoints.clear();
+    }
+    if let Some(mut workspace) = world.get_mut::<SurfaceWorkspace>(entity) {
+        // No generation applied yet: the first tick checks the parameters against the new
+        // state (and refuses a certainly unstable step).
+        *workspace = SurfaceWorkspace::default();
+    }
+    if let Some(mut health) = world.get_mut::<SurfaceHealth>(entity) {
+        *health = SurfaceHealth { stop };
+    }
+    if let Some(mut control) = world.get_mut::<SurfaceControl>(entity) {
+        control.reset = None;
+        control.stepping = false;
+    }
+    world.commands().entity(entity).try_remove::<Sleeping>();
+}
+
+/// Every component of a surface entity; made by the deprecated `MudSurface::bundle`.
 #[derive(Bundle)]
 pub struct MudSurfaceBundle {
     /// Lattice and parameters.
@@ -102,62 +195,197 @@ pub struct MudSurfaceBundle {
 pub struct SurfaceWorkspace {
     pub(crate) fast: Option<FastGrid>,
     pub(crate) scheme: SchemeWorkspace,
-    /// Positions before the current plain-kernel step, to restore if it diverges.
-    pub(crate) last_good: Vec<Vec2>,
+    /// State before the current plain-kernel step, to put back if it diverges.
+    pub(crate) last_good: SavedState,
     /// The surface's kinetic energy bound ([`energy_bound`](crate::model::stability::energy_bound)),
     /// which only changes with its parameters; computed at its first full health check.
     pub(crate) energy_bound: Option<f64>,
+    /// The [`MudSurface`] parameter generation last applied to the state (`None`: never).
+    pub(crate) applied_generation: Option<u64>,
+    /// `true` while a step is still under way: a quasistatic avalanche that used up its
+    /// budget of relaxations goes on at the next tick, and the clock waits for it.
+    pub(crate) step_unfinished: bool,
+    /// Measured cost of the surface's last step, for the plugin's time budget.
+    pub(crate) last_step_cost: std::time::Duration,
 }
 
-/// Whether a surface is still running or was stopped because its state diverged (or would
-/// have: a step certainly unstable is refused before it is taken).
+/// What a plain-kernel step changes in place, saved before it so a diverged step can be taken
+/// back whole.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct SavedState {
+    pub positions: Vec<Vec2>,
+    pub velocities: Vec<Vec2>,
+    pub rest_lengths: Vec<f32>,
+}
+
+/// Whether a surface is still running or was stopped, and why: its state diverged (or its next
+/// step was certainly unstable and was refused), its state arrays were replaced from outside by
+/// ones that do not fit its lattice, or its state could not be allocated.
 ///
-/// A stopped surface keeps its last good (finite) state and takes no step until it is reset
-/// ([`SurfaceControl::reset`]) or given new parameters ([`MudSurface::set_params`]). The
+/// A surface stopped on divergence keeps its state as it was before the step that diverged
+/// (see [`SurfaceHealth::reason`] for what exactly is put back) and takes no step until it is
+/// reset ([`SurfaceControl::reset`]) or given new parameters ([`MudSurface::set_params`]). The
 /// plugin logs the reason as a warning and sends a
 /// [`SurfaceDiverged`](super::SurfaceDiverged) message; the game keeps running.
+///
+/// What a diverged step puts back: positions, rest lengths, alive flags and the broken count as
+/// they were before the step, and no [`SpringBroken`](super::SpringBroken) message for springs
+/// that broke in it. Velocities are put back on the plain kernel and the other schemes; the fast
+/// kernel updates them in place and keeps no copy (that would cost about a tenth of its step), so
+/// there they are set to zero: the surface stops at rest.
 #[derive(Component, Debug, Clone, Default, PartialEq)]
 pub struct SurfaceHealth {
-    pub(crate) divergence: Option<Divergence>,
+    pub(crate) stop: Option<StopReason>,
 }
 
 impl SurfaceHealth {
-    /// Why the surface was stopped, if it was.
+    /// Why the surface was stopped, if it diverged.
     pub fn divergence(&self) -> Option<&Divergence> {
-        self.divergence.as_ref()
+        self.stop.as_ref().and_then(StopReason::divergence)
+    }
+
+    /// Why the surface was stopped, if it was (divergence, broken state or no memory).
+    pub fn reason(&self) -> Option<&StopReason> {
+        self.stop.as_ref()
     }
 
     /// `true` once the surface was stopped.
     pub fn is_stopped(&self) -> bool {
-        self.divergence.is_some()
+        self.stop.is_some()
     }
 }
 
+/// An index past the end of a state array.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct IndexOutOfRange {
+    /// The index asked for.
+    pub index: usize,
+    /// The array's length.
+    pub len: usize,
+}
+
+impl std::fmt::Display for IndexOutOfRange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "index {} is out of range for {} entries",
+            self.index, self.len
+        )
+    }
+}
+
+impl std::error::Error for IndexOutOfRange {}
+
 /// The point arrays of a surface (positions, velocities, forces, masses, fixed flags).
+///
+/// Read them through `Deref` ([`PointArrays`]). Their values can be changed through the slice
+/// accessors, which cannot change a length: the plugin builds the arrays to fit the lattice and
+/// relies on it. A position or velocity set to NaN or infinity stops the surface at its next
+/// health check, like any divergence.
 #[derive(Component, Debug, Clone, Default)]
-pub struct SurfacePoints(pub PointArrays);
+pub struct SurfacePoints(PointArrays);
+
+impl SurfacePoints {
+    /// Positions x, to move points by hand (wake a sleeping surface after it:
+    /// [`SurfaceControl::wake`]).
+    pub fn positions_mut(&mut self) -> &mut [Vec2] {
+        &mut self.0.positions
+    }
+
+    /// Velocities v.
+    pub fn velocities_mut(&mut self) -> &mut [Vec2] {
+        &mut self.0.velocities
+    }
+
+    /// Masses m (replaced by the parameters' mass when it changes).
+    pub fn masses_mut(&mut self) -> &mut [f32] {
+        &mut self.0.masses
+    }
+
+    /// Fixed flags: `true` holds a point in place.
+    pub fn fixed_mut(&mut self) -> &mut [bool] {
+        &mut self.0.fixed
+    }
+
+    /// The arrays themselves, for the plugin's passes.
+    pub(crate) fn arrays_mut(&mut self) -> &mut PointArrays {
+        &mut self.0
+    }
+}
 
 /// The spring arrays of a surface (ends, rest lengths, stiffness, breaking strain, alive).
+///
+/// Read them through `Deref` ([`SpringArrays`]). Rest lengths, stiffness and breaking strains
+/// can be changed through the slice accessors; a spring is broken with
+/// [`SurfaceSprings::kill`], which keeps the broken count right. Ends and lengths cannot be
+/// changed: the plugin relies on them fitting the lattice.
 #[derive(Component, Debug, Clone, Default)]
-pub struct SurfaceSprings(pub SpringArrays);
-
-macro_rules! deref_to {
-    ($outer:ty => $inner:ty) => {
-        impl std::ops::Deref for $outer {
-            type Target = $inner;
-            fn deref(&self) -> &$inner {
-                &self.0
-            }
-        }
-        impl std::ops::DerefMut for $outer {
-            fn deref_mut(&mut self) -> &mut $inner {
-                &mut self.0
-            }
-        }
-    };
+pub struct SurfaceSprings {
+    arrays: SpringArrays,
+    /// Set when rest lengths were handed out mutably: the fast kernel then checks whether they
+    /// are still all equal.
+    pub(crate) rest_edited: bool,
 }
-deref_to!(SurfacePoints => PointArrays);
-deref_to!(SurfaceSprings => SpringArrays);
+
+impl SurfaceSprings {
+    pub(crate) fn new(arrays: SpringArrays) -> Self {
+        Self {
+            arrays,
+            rest_edited: false,
+        }
+    }
+
+    /// Rest lengths L, spring by spring.
+    pub fn rest_lengths_mut(&mut self) -> &mut [f32] {
+        self.rest_edited = true;
+        &mut self.arrays.rest_lengths
+    }
+
+    /// Stiffness k, spring by spring.
+    pub fn stiffness_mut(&mut self) -> &mut [f32] {
+        &mut self.arrays.stiffness
+    }
+
+    /// Breaking strains ε_T, spring by spring.
+    pub fn breaking_strain_mut(&mut self) -> &mut [f32] {
+        &mut self.arrays.breaking_strain
+    }
+
+    /// Breaks spring `spring` (it is never simulated again, as if it had broken; no
+    /// [`SpringBroken`](super::SpringBroken) message is sent). `Ok(true)` if it was alive.
+    pub fn kill(&mut self, spring: usize) -> Result<bool, IndexOutOfRange> {
+        let len = self.arrays.alive.len();
+        let alive = self
+            .arrays
+            .alive
+            .get_mut(spring)
+            .ok_or(IndexOutOfRange { index: spring, len })?;
+        let was = std::mem::replace(alive, false);
+        if was {
+            self.arrays.broken += 1;
+        }
+        Ok(was)
+    }
+
+    /// The arrays themselves, for the plugin's passes.
+    pub(crate) fn arrays_mut(&mut self) -> &mut SpringArrays {
+        &mut self.arrays
+    }
+}
+
+impl std::ops::Deref for SurfacePoints {
+    type Target = PointArrays;
+    fn deref(&self) -> &PointArrays {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for SurfaceSprings {
+    type Target = SpringArrays;
+    fn deref(&self) -> &SpringArrays {
+        &self.arrays
+    }
+}
 
 /// A surface's own simulated clock.
 #[derive(Component, Debug, Clone, Copy, Default, PartialEq)]
@@ -184,9 +412,12 @@ pub struct Sleeping;
 pub struct SurfaceControl {
     paused: bool,
     pending_steps: u32,
-    reset: Option<Option<u64>>,
+    pub(crate) reset: Option<Option<u64>>,
     wake_requests: u32,
     pub(crate) stepping: bool,
+    /// Whether this tick's step used up a single-step request (to hand it back if the step
+    /// waits for the next tick).
+    took_single_step: bool,
 }
 
 impl SurfaceControl {
@@ -216,7 +447,7 @@ impl SurfaceControl {
     }
 
     /// Wakes a sleeping surface (after moving its points by hand, say). Any change to this
-    /// component or to [`MudSurface`] wakes it too.
+    /// component, and parameters accepted by [`MudSurface::set_params`], wake it too.
     pub fn wake(&mut self) {
         self.wake_requests = self.wake_requests.wrapping_add(1);
     }
@@ -246,15 +477,26 @@ impl SurfaceControl {
 
     /// Decides whether the surface steps this tick, consuming a single-step request if paused.
     pub(crate) fn begin_tick(&mut self) -> bool {
+        self.took_single_step = false;
         self.stepping = if !self.paused {
             true
         } else if self.pending_steps > 0 {
             self.pending_steps -= 1;
+            self.took_single_step = true;
             true
         } else {
             false
         };
         self.stepping
+    }
+
+    /// Puts off this tick's step to a later tick (the time budget ran out), handing back a
+    /// single-step request it used.
+    pub(crate) fn wait_for_next_tick(&mut self) {
+        if std::mem::take(&mut self.took_single_step) {
+            self.pending_steps = self.pending_steps.saturating_add(1);
+        }
+        self.stepping = false;
     }
 }
 

@@ -9,7 +9,7 @@ mod messages;
 mod sets;
 mod systems;
 
-use bevy::app::{App, FixedUpdate, Plugin};
+use bevy::app::{App, First, FixedUpdate, Plugin};
 use bevy::ecs::intern::Interned;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
@@ -20,12 +20,12 @@ use crate::model::fast::SpinningThreads;
 use std::time::Duration;
 
 pub use components::{
-    MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
-    SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    IndexOutOfRange, MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock,
+    SurfaceControl, SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
 pub use messages::{SpringBroken, SurfaceDiverged};
 pub use sets::MudcrackSystems;
-pub use systems::{PARALLEL_SPRINGS, TaskPoolExecutor};
+pub use systems::{PARALLEL_SPRINGS, StepBudget, TaskPoolExecutor};
 
 /// When settled surfaces fall asleep (see [`Sleeping`]). A resource; change it at any time.
 #[derive(Resource, Debug, Clone, PartialEq)]
@@ -100,6 +100,10 @@ pub struct MudcrackPlugin {
     pub schedule: Interned<dyn ScheduleLabel>,
     /// Which threads split large surfaces (default [`BandThreads::ComputePool`]).
     pub band_threads: BandThreads,
+    /// Most time the simulation may take per frame (default `None`: no bound); surfaces that
+    /// do not fit wait for a later tick, in turn, with unchanged results. The initial value of
+    /// the [`StepBudget`] resource.
+    pub max_time_per_frame: Option<Duration>,
 }
 
 impl Default for MudcrackPlugin {
@@ -107,6 +111,7 @@ impl Default for MudcrackPlugin {
         Self {
             schedule: FixedUpdate.intern(),
             band_threads: BandThreads::ComputePool,
+            max_time_per_frame: None,
         }
     }
 }
@@ -117,6 +122,14 @@ impl MudcrackPlugin {
         Self {
             schedule: schedule.intern(),
             ..Self::default()
+        }
+    }
+
+    /// The plugin with the simulation bounded to `budget` per frame (see [`StepBudget`]).
+    pub fn with_max_time_per_frame(self, budget: Duration) -> Self {
+        Self {
+            max_time_per_frame: Some(budget),
+            ..self
         }
     }
 
@@ -145,7 +158,12 @@ impl Plugin for MudcrackPlugin {
         }
         app.add_message::<SpringBroken>()
             .add_message::<SurfaceDiverged>()
-            .init_resource::<SleepSettings>();
+            .init_resource::<SleepSettings>()
+            .insert_resource(StepBudget {
+                max_time_per_frame: self.max_time_per_frame,
+            })
+            .init_resource::<systems::BudgetTracker>()
+            .add_systems(First, systems::start_frame_budget);
         app.configure_sets(
             self.schedule,
             (
@@ -160,7 +178,11 @@ impl Plugin for MudcrackPlugin {
         app.add_systems(
             self.schedule,
             (
-                (systems::wake_surfaces, systems::prepare_step)
+                (
+                    systems::repair_surfaces,
+                    systems::wake_surfaces,
+                    systems::prepare_step,
+                )
                     .chain()
                     .in_set(MudcrackSystems::Prepare),
                 systems::accumulate_forces.in_set(MudcrackSystems::Forces),
@@ -170,6 +192,7 @@ impl Plugin for MudcrackPlugin {
                     systems::check_health,
                     systems::finish_step,
                     systems::fall_asleep,
+                    systems::spend_budget,
                 )
                     .chain()
                     .in_set(MudcrackSystems::Finish),

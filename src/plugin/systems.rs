@@ -9,7 +9,7 @@ use bevy::ecs::component::{Component, Mutable};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
 use bevy::ecs::name::Name;
-use bevy::ecs::query::{With, Without};
+use bevy::ecs::query::{Or, With, Without};
 use bevy::ecs::system::{Commands, Query, Res};
 use bevy::log::warn;
 use bevy::math::{Vec2, Vec3};
@@ -18,13 +18,19 @@ use bevy::transform::components::GlobalTransform;
 use bevy::ecs::query::QueryItem;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::ResMut;
+use bevy::platform::time::Instant;
+use std::time::Duration;
+
 use super::components::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
-    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    SurfacePoints, SurfaceSprings, SurfaceWorkspace, initial_state,
 };
 use super::messages::{SpringBroken, SurfaceDiverged};
 use super::{BandWorkers, SleepSettings};
 use crate::model::fast::{BandExecutor, BandJob, FastGrid, Sequential, SpinningThreads};
+use crate::model::health::{StopReason, check_shapes};
 use crate::model::schemes::advance;
 use crate::model::stability::{
     Divergence, DivergenceCause, check_measured_state, check_state_with_bound, energy_bound,
@@ -45,8 +51,14 @@ type PrepareData = (
     &'static mut SurfaceHealth,
 );
 
-/// Applies resets and parameter changes, and decides which surfaces step this tick.
-pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) {
+/// Applies resets and parameter changes, stops surfaces whose arrays no longer fit their
+/// lattice, decides which surfaces step this tick (within the [`StepBudget`]) and saves what a
+/// plain-kernel step overwrites.
+pub(crate) fn prepare_step(
+    mut surfaces: Query<PrepareData, Without<Sleeping>>,
+    budget: Res<StepBudget>,
+    mut tracker: ResMut<BudgetTracker>,
+) {
     for (
         mut surface,
         mut control,
@@ -63,18 +75,27 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
             breaks.midpoints.clear();
         }
         let reset = control.bypass_change_detection().take_reset();
-        let changed = surface.is_changed();
+        let new_params = workspace.applied_generation != Some(surface.generation);
+        let mut stop = None;
         if let Some(seed) = reset {
             if let Some(seed) = seed {
                 surface.params.seed = seed;
             }
-            points.0 = PointArrays::from_lattice(&surface.lattice, surface.params.mass);
-            springs.0 = SpringArrays::from_lattice(&surface.lattice, &surface.params);
+            match initial_state(&surface.lattice, &surface.params) {
+                Ok((p, s)) => {
+                    *points.arrays_mut() = p;
+                    *springs = SurfaceSprings::new(s);
+                }
+                Err(reason) => stop = Some(reason),
+            }
             *clock = SurfaceClock::default();
-        } else if changed && !surface.is_added() {
+        }
+        let shapes = check_shapes(&surface.lattice, &points, &springs);
+        if reset.is_none() && new_params && workspace.applied_generation.is_some() && shapes.is_ok()
+        {
             // α and the mass live in per-spring and per-point arrays: refresh them.
             let (alpha, mass) = (surface.params.alpha, surface.params.mass);
-            let springs = &mut springs.0;
+            let springs = springs.arrays_mut();
             for (target, &l0) in springs
                 .target_lengths
                 .iter_mut()
@@ -83,30 +104,139 @@ pub(crate) fn prepare_step(mut surfaces: Query<PrepareData, Without<Sleeping>>) 
                 *target = alpha * l0;
             }
             if points.masses.first() != Some(&mass) {
-                points.masses.fill(mass);
+                points.arrays_mut().masses.fill(mass);
             }
         }
-        if reset.is_some() || changed {
-            // New state or parameters: forget cached figures, run again, and refuse up front
-            // a seed step that is certainly unstable (the other schemes check every step).
+        if reset.is_some() || new_params {
+            // New state or parameters: forget cached figures and any step under way, run
+            // again, and refuse up front a seed step that is certainly unstable (the other
+            // schemes check every step).
+            workspace.applied_generation = Some(surface.generation);
             workspace.scheme.clear();
             workspace.energy_bound = None;
+            workspace.step_unfinished = false;
             let params = &surface.params;
-            let refused = (!uses_advance(params))
-                .then(|| refuse_unstable_step(&points, &springs, params))
-                .flatten();
-            if refused.is_some() || health.is_stopped() {
-                health.divergence = refused;
+            if stop.is_none() && shapes.is_ok() && !uses_advance(params) {
+                stop = refuse_unstable_step(&points, &springs, params).map(StopReason::from);
+            }
+            health.set_if_neq(SurfaceHealth { stop: stop.clone() });
+        }
+        if let Err(e) = shapes {
+            health.set_if_neq(SurfaceHealth {
+                stop: Some(StopReason::BrokenState(e)),
+            });
+        }
+        if springs.rest_edited {
+            let springs = springs.bypass_change_detection();
+            springs.rest_edited = false;
+            if let Some(fast) = &mut workspace.bypass_change_detection().fast {
+                fast.forget_uniform_rest();
             }
         }
         let stepping = control.bypass_change_detection().begin_tick() && !health.is_stopped();
         control.bypass_change_detection().stepping = stepping;
-        if stepping && !uses_advance(&surface.params) && !runs_fast(&surface) {
-            // The plain kernel overwrites positions in place: keep the last good ones.
-            let workspace = workspace.bypass_change_detection();
-            workspace.last_good.clone_from(&points.positions);
+    }
+    apply_budget(&mut surfaces, &budget, &mut tracker);
+    for (surface, control, points, springs, _, _, mut workspace, _) in &mut surfaces {
+        if control.stepping && !uses_advance(&surface.params) && !runs_fast(&surface) {
+            // The plain kernel overwrites its state in place: keep what it changes.
+            let saved = &mut workspace.bypass_change_detection().last_good;
+            saved.positions.clone_from(&points.positions);
+            saved.velocities.clone_from(&points.velocities);
+            saved.rest_lengths.clone_from(&springs.rest_lengths);
         }
     }
+    tracker.started = Some(Instant::now());
+}
+
+/// Most time the simulation may take per frame, over every surface and every run of the
+/// plugin's schedule in that frame (a resource, initialised from
+/// [`MudcrackPlugin::max_time_per_frame`](super::MudcrackPlugin::max_time_per_frame); change it
+/// at any time).
+///
+/// Each surface's step is whole and its result does not depend on when it is taken: a surface
+/// that does not fit in what is left of the budget keeps its step for a later tick, and the
+/// next tick starts with the first surface that waited, so every surface gets its turn. Each
+/// frame's first run steps at least one surface, so the simulation always moves on.
+#[derive(Resource, Debug, Clone, Default, PartialEq)]
+pub struct StepBudget {
+    /// `None` (the default): no bound; every surface steps every tick.
+    pub max_time_per_frame: Option<Duration>,
+}
+
+/// What the budget has spent this frame, where the round robin stands, and per-surface cost
+/// estimates of this tick (reused, so steady stepping allocates nothing).
+#[derive(Resource, Debug, Default)]
+pub(crate) struct BudgetTracker {
+    used: Duration,
+    started: Option<Instant>,
+    cursor: usize,
+    costs: Vec<Option<Duration>>,
+}
+
+/// Starts a new frame's budget (in `First`).
+pub(crate) fn start_frame_budget(mut tracker: ResMut<BudgetTracker>) {
+    tracker.used = Duration::ZERO;
+}
+
+/// Adds the time from the end of [`prepare_step`] to now to the frame's budget (the last
+/// system of [`MudcrackSystems::Finish`](super::MudcrackSystems::Finish)).
+pub(crate) fn spend_budget(mut tracker: ResMut<BudgetTracker>) {
+    if let Some(started) = tracker.started.take() {
+        tracker.used += started.elapsed();
+    }
+}
+
+/// Keeps the stepping surfaces whose estimated costs fit in what is left of the frame's budget,
+/// in round-robin order from the first that waited last time; the others wait (a single step
+/// they were granted while paused is handed back).
+fn apply_budget(
+    surfaces: &mut Query<PrepareData, Without<Sleeping>>,
+    budget: &StepBudget,
+    tracker: &mut BudgetTracker,
+) {
+    let Some(limit) = budget.max_time_per_frame else {
+        return;
+    };
+    let left = limit.saturating_sub(tracker.used);
+    let first_of_frame = tracker.used.is_zero();
+    let mut costs = std::mem::take(&mut tracker.costs);
+    costs.clear();
+    costs.extend(
+        surfaces
+            .iter()
+            .map(|(_, control, _, _, _, _, workspace, _)| {
+                control.stepping.then_some(workspace.last_step_cost)
+            }),
+    );
+    let count = costs.len();
+    let start = if count == 0 {
+        0
+    } else {
+        tracker.cursor % count
+    };
+    let (mut spent, mut admitted, mut first_waiting) = (Duration::ZERO, 0usize, None);
+    for k in 0..count {
+        let i = (start + k) % count;
+        let Some(cost) = costs[i] else { continue };
+        let fits = spent + cost <= left || (admitted == 0 && first_of_frame);
+        if fits && first_waiting.is_none() {
+            spent += cost;
+            admitted += 1;
+            // Admitted: nothing to do to it below.
+            costs[i] = None;
+        } else {
+            first_waiting.get_or_insert(i);
+        }
+    }
+    // What is left in `costs` are the surfaces that wait.
+    for ((_, mut control, ..), waits) in surfaces.iter_mut().zip(&costs) {
+        if waits.is_some() {
+            control.bypass_change_detection().wait_for_next_tick();
+        }
+    }
+    tracker.cursor = first_waiting.unwrap_or(start);
+    tracker.costs = costs;
 }
 
 /// `true` when the surface's step goes through [`advance`] (every scheme and substep setting
@@ -183,7 +313,7 @@ impl BandExecutor for Executor<'_> {
     }
 }
 
-/// What the force and integrate passes read and write of each surface.
+/// What the force pass reads and writes of each surface.
 type PassData = (
     &'static MudSurface,
     &'static SurfaceControl,
@@ -209,6 +339,9 @@ struct Pass<'a> {
 /// thread; large ones one after the other, each with its rows split across the band threads
 /// (the spinning ones when the plugin has them, else the compute pool).
 /// Either way the result is the same, bit for bit.
+///
+/// A surface whose arrays no longer fit its lattice (a game system replaced them after
+/// [`prepare_step`]) is stopped here instead of stepped.
 fn for_each_stepping(
     surfaces: &mut Query<PassData, Without<Sleeping>>,
     spinning: Option<&SpinningThreads>,
@@ -222,18 +355,25 @@ fn for_each_stepping(
     };
     let large = |springs: &SpringArrays| parallel.is_some() && springs.len() >= PARALLEL_SPRINGS;
     let run = |item: QueryItem<'_, '_, PassData>, executor: &Executor| {
-        let (surface, _, mut points, mut springs, mut breaks, mut workspace, health) = item;
+        let (surface, _, mut points, mut springs, mut breaks, mut workspace, mut health) = item;
+        if let Err(e) = check_shapes(&surface.lattice, &points, &springs) {
+            health.stop = Some(StopReason::BrokenState(e));
+            return;
+        }
+        let started = Instant::now();
         let pass_item = Pass {
             surface,
-            points: &mut points,
-            springs: &mut springs,
+            points: points.arrays_mut(),
+            springs: springs.arrays_mut(),
             breaks: &mut breaks,
             workspace: &mut workspace,
             health,
         };
         pass(pass_item, executor);
+        workspace.last_step_cost = started.elapsed();
     };
-    let small = |item: &QueryItem<'_, '_, PassData>| item.1.stepping && !large(&item.3);
+    let stepping = |item: &QueryItem<'_, '_, PassData>| item.1.stepping && !item.6.is_stopped();
+    let small = |item: &QueryItem<'_, '_, PassData>| stepping(item) && !large(&item.3);
     // Handing work to the compute pool wakes its threads, which costs more than a step of one
     // small surface: only do it for several.
     if surfaces
@@ -256,7 +396,7 @@ fn for_each_stepping(
     }
     if let Some(executor) = parallel {
         for item in surfaces.iter_mut() {
-            if item.1.stepping && large(&item.3) {
+            if stepping(&item) && large(&item.3) {
                 run(item, &executor);
             }
         }
@@ -281,12 +421,13 @@ pub(crate) fn accumulate_forces(
             mut health,
         } = pass;
         let broken = &mut breaks.springs;
+        workspace.step_unfinished = false;
         if uses_advance(&surface.params) {
             // Any other scheme or substep setting: the whole checked step, here.
             let params = &surface.params;
-            if let Err(divergence) = advance(points, springs, params, &mut workspace.scheme, broken)
-            {
-                health.divergence = Some(divergence);
+            match advance(points, springs, params, &mut workspace.scheme, broken) {
+                Ok(info) => workspace.step_unfinished = !info.complete,
+                Err(divergence) => health.stop = Some(divergence.into()),
             }
         } else {
             let fast = fast_grid(
@@ -308,22 +449,33 @@ pub(crate) fn accumulate_forces(
     });
 }
 
+/// What the plain kernel's shrink and integrate passes read of each surface.
+type PlainData<C> = (
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static SurfaceHealth,
+    &'static mut C,
+);
+
 /// Runs `pass` on the `C` of every stepping surface that runs the plain kernel's passes: in
 /// parallel when there are several (waking the compute pool costs more than one small pass).
 fn for_each_plain<C: Component<Mutability = Mutable>>(
-    surfaces: &mut Query<(&MudSurface, &SurfaceControl, &mut C), Without<Sleeping>>,
+    surfaces: &mut Query<PlainData<C>, Without<Sleeping>>,
     pass: impl Fn(&SimParams, &mut C) + Send + Sync,
 ) {
-    let plain = |surface: &MudSurface, control: &SurfaceControl| {
-        control.stepping && !runs_fast(surface) && !uses_advance(&surface.params)
+    let plain = |surface: &MudSurface, control: &SurfaceControl, health: &SurfaceHealth| {
+        control.stepping
+            && !health.is_stopped()
+            && !runs_fast(surface)
+            && !uses_advance(&surface.params)
     };
     let count = surfaces
         .iter()
-        .filter(|(s, c, _)| plain(s, c))
+        .filter(|(s, c, h, _)| plain(s, c, h))
         .take(2)
         .count();
-    let run = |(surface, control, mut state): (&MudSurface, &SurfaceControl, Mut<'_, C>)| {
-        if plain(surface, control) {
+    let run = |(surface, control, health, mut state): QueryItem<'_, '_, PlainData<C>>| {
+        if plain(surface, control, health) {
             pass(&surface.params, &mut state);
         }
     };
@@ -336,20 +488,18 @@ fn for_each_plain<C: Component<Mutability = Mutable>>(
 
 /// Pass 2 on every stepping surface that runs the plain kernel: rest lengths shrink.
 pub(crate) fn shrink_rest_lengths(
-    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfaceSprings), Without<Sleeping>>,
+    mut surfaces: Query<PlainData<SurfaceSprings>, Without<Sleeping>>,
 ) {
     for_each_plain(&mut surfaces, |params, springs| {
-        step::shrink_rest_lengths(springs, params);
+        step::shrink_rest_lengths(springs.arrays_mut(), params);
     });
 }
 
 /// Pass 3 on every stepping surface that runs the plain kernel: free points move, forces are
 /// cleared.
-pub(crate) fn integrate(
-    mut surfaces: Query<(&MudSurface, &SurfaceControl, &mut SurfacePoints), Without<Sleeping>>,
-) {
+pub(crate) fn integrate(mut surfaces: Query<PlainData<SurfacePoints>, Without<Sleeping>>) {
     for_each_plain(&mut surfaces, |params, points| {
-        step::integrate(points, params)
+        step::integrate(points.arrays_mut(), params)
     });
 }
 
@@ -359,17 +509,21 @@ type FinishData = (
     &'static MudSurface,
     &'static SurfaceControl,
     &'static SurfaceBreaks,
+    &'static SurfaceWorkspace,
+    &'static SurfaceHealth,
     &'static mut SurfaceClock,
     Option<&'static GlobalTransform>,
 );
 
-/// Advances the clocks of the surfaces that stepped and reports their broken springs.
+/// Reports the broken springs of the surfaces that stepped, and advances the clocks of those
+/// whose step is complete.
 pub(crate) fn finish_step(
     mut surfaces: Query<FinishData, Without<Sleeping>>,
     mut broken: MessageWriter<SpringBroken>,
 ) {
-    for (entity, surface, control, breaks, mut clock, transform) in &mut surfaces {
-        if !control.stepping {
+    for (entity, surface, control, breaks, workspace, health, mut clock, transform) in &mut surfaces
+    {
+        if !control.stepping || health.is_stopped() {
             continue;
         }
         let time = clock.time;
@@ -387,37 +541,76 @@ pub(crate) fn finish_step(
                 time,
             },
         ));
-        clock.steps += 1;
-        clock.time += surface.params.dt as f64;
-    }
-}
-
-/// Wakes sleeping surfaces whose parameters or controls changed.
-pub(crate) fn wake_surfaces(
-    sleepers: Query<(Entity, Ref<MudSurface>, Ref<SurfaceControl>), With<Sleeping>>,
-    settings: Res<SleepSettings>,
-    mut commands: Commands,
-) {
-    for (entity, surface, control) in &sleepers {
-        if !settings.enabled || surface.is_changed() || control.is_changed() {
-            commands.entity(entity).remove::<Sleeping>();
+        if !workspace.step_unfinished {
+            clock.steps += 1;
+            clock.time += surface.params.dt as f64;
         }
     }
 }
 
+/// A surface entity missing one of its state components (removed by the game).
+type MissingState = Or<(
+    Without<SurfacePoints>,
+    Without<SurfaceSprings>,
+    Without<SurfaceClock>,
+    Without<SurfaceControl>,
+    Without<SurfaceBreaks>,
+    Without<SurfaceWorkspace>,
+    Without<SurfaceHealth>,
+)>;
+
+/// Rebuilds surfaces one of whose state components was removed: inserting their
+/// [`MudSurface`] again adds the missing required components and its hook rebuilds the state,
+/// at rest. (Without it the passes would silently skip such a surface.)
+pub(crate) fn repair_surfaces(
+    broken: Query<(Entity, &MudSurface), MissingState>,
+    mut commands: Commands,
+) {
+    for (entity, surface) in &broken {
+        warn!("mud surface {entity} lost a state component: rebuilding its state");
+        commands.entity(entity).try_insert(surface.clone());
+    }
+}
+
+/// What [`wake_surfaces`] reads of each sleeping surface.
+type SleeperData = (
+    Entity,
+    &'static MudSurface,
+    &'static SurfaceWorkspace,
+    Ref<'static, SurfaceControl>,
+);
+
+/// Wakes sleeping surfaces whose parameters changed (an accepted
+/// [`MudSurface::set_params`]) or whose controls changed.
+pub(crate) fn wake_surfaces(
+    sleepers: Query<SleeperData, With<Sleeping>>,
+    settings: Res<SleepSettings>,
+    mut commands: Commands,
+) {
+    for (entity, surface, workspace, control) in &sleepers {
+        let new_params = workspace.applied_generation != Some(surface.generation);
+        if !settings.enabled || new_params || control.is_changed() {
+            // The entity may have been despawned by a command queued before this one.
+            commands.entity(entity).try_remove::<Sleeping>();
+        }
+    }
+}
+
+/// What [`fall_asleep`] reads of each surface.
+type AsleepData = (
+    Entity,
+    &'static SurfaceControl,
+    &'static SurfaceHealth,
+    &'static SurfaceWorkspace,
+    &'static SurfaceClock,
+    &'static SurfacePoints,
+    &'static SurfaceSprings,
+);
+
 /// Puts surfaces to sleep that have dried out and come to rest, checking each one every
 /// [`SleepSettings::check_every`] steps.
 pub(crate) fn fall_asleep(
-    surfaces: Query<
-        (
-            Entity,
-            &SurfaceControl,
-            &SurfaceClock,
-            &SurfacePoints,
-            &SurfaceSprings,
-        ),
-        Without<Sleeping>,
-    >,
+    surfaces: Query<AsleepData, Without<Sleeping>>,
     settings: Res<SleepSettings>,
     mut commands: Commands,
 ) {
@@ -425,9 +618,15 @@ pub(crate) fn fall_asleep(
         return;
     }
     let every = settings.check_every.max(1);
-    for (entity, control, clock, points, springs) in &surfaces {
-        if control.stepping && clock.steps % every == 0 && is_settled(points, springs, &settings) {
-            commands.entity(entity).insert(Sleeping);
+    for (entity, control, health, workspace, clock, points, springs) in &surfaces {
+        if control.stepping
+            && !health.is_stopped()
+            && !workspace.step_unfinished
+            && clock.steps % every == 0
+            && is_settled(points, springs, &settings)
+        {
+            // The entity may be despawned by a command queued before this one: never panic.
+            commands.entity(entity).try_insert(Sleeping);
         }
     }
 }
@@ -452,7 +651,7 @@ type HealthData = (
     &'static MudSurface,
     &'static mut SurfaceControl,
     &'static mut SurfacePoints,
-    &'static SurfaceSprings,
+    &'static mut SurfaceSprings,
     &'static mut SurfaceBreaks,
     &'static mut SurfaceWorkspace,
     &'static mut SurfaceHealth,
@@ -478,9 +677,8 @@ enum FullCheck {
 }
 
 /// Stops seed-scheme surfaces whose state turned non-finite or whose energy passed its bound,
-/// restoring their last good positions before anything else can read the bad ones, and reports
-/// every surface stopped this tick (by any scheme) as a warning and a [`SurfaceDiverged`]
-/// message.
+/// taking the step back before anything else can read the bad state, and reports every surface
+/// stopped this tick (by any scheme or cause) as a warning and a [`SurfaceDiverged`] message.
 pub(crate) fn check_health(
     mut surfaces: Query<HealthData, Without<Sleeping>>,
     mut diverged: MessageWriter<SurfaceDiverged>,
@@ -491,7 +689,7 @@ pub(crate) fn check_health(
         surface,
         mut control,
         mut points,
-        springs,
+        mut springs,
         mut breaks,
         mut workspace,
         mut health,
@@ -499,71 +697,129 @@ pub(crate) fn check_health(
     ) in &mut surfaces
     {
         let params = &surface.params;
+        let shapes = check_shapes(&surface.lattice, &points, &springs);
+        if let Err(e) = &shapes {
+            health.set_if_neq(SurfaceHealth {
+                stop: Some(StopReason::BrokenState(e.clone())),
+            });
+        }
         if control.stepping && !uses_advance(params) && !health.is_stopped() {
-            let fast = fast_workspace(&workspace, surface);
-            let finite = match fast {
-                Some(fast) => fast.last_step_finite(),
-                None => all_finite(&points.positions) && all_finite(&points.velocities),
-            };
-            // A full check this step: on the fast kernel when it measured the kinetic energy
-            // (every ENERGY_EVERY steps), with that energy and its shared rest length.
-            let full_check = match fast {
-                Some(fast) => fast.kinetic_energy().map(|energy| FullCheck::Measured {
-                    energy,
-                    uniform_rest: fast.uniform_rest_length(),
-                }),
-                None => ((clock.steps + 1) % FULL_CHECK_EVERY == 0).then_some(FullCheck::Scan),
-            };
-            let bad = if !finite {
-                Some(DivergenceCause::NonFinite {
-                    what: "position or velocity",
-                    index: 0,
-                })
-            } else if let Some(check) = full_check {
-                let bound = *workspace
-                    .energy_bound
-                    .get_or_insert_with(|| energy_bound(springs));
-                match check {
-                    FullCheck::Measured {
-                        energy,
-                        uniform_rest,
-                    } => check_measured_state(&points, springs, bound, energy, uniform_rest).err(),
-                    FullCheck::Scan => check_state_with_bound(&points, springs, bound).err(),
-                }
-            } else {
-                None
-            };
-            if let Some(cause) = bad {
-                // Undo the step: the positions it started from, at rest.
-                let previous = match fast_workspace(&workspace, surface) {
-                    Some(fast) => fast.previous_positions(),
-                    None => &workspace.last_good,
-                };
-                if previous.len() == points.positions.len() {
-                    points.positions.copy_from_slice(previous);
-                }
-                points.velocities.fill(Vec2::ZERO);
-                if !all_finite(&points.positions) {
-                    points
-                        .positions
-                        .copy_from_slice(surface.lattice.positions());
-                }
+            // Computed once per parameter set (cleared when they change).
+            let bound = *workspace
+                .energy_bound
+                .get_or_insert_with(|| energy_bound(&springs));
+            let fault = seed_step_fault(&workspace, surface, &points, &springs, clock, bound);
+            if let Some(cause) = fault {
+                undo_seed_step(
+                    &mut workspace,
+                    surface,
+                    points.arrays_mut(),
+                    springs.arrays_mut(),
+                    &mut breaks,
+                );
                 breaks.springs.clear();
                 breaks.midpoints.clear();
                 control.stepping = false;
-                health.divergence = Some(Divergence::diagnose(cause, &points, springs, params, 1));
+                let divergence = Divergence::diagnose(cause, &points, &springs, params, 1);
+                health.stop = Some(divergence.into());
             }
         }
         if health.is_changed()
-            && let Some(divergence) = health.divergence()
+            && let Some(reason) = health.reason()
         {
             let label = name.map_or_else(|| format!("{entity}"), |n| format!("{n} ({entity})"));
-            warn!("mud surface {label} stopped: {divergence}");
+            warn!("mud surface {label} stopped: {reason}");
             diverged.write(SurfaceDiverged {
                 surface: entity,
-                reason: divergence.to_string(),
+                reason: reason.to_string(),
             });
         }
+    }
+}
+
+/// What is wrong with the state a seed step just left, if anything: a non-finite position or
+/// velocity (every step), or the full check when one is due.
+fn seed_step_fault(
+    workspace: &SurfaceWorkspace,
+    surface: &MudSurface,
+    points: &PointArrays,
+    springs: &SpringArrays,
+    clock: &SurfaceClock,
+    bound: f64,
+) -> Option<DivergenceCause> {
+    let fast = fast_workspace(workspace, surface);
+    let finite = match fast {
+        Some(fast) => fast.last_step_finite(),
+        None => all_finite(&points.positions) && all_finite(&points.velocities),
+    };
+    if !finite {
+        return Some(DivergenceCause::NonFinite {
+            what: "position or velocity",
+            index: 0,
+        });
+    }
+    // A full check this step: on the fast kernel when it measured the kinetic energy (every
+    // ENERGY_EVERY steps), with that energy and its shared rest length.
+    let full_check = match fast {
+        Some(fast) => fast.kinetic_energy().map(|energy| FullCheck::Measured {
+            energy,
+            uniform_rest: fast.uniform_rest_length(),
+        }),
+        None => (clock.steps + 1)
+            .is_multiple_of(FULL_CHECK_EVERY)
+            .then_some(FullCheck::Scan),
+    }?;
+    match full_check {
+        FullCheck::Measured {
+            energy,
+            uniform_rest,
+        } => check_measured_state(points, springs, bound, energy, uniform_rest).err(),
+        FullCheck::Scan => check_state_with_bound(points, springs, bound).err(),
+    }
+}
+
+/// Takes a diverged seed step back whole: positions, rest lengths, alive flags and the broken
+/// count as before it; velocities as before it on the plain kernel, zero on the fast one (see
+/// [`SurfaceHealth`]). The step's breaks are dropped, so no message goes out for them.
+fn undo_seed_step(
+    workspace: &mut SurfaceWorkspace,
+    surface: &MudSurface,
+    points: &mut PointArrays,
+    springs: &mut SpringArrays,
+    breaks: &mut SurfaceBreaks,
+) {
+    let runs_fast = runs_fast(surface);
+    match workspace.fast.as_mut().filter(|_| runs_fast) {
+        Some(fast) => fast.undo_step(points, springs, &breaks.springs),
+        None => {
+            let saved = &workspace.last_good;
+            if saved.positions.len() == points.positions.len()
+                && saved.velocities.len() == points.velocities.len()
+                && saved.rest_lengths.len() == springs.rest_lengths.len()
+            {
+                points.positions.copy_from_slice(&saved.positions);
+                points.velocities.copy_from_slice(&saved.velocities);
+                springs.rest_lengths.copy_from_slice(&saved.rest_lengths);
+            } else {
+                points.velocities.fill(Vec2::ZERO);
+            }
+            points.forces.fill(Vec2::ZERO);
+            for &i in &breaks.springs {
+                if let Some(alive) = springs.alive.get_mut(i as usize)
+                    && !*alive
+                {
+                    *alive = true;
+                    springs.broken = springs.broken.saturating_sub(1);
+                }
+            }
+        }
+    }
+    if !all_finite(&points.positions) || !all_finite(&points.velocities) {
+        // The state before the step was already bad (set from outside): back to the start.
+        points
+            .positions
+            .copy_from_slice(surface.lattice.positions());
+        points.velocities.fill(Vec2::ZERO);
     }
 }
 

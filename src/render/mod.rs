@@ -19,7 +19,7 @@
 //! # fn spawn(mut commands: Commands) -> Result<(), SurfaceError> {
 //! let lattice = Lattice::grid(64, 64).spacing(0.05).build()?;
 //! commands.spawn((
-//!     MudSurface::bundle(lattice, SimParams { seed: 7, ..default() })?,
+//!     MudSurface::new(lattice, SimParams { seed: 7, ..default() })?,
 //!     Transform::from_rotation(Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2)),
 //!     MudLayers { springs: true, ..default() },
 //! ));

@@ -156,6 +156,10 @@ pub struct FastGrid {
     row_energy: Vec<f64>,
     /// Whether the last step measured `row_energy`.
     measured: bool,
+    /// How the last step's rest lengths can be put back: the shared length before it, or (on a
+    /// step with per-spring rest lengths) a copy of them in `saved_rest`.
+    rest_before: Option<f32>,
+    saved_rest: Vec<f32>,
 }
 
 impl FastGrid {
@@ -180,6 +184,8 @@ impl FastGrid {
             steps: 0,
             row_energy: vec![0.0; h],
             measured: false,
+            rest_before: None,
+            saved_rest: Vec::new(),
         }
     }
 
@@ -223,6 +229,43 @@ impl FastGrid {
         self.uniform_rest.map(|(r, _)| r)
     }
 
+    /// Forgets that every rest length was the same, so the next step checks them all (after
+    /// rest lengths were changed from outside).
+    pub fn forget_uniform_rest(&mut self) {
+        self.uniform_rest = None;
+    }
+
+    /// Takes the last step back: positions and rest lengths as they were before it, and the
+    /// springs it broke (`broken`, as the step pushed them) alive again. Velocities were updated
+    /// in place and are not kept: they are set to zero. Call it at most once after a step.
+    pub fn undo_step(
+        &mut self,
+        points: &mut PointArrays,
+        springs: &mut SpringArrays,
+        broken: &[u32],
+    ) {
+        if self.next_positions.len() == points.positions.len() {
+            points.positions.copy_from_slice(&self.next_positions);
+        }
+        points.velocities.fill(Vec2::ZERO);
+        match self.rest_before {
+            Some(r) => springs.rest_lengths.fill(r),
+            None if self.saved_rest.len() == springs.rest_lengths.len() => {
+                springs.rest_lengths.copy_from_slice(&self.saved_rest);
+            }
+            None => {}
+        }
+        for &i in broken {
+            if let Some(alive) = springs.alive.get_mut(i as usize)
+                && !*alive
+            {
+                *alive = true;
+                springs.broken = springs.broken.saturating_sub(1);
+            }
+        }
+        self.uniform_rest = None;
+    }
+
     /// Rows of band `i`.
     fn band(&self, i: usize) -> std::ops::Range<usize> {
         band_range(self.band_rows, self.layout.height, i)
@@ -243,6 +286,11 @@ impl FastGrid {
             Some((r, target)) => RestMode::Uniform(r, r + rate * (target - r)),
             None => RestMode::PerSpring(rate),
         };
+        self.rest_before = self.uniform_rest.map(|(r, _)| r);
+        if self.rest_before.is_none() {
+            // Rest lengths set spring by spring (rare): keep a copy to take the step back.
+            self.saved_rest.clone_from(&springs.rest_lengths);
+        }
         self.measured = self.steps.is_multiple_of(ENERGY_EVERY);
         self.steps += 1;
         self.boundaries(&points.positions, springs, rest);

@@ -64,6 +64,10 @@ pub struct StepInfo {
     /// Quasistatic scheme: `false` when a relaxation stopped (iteration cap or a line search
     /// that found no decrease) above the tolerance. The state stays finite and usable.
     pub converged: bool,
+    /// `false` when the step is not finished: a quasistatic avalanche used up
+    /// [`SimParams::relaxation_budget`] and goes on at the next call of [`advance`]. The
+    /// surface's clock should only advance once the step is complete.
+    pub complete: bool,
 }
 
 /// Scratch state reused between steps: the saved last good state, cached stability figures and
@@ -83,6 +87,8 @@ pub struct SchemeWorkspace {
     bound: Option<(usize, f64)>,
     bound_age: u32,
     pub(crate) relax: quasistatic::Relaxer,
+    /// A quasistatic step still under way (see [`StepInfo::complete`]).
+    pending: Option<quasistatic::Pending>,
 }
 
 /// What the cached stable step depends on besides the state.
@@ -112,8 +118,10 @@ impl StableKey {
 }
 
 impl SchemeWorkspace {
-    /// Forgets cached figures and the solver's warm start (keeps the allocations).
+    /// Forgets cached figures, the solver's warm start and any step still under way (keeps the
+    /// allocations).
     pub fn clear(&mut self) {
+        self.pending = None;
         self.stable = None;
         self.bound = None;
         self.power.v.clear();
@@ -217,6 +225,7 @@ pub fn advance(
         substeps: n,
         dt_crit: stable.map(|s| s.dt_crit),
         converged: true,
+        complete: true,
         ..StepInfo::default()
     };
     match params.scheme {
@@ -242,7 +251,7 @@ pub fn advance(
             exact::steps(points, springs, params, damping_per_second, n, broken);
         }
         Scheme::Quasistatic { tolerance } => {
-            quasistatic::steps(
+            info.complete = quasistatic::steps(
                 points,
                 springs,
                 params,
@@ -251,6 +260,8 @@ pub fn advance(
                 &mut workspace.relax,
                 broken,
                 &mut info,
+                params.relaxation_budget,
+                &mut workspace.pending,
             );
         }
     }
@@ -259,6 +270,7 @@ pub fn advance(
     let bound = workspace.energy_bound(springs);
     if let Err(cause) = check_state_with_bound(points, springs, bound) {
         workspace.restore(points, springs, broken, first_new);
+        workspace.pending = None;
         return Err(Divergence::diagnose(cause, points, springs, params, n));
     }
     info.breaks = (broken.len() - first_new) as u32;

@@ -371,7 +371,24 @@ impl Relaxer {
     }
 }
 
-/// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`.
+/// Where a quasistatic step that ran out of relaxations stopped, to go on from there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pending {
+    /// Substeps still to finish, the current one included.
+    pub substeps_left: u32,
+    /// `true` when the current substep has shrunk and is in its avalanche (relax, break one,
+    /// relax again): it goes on with a relaxation, not a shrink.
+    pub in_avalanche: bool,
+}
+
+/// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`, running at
+/// most `budget` relaxations (at least one).
+///
+/// Returns `true` when the step is complete. Otherwise `pending` says where it stopped (the
+/// state is the one after the last relaxation, written to `points`), and the next call goes on
+/// from there, whatever `n` it is given: the result after the step completes is the same,
+/// bit for bit, however the relaxations were split between calls, provided nothing changes the
+/// state in between.
 #[allow(clippy::too_many_arguments)]
 pub fn steps(
     points: &mut PointArrays,
@@ -382,15 +399,32 @@ pub fn steps(
     relax: &mut Relaxer,
     broken: &mut Vec<u32>,
     info: &mut StepInfo,
-) {
+    budget: u32,
+    pending: &mut Option<Pending>,
+) -> bool {
     let n = n.max(1);
     let factor = (-params.shrink_rate * params.dt / n as f32).exp();
     relax.load(points);
     let tolerance = tolerance as f64;
     let mut worst = 0.0f64;
-    for _ in 0..n {
-        shrink_exact(springs, factor);
+    let mut at = pending.take().unwrap_or(Pending {
+        substeps_left: n,
+        in_avalanche: false,
+    });
+    let mut left = budget.max(1);
+    let complete = 'substeps: loop {
+        if at.substeps_left == 0 {
+            break true;
+        }
+        if !at.in_avalanche {
+            shrink_exact(springs, factor);
+            at.in_avalanche = true;
+        }
         loop {
+            if left == 0 {
+                break 'substeps false;
+            }
+            left -= 1;
             let scale = residual_scale(points, springs, params);
             let shift = 1e-9 * mean_live_stiffness(springs);
             let r = relax.relax(springs, &points.fixed, scale, shift, tolerance);
@@ -408,9 +442,17 @@ pub fn steps(
                 None => break,
             }
         }
+        at = Pending {
+            substeps_left: at.substeps_left - 1,
+            in_avalanche: false,
+        };
+    };
+    if !complete {
+        *pending = Some(at);
     }
     relax.store(points);
     info.residual = Some(worst as f32);
+    complete
 }
 
 /// Mean stiffness of the live springs (1 when none is alive).
