@@ -476,9 +476,10 @@ fn the_relaxation_budget_does_not_change_the_result() {
 #[test]
 fn a_frame_budget_takes_surfaces_in_turn_without_changing_their_results() {
     let run = |budget: Option<std::time::Duration>| {
-        let mut plugin = MudcrackPlugin::default();
-        plugin.max_time_per_frame = budget;
-        let mut app = app_with(plugin);
+        let mut app = app_with(MudcrackPlugin {
+            max_time_per_frame: budget,
+            ..MudcrackPlugin::default()
+        });
         let es: Vec<_> = (0..4)
             .map(|i| {
                 spawn(

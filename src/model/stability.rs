@@ -569,8 +569,10 @@ pub fn check_state_with_bound(
         let end = (start + 16).min(n);
         let mut chunk = 0.0f32;
         for i in start..end {
+            // Every position counts (a fixed one set to NaN from outside would poison its
+            // springs); a fixed point's velocity is never read.
             let free = !fixed[i];
-            bad |= free & !(p[i].is_finite() & v[i].is_finite());
+            bad |= !p[i].is_finite() | (free & !v[i].is_finite());
             let e = 0.5 * masses[i] * v[i].length_squared();
             chunk += if free { e } else { 0.0 };
         }
@@ -626,15 +628,15 @@ fn check_state_slowly(
 ) -> Result<(), DivergenceCause> {
     let mut energy = 0.0f64;
     for i in 0..points.len() {
-        if points.fixed[i] {
-            continue;
-        }
         let (p, v) = (points.positions[i], points.velocities[i]);
         if !p.is_finite() {
             return Err(DivergenceCause::NonFinite {
                 what: "position",
                 index: i,
             });
+        }
+        if points.fixed[i] {
+            continue;
         }
         if !v.is_finite() {
             return Err(DivergenceCause::NonFinite {
@@ -667,8 +669,8 @@ fn check_state_slowly(
     Ok(())
 }
 
-/// The cheap health check, for use after a step of any scheme: every free point's position and
-/// velocity finite, every live spring's rest length finite and positive, and the kinetic energy
+/// The cheap health check, for use after a step of any scheme: every point's position and every
+/// free point's velocity finite, every live spring's rest length finite and positive, and the kinetic energy
 /// within [`energy_bound`]. Costs one pass over points and two over springs, with no square
 /// root and no allocation.
 ///

@@ -52,10 +52,13 @@ impl PointArrays {
 
     /// Total kinetic energy Σ ½·m·|v|² of the free points.
     pub fn kinetic_energy(&self) -> f64 {
+        // A fixed point's velocity is never used (a game may even have set it to NaN).
         self.velocities
             .iter()
             .zip(&self.masses)
-            .map(|(v, &m)| 0.5 * m as f64 * v.as_dvec2().length_squared())
+            .zip(&self.fixed)
+            .filter(|(_, fixed)| !**fixed)
+            .map(|((v, &m), _)| 0.5 * m as f64 * v.as_dvec2().length_squared())
             .sum()
     }
 
