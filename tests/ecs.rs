@@ -1,7 +1,11 @@
 //! The plugin in a headless App: fixed-step counting, independence of surfaces, determinism,
 //! break messages, pause, single step and reset.
 
+mod common;
+
+use bevy::app::{TaskPoolOptions, TaskPoolThreadAssignmentPolicy};
 use bevy::prelude::*;
+use bevy::tasks::ComputeTaskPool;
 use bevy::transform::TransformPlugin;
 use bevy_mudcrack::BandThreads;
 use bevy_mudcrack::headless::{headless_app, headless_app_with_threads, run_fixed_steps};
@@ -88,41 +92,149 @@ fn two_surfaces_do_not_affect_each_other() {
         .insert(Transform::from_xyz(50.0, 0.0, 0.0));
     run_fixed_steps(&mut pair, 300);
 
+    // And the other one of the pair alone, too: neither surface changes the other.
+    let mut other = headless_app(MudcrackPlugin::default());
+    let b_alone = spawn(&mut other, 17, 40, 99);
+    run_fixed_steps(&mut other, 300);
+
     assert_eq!(bits(&positions(&alone, a)), bits(&positions(&pair, a2)));
     assert_eq!(alive(&alone, a), alive(&pair, a2));
-    assert_ne!(positions(&pair, b).len(), positions(&pair, a2).len());
+    assert_eq!(
+        bits(&positions(&other, b_alone)),
+        bits(&positions(&pair, b))
+    );
+    assert_eq!(alive(&other, b_alone), alive(&pair, b));
+    // Both cracked, so the comparison covers breaking.
+    for (app, e) in [(&pair, a2), (&pair, b)] {
+        assert!(alive(app, e).iter().any(|&x| !x), "surface {e} cracked");
+    }
+}
+
+/// Four small surfaces stepped side by side, and one large enough to have its rows split across
+/// the compute pool, after 300 steps: each one's positions (as bits) and live flags.
+fn five_surfaces(threads: Option<usize>, band_threads: BandThreads) -> Vec<SurfaceState> {
+    let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
+    let mut app = headless_app_with_threads(plugin, threads);
+    let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
+    es.push(spawn(&mut app, 110, 110, 3));
+    assert!(
+        app.world().get::<SurfaceSprings>(es[4]).unwrap().len()
+            >= bevy_mudcrack::plugin::PARALLEL_SPRINGS
+    );
+    run_fixed_steps(&mut app, 300);
+    for &e in &es {
+        assert!(
+            app.world().get::<SurfaceSprings>(e).unwrap().broken > 0,
+            "every surface cracks in 300 steps"
+        );
+    }
+    es.iter()
+        .map(|&e| (bits(&positions(&app, e)), alive(&app, e)))
+        .collect()
+}
+
+type SurfaceState = (Vec<(u32, u32)>, Vec<bool>);
+
+/// A hash of [`five_surfaces`]'s result. `DefaultHasher::new` has fixed keys, so it is the
+/// same in every process of this test binary.
+fn state_hash(state: &[SurfaceState]) -> u64 {
+    use std::hash::{DefaultHasher, Hash, Hasher};
+    let mut hasher = DefaultHasher::new();
+    state.hash(&mut hasher);
+    hasher.finish()
 }
 
 #[test]
-fn same_seed_is_bit_identical_whatever_the_thread_count() {
-    let run_on = |threads, band_threads| {
-        let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
-        let mut app = headless_app_with_threads(plugin, threads);
-        // Four small surfaces stepped side by side, and one large enough to have its rows split
-        // across the compute pool.
-        let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
-        es.push(spawn(&mut app, 110, 110, 3));
-        assert!(
-            app.world().get::<SurfaceSprings>(es[4]).unwrap().len()
-                >= bevy_mudcrack::plugin::PARALLEL_SPRINGS
-        );
-        run_fixed_steps(&mut app, 300);
-        es.iter()
-            .map(|&e| (bits(&positions(&app, e)), alive(&app, e)))
-            .collect::<Vec<_>>()
-    };
-    let run = |threads: Option<usize>| run_on(threads, BandThreads::ComputePool);
-    let one = run(Some(1));
-    assert_eq!(one, run(Some(1)), "two runs of the same seed");
-    // Bevy's compute pool is made once per process, by whichever test gets there first, so
-    // these two may run on the same pool; the spinning threads below are the plugin's own.
-    assert_eq!(one, run(Some(2)), "one thread against two");
-    assert_eq!(one, run(None), "one thread against the default pool");
+fn same_seed_is_bit_identical_on_any_number_of_spinning_threads() {
+    // The spinning threads are the plugin's own, made per app, so their count is real here.
+    // (This process's compute pool is whichever one the first test in it made; see the next
+    // test for the pool's thread count.)
+    let run = |band_threads| five_surfaces(Some(1), band_threads);
+    let one = run(BandThreads::ComputePool);
+    assert_eq!(
+        one,
+        run(BandThreads::ComputePool),
+        "two runs of the same seed"
+    );
     for threads in [2, 3] {
-        let spinning = run_on(Some(1), BandThreads::spinning(threads));
+        let spinning = common::within(120, "a run on spinning threads", move || {
+            run(BandThreads::spinning(threads))
+        });
         assert_eq!(
             one, spinning,
-            "one thread against {threads} spinning threads"
+            "the compute pool against {threads} spinning threads"
+        );
+    }
+}
+
+/// Set in a child process of [`same_seed_is_bit_identical_on_1_2_3_compute_threads`]: the
+/// number of threads its compute pool must have.
+const COMPUTE_THREADS_VAR: &str = "BEVY_MUDCRACK_TEST_COMPUTE_THREADS";
+/// What the child prints before the hash of its state.
+const HASH_PREFIX: &str = "five-surfaces state hash: ";
+
+#[test]
+fn same_seed_is_bit_identical_on_1_2_3_compute_threads() {
+    // Bevy's compute pool is made once per process (the first to make it wins), so each thread
+    // count runs in a process of its own: this test binary again, running only this test.
+    if let Ok(threads) = std::env::var(COMPUTE_THREADS_VAR) {
+        let threads: usize = threads.parse().expect(COMPUTE_THREADS_VAR);
+        // Before anything else in the process: the pools, with exactly `threads` compute
+        // threads.
+        TaskPoolOptions {
+            compute: TaskPoolThreadAssignmentPolicy {
+                min_threads: threads,
+                max_threads: threads,
+                ..TaskPoolOptions::default().compute
+            },
+            ..TaskPoolOptions::default()
+        }
+        .create_default_pools();
+        assert_eq!(ComputeTaskPool::get().thread_num(), threads);
+        let state = five_surfaces(Some(threads), BandThreads::ComputePool);
+        assert_eq!(
+            bevy_mudcrack::headless::compute_threads(),
+            threads,
+            "the simulation ran on the pool made above"
+        );
+        println!("{HASH_PREFIX}{:016x}", state_hash(&state));
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let name = "same_seed_is_bit_identical_on_1_2_3_compute_threads";
+    let hashes: Vec<(usize, String)> = [1usize, 2, 3]
+        .into_iter()
+        .map(|threads| {
+            let out = std::process::Command::new(&exe)
+                .args([name, "--exact", "--nocapture", "--test-threads=1"])
+                .env(COMPUTE_THREADS_VAR, threads.to_string())
+                .output()
+                .unwrap();
+            let (stdout, stderr) = (
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr),
+            );
+            assert!(
+                out.status.success(),
+                "the child on {threads} compute threads failed ({}):\n{stdout}\n{stderr}",
+                out.status
+            );
+            let found: Vec<&str> = stdout
+                .lines()
+                .filter_map(|l| l.split_once(HASH_PREFIX).map(|(_, hash)| hash.trim()))
+                .collect();
+            assert_eq!(
+                found.len(),
+                1,
+                "one hash from the child on {threads} compute threads:\n{stdout}\n{stderr}"
+            );
+            (threads, found[0].to_owned())
+        })
+        .collect();
+    for (threads, hash) in &hashes[1..] {
+        assert_eq!(
+            hash, &hashes[0].1,
+            "{threads} compute threads against 1 (hashes of the five surfaces' states)"
         );
     }
 }

@@ -6,6 +6,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
+mod common;
+
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::fast::{BandExecutor, BandJob, FastGrid, SpinningThreads};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
@@ -154,8 +156,19 @@ fn crack_statistics_match_the_plain_kernel() {
 }
 
 #[test]
-fn tiny_grids_step_without_panicking() {
-    for (w, h) in [(1, 1), (1, 6), (6, 1), (2, 2), (3, 2)] {
+fn tiny_grids_step_and_agree_with_the_plain_kernel() {
+    // Grids of one or two rows or columns, whose every point a fixed rim holds (there nothing
+    // may move), and the smallest grids with free points inside a fixed rim.
+    for (w, h) in [
+        (1, 1),
+        (1, 6),
+        (6, 1),
+        (2, 2),
+        (3, 2),
+        (3, 3),
+        (4, 3),
+        (3, 4),
+    ] {
         for fixed in [FixedPoints::None, FixedPoints::Rim] {
             let mut plain = surface(w, h, fixed.clone(), params(Kernel::Plain, 1));
             let mut fast = surface(w, h, fixed.clone(), params(Kernel::Fast, 1));
@@ -165,10 +178,36 @@ fn tiny_grids_step_without_panicking() {
                     p.x += 0.01 * (i % 3) as f32;
                 }
             }
-            plain.run(50);
-            fast.run(50);
+            let start = plain.points.positions.clone();
+            let mut moved = 0.0f32;
+            for _ in 0..50 {
+                plain.step();
+                fast.step();
+                for (p, q) in plain.points.positions.iter().zip(&start) {
+                    moved = moved.max(p.distance(*q));
+                }
+            }
             for (p, q) in plain.points.positions.iter().zip(&fast.points.positions) {
-                assert!(p.distance(*q) < 1e-4, "{w}×{h}: {p} vs {q}");
+                assert!(p.distance(*q) < 1e-4, "{w}×{h} {fixed:?}: {p} vs {q}");
+            }
+            let lattice = plain.lattice().clone();
+            for s in [&plain, &fast] {
+                for (i, p) in s.points.positions.iter().enumerate() {
+                    if lattice.fixed()[i] {
+                        assert_eq!(*p, start[i], "{w}×{h} {fixed:?}: fixed point {i} moved");
+                    }
+                }
+            }
+            // Where a free point has a spring, the points do move.
+            let free_on_a_spring = lattice
+                .springs()
+                .iter()
+                .flatten()
+                .any(|&i| !lattice.fixed()[i as usize]);
+            if free_on_a_spring {
+                assert!(moved > 1e-4, "{w}×{h} {fixed:?}: nothing moved ({moved})");
+            } else {
+                assert_eq!(moved, 0.0, "{w}×{h} {fixed:?}: nothing can move");
             }
         }
     }
@@ -178,16 +217,21 @@ fn tiny_grids_step_without_panicking() {
 fn spinning_threads_do_not_change_a_bit() {
     let (lattice, p, reference) = cracked_reference(41, 37);
     for threads in [2usize, 3, 5] {
-        let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
-        assert_eq!(spinning.threads(), threads);
-        let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
-        for step in 0..300 {
-            s.step_with_bands(&spinning, threads);
-            if step == 150 {
-                // Let the helpers fall asleep: they must wake for the next step.
-                std::thread::sleep(Duration::from_millis(5));
+        let (lattice, p) = (lattice.clone(), p.clone());
+        // A helper that never wakes would hang the step: bounded, it fails the test instead.
+        let s = common::within(120, "300 steps on spinning threads", move || {
+            let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
+            assert_eq!(spinning.threads(), threads);
+            let mut s = Surface::new(lattice, p).unwrap();
+            for step in 0..300 {
+                s.step_with_bands(&spinning, threads);
+                if step == 150 {
+                    // Let the helpers fall asleep: they must wake for the next step.
+                    std::thread::sleep(Duration::from_millis(5));
+                }
             }
-        }
+            s
+        });
         assert_eq!(bits(&s), bits(&reference), "{threads} spinning threads");
         assert_eq!(s.springs.alive, reference.springs.alive);
     }
@@ -205,27 +249,30 @@ impl BandJob for Boom {
 
 #[test]
 fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
-    let spinning = SpinningThreads::new(3, Duration::from_millis(1)).unwrap();
-    for panicking in 0..3 {
+    // Bounded: a helper that never wakes fails the test instead of hanging it.
+    common::within(120, "the bands on spinning threads", || {
+        let spinning = SpinningThreads::new(3, Duration::from_millis(1)).unwrap();
+        for panicking in 0..3 {
+            let ran = Arc::new(AtomicUsize::new(0));
+            let jobs = (0..3).map(|i| Boom(i == panicking, Arc::clone(&ran)));
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                spinning.run_all(jobs);
+            }));
+            assert!(
+                result.is_err(),
+                "band {panicking}'s panic reaches the caller"
+            );
+            assert_eq!(ran.load(Ordering::SeqCst), 3, "every band ran");
+        }
+        // Still usable afterwards.
         let ran = Arc::new(AtomicUsize::new(0));
-        let jobs = (0..3).map(|i| Boom(i == panicking, Arc::clone(&ran)));
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            spinning.run_all(jobs);
-        }));
-        assert!(
-            result.is_err(),
-            "band {panicking}'s panic reaches the caller"
+        spinning.run_all((0..5).map(|_| Boom(false, Arc::clone(&ran))));
+        assert_eq!(
+            ran.load(Ordering::SeqCst),
+            5,
+            "jobs beyond the threads run too"
         );
-        assert_eq!(ran.load(Ordering::SeqCst), 3, "every band ran");
-    }
-    // Still usable afterwards.
-    let ran = Arc::new(AtomicUsize::new(0));
-    spinning.run_all((0..5).map(|_| Boom(false, Arc::clone(&ran))));
-    assert_eq!(
-        ran.load(Ordering::SeqCst),
-        5,
-        "jobs beyond the threads run too"
-    );
+    });
 }
 
 #[test]

@@ -1,12 +1,12 @@
-//! The time-stepping schemes: the seed scheme through `advance` is the plain step bit for bit,
+//! The time-stepping schemes: the seed scheme through `advance` is the spec's step bit for bit,
 //! the exact scheme converges as Δt shrinks, and the quasistatic scheme finds equilibrium and
 //! breaks springs one at a time.
 
 mod common;
 
 use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, seed_step_checked};
-use bevy_mudcrack::model::{PointArrays, SpringArrays, step};
-use bevy_mudcrack::model::{Scheme, Substeps};
+use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
+use bevy_mudcrack::model::{PointArrays, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
 use glam::Vec2;
 
@@ -37,47 +37,186 @@ fn strains(points: &PointArrays, springs: &SpringArrays) -> Vec<f32> {
         .collect()
 }
 
+/// The seed step written out from the model's spec, independently of the crate's passes: plain
+/// `f32` arithmetic on `[x, y]` pairs, in the order the spec states each operation, over the
+/// lattice's `springs()` in spring order.
+struct SpecStep {
+    x: Vec<[f32; 2]>,
+    v: Vec<[f32; 2]>,
+    f: Vec<[f32; 2]>,
+    fixed: Vec<bool>,
+    ends: Vec<[u32; 2]>,
+    /// L.
+    rest: Vec<f32>,
+    /// L0.
+    initial: Vec<f32>,
+    k: Vec<f32>,
+    eps_t: Vec<f32>,
+    alive: Vec<bool>,
+    /// Springs that died, in the order they died.
+    broken: Vec<u32>,
+}
+
+impl SpecStep {
+    /// The lattice at rest. Every rest length starts at the grid's spacing; k and ε_T are the
+    /// values the surface drew from the seed (inputs of the step, not part of it).
+    fn new(lattice: &Lattice, spacing: f32, drawn: &SpringArrays) -> Self {
+        let n = lattice.point_count();
+        let m = lattice.spring_count();
+        Self {
+            x: lattice.positions().iter().map(|p| [p.x, p.y]).collect(),
+            v: vec![[0.0; 2]; n],
+            f: vec![[0.0; 2]; n],
+            fixed: lattice.fixed().to_vec(),
+            ends: lattice.springs().to_vec(),
+            rest: vec![spacing; m],
+            initial: vec![spacing; m],
+            k: drawn.stiffness.clone(),
+            eps_t: drawn.breaking_strain.clone(),
+            alive: vec![true; m],
+            broken: Vec::new(),
+        }
+    }
+
+    fn step(&mut self, p: &SimParams) {
+        // Forces and breaking, spring by spring.
+        for i in 0..self.ends.len() {
+            if !self.alive[i] {
+                continue;
+            }
+            let [a, b] = self.ends[i].map(|e| e as usize);
+            let dx = self.x[b][0] - self.x[a][0];
+            let dy = self.x[b][1] - self.x[a][1];
+            let l = (dx * dx + dy * dy).sqrt();
+            let rest = self.rest[i];
+            let eps = (l - rest) / rest;
+            if eps >= self.eps_t[i] {
+                self.alive[i] = false;
+                self.broken.push(i as u32);
+                continue;
+            }
+            assert!(l > 0.0, "spring {i} has no direction");
+            let magnitude = self.k[i] * (l - rest);
+            let fx = dx / l * magnitude;
+            let fy = dy / l * magnitude;
+            self.f[a][0] += fx;
+            self.f[a][1] += fy;
+            self.f[b][0] -= fx;
+            self.f[b][1] -= fy;
+        }
+        // Shrink: L ← L + Δt·s·(αL0 − L).
+        for i in 0..self.rest.len() {
+            self.rest[i] += p.dt * p.shrink_rate * (p.alpha * self.initial[i] - self.rest[i]);
+        }
+        // Integrate the free points: v ← μ(v + Δt·F/m), x ← x + Δt·v; then F ← 0.
+        for j in 0..self.x.len() {
+            if !self.fixed[j] {
+                for c in 0..2 {
+                    let v = p.damping * (self.v[j][c] + p.dt * self.f[j][c] / p.mass);
+                    self.v[j][c] = v;
+                    self.x[j][c] += p.dt * v;
+                }
+            }
+            self.f[j] = [0.0; 2];
+        }
+    }
+
+    /// Positions, velocities and rest lengths as bits, and the live flags.
+    fn bits(&self) -> (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>) {
+        let pairs = |a: &[[f32; 2]]| a.iter().map(|p| p.map(f32::to_bits)).collect();
+        (
+            pairs(&self.x),
+            pairs(&self.v),
+            self.rest.iter().map(|l| l.to_bits()).collect(),
+            self.alive.clone(),
+        )
+    }
+}
+
+/// The same as [`SpecStep::bits`], of the crate's arrays.
+fn state_bits(
+    points: &PointArrays,
+    springs: &SpringArrays,
+) -> (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>) {
+    let pairs = |a: &[Vec2]| a.iter().map(|p| p.to_array().map(f32::to_bits)).collect();
+    (
+        pairs(&points.positions),
+        pairs(&points.velocities),
+        springs.rest_lengths.iter().map(|l| l.to_bits()).collect(),
+        springs.alive.clone(),
+    )
+}
+
 #[test]
-fn seed_scheme_through_advance_is_the_plain_step_bit_for_bit() {
-    let lattice = Lattice::grid(12, 10).build().unwrap();
+fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
+    // The seed scheme with one substep, through `advance`, `seed_step_checked` and
+    // `Surface::step` with the plain kernel, against the spec's step written out above, bit for
+    // bit after every step of a run that cracks. A mass other than 1 and a spacing other than
+    // 1 make the order of Δt·F/m and the initial lengths matter.
+    let spacing = 0.75;
+    let lattice = Lattice::grid(12, 10).spacing(spacing).build().unwrap();
     let params = SimParams {
         seed: 5,
+        mass: 1.25,
+        kernel: Kernel::Plain,
         ..SimParams::default()
     };
     let (mut p1, mut s1) = arrays(&lattice, &params);
+    let mut spec = SpecStep::new(&lattice, spacing, &s1);
     let (mut p2, mut s2) = (p1.clone(), s1.clone());
-    let mut ws = SchemeWorkspace::default();
+    let (mut ws1, mut ws2) = (SchemeWorkspace::default(), SchemeWorkspace::default());
     let (mut b1, mut b2) = (Vec::new(), Vec::new());
-    let mut p3 = p1.clone();
-    let mut s3 = s1.clone();
+    let mut surface = Surface::new(lattice.clone(), params.clone()).unwrap();
     let mut b3 = Vec::new();
-    let mut ws3 = SchemeWorkspace::default();
-    for _ in 0..400 {
-        step::accumulate_forces(&mut p1, &mut s1, &mut b1);
-        step::shrink_rest_lengths(&mut s1, &params);
-        step::integrate(&mut p1, &params);
-        let info = advance(&mut p2, &mut s2, &params, &mut ws, &mut b2).unwrap();
+    for n in 1..=400 {
+        spec.step(&params);
+        let info = advance(&mut p1, &mut s1, &params, &mut ws1, &mut b1).unwrap();
         assert_eq!(info.substeps, 1);
-        seed_step_checked(&mut p3, &mut s3, &params, &mut ws3, &mut b3).unwrap();
+        seed_step_checked(&mut p2, &mut s2, &params, &mut ws2, &mut b2).unwrap();
+        surface.step();
+        b3.extend_from_slice(&surface.last_breaks);
+        let expected = spec.bits();
+        assert!(
+            state_bits(&p1, &s1) == expected,
+            "advance differs from the spec's step at step {n}"
+        );
+        assert!(
+            state_bits(&p2, &s2) == expected,
+            "seed_step_checked differs from the spec's step at step {n}"
+        );
+        assert!(
+            state_bits(&surface.points, &surface.springs) == expected,
+            "Surface::step (plain kernel) differs from the spec's step at step {n}"
+        );
+        assert!(p1.forces.iter().all(|f| *f == Vec2::ZERO));
     }
-    assert!(s1.broken > 0, "the run does crack");
-    assert_eq!(p1, p2);
-    assert_eq!(s1, s2);
-    assert_eq!(b1, b2);
-    assert_eq!((p1, s1, b1), (p3, s3, b3));
+    assert!(
+        spec.broken.len() > 10,
+        "the run cracks ({} broken)",
+        spec.broken.len()
+    );
+    for (name, broken, count) in [
+        ("advance", &b1, s1.broken),
+        ("seed_step_checked", &b2, s2.broken),
+        ("Surface::step", &b3, surface.springs.broken),
+    ] {
+        assert_eq!(broken, &spec.broken, "{name}: springs broken, in order");
+        assert_eq!(count, spec.broken.len(), "{name}: count of broken springs");
+    }
 }
 
 #[test]
 fn seed_substeps_keep_the_damping_per_step() {
     // With n substeps of Δt/n and μ^(1/n) each, one free point on a spring relaxes like the
-    // unsplit step to first order: after many steps both sit at the rest length.
+    // unsplit step to first order: after many steps both sit at the rest length. And the
+    // damping of one full step is μ.
     let lattice = common::one_spring();
+    let params_n = |n| SimParams {
+        substeps: Substeps::Fixed(n),
+        ..calm()
+    };
     for n in [1, 2, 7] {
-        let params = SimParams {
-            substeps: Substeps::Fixed(n),
-            ..calm()
-        };
-        let mut surface = Surface::new(lattice.clone(), params).unwrap();
+        let mut surface = Surface::new(lattice.clone(), params_n(n)).unwrap();
         surface.points.positions[1] = Vec2::new(1.3, 0.2);
         for _ in 0..3000 {
             let info = surface.try_step().unwrap();
@@ -87,6 +226,21 @@ fn seed_substeps_keep_the_damping_per_step() {
         assert!(
             (l - surface.springs.rest_lengths[0]).abs() < 1e-4,
             "n = {n}: {l}"
+        );
+
+        // The damping over one full step is μ, whatever n: a moving point with no live spring
+        // (so no force) keeps μ of its speed after one step.
+        let mut coasting = Surface::new(lattice.clone(), params_n(n)).unwrap();
+        coasting.springs.alive[0] = false;
+        coasting.springs.broken = 1;
+        let v0 = Vec2::new(0.1, -0.05);
+        coasting.points.velocities[1] = v0;
+        coasting.try_step().unwrap();
+        let v = coasting.points.velocities[1];
+        let expected = calm().damping * v0;
+        assert!(
+            v.distance(expected) <= 1e-6 * v0.length(),
+            "n = {n}: {v} after one step, expected μ·v0 = {expected}"
         );
     }
 }

@@ -97,15 +97,23 @@ fn a_drying_surface_sleeps_only_once_it_has_settled() {
         ..SimParams::default()
     };
     let e = spawn(&mut app, params);
+    // Bounded by ticks, not by the surface's clock (which may stop): a surface that never
+    // falls asleep fails the test after `LIMIT` ticks.
+    const LIMIT: u64 = 9600;
     let mut fell_asleep_at = None;
-    for _ in 0..300 {
+    for _ in 0..LIMIT / 32 {
         run_fixed_steps(&mut app, 32);
         if asleep(&app, e) {
             fell_asleep_at = Some(steps(&app, e));
             break;
         }
     }
-    let at = fell_asleep_at.expect("the surface settles and sleeps");
+    let Some(at) = fell_asleep_at else {
+        panic!(
+            "the surface did not fall asleep within {LIMIT} ticks (its clock at step {})",
+            steps(&app, e)
+        );
+    };
     // L − αL0 decays by (1 − Δt·s) = 0.98 a step: under 1e-5·L0 from 0.1·L0 takes > 450 steps.
     assert!(at > 450, "fell asleep at step {at}");
     let springs = app.world().get::<SurfaceSprings>(e).unwrap();

@@ -308,9 +308,18 @@ fn coincident_points_are_rejected_and_meeting_points_make_no_nan() {
 
 #[test]
 fn tiny_lattices_run_under_every_scheme() {
-    for (w, h) in [(1, 1), (1, 7), (7, 1), (2, 2)] {
+    // Grids of one or two rows or columns (a fixed rim holds every point of those, so nothing
+    // may move) and the smallest grids with free points inside a fixed rim.
+    for (w, h) in [(1, 1), (1, 7), (7, 1), (2, 2), (3, 3), (4, 3)] {
         for fixed in [FixedPoints::Rim, FixedPoints::None] {
             let lattice = Lattice::grid(w, h).fixed(fixed.clone()).build().unwrap();
+            // Where a free point has a spring, the shrinking springs (of random stiffness)
+            // move it.
+            let free_on_a_spring = lattice
+                .springs()
+                .iter()
+                .flatten()
+                .any(|&i| !lattice.fixed()[i as usize]);
             for p in all_schemes(&base()) {
                 let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
                 for _ in 0..50 {
@@ -318,6 +327,25 @@ fn tiny_lattices_run_under_every_scheme() {
                 }
                 finite(&s);
                 assert_eq!(s.steps, 50);
+                let case = format!("{w}×{h} {fixed:?} {:?}", p.scheme);
+                let mut moved = 0.0f32;
+                for (i, (x, x0)) in s
+                    .points
+                    .positions
+                    .iter()
+                    .zip(lattice.positions())
+                    .enumerate()
+                {
+                    if lattice.fixed()[i] {
+                        assert_eq!(x, x0, "{case}: fixed point {i} moved");
+                    }
+                    moved = moved.max(x.distance(*x0));
+                }
+                if free_on_a_spring {
+                    assert!(moved > 1e-4, "{case}: nothing moved ({moved})");
+                } else {
+                    assert_eq!(moved, 0.0, "{case}: nothing can move");
+                }
             }
         }
     }

@@ -5,6 +5,7 @@ use glam::Vec2;
 
 /// The smallest lattice with a spring: a fixed point at the origin, a free point at (1, 0),
 /// and one spring between them (rest length 1).
+#[allow(dead_code)]
 pub fn one_spring() -> Lattice {
     Lattice::from_parts(
         vec![Vec2::ZERO, Vec2::new(1.0, 0.0)],
@@ -13,4 +14,33 @@ pub fn one_spring() -> Lattice {
         vec![],
     )
     .unwrap()
+}
+
+/// Runs `f` on a thread of its own and returns its result, or fails the test with `what` in the
+/// message when it has not finished within `seconds`: a test that waits on threads waking up
+/// fails, instead of hanging, when one never does. (The bound is far above the run's time; the
+/// stuck thread is left behind when the test fails.)
+#[allow(dead_code)]
+pub fn within<T: Send + 'static>(
+    seconds: u64,
+    what: &str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> T {
+    use std::sync::mpsc;
+    use std::time::Duration;
+    let (send, receive) = mpsc::channel();
+    let worker = std::thread::spawn(move || {
+        let _ = send.send(f());
+    });
+    match receive.recv_timeout(Duration::from_secs(seconds)) {
+        Ok(value) => value,
+        // The thread ended without sending: it panicked, so pass its panic on.
+        Err(mpsc::RecvTimeoutError::Disconnected) => match worker.join() {
+            Err(panic) => std::panic::resume_unwind(panic),
+            Ok(()) => unreachable!("the worker sends before it ends"),
+        },
+        Err(mpsc::RecvTimeoutError::Timeout) => {
+            panic!("{what} did not finish within {seconds} s: a thread never woke up?")
+        }
+    }
 }
