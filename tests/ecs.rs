@@ -99,11 +99,14 @@ fn two_surfaces_do_not_affect_each_other() {
 
     assert_eq!(bits(&positions(&alone, a)), bits(&positions(&pair, a2)));
     assert_eq!(alive(&alone, a), alive(&pair, a2));
-    assert_eq!(
-        bits(&positions(&other, b_alone)),
-        bits(&positions(&pair, b))
+    assert!(
+        bits(&positions(&other, b_alone)) == bits(&positions(&pair, b)),
+        "the 17×40 surface moved differently beside the 30×30 one"
     );
-    assert_eq!(alive(&other, b_alone), alive(&pair, b));
+    assert!(
+        alive(&other, b_alone) == alive(&pair, b),
+        "the 17×40 surface cracked differently beside the 30×30 one"
+    );
     // Both cracked, so the comparison covers breaking.
     for (app, e) in [(&pair, a2), (&pair, b)] {
         assert!(alive(app, e).iter().any(|&x| !x), "surface {e} cracked");
@@ -190,7 +193,11 @@ fn same_seed_is_bit_identical_on_1_2_3_compute_threads() {
             ..TaskPoolOptions::default()
         }
         .create_default_pools();
-        assert_eq!(ComputeTaskPool::get().thread_num(), threads);
+        assert_eq!(
+            ComputeTaskPool::get().thread_num(),
+            threads,
+            "threads of this process's compute pool"
+        );
         let state = five_surfaces(Some(threads), BandThreads::ComputePool);
         assert_eq!(
             bevy_mudcrack::headless::compute_threads(),

@@ -37,6 +37,9 @@ fn strains(points: &PointArrays, springs: &SpringArrays) -> Vec<f32> {
         .collect()
 }
 
+/// Positions and velocities (`[x, y]`) and rest lengths as bits, and the live flags.
+type StateBits = (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>);
+
 /// The seed step written out from the model's spec, independently of the crate's passes: plain
 /// `f32` arithmetic on `[x, y]` pairs, in the order the spec states each operation, over the
 /// lattice's `springs()` in spring order.
@@ -122,7 +125,7 @@ impl SpecStep {
     }
 
     /// Positions, velocities and rest lengths as bits, and the live flags.
-    fn bits(&self) -> (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>) {
+    fn bits(&self) -> StateBits {
         let pairs = |a: &[[f32; 2]]| a.iter().map(|p| p.map(f32::to_bits)).collect();
         (
             pairs(&self.x),
@@ -134,10 +137,7 @@ impl SpecStep {
 }
 
 /// The same as [`SpecStep::bits`], of the crate's arrays.
-fn state_bits(
-    points: &PointArrays,
-    springs: &SpringArrays,
-) -> (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>) {
+fn state_bits(points: &PointArrays, springs: &SpringArrays) -> StateBits {
     let pairs = |a: &[Vec2]| a.iter().map(|p| p.to_array().map(f32::to_bits)).collect();
     (
         pairs(&points.positions),
