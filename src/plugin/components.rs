@@ -223,8 +223,7 @@ pub(crate) struct SavedState {
 /// ones that do not fit its lattice, or its state could not be allocated.
 ///
 /// A surface stopped on divergence keeps its state as it was before the step that diverged
-/// (see [`SurfaceHealth::reason`] for what exactly is put back) and takes no step until it is
-/// reset ([`SurfaceControl::reset`]) or given new parameters ([`MudSurface::set_params`]). The
+/// (what exactly is put back is below) and takes no step until it is reset ([`SurfaceControl::reset`]) or given new parameters ([`MudSurface::set_params`]). The
 /// plugin logs the reason as a warning and sends a
 /// [`SurfaceDiverged`](super::SurfaceDiverged) message; the game keeps running.
 ///
