@@ -139,7 +139,38 @@ fn per_update(app: &mut App, updates: u64) -> Duration {
     start.elapsed() / updates as u32
 }
 
+/// A process that keeps one core busy (this program, run with `--burn`), as a game's render or
+/// audio thread would; killed when dropped.
+struct BusyCore(std::process::Child);
+
+impl BusyCore {
+    fn start() -> Self {
+        let exe = std::env::current_exe().expect("own path");
+        let child = std::process::Command::new(exe)
+            .arg("--burn")
+            .spawn()
+            .expect("start the busy process");
+        // Let it get going.
+        std::thread::sleep(Duration::from_millis(100));
+        Self(child)
+    }
+}
+
+impl Drop for BusyCore {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--burn") {
+        // The busy process of `BusyCore`: spins until killed.
+        let mut x = 0u64;
+        loop {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+    }
     let quick = std::env::args().any(|a| a == "--quick");
     let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
@@ -193,6 +224,39 @@ fn main() {
         row(
             format!("{n}²: fast kernel, 2 threads of Bevy's compute pool, ×AoS"),
             t[0] / t[4],
+            "",
+        );
+    }
+
+    // The same runs while another process keeps one core busy: two band threads should be at
+    // least as fast as one.
+    for (n, steps) in [(200usize, steps_small), (1000, (steps_large / 4).max(20))] {
+        let springs = Lattice::grid_spring_count(n, n).unwrap() as f64;
+        let repeats = if n == 1000 { repeats.min(2) } else { repeats };
+        let busy = BusyCore::start();
+        let t = best_of(
+            repeats,
+            &mut [
+                &mut || headless_run(n, steps, "fast", 1, "spinning"),
+                &mut || headless_run(n, steps, "fast", 2, "spinning"),
+                &mut || headless_run(n, steps, "fast", 2, "pool"),
+            ],
+        );
+        drop(busy);
+        let rate = |t: f64| springs * steps as f64 / t / 1e6;
+        row(
+            format!("{n}², one core busy: fast kernel, 1 thread, M spring updates/s"),
+            rate(t[0]),
+            "",
+        );
+        row(
+            format!("{n}², one core busy: 2 spinning threads ÷ 1 thread"),
+            t[0] / t[1],
+            "≥ 1",
+        );
+        row(
+            format!("{n}², one core busy: 2 threads of Bevy's compute pool ÷ 1 thread"),
+            t[0] / t[2],
             "",
         );
     }

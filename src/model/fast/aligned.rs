@@ -20,8 +20,9 @@ const LEAD: usize = LINE - 1;
 #[repr(C, align(64))]
 struct Line([f32; LINE]);
 
-/// `len` values of `f32`, the first at [`LEAD`] values into a cache line.
-#[derive(Clone, Debug, Default)]
+/// `len` values of `f32`, the first at [`LEAD`] values into a cache line. (No `Default`: an
+/// empty `lines` would leave `deref`'s offset past the end of its allocation.)
+#[derive(Clone, Debug)]
 pub(super) struct LineAligned {
     lines: Vec<Line>,
     len: usize,

@@ -88,7 +88,7 @@ impl RestMode {
 pub(super) const PADDING: usize = CHUNK;
 
 /// Scratch of one band, reused from step to step.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(super) struct BandScratch {
     /// x and y lanes of three rows, row `r` in slot `r % 3`: `[x0, y0, x1, y1, x2, y2]`, each
     /// with a ghost column on both sides (see [`points`](super::points)).

@@ -38,6 +38,7 @@ mod band;
 mod points;
 mod spinning;
 mod springs;
+mod sync;
 
 use glam::Vec2;
 
