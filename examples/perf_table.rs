@@ -13,6 +13,10 @@
 //! interleaved (A B C A B C …), and the fastest repeat of each is kept, so a noisy shared
 //! machine slows all of them alike.
 //!
+//! The rows marked "one core busy" run 200×200 and 1000×1000 (250 steps) on 1 thread, 2 spinning
+//! threads and 2 threads of the compute pool while another process (this program with `--burn`)
+//! spins on one core, as a game's render or audio thread would.
+//!
 //! Two rows under the small-surfaces ratio split it, with the model alone (no plugin): rows
 //! 32 points wide against rows 320 wide (one 32×3200 surface against one 320×320), then 100
 //! separate 32×32 surfaces against that one 32×3200 surface.

@@ -64,7 +64,10 @@ pub enum BandThreads {
     /// `threads − 1` helpers that, after each job, spin for `spin` before they sleep. Steps that
     /// follow each other within `spin` (a headless run, several fixed steps in one frame) hand
     /// a band over within a microsecond, which makes even a 200×200 surface faster on two
-    /// threads than on one; each helper burns up to `spin` of CPU time after each step.
+    /// threads than on one; each helper burns up to `spin` of CPU time after each step. Every
+    /// thread takes bands until none are left, so a helper that is late (asleep, or off its
+    /// core while another process holds it) leaves its band to the system's thread, and one that
+    /// keeps being late is left out (asleep) for a while.
     Spinning {
         /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
         /// when the plugin is added.

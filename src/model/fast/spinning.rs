@@ -45,8 +45,8 @@
 //! for at most the time one of its own jobs took, then sleeps until the helper wakes it. A
 //! helper that was late (taken back although it was spinning, or it kept the caller waiting
 //! longer than a job) is left out of the next runs and put to sleep, for a number of runs
-//! that doubles each time it is late again and halves each time it is not: a spinning helper
-//! that is never on time only takes the caller's core away.
+//! that doubles each time it is late again (up to 1024) and goes down by one each run it is
+//! on time: a spinning helper that is never on time only takes the caller's core away.
 
 use std::any::Any;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
@@ -326,7 +326,9 @@ impl Helper {
                 .state
                 .compare_exchange(IDLE, SLEEPING, Relaxed, Relaxed);
         } else {
-            self.backoff.store((backoff / 2).max(MIN_SKIP), Relaxed);
+            // Down by one run only: a run whose helper loses its core after taking a job costs
+            // the caller many runs' worth of waiting, so one run on time says little.
+            self.backoff.store((backoff - 1).max(MIN_SKIP), Relaxed);
         }
     }
 }
@@ -828,8 +830,15 @@ mod tests {
         assert_eq!(helper.skip.load(Relaxed), 0);
         // Then handed jobs again.
         every_helper_takes_a_job(&threads);
-        assert_eq!(helper.skip.load(Relaxed), 0, "on time");
-        assert_eq!(helper.backoff.load(Relaxed), MIN_SKIP);
+        // On time (whether this run was depends on the machine's load): one run less next time.
+        let backoff = helper.backoff.load(Relaxed);
+        helper.skip.store(0, Relaxed);
+        helper.record(false);
+        assert_eq!(helper.skip.load(Relaxed), 0);
+        assert_eq!(helper.backoff.load(Relaxed), (backoff - 1).max(MIN_SKIP));
+        // Late again: left out for twice as long.
+        helper.record(true);
+        assert_eq!(helper.skip.load(Relaxed), (backoff - 1).max(MIN_SKIP));
     }
 
     /// A job that counts whether it ran on the thread `.0`.
