@@ -100,10 +100,11 @@ struct Cli {
     /// bit-identical at any count.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
-    /// Which threads split a large surface's rows: `spinning` (threads of the plugin's own that
-    /// spin between back-to-back steps) or `pool` (Bevy's compute pool, whose idle threads
-    /// sleep).
-    #[arg(long, value_enum, default_value_t = BandThreadsArg::Spinning)]
+    /// Which threads split a large surface's rows: `pool` (Bevy's compute pool, whose idle
+    /// threads sleep) or `spinning` (threads of the plugin's own that spin between back-to-back
+    /// steps). The pool is the default: it degrades far better while other processes hold the
+    /// cores (see the README's Performance section).
+    #[arg(long, value_enum, default_value_t = BandThreadsArg::Pool)]
     band_threads: BandThreadsArg,
     /// Implementation of the seed step: `fast` (row-streamed, multi-threaded) or `plain` (the
     /// three passes exactly as written).

@@ -836,7 +836,7 @@ mod tests {
         helper.record(false);
         assert_eq!(helper.skip.load(Relaxed), 0);
         assert_eq!(helper.backoff.load(Relaxed), (backoff - 1).max(MIN_SKIP));
-        // Late again: left out for twice as long.
+        // Late again: left out for that many runs.
         helper.record(true);
         assert_eq!(helper.skip.load(Relaxed), (backoff - 1).max(MIN_SKIP));
     }
