@@ -1,6 +1,6 @@
 //! The grid lattice's layout and the validation of custom meshes.
 
-use bevy_mudcrack::model::lattice::MAX_LATTICE_BYTES;
+use bevy_mudcrack::model::default_max_lattice_bytes;
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeError};
 use glam::Vec2;
 
@@ -139,7 +139,7 @@ fn a_lattice_too_large_for_memory_is_refused_before_allocating() {
     let LatticeError::TooLarge { bytes, .. } = err else {
         panic!("expected TooLarge, got {err:?}");
     };
-    assert!(bytes > MAX_LATTICE_BYTES);
+    assert!(bytes > default_max_lattice_bytes());
     let text = err.to_string();
     assert!(
         text.contains(&bytes.to_string()) && text.contains("bytes"),

@@ -43,6 +43,27 @@ pub enum LatticeError {
         /// Why it was refused.
         reason: &'static str,
     },
+    /// The simulation state of the lattice would need more memory than the limit allows
+    /// ([`default_max_lattice_bytes`] unless set with [`LatticeBuilder::max_bytes`] or
+    /// [`Lattice::from_parts_with_limit`]). Refused before anything is allocated.
+    OverMemoryLimit {
+        /// Number of points.
+        points: usize,
+        /// Number of springs.
+        springs: usize,
+        /// Bytes a surface on the lattice would allocate ([`state_bytes`], saturated at
+        /// `u64::MAX`).
+        bytes: u64,
+        /// The limit it exceeds, in bytes.
+        limit: u64,
+    },
+    /// The allocator could not provide memory for one of the lattice's arrays.
+    OutOfMemory {
+        /// Which array.
+        what: &'static str,
+        /// Bytes asked for.
+        bytes: u64,
+    },
     /// A [`FixedPoints::Mask`] or a custom `fixed` list does not have one flag per point.
     MaskLength {
         /// Number of flags given.
@@ -115,7 +136,26 @@ impl fmt::Display for LatticeError {
             } => write!(
                 f,
                 "lattice of {width}×{height} points is too large: it would need {bytes} bytes ({:.1} GiB); {reason}",
-                *bytes as f64 / (1u64 << 30) as f64
+                gib(*bytes)
+            ),
+            Self::OverMemoryLimit {
+                points,
+                springs,
+                bytes,
+                limit,
+            } => write!(
+                f,
+                "lattice of {points} points and {springs} springs is too large: its simulation state \
+                 would need {bytes} bytes ({:.2} GiB), over the limit of {limit} bytes ({:.2} GiB); \
+                 build a smaller lattice or raise the limit (LatticeBuilder::max_bytes, \
+                 Lattice::from_parts_with_limit)",
+                gib(*bytes),
+                gib(*limit)
+            ),
+            Self::OutOfMemory { what, bytes } => write!(
+                f,
+                "out of memory: could not allocate {bytes} bytes ({:.2} GiB) for the lattice's {what}",
+                gib(*bytes)
             ),
             Self::MaskLength { got, expected } => write!(
                 f,
@@ -156,6 +196,41 @@ impl fmt::Display for LatticeError {
 
 impl std::error::Error for LatticeError {}
 
+/// `bytes` in GiB, for messages.
+pub(crate) fn gib(bytes: u64) -> f64 {
+    bytes as f64 / (1u64 << 30) as f64
+}
+
+/// An allocation that failed: which array, and how many bytes it asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct AllocFailure {
+    pub what: &'static str,
+    pub bytes: u64,
+}
+
+impl From<AllocFailure> for LatticeError {
+    fn from(e: AllocFailure) -> Self {
+        Self::OutOfMemory {
+            what: e.what,
+            bytes: e.bytes,
+        }
+    }
+}
+
+/// Makes room for `n` elements in `v` (which must be empty or have room already), reporting an
+/// allocator failure (or a size past `isize::MAX`) as an error instead of aborting.
+pub(crate) fn reserve_exact<T>(
+    v: &mut Vec<T>,
+    n: usize,
+    what: &'static str,
+) -> Result<(), AllocFailure> {
+    v.try_reserve_exact(n.saturating_sub(v.len()))
+        .map_err(|_| AllocFailure {
+            what,
+            bytes: (n as u64).saturating_mul(size_of::<T>() as u64),
+        })
+}
+
 /// The geometry of a surface before simulation: point positions, which points are fixed, the
 /// springs (pairs of point indices) and the triangles they form.
 ///
@@ -172,12 +247,105 @@ pub struct Lattice {
     grid: Option<(usize, usize)>,
 }
 
-/// Bytes of simulation state per point and per spring, used to refuse lattices too large for
-/// memory before anything is allocated.
-const BYTES_PER_POINT: u64 = 4 * 8 + 4 + 1 + 8;
-const BYTES_PER_SPRING: u64 = 2 * 4 + 6 * 4 + 1 + 2 * 4 + 4;
+/// Bytes a surface allocates per point: the lattice's position and fixed flag (9), the
+/// [`PointArrays`](crate::model::PointArrays) (position, velocity, force, mass, fixed flag: 29)
+/// and the step's second position buffer (the fast kernel's next positions, or the plain
+/// kernel's last good positions: 8).
+const BYTES_PER_POINT: u64 = 9 + 29 + 8;
+/// Bytes a surface allocates per spring: the lattice's ends and initial length (12) and the
+/// [`SpringArrays`](crate::model::SpringArrays) (ends, five lengths and limits, alive flag: 29).
+const BYTES_PER_SPRING: u64 = 12 + 29;
+/// Bytes the lattice keeps per triangle: its corners and its springs.
+const BYTES_PER_TRIANGLE: u64 = 24;
+/// The fast kernel's workspace on a grid, per row (the per-row kinetic energies).
+const GRID_BYTES_PER_ROW: u64 = 8;
+/// The fast kernel's workspace on a grid, per column: its bands' scratch rows (about 49 bytes
+/// per column per band) and boundaries, rounded up for up to 8 bands.
+const GRID_BYTES_PER_COLUMN: u64 = 512;
+/// Fallback for [`default_max_lattice_bytes`] where the machine's memory cannot be read (4 GiB).
+pub const FALLBACK_MAX_LATTICE_BYTES: u64 = 4 << 30;
+
 /// The most memory a lattice may ask for (64 GiB): a larger request is refused with an error.
+#[deprecated(
+    since = "0.1.0",
+    note = "the limit is configurable now and depends on the machine: see \
+            `default_max_lattice_bytes`, `LatticeBuilder::max_bytes` and \
+            `Lattice::from_parts_with_limit`"
+)]
 pub const MAX_LATTICE_BYTES: u64 = 64 << 30;
+
+/// Bytes of memory a surface on a lattice of `points` points, `springs` springs and `triangles`
+/// triangles allocates for its simulation state: the lattice's arrays, the
+/// [`PointArrays`](crate::model::PointArrays), the
+/// [`SpringArrays`](crate::model::SpringArrays) and the step's workspace (for a grid of
+/// `(width, height)`, the fast kernel's too). `None` on overflow.
+///
+/// Not counted: the other schemes' workspaces (exact and quasistatic, up to about 200 bytes per
+/// point more, allocated at their first step), and drawing (see the `render` module).
+pub fn state_bytes(
+    points: usize,
+    springs: usize,
+    triangles: usize,
+    grid: Option<(usize, usize)>,
+) -> Option<u64> {
+    let grid_bytes = match grid {
+        Some((w, h)) => (w as u64)
+            .checked_mul(GRID_BYTES_PER_COLUMN)?
+            .checked_add((h as u64).checked_mul(GRID_BYTES_PER_ROW)?)?,
+        None => 0,
+    };
+    (points as u64)
+        .checked_mul(BYTES_PER_POINT)?
+        .checked_add((springs as u64).checked_mul(BYTES_PER_SPRING)?)?
+        .checked_add((triangles as u64).checked_mul(BYTES_PER_TRIANGLE)?)?
+        .checked_add(grid_bytes)
+}
+
+/// The default limit on a lattice's simulation state ([`state_bytes`]): a quarter of the
+/// machine's memory, or [`FALLBACK_MAX_LATTICE_BYTES`] (4 GiB) where that cannot be read.
+///
+/// On Linux the memory is `MemTotal` in `/proc/meminfo`, or the cgroup v2 limit in
+/// `/sys/fs/cgroup/memory.max` where that is lower; elsewhere the fallback applies. Read once
+/// and cached.
+pub fn default_max_lattice_bytes() -> u64 {
+    static LIMIT: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *LIMIT.get_or_init(|| {
+        machine_memory_bytes()
+            .map(|m| m / 4)
+            .filter(|&m| m > 0)
+            .unwrap_or(FALLBACK_MAX_LATTICE_BYTES)
+    })
+}
+
+/// The machine's memory in bytes (see [`default_max_lattice_bytes`]), `None` where unknown.
+fn machine_memory_bytes() -> Option<u64> {
+    if !cfg!(target_os = "linux") {
+        return None;
+    }
+    let total = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|text| parse_mem_total(&text));
+    let cgroup = std::fs::read_to_string("/sys/fs/cgroup/memory.max")
+        .ok()
+        .and_then(|text| text.trim().parse::<u64>().ok());
+    match (total, cgroup) {
+        (Some(t), Some(c)) => Some(t.min(c)),
+        (t, c) => t.or(c),
+    }
+}
+
+/// `MemTotal` of a `/proc/meminfo` text, in bytes.
+fn parse_mem_total(meminfo: &str) -> Option<u64> {
+    let line = meminfo.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let mut words = line["MemTotal:".len()..].split_whitespace();
+    let value: u64 = words.next()?.parse().ok()?;
+    let unit = match words.next() {
+        Some("kB") => 1024,
+        None => 1,
+        Some(_) => return None,
+    };
+    value.checked_mul(unit)
+}
 
 impl Lattice {
     /// Starts a builder for a `width`×`height` triangular grid (columns × rows).
@@ -187,6 +355,7 @@ impl Lattice {
             height,
             spacing: 1.0,
             fixed: FixedPoints::Rim,
+            max_bytes: None,
         }
     }
 
@@ -206,13 +375,53 @@ impl Lattice {
     ///
     /// `triangles` (point triples, used for drawing) may be empty; each given triangle's three
     /// edges must be springs.
+    ///
+    /// A lattice whose simulation state ([`state_bytes`]) would exceed
+    /// [`default_max_lattice_bytes`] is refused with [`LatticeError::OverMemoryLimit`]; see
+    /// [`Lattice::from_parts_with_limit`] to choose the limit.
     pub fn from_parts(
         positions: Vec<Vec2>,
         fixed: Vec<bool>,
         springs: Vec<[u32; 2]>,
         triangles: Vec<[u32; 3]>,
     ) -> Result<Self, LatticeError> {
+        Self::from_parts_with_limit(
+            positions,
+            fixed,
+            springs,
+            triangles,
+            default_max_lattice_bytes(),
+        )
+    }
+
+    /// [`Lattice::from_parts`] with the caller's limit on the simulation state, in bytes
+    /// ([`state_bytes`]): a lattice that would need more is refused with
+    /// [`LatticeError::OverMemoryLimit`] before anything is allocated for it.
+    pub fn from_parts_with_limit(
+        positions: Vec<Vec2>,
+        fixed: Vec<bool>,
+        springs: Vec<[u32; 2]>,
+        triangles: Vec<[u32; 3]>,
+        max_bytes: u64,
+    ) -> Result<Self, LatticeError> {
         let n = positions.len();
+        let bytes = state_bytes(n, springs.len(), triangles.len(), None).unwrap_or(u64::MAX);
+        if bytes > max_bytes {
+            return Err(LatticeError::OverMemoryLimit {
+                points: n,
+                springs: springs.len(),
+                bytes,
+                limit: max_bytes,
+            });
+        }
+        if springs.len() > u32::MAX as usize {
+            return Err(LatticeError::TooLarge {
+                width: n,
+                height: 1,
+                bytes,
+                reason: "spring indices must fit in 32 bits",
+            });
+        }
         if fixed.len() != n {
             return Err(LatticeError::MaskLength {
                 got: fixed.len(),
@@ -223,8 +432,13 @@ impl Lattice {
             return Err(LatticeError::NonFinitePoint { point });
         }
         check_coincident(&positions)?;
-        let mut seen = HashSet::with_capacity(springs.len());
-        let mut first_of = Vec::with_capacity(springs.len());
+        let mut seen = HashSet::new();
+        seen.try_reserve(springs.len()).map_err(|_| AllocFailure {
+            what: "spring set",
+            bytes: (springs.len() as u64).saturating_mul(16),
+        })?;
+        let mut first_of = Vec::new();
+        reserve_exact(&mut first_of, springs.len(), "spring keys")?;
         for (spring, &[a, b]) in springs.iter().enumerate() {
             for point in [a, b] {
                 if point as usize >= n {
@@ -254,12 +468,18 @@ impl Lattice {
                 return Err(LatticeError::ZeroLengthSpring { spring });
             }
         }
-        let index: std::collections::HashMap<(u32, u32), u32> = first_of
-            .iter()
-            .enumerate()
-            .map(|(i, &k)| (k, i as u32))
-            .collect();
-        let mut triangle_springs = Vec::with_capacity(triangles.len());
+        drop(seen);
+        let mut index = std::collections::HashMap::<(u32, u32), u32>::new();
+        index
+            .try_reserve(first_of.len())
+            .map_err(|_| AllocFailure {
+                what: "spring index",
+                bytes: (first_of.len() as u64).saturating_mul(16),
+            })?;
+        index.extend(first_of.iter().enumerate().map(|(i, &k)| (k, i as u32)));
+        drop(first_of);
+        let mut triangle_springs = Vec::new();
+        reserve_exact(&mut triangle_springs, triangles.len(), "triangle springs")?;
         for (triangle, t) in triangles.iter().enumerate() {
             let mut edges = [0u32; 3];
             for e in 0..3 {
@@ -270,10 +490,14 @@ impl Lattice {
             }
             triangle_springs.push(edges);
         }
-        let initial_lengths = springs
-            .iter()
-            .map(|&[a, b]| positions[a as usize].distance(positions[b as usize]))
-            .collect();
+        drop(index);
+        let mut initial_lengths = Vec::new();
+        reserve_exact(&mut initial_lengths, springs.len(), "initial lengths")?;
+        initial_lengths.extend(
+            springs
+                .iter()
+                .map(|&[a, b]| positions[a as usize].distance(positions[b as usize])),
+        );
         Ok(Self {
             positions,
             fixed,
@@ -336,11 +560,24 @@ impl Lattice {
     pub fn spring_count(&self) -> usize {
         self.springs.len()
     }
+
+    /// Bytes a surface on this lattice allocates for its simulation state ([`state_bytes`]).
+    pub fn state_bytes(&self) -> u64 {
+        state_bytes(
+            self.point_count(),
+            self.spring_count(),
+            self.triangles.len(),
+            self.grid,
+        )
+        .unwrap_or(u64::MAX)
+    }
 }
 
 /// Rejects two points at the same position (sorting, so this is O(n log n)).
 fn check_coincident(positions: &[Vec2]) -> Result<(), LatticeError> {
-    let mut order: Vec<usize> = (0..positions.len()).collect();
+    let mut order = Vec::new();
+    reserve_exact(&mut order, positions.len(), "point order")?;
+    order.extend(0..positions.len());
     let key = |i: usize| {
         // +0.0 and -0.0 must compare equal, so normalise before taking the bits.
         let p = positions[i] + Vec2::ZERO;
@@ -412,6 +649,7 @@ pub struct LatticeBuilder {
     height: usize,
     spacing: f32,
     fixed: FixedPoints,
+    max_bytes: Option<u64>,
 }
 
 impl LatticeBuilder {
@@ -427,20 +665,36 @@ impl LatticeBuilder {
         self
     }
 
-    /// Bytes of simulation state a `width`×`height` lattice needs, or `None` on overflow.
-    pub fn estimated_bytes(&self) -> Option<u64> {
-        let points = (self.width as u64).checked_mul(self.height as u64)?;
-        let springs = Lattice::grid_spring_count(self.width, self.height)? as u64;
-        let triangles = 2
-            * (self.width.saturating_sub(1) as u64)
-                .checked_mul(self.height.saturating_sub(1) as u64)?;
-        points
-            .checked_mul(BYTES_PER_POINT)?
-            .checked_add(springs.checked_mul(BYTES_PER_SPRING)?)?
-            .checked_add(triangles.checked_mul(24)?)
+    /// Sets the most memory, in bytes, a surface on the lattice may allocate for its simulation
+    /// state ([`state_bytes`]); a larger lattice is refused by [`LatticeBuilder::build`] with
+    /// [`LatticeError::OverMemoryLimit`] before anything is allocated. Default:
+    /// [`default_max_lattice_bytes`].
+    pub fn max_bytes(mut self, max_bytes: u64) -> Self {
+        self.max_bytes = Some(max_bytes);
+        self
     }
 
-    /// Builds the lattice, or says why it cannot.
+    /// The limit [`LatticeBuilder::build`] applies: the one set with
+    /// [`LatticeBuilder::max_bytes`], else [`default_max_lattice_bytes`].
+    pub fn limit(&self) -> u64 {
+        self.max_bytes.unwrap_or_else(default_max_lattice_bytes)
+    }
+
+    /// Bytes of simulation state a surface on the `width`×`height` lattice allocates
+    /// ([`state_bytes`]), or `None` on overflow.
+    pub fn estimated_bytes(&self) -> Option<u64> {
+        let points = self.width.checked_mul(self.height)?;
+        let springs = Lattice::grid_spring_count(self.width, self.height)?;
+        let triangles = self
+            .width
+            .saturating_sub(1)
+            .checked_mul(self.height.saturating_sub(1))?
+            .checked_mul(2)?;
+        state_bytes(points, springs, triangles, Some((self.width, self.height)))
+    }
+
+    /// Builds the lattice, or says why it cannot (among others, a lattice over the memory
+    /// limit, see [`LatticeBuilder::max_bytes`]).
     pub fn build(self) -> Result<Lattice, LatticeError> {
         let (w, h) = (self.width, self.height);
         if w == 0 || h == 0 {
@@ -465,18 +719,36 @@ impl LatticeBuilder {
         if points > u32::MAX as usize {
             return Err(too_large(bytes, "point indices must fit in 32 bits"));
         }
-        if bytes > MAX_LATTICE_BYTES {
-            return Err(too_large(bytes, "the limit is 64 GiB"));
+        let spring_count = Lattice::grid_spring_count(w, h)
+            .ok_or(too_large(bytes, "the spring count overflows"))?;
+        let limit = self.limit();
+        if bytes > limit {
+            return Err(LatticeError::OverMemoryLimit {
+                points,
+                springs: spring_count,
+                bytes,
+                limit,
+            });
         }
-        let spring_count = Lattice::grid_spring_count(w, h).expect("checked by estimated_bytes");
+        if spring_count > u32::MAX as usize {
+            return Err(too_large(bytes, "spring indices must fit in 32 bits"));
+        }
         let fixed = match self.fixed {
-            FixedPoints::Rim => (0..points)
-                .map(|i| {
+            FixedPoints::Rim => {
+                let mut fixed = Vec::new();
+                reserve_exact(&mut fixed, points, "fixed flags")?;
+                fixed.extend((0..points).map(|i| {
                     let (c, r) = (i % w, i / w);
                     c == 0 || r == 0 || c == w - 1 || r == h - 1
-                })
-                .collect(),
-            FixedPoints::None => vec![false; points],
+                }));
+                fixed
+            }
+            FixedPoints::None => {
+                let mut fixed = Vec::new();
+                reserve_exact(&mut fixed, points, "fixed flags")?;
+                fixed.resize(points, false);
+                fixed
+            }
             FixedPoints::Mask(mask) => {
                 if mask.len() != points {
                     return Err(LatticeError::MaskLength {
@@ -492,12 +764,10 @@ impl LatticeBuilder {
         let mut triangles = Vec::new();
         let mut triangle_springs = Vec::new();
         let triangle_count = 2 * (w - 1) * (h - 1);
-        positions
-            .try_reserve_exact(points)
-            .and_then(|_| springs.try_reserve_exact(spring_count))
-            .and_then(|_| triangles.try_reserve_exact(triangle_count))
-            .and_then(|_| triangle_springs.try_reserve_exact(triangle_count))
-            .map_err(|_| too_large(bytes, "the allocation failed"))?;
+        reserve_exact(&mut positions, points, "positions")?;
+        reserve_exact(&mut springs, spring_count, "springs")?;
+        reserve_exact(&mut triangles, triangle_count, "triangles")?;
+        reserve_exact(&mut triangle_springs, triangle_count, "triangle springs")?;
 
         let row_height = self.spacing * ROW_HEIGHT_FACTOR;
         for r in 0..h {
@@ -563,9 +833,7 @@ impl LatticeBuilder {
             }
         }
         let mut initial_lengths = Vec::new();
-        initial_lengths
-            .try_reserve_exact(spring_count)
-            .map_err(|_| too_large(bytes, "the allocation failed"))?;
+        reserve_exact(&mut initial_lengths, spring_count, "initial lengths")?;
         // Every rest length is exactly the spacing (the distances computed from the positions
         // can differ from it in the last bit).
         initial_lengths.resize(spring_count, self.spacing);
@@ -584,6 +852,42 @@ impl LatticeBuilder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_allocation_the_allocator_refuses_is_an_error_not_an_abort() {
+        // 4 PiB: past any machine's address space, so the allocator itself says no.
+        let mut v: Vec<f32> = Vec::new();
+        let err = reserve_exact(&mut v, 1 << 50, "stiffnesses").unwrap_err();
+        assert_eq!(
+            err,
+            AllocFailure {
+                what: "stiffnesses",
+                bytes: 4 << 50
+            }
+        );
+        assert!(v.capacity() == 0);
+        // Past isize::MAX bytes: refused before the allocator is asked.
+        let mut v: Vec<Vec2> = Vec::new();
+        let err = reserve_exact(&mut v, usize::MAX, "positions").unwrap_err();
+        assert_eq!(err.bytes, u64::MAX);
+        let text = LatticeError::from(err).to_string();
+        assert!(
+            text.contains("positions") && text.contains("bytes"),
+            "{text}"
+        );
+        // Room already there: nothing to do.
+        let mut v = vec![1u8; 8];
+        reserve_exact(&mut v, 4, "flags").unwrap();
+        assert_eq!(v.len(), 8);
+    }
+
+    #[test]
+    fn mem_total_is_read_in_kib() {
+        let meminfo = "MemTotal:       24683540 kB\nMemFree:        22014924 kB\n";
+        assert_eq!(parse_mem_total(meminfo), Some(24_683_540 * 1024));
+        assert_eq!(parse_mem_total("MemFree: 3 kB\n"), None);
+        assert_eq!(parse_mem_total("MemTotal: lots kB\n"), None);
+    }
 
     #[test]
     fn triangle_springs_join_the_triangle_points() {

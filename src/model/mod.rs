@@ -13,7 +13,10 @@ pub mod stability;
 pub mod step;
 pub mod surface;
 
-pub use lattice::{FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError};
+pub use lattice::{
+    FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, default_max_lattice_bytes,
+    state_bytes,
+};
 pub use params::{Kernel, ParamError, Scheme, SimParams, Substeps, ValueRange};
 pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
 pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};

@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
 use super::fast::{BandExecutor, FastGrid, Sequential};
-use super::lattice::{Lattice, LatticeError};
+use super::lattice::{AllocFailure, Lattice, LatticeError, gib, reserve_exact};
 use super::params::{Kernel, ParamError, Scheme, SimParams, Substeps};
 use super::step;
 
@@ -29,15 +29,54 @@ pub struct PointArrays {
 
 impl PointArrays {
     /// Points at the lattice's initial positions, at rest, each of mass `mass`.
+    ///
+    /// # Panics
+    ///
+    /// If the allocator cannot provide the arrays; [`PointArrays::try_from_lattice`] returns
+    /// an error instead.
     pub fn from_lattice(lattice: &Lattice, mass: f32) -> Self {
-        let n = lattice.point_count();
-        Self {
-            positions: lattice.positions().to_vec(),
-            velocities: vec![Vec2::ZERO; n],
-            forces: vec![Vec2::ZERO; n],
-            masses: vec![mass; n],
-            fixed: lattice.fixed().to_vec(),
+        Self::try_from_lattice(lattice, mass).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`PointArrays::from_lattice`], with an allocator failure returned as
+    /// [`SurfaceError::OutOfMemory`] instead of aborting the process.
+    pub fn try_from_lattice(lattice: &Lattice, mass: f32) -> Result<Self, SurfaceError> {
+        let mut points = Self::default();
+        points.try_refill(lattice, mass)?;
+        Ok(points)
+    }
+
+    /// Puts the points back at the lattice's initial state, as [`PointArrays::try_from_lattice`]
+    /// makes it, reusing the arrays' allocations (it allocates only where an array has less
+    /// room than the lattice has points). On error every array is left empty.
+    pub fn try_refill(&mut self, lattice: &Lattice, mass: f32) -> Result<(), SurfaceError> {
+        let result = self.refill(lattice, mass);
+        if result.is_err() {
+            *self = Self::default();
         }
+        result.map_err(SurfaceError::from)
+    }
+
+    fn refill(&mut self, lattice: &Lattice, mass: f32) -> Result<(), AllocFailure> {
+        let n = lattice.point_count();
+        self.positions.clear();
+        reserve_exact(&mut self.positions, n, "point positions")?;
+        self.positions.extend_from_slice(lattice.positions());
+        for (v, what) in [
+            (&mut self.velocities, "point velocities"),
+            (&mut self.forces, "point forces"),
+        ] {
+            v.clear();
+            reserve_exact(v, n, what)?;
+            v.resize(n, Vec2::ZERO);
+        }
+        self.masses.clear();
+        reserve_exact(&mut self.masses, n, "point masses")?;
+        self.masses.resize(n, mass);
+        self.fixed.clear();
+        reserve_exact(&mut self.fixed, n, "fixed flags")?;
+        self.fixed.extend_from_slice(lattice.fixed());
+        Ok(())
     }
 
     /// Number of points.
@@ -93,29 +132,72 @@ pub struct SpringArrays {
 impl SpringArrays {
     /// The lattice's springs at their initial lengths, with k and ε_T drawn per spring, in
     /// spring order (k then ε_T), from a `Pcg64Mcg` seeded with `params.seed`.
+    ///
+    /// # Panics
+    ///
+    /// If the allocator cannot provide the arrays; [`SpringArrays::try_from_lattice`] returns
+    /// an error instead.
     pub fn from_lattice(lattice: &Lattice, params: &SimParams) -> Self {
-        let mut rng = Pcg64Mcg::seed_from_u64(params.seed);
+        Self::try_from_lattice(lattice, params).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`SpringArrays::from_lattice`] (the same contents, bit for bit, from the same draws),
+    /// with an allocator failure returned as [`SurfaceError::OutOfMemory`] instead of aborting
+    /// the process.
+    pub fn try_from_lattice(lattice: &Lattice, params: &SimParams) -> Result<Self, SurfaceError> {
+        let mut springs = Self::default();
+        springs.try_refill(lattice, params)?;
+        Ok(springs)
+    }
+
+    /// Puts the springs back at the lattice's initial state, redrawn from `params.seed`, as
+    /// [`SpringArrays::try_from_lattice`] makes them, reusing the arrays' allocations (it
+    /// allocates only where an array has less room than the lattice has springs). On error
+    /// every array is left empty.
+    pub fn try_refill(
+        &mut self,
+        lattice: &Lattice,
+        params: &SimParams,
+    ) -> Result<(), SurfaceError> {
+        let result = self.refill(lattice, params);
+        if result.is_err() {
+            *self = Self::default();
+        }
+        result.map_err(SurfaceError::from)
+    }
+
+    fn refill(&mut self, lattice: &Lattice, params: &SimParams) -> Result<(), AllocFailure> {
         let n = lattice.spring_count();
-        let mut stiffness = Vec::with_capacity(n);
-        let mut breaking_strain = Vec::with_capacity(n);
+        let l0 = lattice.initial_lengths();
+        self.ends.clear();
+        reserve_exact(&mut self.ends, n, "spring ends")?;
+        self.ends.extend_from_slice(lattice.springs());
+        for (v, what) in [
+            (&mut self.rest_lengths, "rest lengths"),
+            (&mut self.initial_lengths, "initial lengths"),
+            (&mut self.target_lengths, "target lengths"),
+            (&mut self.stiffness, "stiffnesses"),
+            (&mut self.breaking_strain, "breaking strains"),
+        ] {
+            v.clear();
+            reserve_exact(v, n, what)?;
+        }
+        self.alive.clear();
+        reserve_exact(&mut self.alive, n, "alive flags")?;
+        let mut rng = Pcg64Mcg::seed_from_u64(params.seed);
         for _ in 0..n {
-            stiffness.push(params.stiffness.lerp(rng.random::<f32>()));
-            breaking_strain.push(params.breaking_strain.lerp(rng.random::<f32>()));
+            self.stiffness
+                .push(params.stiffness.lerp(rng.random::<f32>()));
+            self.breaking_strain
+                .push(params.breaking_strain.lerp(rng.random::<f32>()));
         }
-        let initial_lengths = lattice.initial_lengths().to_vec();
-        Self {
-            ends: lattice.springs().to_vec(),
-            rest_lengths: initial_lengths.clone(),
-            target_lengths: initial_lengths
-                .iter()
-                .map(|&l0| params.alpha * l0)
-                .collect(),
-            initial_lengths,
-            stiffness,
-            breaking_strain,
-            alive: vec![true; n],
-            broken: 0,
-        }
+        self.rest_lengths.extend_from_slice(l0);
+        self.initial_lengths.extend_from_slice(l0);
+        self.target_lengths
+            .extend(l0.iter().map(|&l0| params.alpha * l0));
+        self.alive.resize(n, true);
+        self.broken = 0;
+        Ok(())
     }
 
     /// Number of springs, live or dead.
@@ -184,6 +266,22 @@ pub enum SurfaceError {
     Lattice(LatticeError),
     /// A parameter is out of range.
     Params(ParamError),
+    /// The allocator could not provide memory for one of the surface's state arrays.
+    OutOfMemory {
+        /// Which array.
+        what: &'static str,
+        /// Bytes asked for.
+        bytes: u64,
+    },
+}
+
+impl From<AllocFailure> for SurfaceError {
+    fn from(e: AllocFailure) -> Self {
+        Self::OutOfMemory {
+            what: e.what,
+            bytes: e.bytes,
+        }
+    }
 }
 
 impl fmt::Display for SurfaceError {
@@ -191,6 +289,11 @@ impl fmt::Display for SurfaceError {
         match self {
             Self::Lattice(e) => e.fmt(f),
             Self::Params(e) => e.fmt(f),
+            Self::OutOfMemory { what, bytes } => write!(
+                f,
+                "out of memory: could not allocate {bytes} bytes ({:.2} GiB) for the surface's {what}",
+                gib(*bytes)
+            ),
         }
     }
 }
@@ -200,6 +303,7 @@ impl std::error::Error for SurfaceError {
         match self {
             Self::Lattice(e) => Some(e),
             Self::Params(e) => Some(e),
+            Self::OutOfMemory { .. } => None,
         }
     }
 }
@@ -244,13 +348,14 @@ pub struct Surface {
 }
 
 impl Surface {
-    /// A surface at rest on `lattice`, after validating `params`.
+    /// A surface at rest on `lattice`, after validating `params`; an allocator failure is
+    /// returned as [`SurfaceError::OutOfMemory`].
     pub fn new(lattice: impl Into<Arc<Lattice>>, params: SimParams) -> Result<Self, SurfaceError> {
         params.validate()?;
         let lattice = lattice.into();
         Ok(Self {
-            points: PointArrays::from_lattice(&lattice, params.mass),
-            springs: SpringArrays::from_lattice(&lattice, &params),
+            points: PointArrays::try_from_lattice(&lattice, params.mass)?,
+            springs: SpringArrays::try_from_lattice(&lattice, &params)?,
             lattice,
             params,
             time: 0.0,
@@ -273,17 +378,32 @@ impl Surface {
     }
 
     /// Returns to the initial state, redrawing the springs from `seed` (or the current seed).
+    ///
+    /// # Panics
+    ///
+    /// If the state arrays lost their room and the allocator cannot provide it again;
+    /// [`Surface::try_reset`] returns an error instead.
     pub fn reset(&mut self, seed: Option<u64>) {
+        if let Err(e) = self.try_reset(seed) {
+            panic!("resetting the surface: {e}");
+        }
+    }
+
+    /// [`Surface::reset`], in place: the state arrays keep their allocations, so this only
+    /// allocates (fallibly) where an array was shrunk from outside. On error the arrays are
+    /// left empty and the surface must be reset again before it is stepped.
+    pub fn try_reset(&mut self, seed: Option<u64>) -> Result<(), SurfaceError> {
         if let Some(seed) = seed {
             self.params.seed = seed;
         }
-        self.points = PointArrays::from_lattice(&self.lattice, self.params.mass);
-        self.springs = SpringArrays::from_lattice(&self.lattice, &self.params);
+        self.points.try_refill(&self.lattice, self.params.mass)?;
+        self.springs.try_refill(&self.lattice, &self.params)?;
         self.time = 0.0;
         self.steps = 0;
         self.last_breaks.clear();
         self.workspace.clear();
         self.divergence = None;
+        Ok(())
     }
 
     /// Advances one step of the seed scheme: forces (and breaking), shrink, integrate, with
