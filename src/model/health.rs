@@ -84,7 +84,8 @@ pub enum StopReason {
     Diverged(Divergence),
     /// Its state arrays no longer fit its lattice ([`check_shapes`]).
     BrokenState(StateError),
-    /// Its state could not be allocated (the message names what and how many bytes).
+    /// Its state could not be allocated: the message (starting "out of memory") names what and
+    /// how many bytes.
     OutOfMemory(String),
 }
 
@@ -103,7 +104,7 @@ impl fmt::Display for StopReason {
         match self {
             Self::Diverged(d) => d.fmt(f),
             Self::BrokenState(e) => e.fmt(f),
-            Self::OutOfMemory(what) => write!(f, "out of memory: {what}"),
+            Self::OutOfMemory(what) => what.fmt(f),
         }
     }
 }

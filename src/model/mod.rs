@@ -15,7 +15,10 @@ pub mod step;
 pub mod surface;
 
 pub use health::{StateError, StopReason, check_shapes};
-pub use lattice::{FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError};
+pub use lattice::{
+    FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, default_max_lattice_bytes,
+    state_bytes,
+};
 pub use params::{
     DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
     ValueRange,

@@ -118,9 +118,10 @@ pub(crate) fn initial_state(
     lattice: &Lattice,
     params: &SimParams,
 ) -> Result<(PointArrays, SpringArrays), StopReason> {
+    let oom = |e: SurfaceError| StopReason::OutOfMemory(e.to_string());
     Ok((
-        PointArrays::from_lattice(lattice, params.mass),
-        SpringArrays::from_lattice(lattice, params),
+        PointArrays::try_from_lattice(lattice, params.mass).map_err(oom)?,
+        SpringArrays::try_from_lattice(lattice, params).map_err(oom)?,
     ))
 }
 
