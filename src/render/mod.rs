@@ -52,6 +52,7 @@ pub use material::MudMaterial;
 use material::MudUniform;
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
 
+use crate::model::health::check_shapes;
 use crate::plugin::{MudSurface, SurfacePoints, SurfaceSprings};
 
 /// Draws every [`MudSurface`]; add it beside [`MudcrackPlugin`](crate::MudcrackPlugin) in an app
@@ -252,8 +253,9 @@ fn attach_render_state(
                 ))
                 .id();
         }
+        // The surface may be despawned by a command queued before this one: never panic.
         let mut e = commands.entity(entity);
-        e.insert((
+        e.try_insert((
             MudRenderState {
                 material,
                 positions,
@@ -265,7 +267,7 @@ fn attach_render_state(
             layers,
         ));
         if !has_visibility {
-            e.insert(Visibility::default());
+            e.try_insert(Visibility::default());
         }
     }
 }
@@ -330,6 +332,11 @@ fn upload_surfaces(
     still_uploaded.clear();
     for (entity, surface, state, layers, points, springs) in &surfaces {
         if !(layers.mud || layers.springs || layers.points) {
+            continue;
+        }
+        // Arrays that no longer fit the lattice (a component replaced from outside; the
+        // simulation stops such a surface): draw nothing new rather than read out of bounds.
+        if check_shapes(surface.lattice(), &points, &springs).is_err() {
             continue;
         }
         let changed = points.is_changed() || springs.is_changed() || layers.is_changed();

@@ -154,7 +154,7 @@ fn end_frame(
                 );
             }
             None => {
-                commands.entity(entity).insert(SurfaceStats {
+                commands.entity(entity).try_insert(SurfaceStats {
                     last_steps: clock.steps,
                     ..Default::default()
                 });
