@@ -213,6 +213,19 @@ impl SpringArrays {
         self.ends.is_empty()
     }
 
+    /// Brings back to life the springs of `broken` that are dead (a step taken back), keeping
+    /// the broken count right; indices out of range are skipped.
+    pub fn revive(&mut self, broken: &[u32]) {
+        for &i in broken {
+            if let Some(alive) = self.alive.get_mut(i as usize)
+                && !*alive
+            {
+                *alive = true;
+                self.broken = self.broken.saturating_sub(1);
+            }
+        }
+    }
+
     /// Number of live springs.
     pub fn live(&self) -> usize {
         self.len() - self.broken

@@ -119,7 +119,7 @@ pub(crate) fn prepare_step(
             if stop.is_none() && shapes.is_ok() && !uses_advance(params) {
                 stop = refuse_unstable_step(&points, &springs, params).map(StopReason::from);
             }
-            health.set_if_neq(SurfaceHealth { stop: stop.clone() });
+            health.set_if_neq(SurfaceHealth { stop });
         }
         if let Err(e) = shapes {
             health.set_if_neq(SurfaceHealth {
@@ -804,14 +804,7 @@ fn undo_seed_step(
                 points.velocities.fill(Vec2::ZERO);
             }
             points.forces.fill(Vec2::ZERO);
-            for &i in &breaks.springs {
-                if let Some(alive) = springs.alive.get_mut(i as usize)
-                    && !*alive
-                {
-                    *alive = true;
-                    springs.broken = springs.broken.saturating_sub(1);
-                }
-            }
+            springs.revive(&breaks.springs);
         }
     }
     if !all_finite(&points.positions) || !all_finite(&points.velocities) {

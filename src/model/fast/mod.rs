@@ -256,14 +256,7 @@ impl FastGrid {
             }
             None => {}
         }
-        for &i in broken {
-            if let Some(alive) = springs.alive.get_mut(i as usize)
-                && !*alive
-            {
-                *alive = true;
-                springs.broken = springs.broken.saturating_sub(1);
-            }
-        }
+        springs.revive(broken);
         self.uniform_rest = None;
     }
 
