@@ -3,8 +3,8 @@
 //! by spring. Same model, same order of operations as `bevy_mudcrack::model::step`, so the same
 //! results bit for bit (checked by tests/baseline.rs).
 
+use bevy::math::Vec2;
 use bevy_mudcrack::Surface;
-use glam::Vec2;
 
 /// One point.
 #[derive(Clone, Copy, Debug)]

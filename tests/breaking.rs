@@ -2,8 +2,8 @@
 
 mod common;
 
+use bevy::math::Vec2;
 use bevy_mudcrack::{SimParams, Surface, ValueRange};
-use glam::Vec2;
 
 /// One fixed point at the origin and one free point, one spring of rest length 1 with
 /// ε_T = 0.1 and k = 1, no shrinking.

@@ -3,9 +3,9 @@
 
 mod common;
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
-use glam::Vec2;
 
 /// Parameters that relax quickly and never break a spring.
 fn calm(k: ValueRange) -> SimParams {
@@ -189,7 +189,8 @@ fn free_mesh(kernel: Kernel) {
     assert!(peak_speed_sum > 1e-3, "the mesh did move");
     // The centre stays put (to f32 rounding of the force sums, 1e-5 of the mesh size over 6000
     // steps) and the mesh shrinks to α of its size.
-    let centre = |p: &[Vec2]| p.iter().map(|v| v.as_dvec2()).sum::<glam::DVec2>() / p.len() as f64;
+    let centre =
+        |p: &[Vec2]| p.iter().map(|v| v.as_dvec2()).sum::<bevy::math::DVec2>() / p.len() as f64;
     let (c0, c1) = (centre(&start), centre(&surface.points.positions));
     assert!(
         c0.distance(c1) < 1e-4 * 12.0,

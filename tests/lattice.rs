@@ -1,8 +1,8 @@
 //! The grid lattice's layout and the validation of custom meshes.
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::default_max_lattice_bytes;
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeError};
-use glam::Vec2;
 
 fn expected_springs(w: usize, h: usize) -> usize {
     (w - 1) * h + w * (h - 1) + (w - 1) * (h - 1)

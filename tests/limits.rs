@@ -1,10 +1,10 @@
 //! The memory limit on a lattice's simulation state and the fallible allocation of that state.
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::{
     PointArrays, SpringArrays, Surface, SurfaceError, default_max_lattice_bytes, state_bytes,
 };
 use bevy_mudcrack::{Lattice, LatticeError, SimParams};
-use glam::Vec2;
 
 /// The error of a lattice over its limit, with the bytes it needs and the limit.
 fn over_limit(err: &LatticeError) -> (u64, u64) {

@@ -4,11 +4,11 @@
 
 mod common;
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, seed_step_checked};
 use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
 use bevy_mudcrack::model::{PointArrays, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
-use glam::Vec2;
 
 fn calm() -> SimParams {
     SimParams {

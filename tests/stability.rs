@@ -1,9 +1,9 @@
 //! Stiff and extreme cases: each asserts a finite state and the documented outcome.
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::stability::{DivergenceCause, check_state};
 use bevy_mudcrack::model::{PointArrays, Scheme, SpringArrays, Substeps};
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeError, SimParams, Surface, ValueRange};
-use glam::Vec2;
 
 fn finite(surface: &Surface) {
     assert!(surface.points.positions.iter().all(|p| p.is_finite()));

@@ -10,7 +10,7 @@ use std::fmt;
 
 use super::lattice::Lattice;
 use super::stability::Divergence;
-use super::surface::{PointArrays, SpringArrays};
+use super::state::{PointArrays, SpringArrays};
 
 /// A state array whose length does not match the surface's lattice.
 #[derive(Clone, Debug, PartialEq, Eq)]

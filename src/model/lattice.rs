@@ -3,7 +3,7 @@
 use std::collections::HashSet;
 use std::fmt;
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 /// Height of one lattice row relative to the spacing: √3/2, so every triangle is equilateral.
 pub const ROW_HEIGHT_FACTOR: f32 = 0.866_025_4;

@@ -1,9 +1,13 @@
-//! The drying-crack model in plain Rust and glam, with no Bevy types.
+//! The drying-crack model in plain Rust, with Bevy's math types and no ECS.
 //!
 //! Everything the simulation needs lives here so it can be tested and benchmarked without an
 //! [`App`](bevy::app::App): a [`Lattice`] describes where the points and springs are, a
 //! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
+//!
+//! Layers, each using only those above it in this list: `lattice` and `params`; `state` (the
+//! arrays); `step`, `health`, `stability`, `fast` and `schemes` (the kernels and checks);
+//! `surface` (the driver).
 
 pub mod fast;
 pub mod health;
@@ -11,6 +15,7 @@ pub mod lattice;
 pub mod params;
 pub mod schemes;
 pub mod stability;
+mod state;
 pub mod step;
 pub mod surface;
 
@@ -25,4 +30,5 @@ pub use params::{
 };
 pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
 pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};
-pub use surface::{PointArrays, SpringArrays, Surface, SurfaceError};
+pub use state::{PointArrays, SpringArrays, SurfaceError};
+pub use surface::Surface;

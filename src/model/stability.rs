@@ -21,10 +21,10 @@
 
 use std::fmt;
 
-use glam::{DVec2, Vec2};
+use bevy::math::{DVec2, Vec2};
 
 use super::params::{Scheme, SimParams, Substeps};
-use super::surface::{PointArrays, SpringArrays};
+use super::state::{PointArrays, SpringArrays};
 
 /// Steps are split so each substep is at most this fraction of the stable step.
 pub const SAFETY: f32 = 0.9;

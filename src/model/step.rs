@@ -7,10 +7,10 @@
 //! 3. [`integrate`]: each free point gets v ← μ(v + Δt·F/m), x ← x + Δt·v; then F ← 0 for every
 //!    point.
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 use super::params::SimParams;
-use super::surface::{PointArrays, SpringArrays};
+use super::state::{PointArrays, SpringArrays};
 
 /// Pass 1: spring forces and breaking.
 ///

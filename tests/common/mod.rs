@@ -1,7 +1,7 @@
 //! Fixtures shared by several test files (each one `mod common;`s this).
 
+use bevy::math::Vec2;
 use bevy_mudcrack::Lattice;
-use glam::Vec2;
 
 /// The smallest lattice with a spring: a fixed point at the origin, a free point at (1, 0),
 /// and one spring between them (rest length 1).

@@ -13,7 +13,7 @@
 
 use std::ops::Range;
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};

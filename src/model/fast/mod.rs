@@ -40,7 +40,7 @@ mod spinning;
 mod springs;
 mod sync;
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 use aligned::LineAligned;
 pub use band::BandStep;
@@ -50,7 +50,7 @@ pub use spinning::{MAX_SPINNING_THREADS, SpinningThreads};
 
 use super::lattice::GridLayout;
 use super::params::SimParams;
-use super::surface::{PointArrays, SpringArrays};
+use super::state::{PointArrays, SpringArrays};
 
 /// Velocity components below this magnitude are flushed to zero by the fast step.
 pub const VELOCITY_FLUSH: f32 = 1e-30;

@@ -7,7 +7,7 @@
 //! a point on the edge of the grid has a "neighbour" joined by a spring of tension zero. Every
 //! column then runs the same branch-free loop, with no special case for the edges.
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 use super::VELOCITY_FLUSH;
 

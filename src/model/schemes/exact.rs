@@ -6,8 +6,8 @@
 //! step, so results converge as Δt shrinks.
 
 use super::super::params::SimParams;
+use super::super::state::{PointArrays, SpringArrays};
 use super::super::step;
-use super::super::surface::{PointArrays, SpringArrays};
 
 /// The exact shrink of every rest length over a time h: `L ← αL0 + (L − αL0)·factor` with
 /// `factor = e^(−s·h)`.

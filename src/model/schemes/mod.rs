@@ -27,15 +27,15 @@
 pub mod exact;
 pub mod quasistatic;
 
-use glam::Vec2;
+use bevy::math::Vec2;
 
 use super::params::{Scheme, SimParams};
 use super::stability::{
     self, Divergence, POWER_ITERATIONS, PowerScratch, StableStep, check_state_with_bound,
     substep_damping, substeps_of,
 };
+use super::state::{PointArrays, SpringArrays};
 use super::step;
-use super::surface::{PointArrays, SpringArrays};
 
 /// Steps between two refreshes of the cached stable step and energy bound.
 pub const REFRESH_STEPS: u32 = 64;

@@ -23,10 +23,10 @@
 //! `max(min(mean ε_T, (1 − α)/α), 1e-3)` (the smaller of the typical breaking strain and the
 //! strain of a fully shrunk spring held at its initial length).
 
-use glam::{DVec2, Vec2};
+use bevy::math::{DVec2, Vec2};
 
 use super::super::params::SimParams;
-use super::super::surface::{PointArrays, SpringArrays};
+use super::super::state::{PointArrays, SpringArrays};
 use super::StepInfo;
 use super::exact::shrink_exact;
 
