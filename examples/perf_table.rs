@@ -176,6 +176,7 @@ fn main() {
         }
     }
     let quick = std::env::args().any(|a| a == "--quick");
+    let only_game = std::env::args().any(|a| a == "--game");
     let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
     let mut row = |name: String, value: f64, target: &str| {
@@ -185,6 +186,12 @@ fn main() {
         );
         rows.push((name, value, target.to_string()));
     };
+
+    game_rows(repeats, if quick { 200 } else { 2000 }, &mut row);
+    if only_game {
+        print_table(rows);
+        return;
+    }
 
     for (n, steps) in [(200usize, steps_small), (1000, steps_large)] {
         let springs = Lattice::grid_spring_count(n, n).unwrap() as f64;
@@ -391,9 +398,101 @@ fn main() {
         "< 5",
     );
 
+    print_table(rows);
+}
+
+fn print_table(rows: Vec<(String, f64, String)>) {
     println!("| case | measured | target |");
     println!("|---|---|---|");
     for (name, value, target) in rows {
         println!("| {name} | {value:.2} | {target} |");
+    }
+}
+
+/// An app as a game has it: `MinimalPlugins` with Bevy's task pools and every schedule on the
+/// multi-threaded executor (Bevy's default), one fixed tick per update; with the plugin and one
+/// `n`×`n` surface, or (`None`) with neither.
+fn game_app(n: Option<usize>) -> App {
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .insert_resource(bevy::time::TimeUpdateStrategy::FixedTimesteps(1));
+    if let Some(n) = n {
+        app.add_plugins(MudcrackPlugin::default());
+        app.world_mut()
+            .spawn(MudSurface::new(grid(n), slow_drying()).unwrap());
+    }
+    app.finish();
+    app.cleanup();
+    app
+}
+
+/// The foundation parameters, drying so slowly that a surface neither breaks much nor falls
+/// asleep while it is timed.
+fn slow_drying() -> SimParams {
+    SimParams {
+        shrink_rate: 1e-4,
+        ..foundation(Kernel::Fast)
+    }
+}
+
+/// Per-update time of an app driven by plain `App::update` (a game's loop).
+fn per_game_update(app: &mut App, updates: u64) -> Duration {
+    for _ in 0..3 {
+        app.update();
+    }
+    let start = Instant::now();
+    for _ in 0..updates {
+        app.update();
+    }
+    start.elapsed() / updates as u32
+}
+
+/// What one fixed step of the plugin costs a game (multi-threaded executor) against the same
+/// step in the headless app (single-threaded executor) and the model alone.
+fn game_rows(repeats: usize, updates: u64, row: &mut impl FnMut(String, f64, &str)) {
+    for n in [16usize, 112] {
+        let mut empty = game_app(None);
+        let mut game = game_app(Some(n));
+        let mut headless = headless_app_with_threads(MudcrackPlugin::default(), None);
+        headless
+            .world_mut()
+            .spawn(MudSurface::new(grid(n), slow_drying()).unwrap());
+        let mut model = Surface::new(grid(n), slow_drying()).unwrap();
+        let t = best_of(
+            repeats,
+            &mut [
+                &mut || per_game_update(&mut empty, updates),
+                &mut || per_game_update(&mut game, updates),
+                &mut || per_update(&mut headless, updates),
+                &mut || {
+                    let start = Instant::now();
+                    for _ in 0..updates {
+                        model.step();
+                    }
+                    start.elapsed() / updates as u32
+                },
+            ],
+        );
+        let us = |t: f64| t * 1e6;
+        row(
+            format!("{n}², game app (multi-threaded executor): one fixed step, µs"),
+            us(t[1]),
+            "",
+        );
+        row(
+            format!("{n}², game app: plugin overhead (step − empty app − model step), µs"),
+            us(t[1] - t[0] - t[3]),
+            if n == 16 { "≤ 30" } else { "" },
+        );
+        row(
+            format!("{n}², headless app (single-threaded executor): one fixed step, µs"),
+            us(t[2]),
+            "",
+        );
+        row(
+            format!("{n}², game app step ÷ headless step"),
+            t[1] / t[2],
+            if n == 112 { "≤ 1.5" } else { "" },
+        );
     }
 }
