@@ -25,7 +25,7 @@ use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_dis
 use bevy::shader::ShaderRef;
 use bevy::time::TimeUpdateStrategy;
 use bevy_mudcrack::prelude::*;
-use bevy_mudcrack::render::{MudFrameStats, MudLayers, MudRenderPlugin, MudStatsPlugin};
+use bevy_mudcrack::render::{MudLayers, MudRenderPlugin};
 use clap::Parser;
 
 #[derive(Parser, Debug, Resource, Clone)]
@@ -106,14 +106,15 @@ fn main() -> AppExit {
     .add_plugins((
         MudcrackPlugin::default(),
         MudRenderPlugin,
-        MudStatsPlugin::default(),
         MaterialPlugin::<GroundMaterial>::default(),
     ))
     .insert_resource(ClearColor(Color::srgb(0.55, 0.68, 0.82)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
+    .init_resource::<FrameTimes>()
     .add_systems(Startup, setup)
-    .add_systems(Update, (keys, orbit_camera, frame_limit));
+    .add_systems(Update, (keys, orbit_camera, frame_limit))
+    .add_systems(Last, FrameTimes::measure);
     #[cfg(feature = "egui")]
     app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin);
     if args.frames.is_some() {
@@ -346,6 +347,43 @@ fn orbit_camera(
     }
 }
 
+/// Wall-clock frame times and the simulation's share of them, from the plugin's
+/// `SimulationTotals`, for the report printed at exit.
+#[derive(Resource, Default)]
+struct FrameTimes {
+    frames: u64,
+    last: Option<std::time::Instant>,
+    last_busy: Duration,
+    frame_ms: f64,
+    sim_ms: f64,
+    /// Sums over every frame but the first ten (startup).
+    total_frame_s: f64,
+    total_sim_s: f64,
+}
+
+impl FrameTimes {
+    fn measure(mut times: ResMut<FrameTimes>, totals: Res<SimulationTotals>) {
+        let now = std::time::Instant::now();
+        let sim = totals.busy.saturating_sub(times.last_busy).as_secs_f64();
+        times.last_busy = totals.busy;
+        let Some(last) = times.last.replace(now) else {
+            return;
+        };
+        let dt = (now - last).as_secs_f64();
+        times.frames += 1;
+        (times.frame_ms, times.sim_ms) = (dt * 1e3, sim * 1e3);
+        if times.frames > 10 {
+            times.total_frame_s += dt;
+            times.total_sim_s += sim;
+        }
+    }
+
+    /// Mean of `total` over every frame but the first ten, in milliseconds.
+    fn mean_ms(&self, total: f64) -> f64 {
+        1e3 * total / self.frames.saturating_sub(10).max(1) as f64
+    }
+}
+
 #[derive(Resource, Default)]
 struct ExitState {
     frame: u64,
@@ -358,7 +396,7 @@ fn frame_limit(
     mut commands: Commands,
     args: Res<Args>,
     mut state: ResMut<ExitState>,
-    stats: Res<MudFrameStats>,
+    stats: Res<FrameTimes>,
     surfaces: Query<(
         &SurfaceClock,
         &SurfaceSprings,
@@ -372,19 +410,20 @@ fn frame_limit(
     if args.progress > 0 && state.frame.is_multiple_of(args.progress) {
         eprintln!(
             "drying_mud: frame {}, {:.1} ms, simulation {:.2} ms",
-            state.frame, stats.frame_ms, stats.sim_ms_per_frame
+            state.frame, stats.frame_ms, stats.sim_ms
         );
     }
     let Some(frames) = args.frames else {
         return;
     };
-    let report = |stats: &MudFrameStats| {
+    let report = |stats: &FrameTimes| {
+        let frame_ms = stats.mean_ms(stats.total_frame_s);
         println!(
             "drying_mud: {} frames, mean frame time {:.1} ms ({:.1} fps), simulation {:.2} ms per frame (means over frames 11 to {})",
             stats.frames,
-            stats.mean_frame_ms(),
-            1e3 / stats.mean_frame_ms(),
-            stats.mean_sim_ms(),
+            frame_ms,
+            1e3 / frame_ms,
+            stats.mean_ms(stats.total_sim_s),
             stats.frames
         );
         for (i, (clock, springs, _, _)) in surfaces.iter().enumerate() {

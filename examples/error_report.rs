@@ -111,7 +111,7 @@ fn cases() -> (Case, Vec<Case>) {
                 label: format!("seed μ={mu} Δt={dt}"),
                 dt,
                 damping: mu,
-                scheme: Scheme::Seed,
+                scheme: Scheme::Original,
                 substeps: Substeps::Fixed(1),
             });
         }
@@ -365,7 +365,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
 fn settings(case: &Case) -> (String, String, String) {
     let damping = match case.scheme {
-        Scheme::Seed => format!("μ = {}", case.damping),
+        Scheme::Original => format!("μ = {}", case.damping),
         Scheme::Exact { damping_per_second } => format!("γ = {damping_per_second}/s"),
         Scheme::Quasistatic { tolerance } => format!("tol = {tolerance:e}"),
     };
@@ -374,7 +374,7 @@ fn settings(case: &Case) -> (String, String, String) {
         Substeps::Auto => "auto".into(),
     };
     let scheme = match case.scheme {
-        Scheme::Seed => "seed",
+        Scheme::Original => "seed",
         Scheme::Exact { .. } => "exact",
         Scheme::Quasistatic { .. } => "quasistatic",
     };

@@ -13,10 +13,10 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use bevy_mudcrack::headless::{compute_threads, headless_app_with_threads, run_fixed_steps};
+use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::{Scheme, Substeps, stable_step};
-use bevy_mudcrack::plugin::{BandThreads, BandWorkers, SurfaceHealth};
+use bevy_mudcrack::plugin::{BandThreads, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
 
@@ -156,7 +156,7 @@ impl Cli {
     /// The scheme the flags ask for.
     fn scheme(&self) -> Scheme {
         match self.scheme {
-            SchemeArg::Seed => Scheme::Seed,
+            SchemeArg::Seed => Scheme::Original,
             SchemeArg::Exact => Scheme::Exact {
                 damping_per_second: self
                     .damping_per_second
@@ -271,7 +271,7 @@ fn main() -> ExitCode {
         "seed": cli.seed,
         "width": cli.width,
         "height": cli.height,
-        "threads": app.world().get_resource::<BandWorkers>().map_or_else(compute_threads, |w| w.0.threads()),
+        "threads": app.world().resource::<BandThreads>().threads(),
         "band_threads": match cli.band_threads {
             BandThreadsArg::Spinning => "spinning",
             BandThreadsArg::Pool => "pool",

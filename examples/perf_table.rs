@@ -31,7 +31,9 @@ use aos_baseline::AosSurface;
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
+use bevy_mudcrack::model::fast::{BandExecutor, BandJob};
 use bevy_mudcrack::plugin::Sleeping;
+use bevy_mudcrack::plugin::TaskPoolExecutor;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{Surface, ValueRange};
 
@@ -177,6 +179,7 @@ fn main() {
     }
     let quick = std::env::args().any(|a| a == "--quick");
     let only_game = std::env::args().any(|a| a == "--game");
+    let only_executors = std::env::args().any(|a| a == "--executors");
     let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
     let mut row = |name: String, value: f64, target: &str| {
@@ -187,6 +190,11 @@ fn main() {
         rows.push((name, value, target.to_string()));
     };
 
+    if only_executors {
+        executor_rows(repeats, steps_small, &mut row);
+        print_table(rows);
+        return;
+    }
     game_rows(repeats, if quick { 200 } else { 2000 }, &mut row);
     if only_game {
         print_table(rows);
@@ -399,6 +407,92 @@ fn main() {
     );
 
     print_table(rows);
+}
+
+/// Runs bands on a rayon thread pool: the caller takes the first band, the pool's threads the
+/// others (the maintained-crate alternative to the spinning threads, measured beside them).
+struct RayonBands(rayon::ThreadPool);
+
+impl BandExecutor for RayonBands {
+    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        self.0.in_place_scope(|scope| {
+            let mut jobs = jobs;
+            let own = jobs.next();
+            for job in jobs {
+                scope.spawn(move |_| job.run());
+            }
+            if let Some(job) = own {
+                job.run();
+            }
+        });
+    }
+}
+
+/// The model alone, stepping one surface in 2 bands on each executor: one thread, the spinning
+/// threads, a rayon pool and Bevy's compute pool, idle and with one core busy.
+fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
+    let spinning = bevy_mudcrack::model::fast::SpinningThreads::new(2, Duration::from_millis(2))
+        .expect("spinning threads");
+    let rayon = RayonBands(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .expect("rayon pool"),
+    );
+    let pool = bevy::tasks::TaskPoolBuilder::new().num_threads(2).build();
+    let pool = TaskPoolExecutor(&pool);
+    for (n, steps) in [(200usize, steps), (1000, (steps / 10).max(20))] {
+        for busy in [false, true] {
+            let _busy = busy.then(BusyCore::start);
+            let surfaces: Vec<Surface> = (0..4)
+                .map(|_| Surface::new(grid(n), foundation(Kernel::Fast)).unwrap())
+                .collect();
+            let mut s = surfaces.into_iter();
+            let (mut one, mut spin, mut ray, mut bevy_pool) = (
+                s.next().unwrap(),
+                s.next().unwrap(),
+                s.next().unwrap(),
+                s.next().unwrap(),
+            );
+            let time = |run: &mut dyn FnMut()| {
+                let start = Instant::now();
+                for _ in 0..steps {
+                    run();
+                }
+                start.elapsed()
+            };
+            let t = best_of(
+                repeats,
+                &mut [
+                    &mut || time(&mut || one.step()),
+                    &mut || time(&mut || spin.step_with_bands(&spinning, 2)),
+                    &mut || time(&mut || ray.step_with_bands(&rayon, 2)),
+                    &mut || time(&mut || bevy_pool.step_with_bands(&pool, 2)),
+                ],
+            );
+            let what = if busy { ", one core busy" } else { "" };
+            row(
+                format!("{n}²{what}: model, 2 spinning threads ÷ 1 thread"),
+                t[0] / t[1],
+                "",
+            );
+            row(
+                format!("{n}²{what}: model, 2 rayon threads ÷ 1 thread"),
+                t[0] / t[2],
+                "",
+            );
+            row(
+                format!("{n}²{what}: model, 2 threads of a Bevy task pool ÷ 1 thread"),
+                t[0] / t[3],
+                "",
+            );
+            row(
+                format!("{n}²{what}: model, rayon ÷ spinning (throughput)"),
+                t[1] / t[2],
+                "≥ 0.9 to prefer rayon",
+            );
+        }
+    }
 }
 
 fn print_table(rows: Vec<(String, f64, String)>) {

@@ -56,8 +56,7 @@ pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>)
     };
     // The pools `TaskPoolPlugin` would make, without the system it adds to `Last`, which ticks
     // tasks spawned to run on the main thread (`spawn_local`) on every update: nothing in a
-    // headless simulation spawns one, and the tick cost 2.6 µs of each update's 4.8 µs here,
-    // a few percent of a 200×200 step on two threads.
+    // headless simulation spawns one, and the tick costs about half of an empty update.
     task_pool_options.create_default_pools();
     let mut app = App::new();
     app.add_plugins((MinimalPlugins.build().disable::<TaskPoolPlugin>(), plugin))
@@ -79,11 +78,9 @@ pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>)
 /// the other on the calling thread, instead of each one handed to a thread of the compute pool.
 ///
 /// The simulation's systems form one chain, so the multi-threaded executor cannot run them side
-/// by side, and each hand-off to another thread and back costs a wake-up. With one 200×200
-/// surface that costs more than the step itself: the headless example measured 125 M spring
-/// updates/s with the multi-threaded executor against 302 M with this one (1 compute thread,
-/// the foundation flags). Surfaces still step in parallel, and large ones split their rows
-/// across the compute pool, inside the systems.
+/// by side, and each hand-off to another thread and back costs a wake-up; a headless tool has no
+/// other systems to run beside them. Surfaces still step in parallel, and large ones split their
+/// rows across the compute pool, inside the systems.
 ///
 /// [`headless_app_with_threads`] calls it, and [`run_fixed_steps`] again on its first call, for
 /// schedules that plugins added in between.

@@ -10,24 +10,32 @@ pub mod render;
 pub mod ui;
 
 pub use model::{
-    FixedPoints, Lattice, LatticeBuilder, LatticeError, ParamError, SimParams, StateError,
-    StopReason, Surface, SurfaceError, ValueRange,
+    FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError, ParamError, Scheme, SimParams,
+    StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
 };
+#[allow(deprecated)]
+pub use plugin::MudSurfaceBundle;
 pub use plugin::{
-    BandThreads, MudSurface, MudSurfaceBundle, MudcrackPlugin, MudcrackSystems, SpringBroken,
-    StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth, SurfacePoints,
-    SurfaceSprings,
+    BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin, MudcrackSystems,
+    SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget, SurfaceBreaks,
+    SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints, SurfaceSettled,
+    SurfaceSprings, SurfaceWoke,
 };
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
 pub mod prelude {
-    pub use crate::model::{FixedPoints, Lattice, SimParams, SurfaceError, ValueRange};
+    pub use crate::model::{
+        FixedPoints, Kernel, Lattice, ParamError, Scheme, SimParams, StopReason, Substeps,
+        SurfaceError, ValueRange,
+    };
     pub use crate::plugin::{
-        MudSurface, MudcrackPlugin, MudcrackSystems, SpringBroken, StepBudget, SurfaceClock,
-        SurfaceControl, SurfaceHealth, SurfacePoints, SurfaceSprings,
+        BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin,
+        MudcrackSystems, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
+        SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
+        SurfaceSettled, SurfaceSprings, SurfaceWoke,
     };
     #[cfg(feature = "render")]
-    pub use crate::render::{MudLayers, MudRenderPlugin, MudStatsPlugin, MudStyle};
+    pub use crate::render::{MudLayers, MudRenderPlugin, MudStyle};
     #[cfg(feature = "egui")]
     pub use crate::ui::{MudSurfaceLabel, MudcrackUiPlugin};
 }

@@ -275,7 +275,7 @@ fn one_break_message_per_broken_spring() {
     let mut app = headless_app(MudcrackPlugin::default());
     app.add_plugins(TransformPlugin)
         .init_resource::<Heard>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Finish));
+        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
     let a = spawn(&mut app, 30, 30, 3);
     let b = spawn(&mut app, 20, 20, 4);
     let offset = Vec3::new(100.0, -20.0, 5.0);

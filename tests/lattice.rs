@@ -238,3 +238,17 @@ fn zero_length_spring_is_rejected() {
         "{err:?}"
     );
 }
+
+#[test]
+fn a_grid_spans_w_minus_a_half_by_h_minus_one_rows() {
+    let (w, h, a) = (10usize, 6usize, 0.5f32);
+    let lattice = Lattice::grid(w, h).spacing(a).build().unwrap();
+    let bounds = lattice.bounds();
+    assert_eq!(bounds.min, Vec2::ZERO);
+    let expected = Vec2::new((w as f32 - 0.5) * a, (h - 1) as f32 * a * 3f32.sqrt() / 2.0);
+    assert!(
+        (bounds.max - expected).abs().max_element() < 1e-5,
+        "{:?} against {expected:?}",
+        bounds.max
+    );
+}

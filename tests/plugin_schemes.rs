@@ -18,7 +18,7 @@ fn listen(mut reader: MessageReader<SurfaceDiverged>, mut reports: ResMut<Report
 fn app() -> App {
     let mut app = headless_app(MudcrackPlugin::default());
     app.init_resource::<Reports>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Finish));
+        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
     app
 }
 

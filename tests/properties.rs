@@ -47,7 +47,7 @@ fn any_value() -> impl Strategy<Value = f32> {
 
 fn any_scheme() -> impl Strategy<Value = Scheme> {
     prop_oneof![
-        Just(Scheme::Seed),
+        Just(Scheme::Original),
         any_value().prop_map(|d| Scheme::Exact {
             damping_per_second: d
         }),
@@ -105,7 +105,7 @@ fn within_documented_ranges(p: &SimParams) -> bool {
     .iter()
     .all(|v| v.is_finite());
     let scheme = match p.scheme {
-        Scheme::Seed => true,
+        Scheme::Original => true,
         Scheme::Exact { damping_per_second } => {
             damping_per_second.is_finite() && damping_per_second >= 0.0
         }
@@ -310,7 +310,7 @@ fn sweep_params() -> impl Strategy<Value = SimParams> {
         prop_oneof![Just(0.005f32), Just(0.1), 0.0f32..8.0],
         any::<u64>(),
         prop_oneof![
-            3 => Just(Scheme::Seed),
+            3 => Just(Scheme::Original),
             1 => Just(Scheme::Exact { damping_per_second: 2.0 }),
             1 => Just(Scheme::Quasistatic { tolerance: 1e-4 }),
         ],

@@ -28,7 +28,7 @@ fn listen(
 fn app_with(plugin: MudcrackPlugin) -> App {
     let mut app = headless_app(plugin);
     app.init_resource::<Log>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Finish));
+        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
     app
 }
 
@@ -196,7 +196,7 @@ fn despawning_a_surface_as_it_falls_asleep_does_not_panic() {
     })
     .add_systems(
         FixedUpdate,
-        despawn_on_check.in_set(MudcrackSystems::Finish),
+        despawn_on_check.in_set(MudcrackSystems::Writeback),
     );
     let es: Vec<_> = (0..4)
         .map(|_| spawn(&mut app, 8, 8, quick(Kernel::Fast)))

@@ -485,8 +485,8 @@ static ALLOCATOR: counting::Counter = counting::Counter;
 fn advance_does_not_allocate_in_steady_state() {
     let lattice = Lattice::grid(10, 10).build().unwrap();
     for (scheme, substeps) in [
-        (Scheme::Seed, Substeps::Fixed(1)),
-        (Scheme::Seed, Substeps::Auto),
+        (Scheme::Original, Substeps::Fixed(1)),
+        (Scheme::Original, Substeps::Auto),
         (
             Scheme::Exact {
                 damping_per_second: 0.5,

@@ -1,7 +1,7 @@
 //! Stiff and extreme cases: each asserts a finite state and the documented outcome.
 
 use bevy::math::Vec2;
-use bevy_mudcrack::model::stability::{DivergenceCause, check_state};
+use bevy_mudcrack::model::{DivergenceCause, check_state};
 use bevy_mudcrack::model::{PointArrays, Scheme, SpringArrays, Substeps};
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeError, SimParams, Surface, ValueRange};
 
@@ -32,7 +32,7 @@ const QUASI: Scheme = Scheme::Quasistatic { tolerance: 1e-6 };
 
 /// Every scheme, with auto substeps for the dynamic ones.
 fn all_schemes(params: &SimParams) -> Vec<SimParams> {
-    [Scheme::Seed, EXACT, QUASI]
+    [Scheme::Original, EXACT, QUASI]
         .into_iter()
         .map(|scheme| SimParams {
             scheme,
@@ -221,7 +221,7 @@ fn shrink_steps_of_one_and_more() {
         let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
         for _ in 0..50 {
             let info = s.try_step().unwrap();
-            if p.scheme == Scheme::Seed {
+            if p.scheme == Scheme::Original {
                 assert!(info.substeps >= 3, "{info:?}");
             }
         }

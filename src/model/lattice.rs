@@ -3,7 +3,7 @@
 use std::collections::HashSet;
 use std::fmt;
 
-use bevy::math::Vec2;
+use bevy::math::{Rect, Vec2};
 
 /// Height of one lattice row relative to the spacing: √3/2, so every triangle is equilateral.
 pub const ROW_HEIGHT_FACTOR: f32 = 0.866_025_4;
@@ -512,6 +512,20 @@ impl Lattice {
     /// Initial point positions, in the surface's local XY plane.
     pub fn positions(&self) -> &[Vec2] {
         &self.positions
+    }
+
+    /// The rectangle the initial points span, in the surface's local XY plane (one pass over
+    /// the points). A surface entity's points lie at these local coordinates under its
+    /// `Transform`: a grid of `W`×`H` points at spacing `a` spans `x ∈ [0, (W − ½)·a]`,
+    /// `y ∈ [0, (H − 1)·a·√3/2]`, its first point at the origin. Use it to place a surface or
+    /// to size a collider under it. An empty lattice has an empty rectangle at the origin.
+    pub fn bounds(&self) -> Rect {
+        let mut points = self.positions.iter();
+        let Some(&first) = points.next() else {
+            return Rect::default();
+        };
+        let (min, max) = points.fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        Rect::from_corners(min, max)
     }
 
     /// One flag per point: `true` where the point is held in place.

@@ -6,9 +6,11 @@
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 //!
 //! Layers, each using only those above it in this list: `lattice` and `params`; `state` (the
-//! arrays); `step`, `health`, `stability`, `fast` and `schemes` (the kernels and checks);
-//! `surface` (the driver).
+//! arrays); `step` (the passes as written) and `stability` (stable steps); `divergence` (why a
+//! surface stops) and `health` (state checks); `fast` and `schemes` (the kernels); `surface`
+//! (the driver).
 
+pub mod divergence;
 pub mod fast;
 pub mod health;
 pub mod lattice;
@@ -19,7 +21,8 @@ mod state;
 pub mod step;
 pub mod surface;
 
-pub use health::{StateError, StopReason, check_shapes};
+pub use divergence::{Divergence, DivergenceCause};
+pub use health::{StateError, StopReason, check_shapes, check_state};
 pub use lattice::{
     FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, default_max_lattice_bytes,
     state_bytes,
@@ -29,6 +32,6 @@ pub use params::{
     ValueRange,
 };
 pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
-pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};
+pub use stability::{StableStep, stable_step};
 pub use state::{PointArrays, SpringArrays, SurfaceError};
 pub use surface::Surface;

@@ -2,8 +2,12 @@
 
 use std::fmt;
 
+use bevy::reflect::Reflect;
+use bevy::reflect::std_traits::ReflectDefault;
+
 /// A closed range `[min, max]` from which a per-spring value is drawn uniformly.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Debug, PartialEq)]
 pub struct ValueRange {
     /// Smallest value.
     pub min: f32,
@@ -33,12 +37,13 @@ impl ValueRange {
 }
 
 /// How a surface advances in time.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
+#[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
-    /// The model's own step, exactly as specified: damping μ per step and the explicit shrink
-    /// `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt.
+    /// The model's original step, exactly as specified: damping μ per step and the explicit
+    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. (Called `Seed` before 0.2.)
     #[default]
-    Seed,
+    Original,
     /// Damping given per second (μ = e^(−γΔt)) and the exact shrink
     /// `L ← αL0 + (L − αL0)·e^(−sΔt)`, so that results converge as Δt shrinks.
     Exact {
@@ -53,8 +58,17 @@ pub enum Scheme {
     },
 }
 
-/// Which implementation runs the seed scheme's step.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[allow(non_upper_case_globals)]
+impl Scheme {
+    /// The old name of [`Scheme::Original`], which read like the random seed
+    /// ([`SimParams::seed`]).
+    #[deprecated(since = "0.2.0", note = "renamed `Scheme::Original`")]
+    pub const Seed: Scheme = Scheme::Original;
+}
+
+/// Which implementation runs the original scheme's step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+#[reflect(Default, Debug, PartialEq)]
 pub enum Kernel {
     /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
     /// spring in spring order, then shrink, then integrate. Works on every lattice.
@@ -68,7 +82,8 @@ pub enum Kernel {
 }
 
 /// How many substeps each step is split into.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Default, Debug, PartialEq)]
 pub enum Substeps {
     /// Exactly this many substeps of Δt/n each (1: no splitting).
     Fixed(u32),
@@ -94,7 +109,8 @@ impl Default for Substeps {
 /// done by step 1500 (23 s). Slow drying against fast elastic relaxation (s·Δt = 0.002 per
 /// step, Δt at about half the stable step) is what makes cracks run and join into cells rather
 /// than damage the whole surface at once.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
+#[reflect(Default, Debug, PartialEq)]
 pub struct SimParams {
     /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.
     pub alpha: f32,
@@ -113,7 +129,7 @@ pub struct SimParams {
     /// Seed of the generator that draws each spring's k and ε_T: the same seed gives the same
     /// pattern.
     pub seed: u64,
-    /// Time-stepping scheme (default [`Scheme::Seed`], the model as specified).
+    /// Time-stepping scheme (default [`Scheme::Original`], the model as specified).
     pub scheme: Scheme,
     /// Substeps per step (default 1).
     pub substeps: Substeps,
@@ -144,7 +160,7 @@ impl SimParams {
         breaking_strain: ValueRange::new(0.05, 0.1),
         mass: 1.0,
         seed: 1,
-        scheme: Scheme::Seed,
+        scheme: Scheme::Original,
         substeps: Substeps::Fixed(1),
         kernel: Kernel::Fast,
         relaxation_budget: DEFAULT_RELAXATION_BUDGET,
@@ -231,7 +247,7 @@ impl SimParams {
         )?;
         check("mass", self.mass, self.mass > 0.0, "> 0")?;
         match self.scheme {
-            Scheme::Seed => {}
+            Scheme::Original => {}
             Scheme::Exact { damping_per_second } => check(
                 "scheme.damping_per_second",
                 damping_per_second,

@@ -1,4 +1,4 @@
-//! How large a step a surface can take, and whether its state is still healthy.
+//! How large a step a surface can take, and how many substeps it needs.
 //!
 //! The explicit step `v ← μ(v + h·F/m)`, `x ← x + h·v` is stable for a mode of angular frequency
 //! ω only while `(hω)² < 2(1 + μ)/μ`, so the largest eigenvalue λ_max of K/m (K the stiffness
@@ -15,13 +15,10 @@
 //! never below the true one. The explicit shrink of the seed scheme adds its own limit: it is
 //! monotone only for `s·Δt ≤ 1` and unstable past 2.
 //!
-//! [`check_state`] is the cheap health check: non-finite positions, velocities or rest lengths,
-//! a rest length that is no longer positive, and kinetic energy past a bound that the undamped
-//! exact dynamics can never reach (see [`energy_bound`]).
+//! Whether a step must be refused is decided in [`divergence`](super::divergence), whether a
+//! state is still healthy in [`health`](super::health).
 
-use std::fmt;
-
-use bevy::math::{DVec2, Vec2};
+use bevy::math::DVec2;
 
 use super::params::{Scheme, SimParams, Substeps};
 use super::state::{PointArrays, SpringArrays};
@@ -96,7 +93,7 @@ pub fn substep_damping(mu: f32, n: u32) -> f32 {
 }
 
 /// `√(2(1+μ)/μ)/√λ`, infinite for λ = 0.
-fn crit_for(lambda: f32, mu: f32) -> f32 {
+pub(crate) fn crit_for(lambda: f32, mu: f32) -> f32 {
     if lambda > 0.0 {
         ((2.0 * (1.0 + mu) / mu) / lambda).sqrt()
     } else {
@@ -107,7 +104,7 @@ fn crit_for(lambda: f32, mu: f32) -> f32 {
 /// μ over one full step of Δt for a scheme.
 pub fn step_damping(params: &SimParams) -> f32 {
     match params.scheme {
-        Scheme::Seed => params.damping,
+        Scheme::Original => params.damping,
         Scheme::Exact { damping_per_second } => (-damping_per_second * params.dt).exp(),
         Scheme::Quasistatic { .. } => 1.0,
     }
@@ -193,7 +190,7 @@ pub fn stable_step_with(
     let lambda_max = ((lambda_power * POWER_MARGIN as f64).min(lambda_bound)) as f32;
     let damping = step_damping(params);
     let dt_crit = crit_for(lambda_max, damping);
-    let shrink_limited = matches!(params.scheme, Scheme::Seed) && params.shrink_rate > 0.0;
+    let shrink_limited = matches!(params.scheme, Scheme::Original) && params.shrink_rate > 0.0;
     let dt_shrink = if shrink_limited {
         1.0 / params.shrink_rate
     } else {
@@ -201,7 +198,7 @@ pub fn stable_step_with(
     };
     let auto_substeps = match params.scheme {
         Scheme::Quasistatic { .. } => 1,
-        Scheme::Seed => auto_count(params.dt, lambda_max, dt_shrink, |n| {
+        Scheme::Original => auto_count(params.dt, lambda_max, dt_shrink, |n| {
             substep_damping(params.damping, n)
         }),
         Scheme::Exact { damping_per_second } => auto_count(params.dt, lambda_max, dt_shrink, |n| {
@@ -339,432 +336,6 @@ fn power_iteration(
         }
     }
     lambda.max(0.0)
-}
-
-/// Why a surface's state is no longer healthy, or is about to turn unhealthy.
-#[derive(Clone, Debug, PartialEq)]
-pub enum DivergenceCause {
-    /// The (sub)step fails the stability condition `(h·ω_max)² < 2(1 + μ)/μ`: refused before
-    /// it was taken.
-    UnstableStep {
-        /// Substep over stable step, `h/Δt_crit`.
-        ratio: f32,
-    },
-    /// The seed scheme's explicit shrink with `s·h ≥ 2`, which diverges: refused before it was
-    /// taken.
-    UnstableShrink {
-        /// `s·h`.
-        s_dt: f32,
-    },
-    /// A position, velocity or rest length is NaN or infinite.
-    NonFinite {
-        /// `"position"`, `"velocity"` or `"rest length"`.
-        what: &'static str,
-        /// Index of the point or spring.
-        index: usize,
-    },
-    /// A live spring's rest length is no longer positive (the explicit shrink overshot).
-    RestLength {
-        /// Index of the spring.
-        spring: usize,
-        /// Its rest length.
-        value: f32,
-    },
-    /// The kinetic energy passed [`energy_bound`].
-    EnergyGrowth {
-        /// Kinetic energy of the free points.
-        energy: f64,
-        /// The bound.
-        bound: f64,
-    },
-}
-
-impl fmt::Display for DivergenceCause {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::UnstableStep { .. } => write!(f, "the step is unstable"),
-            Self::UnstableShrink { s_dt } => write!(
-                f,
-                "the explicit shrink with s·Δt = {} ≥ 2 diverges",
-                num(*s_dt as f64)
-            ),
-            Self::NonFinite { what, index } => {
-                let kind = if *what == "rest length" {
-                    "spring"
-                } else {
-                    "point"
-                };
-                write!(f, "the {what} of {kind} {index} turned non-finite")
-            }
-            Self::RestLength { spring, value } => write!(
-                f,
-                "the rest length of spring {spring} fell to {}",
-                num(*value as f64)
-            ),
-            Self::EnergyGrowth { energy, bound } => write!(
-                f,
-                "the kinetic energy grew to {}, past the bound {}",
-                num(*energy),
-                num(*bound)
-            ),
-        }
-    }
-}
-
-/// A surface whose state blew up (or was about to), with what to change.
-///
-/// The message names the cause and, from the stable step of the last good state, the fix:
-///
-/// ```text
-/// the kinetic energy grew to 3.1e9, past the bound 4.2e5: Δt 0.05 is 8.3× the stable step
-/// 0.006 for k_max = 1e4, m = 1: use substeps auto or Δt ≤ 0.006
-/// ```
-#[derive(Clone, Debug, PartialEq)]
-pub struct Divergence {
-    /// What went wrong.
-    pub cause: DivergenceCause,
-    /// The scheme that was running.
-    pub scheme: Scheme,
-    /// Δt of one step.
-    pub dt: f32,
-    /// Substeps the step was split into.
-    pub substeps: u32,
-    /// Shrink rate s.
-    pub shrink_rate: f32,
-    /// The stable step of the last good state.
-    pub stable: StableStep,
-}
-
-impl Divergence {
-    /// A divergence of `cause`, diagnosed against the stable step of the current state (which
-    /// must be finite: call it on the last good state).
-    pub fn diagnose(
-        cause: DivergenceCause,
-        points: &PointArrays,
-        springs: &SpringArrays,
-        params: &SimParams,
-        substeps: u32,
-    ) -> Self {
-        Self {
-            cause,
-            scheme: params.scheme,
-            dt: params.dt,
-            substeps,
-            shrink_rate: params.shrink_rate,
-            stable: stable_step(points, springs, params),
-        }
-    }
-
-    /// What to change, in words.
-    pub fn advice(&self) -> String {
-        let n = self.substeps.max(1);
-        let h = self.dt / n as f32;
-        let ratio = self.stable.ratio(self.dt, n);
-        let split = if n > 1 {
-            format!(" ({n} substeps of {})", num(h as f64))
-        } else {
-            String::new()
-        };
-        if ratio > 1.0 {
-            let crit = self.stable.dt_crit;
-            let largest = if n > 1 { crit * n as f32 } else { crit };
-            format!(
-                "Δt {}{split} is {:.1}× the stable step {} for k_max = {}, m = {}: use substeps auto or Δt ≤ {}",
-                num(self.dt as f64),
-                ratio,
-                num(crit_for(
-                    self.stable.lambda_max,
-                    substep_damping(self.stable.damping, n)
-                ) as f64),
-                num(self.stable.k_max as f64),
-                num(self.stable.mass as f64),
-                num((largest * SAFETY) as f64),
-            )
-        } else if matches!(self.scheme, Scheme::Seed) && self.shrink_rate * h >= 1.0 {
-            format!(
-                "s·Δt = {} ≥ 1 makes the explicit shrink overshoot (it diverges past 2): use the exact scheme, substeps auto or Δt ≤ {}",
-                num((self.shrink_rate * h) as f64),
-                num(1.0 / self.shrink_rate as f64 * n as f64)
-            )
-        } else {
-            format!(
-                "Δt {}{split} is within the stable step {} (ratio {:.2}): the state was driven past its bounds; check positions or velocities set from outside, or lower Δt",
-                num(self.dt as f64),
-                num(self.stable.dt_crit as f64),
-                ratio
-            )
-        }
-    }
-}
-
-impl fmt::Display for Divergence {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.cause, self.advice())
-    }
-}
-
-impl std::error::Error for Divergence {}
-
-/// A number in at most three significant digits: `0.006`, `8.3`, `1e4`, `3.1e9`.
-pub fn num(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    let a = x.abs();
-    if (1e-3..1e4).contains(&a) {
-        let digits = (2 - a.log10().floor() as i32).max(0) as usize;
-        let s = format!("{x:.digits$}");
-        if s.contains('.') {
-            s.trim_end_matches('0').trim_end_matches('.').to_string()
-        } else {
-            s
-        }
-    } else {
-        let s = format!("{x:.1e}");
-        s.replace(".0e", "e")
-    }
-}
-
-/// The most kinetic energy a healthy surface may have:
-/// `ENERGY_FACTOR · Σ k·L0²·max(1, min(ε_T, 1/α))²` over every spring (α = αL0/L0 of each
-/// spring).
-///
-/// From rest, the exact dynamics hold far less: a live spring's strain stays above −1 in
-/// compression and below ε_T in tension, and in a surface driven only by its own drying below
-/// about the strain of a fully shrunk spring held at its initial length, 1/α − 1, so it stores
-/// at most about ½k·L0²·max(1, min(ε_T, 1/α))²; shrinking does at most k·L0²·max(1, ε_T)·(1 − α)
-/// of work on it. Programs that displace points or set velocities from outside (far beyond
-/// these strains, on many springs at once) can pass the bound.
-pub fn energy_bound(springs: &SpringArrays) -> f64 {
-    let sum: f64 = (0..springs.len())
-        .map(|i| {
-            let (k, l0) = (
-                springs.stiffness[i] as f64,
-                springs.initial_lengths[i] as f64,
-            );
-            let target = springs.target_lengths[i] as f64;
-            let geometric = if target > 0.0 { l0 / target } else { 1.0 };
-            let s = (springs.breaking_strain[i] as f64).min(geometric).max(1.0);
-            k * (l0 * s).powi(2)
-        })
-        .sum();
-    ENERGY_FACTOR * sum.max(f64::MIN_POSITIVE)
-}
-
-/// Checks the state against a known `bound` on the kinetic energy; see [`check_state`].
-pub fn check_state_with_bound(
-    points: &PointArrays,
-    springs: &SpringArrays,
-    bound: f64,
-) -> Result<(), DivergenceCause> {
-    // One branch-free pass over each array; the exact cause is looked for only when it fails.
-    // Energies are summed in f32 over 16-point chunks (so the loop vectorizes) and in f64 over
-    // the chunks: far closer than the bound's factor of 100 needs.
-    let mut bad = false;
-    let mut energy = 0.0f64;
-    let n = points.len();
-    let (p, v) = (&points.positions[..n], &points.velocities[..n]);
-    let (masses, fixed) = (&points.masses[..n], &points.fixed[..n]);
-    for start in (0..n).step_by(16) {
-        let end = (start + 16).min(n);
-        let mut chunk = 0.0f32;
-        for i in start..end {
-            // Every position counts (a fixed one set to NaN from outside would poison its
-            // springs); a fixed point's velocity is never read.
-            let free = !fixed[i];
-            bad |= !p[i].is_finite() | (free & !v[i].is_finite());
-            let e = 0.5 * masses[i] * v[i].length_squared();
-            chunk += if free { e } else { 0.0 };
-        }
-        energy += chunk as f64;
-    }
-    if !bad && live_rest_lengths_fine(springs) && energy <= bound {
-        return Ok(());
-    }
-    check_state_slowly(points, springs, bound)
-}
-
-/// Whether a rest length is finite and positive.
-fn rest_length_fine(l: f32) -> bool {
-    l.is_finite() & (l > 0.0)
-}
-
-/// Whether every live spring's rest length is finite and positive: one branch-free pass.
-fn live_rest_lengths_fine(springs: &SpringArrays) -> bool {
-    springs
-        .rest_lengths
-        .iter()
-        .zip(&springs.alive)
-        .fold(true, |ok, (&l, &alive)| ok & (!alive | rest_length_fine(l)))
-}
-
-/// [`check_state_with_bound`] for a state whose positions are known to be finite and whose
-/// kinetic energy is already measured (the fast step does both as it goes; see
-/// [`FastGrid::kinetic_energy`](super::fast::FastGrid::kinetic_energy)): only the rest lengths
-/// are left to check, and when every spring shares `uniform_rest`, only that one value. Looks
-/// at every point and spring, to name what failed, only when something did.
-pub fn check_measured_state(
-    points: &PointArrays,
-    springs: &SpringArrays,
-    bound: f64,
-    energy: f64,
-    uniform_rest: Option<f32>,
-) -> Result<(), DivergenceCause> {
-    let rest_fine = match uniform_rest {
-        Some(l) => rest_length_fine(l),
-        None => live_rest_lengths_fine(springs),
-    };
-    if rest_fine && energy <= bound {
-        return Ok(());
-    }
-    check_state_slowly(points, springs, bound)
-}
-
-/// [`check_state_with_bound`] point by point and spring by spring, to name what failed.
-fn check_state_slowly(
-    points: &PointArrays,
-    springs: &SpringArrays,
-    bound: f64,
-) -> Result<(), DivergenceCause> {
-    let mut energy = 0.0f64;
-    for i in 0..points.len() {
-        let (p, v) = (points.positions[i], points.velocities[i]);
-        if !p.is_finite() {
-            return Err(DivergenceCause::NonFinite {
-                what: "position",
-                index: i,
-            });
-        }
-        if points.fixed[i] {
-            continue;
-        }
-        if !v.is_finite() {
-            return Err(DivergenceCause::NonFinite {
-                what: "velocity",
-                index: i,
-            });
-        }
-        energy += 0.5 * points.masses[i] as f64 * v.as_dvec2().length_squared();
-    }
-    for (i, &l) in springs.rest_lengths.iter().enumerate() {
-        if !springs.alive[i] {
-            continue;
-        }
-        if !l.is_finite() {
-            return Err(DivergenceCause::NonFinite {
-                what: "rest length",
-                index: i,
-            });
-        }
-        if l <= 0.0 {
-            return Err(DivergenceCause::RestLength {
-                spring: i,
-                value: l,
-            });
-        }
-    }
-    if energy > bound {
-        return Err(DivergenceCause::EnergyGrowth { energy, bound });
-    }
-    Ok(())
-}
-
-/// The cheap health check, for use after a step of any scheme: every point's position and every
-/// free point's velocity finite, every live spring's rest length finite and positive, and the kinetic energy
-/// within [`energy_bound`]. Costs one pass over points and two over springs, with no square
-/// root and no allocation.
-///
-/// It only looks: after a plain seed step (`Surface::step` with the seed scheme, or the
-/// plugin's three passes) that failed this check, positions **may already be non-finite**.
-/// [`seed_step_checked`](crate::model::schemes::seed_step_checked) and
-/// [`advance`](crate::model::schemes::advance) check the new state before handing it over and
-/// restore the last good one, so no NaN ever reaches positions through them.
-///
-/// The returned [`Divergence`] is diagnosed against the current state; when positions are not
-/// finite its stable-step figures come from the springs only (the Gershgorin bound).
-pub fn check_state(
-    points: &PointArrays,
-    springs: &SpringArrays,
-    params: &SimParams,
-) -> Result<(), Divergence> {
-    check_state_with_bound(points, springs, energy_bound(springs)).map_err(|cause| {
-        let finite = points.positions.iter().all(|p| p.is_finite());
-        let mut d = Divergence::diagnose(
-            cause,
-            &if finite {
-                points.clone()
-            } else {
-                PointArrays {
-                    positions: vec![Vec2::ZERO; points.len()],
-                    ..points.clone()
-                }
-            },
-            springs,
-            params,
-            substeps_of(params, None),
-        );
-        if !finite {
-            // Positions unknown: only the bound is meaningful.
-            d.stable.lambda_max = d.stable.lambda_bound;
-            d.stable.dt_crit = crit_for(d.stable.lambda_max, d.stable.damping);
-        }
-        d
-    })
-}
-
-/// The substeps a step of a dynamic scheme uses, or why it must be refused before it is taken:
-/// [`DivergenceCause::UnstableStep`] when the (sub)step fails the stability condition even for
-/// the power-iteration estimate of λ_max ([`StableStep::unstable`]), and, for the seed scheme,
-/// [`DivergenceCause::UnstableShrink`] when `s·h ≥ 2`. The quasistatic scheme is never refused.
-///
-/// `stable` is the stable step of the current state ([`stable_step`]). Cheap: no pass over the
-/// arrays.
-pub fn check_step(params: &SimParams, stable: &StableStep) -> Result<u32, Divergence> {
-    let n = substeps_of(params, Some(stable));
-    if matches!(params.scheme, Scheme::Quasistatic { .. }) {
-        return Ok(n);
-    }
-    let h = params.dt / n as f32;
-    let cause = if let Some(ratio) = stable.unstable(params.dt, n) {
-        DivergenceCause::UnstableStep { ratio }
-    } else if matches!(params.scheme, Scheme::Seed) && params.shrink_rate * h >= 2.0 {
-        DivergenceCause::UnstableShrink {
-            s_dt: params.shrink_rate * h,
-        }
-    } else {
-        return Ok(n);
-    };
-    Err(Divergence {
-        cause,
-        scheme: params.scheme,
-        dt: params.dt,
-        substeps: n,
-        shrink_rate: params.shrink_rate,
-        stable: *stable,
-    })
-}
-
-/// [`check_step`] of the surface as it is now, as an error only: `Some` when its step is
-/// certainly unstable. Skips the power iteration (tens of passes over the springs) when the
-/// Gershgorin bound alone shows the step stable, as it does for every usual setting, so it is
-/// cheap enough to run whenever a surface is spawned or its parameters change.
-pub fn refuse_unstable_step(
-    points: &PointArrays,
-    springs: &SpringArrays,
-    params: &SimParams,
-) -> Option<Divergence> {
-    let n = substeps_of(params, None);
-    let bound_only = stable_step_with(points, springs, params, &mut PowerScratch::default(), 0);
-    let h = params.dt / n as f32;
-    let damping = substep_damping(bound_only.damping, n);
-    let shrink_ok = !matches!(params.scheme, Scheme::Seed) || params.shrink_rate * h < 2.0;
-    let certainly_stable = params.substeps != Substeps::Auto
-        && h <= crit_for(bound_only.lambda_bound, damping)
-        && shrink_ok;
-    if certainly_stable {
-        return None;
-    }
-    check_step(params, &stable_step(points, springs, params)).err()
 }
 
 /// Substeps a step uses under `params.substeps` (`Auto` needs the stable step; `None` counts 1).

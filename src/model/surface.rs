@@ -31,7 +31,7 @@ pub fn fast_grid<'a>(
 /// one substep (on a grid lattice).
 pub fn fast_applies(params: &SimParams) -> bool {
     params.kernel == Kernel::Fast
-        && params.scheme == Scheme::Seed
+        && params.scheme == Scheme::Original
         && params.substeps == Substeps::Fixed(1)
 }
 
@@ -57,7 +57,7 @@ pub struct Surface {
     /// quasistatic schemes, substeps and [`Surface::try_step`].
     workspace: super::schemes::SchemeWorkspace,
     /// Why the surface stopped, once a checked step diverged (cleared by [`Surface::reset`]).
-    divergence: Option<super::stability::Divergence>,
+    divergence: Option<super::divergence::Divergence>,
     /// Workspace of the fast kernel, made at its first step.
     fast: Option<FastGrid>,
 }
@@ -140,7 +140,7 @@ impl Surface {
             // lattice: stays put until reset.
             return;
         }
-        if !matches!(self.params.scheme, super::params::Scheme::Seed)
+        if !matches!(self.params.scheme, super::params::Scheme::Original)
             || self.params.substeps != super::params::Substeps::Fixed(1)
         {
             // Other schemes and substep settings take the checked step; a surface that
@@ -179,7 +179,7 @@ impl Surface {
     ///
     /// With the seed scheme and one substep the new state is bit for bit that of the plain
     /// passes ([`super::params::Kernel::Plain`]).
-    pub fn try_step(&mut self) -> Result<super::schemes::StepInfo, super::stability::Divergence> {
+    pub fn try_step(&mut self) -> Result<super::schemes::StepInfo, super::divergence::Divergence> {
         if let Some(d) = &self.divergence {
             return Err(d.clone());
         }
@@ -218,7 +218,7 @@ impl Surface {
     }
 
     /// Why the surface stopped, if a checked step diverged.
-    pub fn divergence(&self) -> Option<&super::stability::Divergence> {
+    pub fn divergence(&self) -> Option<&super::divergence::Divergence> {
         self.divergence.as_ref()
     }
 

@@ -6,14 +6,17 @@ use std::sync::Arc;
 use bevy::ecs::bundle::Bundle;
 use bevy::ecs::component::Component;
 use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::world::DeferredWorld;
 use bevy::math::Vec2;
+use bevy::reflect::Reflect;
+use bevy::reflect::std_traits::ReflectDefault;
 use bevy::transform::components::Transform;
 
+use crate::model::divergence::Divergence;
 use crate::model::fast::FastGrid;
 use crate::model::health::StopReason;
 use crate::model::schemes::SchemeWorkspace;
-use crate::model::stability::Divergence;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
@@ -33,7 +36,8 @@ use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, Su
 ///                 Transform::from_xyz(0.0, 0.0, 0.0)));
 /// # Ok(()) }
 /// ```
-#[derive(Component, Debug, Clone)]
+#[derive(Component, Reflect, Debug, Clone)]
+#[reflect(Component, Debug, from_reflect = false)]
 #[require(
     Transform,
     SurfacePoints,
@@ -46,11 +50,16 @@ use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, Su
 )]
 #[component(on_insert = rebuild_state)]
 pub struct MudSurface {
+    #[reflect(ignore)]
     pub(crate) lattice: Arc<Lattice>,
+    /// Edited in place (through reflection, say, as an inspector does), the parameters are
+    /// validated at the next tick: accepted ones apply as [`MudSurface::set_params`] would,
+    /// rejected ones are put back (with a warning naming the field).
     pub(crate) params: SimParams,
     /// Bumped by every accepted [`MudSurface::set_params`]: the systems compare it with the
     /// one they last applied, so a mutable access that changes nothing (or a rejected change)
     /// neither wakes nor restarts the surface.
+    #[reflect(ignore)]
     pub(crate) generation: u64,
 }
 
@@ -91,6 +100,12 @@ impl MudSurface {
     /// The lattice the surface was built on.
     pub fn lattice(&self) -> &Arc<Lattice> {
         &self.lattice
+    }
+
+    /// The rectangle the surface spans at rest in its entity's local XY plane
+    /// ([`Lattice::bounds`]): where to place it, and how big a collider under it should be.
+    pub fn bounds(&self) -> bevy::math::Rect {
+        self.lattice.bounds()
     }
 
     /// The parameters.
@@ -192,17 +207,21 @@ pub struct MudSurfaceBundle {
 /// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and
 /// second position buffer, the other schemes' saved state and solver). Made and resized by the
 /// plugin; nothing in it is part of the surface's state.
+#[doc(hidden)]
 #[derive(Component, Debug, Clone, Default)]
 pub struct SurfaceWorkspace {
     pub(crate) fast: Option<FastGrid>,
     pub(crate) scheme: SchemeWorkspace,
     /// State before the current plain-kernel step, to put back if it diverges.
     pub(crate) last_good: SavedState,
-    /// The surface's kinetic energy bound ([`energy_bound`](crate::model::stability::energy_bound)),
+    /// The surface's kinetic energy bound ([`energy_bound`](crate::model::health::energy_bound)),
     /// which only changes with its parameters; computed at its first full health check.
     pub(crate) energy_bound: Option<f64>,
     /// The [`MudSurface`] parameter generation last applied to the state (`None`: never).
     pub(crate) applied_generation: Option<u64>,
+    /// The parameters of that generation, to tell an edit in place (through reflection) from
+    /// no change, and to put them back when the edit is rejected.
+    pub(crate) applied_params: Option<SimParams>,
     /// `true` while a step is still under way: a quasistatic avalanche that used up its
     /// budget of relaxations goes on at the next tick, and the clock waits for it.
     pub(crate) step_unfinished: bool,
@@ -233,7 +252,8 @@ pub(crate) struct SavedState {
 /// that broke in it. Velocities are put back on the plain kernel and the other schemes; the fast
 /// kernel updates them in place and keeps no copy (that would cost about a tenth of its step), so
 /// there they are set to zero: the surface stops at rest.
-#[derive(Component, Debug, Clone, Default, PartialEq)]
+#[derive(Component, Reflect, Debug, Clone, Default, PartialEq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct SurfaceHealth {
     pub(crate) stop: Option<StopReason>,
 }
@@ -282,8 +302,9 @@ impl std::error::Error for IndexOutOfRange {}
 /// accessors, which cannot change a length: the plugin builds the arrays to fit the lattice and
 /// relies on it. A position or velocity set to NaN or infinity stops the surface at its next
 /// health check, like any divergence.
-#[derive(Component, Debug, Clone, Default)]
-pub struct SurfacePoints(PointArrays);
+#[derive(Component, Reflect, Debug, Clone, Default)]
+#[reflect(Component, Default, Debug)]
+pub struct SurfacePoints(#[reflect(ignore)] PointArrays);
 
 impl SurfacePoints {
     /// Positions x, to move points by hand (wake a sleeping surface after it:
@@ -319,11 +340,14 @@ impl SurfacePoints {
 /// can be changed through the slice accessors; a spring is broken with
 /// [`SurfaceSprings::kill`], which keeps the broken count right. Ends and lengths cannot be
 /// changed: the plugin relies on them fitting the lattice.
-#[derive(Component, Debug, Clone, Default)]
+#[derive(Component, Reflect, Debug, Clone, Default)]
+#[reflect(Component, Default, Debug)]
 pub struct SurfaceSprings {
+    #[reflect(ignore)]
     arrays: SpringArrays,
     /// Set when rest lengths were handed out mutably: the fast kernel then checks whether they
     /// are still all equal.
+    #[reflect(ignore)]
     pub(crate) rest_edited: bool,
 }
 
@@ -388,7 +412,8 @@ impl std::ops::Deref for SurfaceSprings {
 }
 
 /// A surface's own simulated clock.
-#[derive(Component, Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Component, Reflect, Debug, Clone, Copy, Default, PartialEq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct SurfaceClock {
     /// Simulated time in seconds: the sum of Δt over the steps taken.
     pub time: f64,
@@ -404,11 +429,13 @@ pub struct SurfaceClock {
 /// within [`SleepSettings::rest_tolerance`](super::SleepSettings::rest_tolerance) of its final length αL0 and the kinetic energy per
 /// point is below [`SleepSettings::kinetic_energy_per_point`](super::SleepSettings::kinetic_energy_per_point); see
 /// [`SleepSettings`](super::SleepSettings).
-#[derive(Component, Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Component, Reflect, Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct Sleeping;
 
 /// What a surface should do on the next ticks: run, pause, single-step or reset.
-#[derive(Component, Debug, Clone, Default, PartialEq)]
+#[derive(Component, Reflect, Debug, Clone, Default, PartialEq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct SurfaceControl {
     paused: bool,
     pending_steps: u32,
@@ -504,7 +531,8 @@ impl SurfaceControl {
 ///
 /// Emptied at the start of every step; the buffers keep their capacity, so steady stepping
 /// allocates nothing.
-#[derive(Component, Debug, Clone, Default)]
+#[derive(Component, Reflect, Debug, Clone, Default)]
+#[reflect(Component, Default, Debug)]
 pub struct SurfaceBreaks {
     /// Indices of the springs, in the order they broke.
     pub springs: Vec<u32>,

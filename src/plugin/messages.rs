@@ -1,14 +1,17 @@
-//! Messages the simulation sends to the game.
+//! Messages and events the simulation sends to the game.
 
 use bevy::ecs::entity::Entity;
+use bevy::ecs::event::EntityEvent;
 use bevy::ecs::message::Message;
 use bevy::math::{Vec2, Vec3};
+use bevy::reflect::Reflect;
 
 /// A spring broke: play a sound, spawn dust.
 ///
-/// Sent once per broken spring, in the [`MudcrackSystems::Finish`](super::MudcrackSystems::Finish)
+/// Sent once per broken spring, in the [`MudcrackSystems::Writeback`](super::MudcrackSystems::Writeback)
 /// set of the step in which it broke. Read it with a `MessageReader<SpringBroken>`.
-#[derive(Message, Debug, Clone, Copy, PartialEq)]
+#[derive(Message, Reflect, Debug, Clone, Copy, PartialEq)]
+#[reflect(Debug, PartialEq)]
 pub struct SpringBroken {
     /// The surface entity.
     pub surface: Entity,
@@ -19,19 +22,64 @@ pub struct SpringBroken {
     /// The same midpoint in world space, through the surface's `GlobalTransform` (which
     /// `TransformPlugin`, part of `DefaultPlugins`, keeps up to date).
     pub position: Vec3,
-    /// Simulated time of the surface, in seconds, of the state in which the spring was found
-    /// past its limit (the start of the step).
+    /// Simulated time of the surface, in seconds (the sum of its steps' Δt, not wall time), of
+    /// the state in which the spring was found past its limit (the start of the step).
+    pub time: f64,
+}
+
+/// Springs of one surface broke in one step: an entity event, triggered on the surface once
+/// per step that broke any, for observers on that entity.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_mudcrack::prelude::*;
+/// fn listen(surface: Entity, mut commands: Commands) {
+///     commands.entity(surface).observe(|cracks: On<CracksFormed>| {
+///         info!("{} springs broke at t = {} s", cracks.springs.len(), cracks.time);
+///     });
+/// }
+/// ```
+#[derive(EntityEvent, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Debug, PartialEq)]
+pub struct CracksFormed {
+    /// The surface entity.
+    #[event_target]
+    pub surface: Entity,
+    /// The springs that broke, in the order they broke.
+    pub springs: Vec<u32>,
+    /// Midpoint of each of them when it broke, in the surface's local XY plane.
+    pub local_positions: Vec<Vec2>,
+    /// Simulated time of the surface at the start of the step, in seconds.
     pub time: f64,
 }
 
 /// A surface was stopped because its state diverged, or because its next step was certainly
 /// unstable and was refused. Its [`SurfaceHealth`](super::SurfaceHealth) holds the details;
 /// the surface keeps its last good state until reset or given new parameters.
-#[derive(Message, Debug, Clone, PartialEq)]
+#[derive(Message, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Debug, PartialEq)]
 pub struct SurfaceDiverged {
     /// The surface entity.
     pub surface: Entity,
     /// The cause and what to change, e.g. "the step is unstable: Δt 0.05 is 6.1× the stable
     /// step 0.00825 for k_max = 1e4, m = 1: use substeps auto or Δt ≤ 0.00743".
     pub reason: String,
+}
+
+/// A surface dried out and came to rest, and fell asleep (it got
+/// [`Sleeping`](super::Sleeping)): it costs nothing until something wakes it.
+#[derive(Message, Reflect, Debug, Clone, Copy, PartialEq, Eq)]
+#[reflect(Debug, PartialEq)]
+pub struct SurfaceSettled {
+    /// The surface entity.
+    pub surface: Entity,
+}
+
+/// A sleeping surface woke (new parameters, a control request, or sleep turned off); it steps
+/// again from the next tick.
+#[derive(Message, Reflect, Debug, Clone, Copy, PartialEq, Eq)]
+#[reflect(Debug, PartialEq)]
+pub struct SurfaceWoke {
+    /// The surface entity.
+    pub surface: Entity,
 }

@@ -4,70 +4,68 @@
 //! The model lives in [`crate::model`]; this module only stores it in components of one entity
 //! per surface and runs its passes in a fixed-timestep schedule.
 
+mod budget;
 mod components;
+mod diagnostics;
+mod kernel;
 mod messages;
+mod prepare;
 mod sets;
-mod systems;
+mod sleep;
+mod step;
+mod totals;
+mod writeback;
 
-use bevy::app::{App, First, FixedUpdate, Plugin};
+use std::time::Duration;
+
+use bevy::app::{App, FixedUpdate, Plugin};
 use bevy::ecs::intern::Interned;
+use bevy::ecs::reflect::ReflectResource;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
+use bevy::ecs::system::ParamSet;
 use bevy::log::warn;
+use bevy::reflect::Reflect;
 use bevy::tasks::ComputeTaskPool;
 
 use crate::model::fast::SpinningThreads;
-use std::time::Duration;
 
+pub(crate) use budget::BudgetTracker;
+pub use budget::StepBudget;
+#[allow(deprecated)]
+pub use components::MudSurfaceBundle;
 pub use components::{
-    IndexOutOfRange, MudSurface, MudSurfaceBundle, Sleeping, SurfaceBreaks, SurfaceClock,
-    SurfaceControl, SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
+    SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
-pub use messages::{SpringBroken, SurfaceDiverged};
+pub use diagnostics::MudDiagnosticsPlugin;
+pub use kernel::PARALLEL_SPRINGS;
+#[doc(hidden)]
+pub use kernel::TaskPoolExecutor;
+pub use messages::{CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceWoke};
 pub use sets::MudcrackSystems;
-pub use systems::{PARALLEL_SPRINGS, StepBudget, TaskPoolExecutor};
-
-/// When settled surfaces fall asleep (see [`Sleeping`]). A resource; change it at any time.
-#[derive(Resource, Debug, Clone, PartialEq)]
-pub struct SleepSettings {
-    /// `false`: surfaces never sleep.
-    pub enabled: bool,
-    /// Largest `|L − αL0| / L0` over the springs for a surface to count as dried out.
-    pub rest_tolerance: f32,
-    /// Largest kinetic energy per point (in model units, ½·m·|v|²) for a surface to count as
-    /// at rest.
-    pub kinetic_energy_per_point: f64,
-    /// Steps between two checks of a surface (the check reads every spring and point once).
-    pub check_every: u64,
-}
-
-impl Default for SleepSettings {
-    fn default() -> Self {
-        Self {
-            enabled: true,
-            rest_tolerance: 1e-5,
-            kinetic_energy_per_point: 1e-12,
-            check_every: 32,
-        }
-    }
-}
+pub use sleep::SleepSettings;
+pub use totals::SimulationTotals;
 
 /// Which threads share the rows of a large surface (one of at least [`PARALLEL_SPRINGS`]
 /// springs on the fast kernel) between them. Results are bit-identical either way.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Set it with [`MudcrackPlugin::with_band_threads`]; the plugin also keeps the choice it made
+/// as a resource (with the thread count it got), which [`BandThreads::threads`] reads.
+#[derive(Resource, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Resource, Debug, PartialEq)]
 pub enum BandThreads {
     /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, and waking one takes
     /// tens of microseconds, so this pays for surfaces whose step takes well over that (about
     /// 1000×1000), and costs nothing when the simulation is idle.
     ComputePool,
-    /// `threads` threads of the plugin's own ([`SpinningThreads`]): the system's thread and
-    /// `threads − 1` helpers that, after each job, spin for `spin` before they sleep. Steps that
-    /// follow each other within `spin` (a headless run, several fixed steps in one frame) hand
-    /// a band over within a microsecond, which makes even a 200×200 surface faster on two
-    /// threads than on one; each helper burns up to `spin` of CPU time after each step. Every
-    /// thread takes bands until none are left, so a helper that is late (asleep, or off its
-    /// core while another process holds it) leaves its band to the system's thread, and one that
-    /// keeps being late is left out (asleep) for a while.
+    /// `threads` threads of the plugin's own: the system's thread and `threads − 1` helpers
+    /// that, after each job, spin for `spin` before they sleep. Steps that follow each other
+    /// within `spin` (a headless run, several fixed steps in one frame) hand a band over within
+    /// a microsecond; each helper burns up to `spin` of CPU time after each step. Every thread
+    /// takes bands until none are left, so a helper that is late (asleep, or off its core while
+    /// another process holds it) leaves its band to the system's thread, and one that keeps
+    /// being late is left out (asleep) for a while.
     Spinning {
         /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
         /// when the plugin is added.
@@ -85,18 +83,32 @@ impl BandThreads {
             spin: Duration::from_millis(2),
         }
     }
+
+    /// Threads a large surface's rows are split across: those of Bevy's compute pool (1 before
+    /// it exists), or the spinning threads'.
+    pub fn threads(&self) -> usize {
+        match self {
+            Self::ComputePool => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
+            Self::Spinning { threads, .. } => *threads,
+        }
+    }
 }
 
 /// The plugin's spinning threads, when [`MudcrackPlugin::band_threads`] asks for them.
 #[derive(Resource, Debug)]
-pub struct BandWorkers(pub SpinningThreads);
+pub(crate) struct BandWorkers(pub SpinningThreads);
+
+/// The schedule [`MudcrackPlugin`] runs in, for plugins that place systems beside it.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MudcrackSchedule(pub Interned<dyn ScheduleLabel>);
 
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///
 /// Works under `MinimalPlugins` (no window, no renderer). By default the systems run in
 /// [`FixedUpdate`], so a surface advances one step of its own Δt per tick of Bevy's fixed clock
-/// (64 Hz unless changed) whatever the frame rate. The passes run in the public
-/// [`MudcrackSystems`] sets, in order, so a game can place its own systems between them.
+/// (64 Hz unless changed) whatever the frame rate. Each tick runs three systems, one per
+/// [`MudcrackSystems`] set (prepare, step, writeback), chained without sync points, so a game
+/// can place its own systems between them.
 #[derive(Debug, Clone)]
 pub struct MudcrackPlugin {
     /// The schedule the simulation runs in (default [`FixedUpdate`]).
@@ -143,63 +155,122 @@ impl MudcrackPlugin {
             ..self
         }
     }
+
+    /// Starts the spinning threads asked for, if any; the band threads in use.
+    fn start_band_threads(&self, app: &mut App) -> BandThreads {
+        let BandThreads::Spinning { threads, spin } = self.band_threads else {
+            return BandThreads::ComputePool;
+        };
+        let threads = match threads {
+            0 => BandThreads::ComputePool.threads(),
+            n => n,
+        };
+        match SpinningThreads::new(threads, spin) {
+            Ok(workers) => {
+                app.insert_resource(BandWorkers(workers));
+                BandThreads::Spinning { threads, spin }
+            }
+            Err(e) => {
+                warn!("mudcrack: no spinning band threads ({e}); using the compute pool");
+                BandThreads::ComputePool
+            }
+        }
+    }
 }
 
 impl Plugin for MudcrackPlugin {
     fn build(&self, app: &mut App) {
-        if let BandThreads::Spinning { threads, spin } = self.band_threads {
-            let threads = match threads {
-                0 => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
-                n => n,
-            };
-            match SpinningThreads::new(threads, spin) {
-                Ok(workers) => {
-                    app.insert_resource(BandWorkers(workers));
-                }
-                Err(e) => warn!("mudcrack: no spinning band threads ({e}); using the compute pool"),
-            }
-        }
+        let band_threads = self.start_band_threads(app);
+        register_types(app);
         app.add_message::<SpringBroken>()
             .add_message::<SurfaceDiverged>()
+            .add_message::<SurfaceSettled>()
+            .add_message::<SurfaceWoke>()
+            .insert_resource(band_threads)
+            .insert_resource(MudcrackSchedule(self.schedule))
             .init_resource::<SleepSettings>()
+            .init_resource::<SimulationTotals>()
             .insert_resource(StepBudget {
                 max_time_per_frame: self.max_time_per_frame,
             })
-            .init_resource::<systems::BudgetTracker>()
-            .add_systems(First, systems::start_frame_budget);
+            .init_resource::<BudgetTracker>();
         app.configure_sets(
             self.schedule,
             (
                 MudcrackSystems::Prepare,
-                MudcrackSystems::Forces,
-                MudcrackSystems::Shrink,
-                MudcrackSystems::Integrate,
-                MudcrackSystems::Finish,
+                MudcrackSystems::Step,
+                MudcrackSystems::Writeback,
             )
-                .chain(),
+                .chain_ignore_deferred(),
         );
-        app.add_systems(
+        #[allow(deprecated)]
+        app.configure_sets(
             self.schedule,
             (
                 (
-                    systems::repair_surfaces,
-                    systems::wake_surfaces,
-                    systems::prepare_step,
+                    MudcrackSystems::Forces,
+                    MudcrackSystems::Shrink,
+                    MudcrackSystems::Integrate,
                 )
                     .chain()
-                    .in_set(MudcrackSystems::Prepare),
-                systems::accumulate_forces.in_set(MudcrackSystems::Forces),
-                systems::shrink_rest_lengths.in_set(MudcrackSystems::Shrink),
-                systems::integrate.in_set(MudcrackSystems::Integrate),
-                (
-                    systems::check_health,
-                    systems::finish_step,
-                    systems::fall_asleep,
-                    systems::spend_budget,
-                )
-                    .chain()
-                    .in_set(MudcrackSystems::Finish),
+                    .after(MudcrackSystems::Step)
+                    .before(MudcrackSystems::Writeback),
+                MudcrackSystems::Finish.in_set(MudcrackSystems::Writeback),
             ),
         );
+        if std::env::var_os("MUDCRACK_SEPARATE_STAGES").is_some() {
+            app.add_systems(
+                self.schedule,
+                (
+                    prepare_stage.in_set(MudcrackSystems::Prepare),
+                    step_stage.in_set(MudcrackSystems::Step),
+                    writeback_stage.in_set(MudcrackSystems::Writeback),
+                )
+                    .chain_ignore_deferred(),
+            );
+        } else {
+            app.add_systems(self.schedule, simulate.in_set(MudcrackSystems::Step));
+        }
     }
+}
+
+fn prepare_stage(mut stage: prepare::Prepare) {
+    stage.run();
+}
+fn step_stage(mut stage: step::Step) {
+    stage.run();
+}
+fn writeback_stage(mut stage: writeback::Writeback) {
+    stage.run();
+}
+
+/// One tick of the simulation, in one system: the three stages in order. A system that only
+/// reads or writes surface components and the plugin's resources, so the game's systems that
+/// touch neither run beside it; its commands (waking, rebuilding, falling asleep, the
+/// [`CracksFormed`] events) take effect at the end of the schedule.
+fn simulate(mut stages: ParamSet<(prepare::Prepare, step::Step, writeback::Writeback)>) {
+    stages.p0().run();
+    stages.p1().run();
+    stages.p2().run();
+}
+
+/// Registers every reflected type of the plugin, so scenes, inspectors and the remote protocol
+/// see them.
+fn register_types(app: &mut App) {
+    app.register_type::<MudSurface>()
+        .register_type::<SurfaceClock>()
+        .register_type::<SurfaceControl>()
+        .register_type::<SurfaceHealth>()
+        .register_type::<SurfaceBreaks>()
+        .register_type::<Sleeping>()
+        .register_type::<SleepSettings>()
+        .register_type::<StepBudget>()
+        .register_type::<SimulationTotals>()
+        .register_type::<BandThreads>()
+        .register_type::<SpringBroken>()
+        .register_type::<CracksFormed>()
+        .register_type::<SurfaceDiverged>()
+        .register_type::<SurfaceSettled>()
+        .register_type::<SurfaceWoke>()
+        .register_type::<crate::model::SimParams>();
 }

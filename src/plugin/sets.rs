@@ -1,25 +1,59 @@
-//! The system sets of one simulation step.
+//! The system sets of one simulation tick.
 
 use bevy::ecs::schedule::SystemSet;
 
-/// The passes of one step, configured to run in this order in the plugin's schedule.
+/// Where a game's systems go around the simulation, configured to run in this order in the
+/// plugin's schedule.
 ///
-/// Order a game system around them with `.before(...)`, `.after(...)` or `.in_set(...)`.
+/// The simulation itself is one system in [`Step`](Self::Step): handing a system to another
+/// thread costs a wake-up, so the stages of a tick (requests, the step, the messages) run fused.
+/// [`Prepare`](Self::Prepare) and [`Writeback`](Self::Writeback) are for the game's systems:
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_mudcrack::prelude::*;
+/// # fn steer() {}
+/// # fn react() {}
+/// # let mut app = App::new();
+/// app.add_systems(FixedUpdate, (
+///     steer.in_set(MudcrackSystems::Prepare),   // its requests apply this tick
+///     react.in_set(MudcrackSystems::Writeback), // sees this tick's state and messages
+/// ));
+/// ```
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MudcrackSystems {
-    /// Applies resets, parameter changes, pause and single-step requests, and decides which
-    /// surfaces step this tick.
+    /// Before the tick: pause, single-step and reset requests, parameter changes and edits of
+    /// the state arrays made here apply this tick.
     Prepare,
-    /// Spring forces; springs past their breaking strain die here. Surfaces on the fast kernel
-    /// and on the schemes other than the seed scheme take their whole step here (forces,
-    /// shrink and integration, fused), so only plain-kernel surfaces have forces in
-    /// `SurfacePoints::forces` between this set and [`MudcrackSystems::Integrate`].
+    /// The tick itself: requests are applied, sleepers woken, every surface that steps takes
+    /// its whole step (whatever its kernel and scheme, a step that diverged taken back), its
+    /// clock advances, and the messages and events of the step are sent (a
+    /// [`SpringBroken`](super::SpringBroken) per broken spring, a
+    /// [`CracksFormed`](super::CracksFormed) per surface that cracked, and the stop, sleep and
+    /// wake messages).
+    Step,
+    /// After the tick: the new state, clocks and this tick's messages are there to read.
+    Writeback,
+    /// Empty since 0.2: the passes run fused in [`Step`](Self::Step). Kept for one release,
+    /// between `Step` and `Writeback`, so systems ordered around it still build.
+    #[deprecated(
+        since = "0.2.0",
+        note = "the passes run fused in `MudcrackSystems::Step`"
+    )]
     Forces,
-    /// Rest lengths of plain-kernel surfaces shrink towards α·L0.
+    /// Empty since 0.2; see [`Forces`](Self::Forces).
+    #[deprecated(
+        since = "0.2.0",
+        note = "the passes run fused in `MudcrackSystems::Step`"
+    )]
     Shrink,
-    /// Free points of plain-kernel surfaces move; forces are cleared.
+    /// Empty since 0.2; see [`Forces`](Self::Forces).
+    #[deprecated(
+        since = "0.2.0",
+        note = "the passes run fused in `MudcrackSystems::Step`"
+    )]
     Integrate,
-    /// Advances each surface's clock and sends a [`SpringBroken`](super::SpringBroken)
-    /// message per spring that broke.
+    /// The old name of [`Writeback`](Self::Writeback), which it contains.
+    #[deprecated(since = "0.2.0", note = "renamed `MudcrackSystems::Writeback`")]
     Finish,
 }

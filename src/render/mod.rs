@@ -39,9 +39,12 @@ use bevy::camera::visibility::{NoFrustumCulling, Visibility};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
+use bevy::ecs::reflect::ReflectComponent;
 use bevy::math::Vec4;
 use bevy::mesh::{Mesh, Mesh3d};
 use bevy::pbr::{MaterialPlugin, MeshMaterial3d};
+use bevy::reflect::Reflect;
+use bevy::reflect::std_traits::ReflectDefault;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::renderer::RenderQueue;
 use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
@@ -50,6 +53,7 @@ use bevy::transform::components::Transform;
 
 pub use material::MudMaterial;
 use material::MudUniform;
+#[allow(deprecated)]
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
 
 use crate::model::health::check_shapes;
@@ -67,7 +71,9 @@ pub struct MudRenderPlugin;
 impl Plugin for MudRenderPlugin {
     fn build(&self, app: &mut App) {
         embedded_asset!(app, "mud.wgsl");
-        app.add_plugins(MaterialPlugin::<MudMaterial>::default());
+        app.register_type::<MudLayers>()
+            .register_type::<MudStyle>()
+            .add_plugins(MaterialPlugin::<MudMaterial>::default());
         app.add_systems(
             PostUpdate,
             (attach_render_state, sync_layers, sync_style)
@@ -87,7 +93,8 @@ pub struct MudRenderSystems;
 
 /// Which layers of a surface are drawn. A layer that is off is hidden (not extracted, not
 /// drawn) and its per-frame data is not uploaded.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Component, Reflect, Debug, Clone, Copy, PartialEq, Eq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct MudLayers {
     /// The mud: live triangles over the crack floor.
     pub mud: bool,
@@ -110,7 +117,8 @@ impl Default for MudLayers {
 
 /// How a surface looks. Optional: surfaces without one use [`MudStyle::default`]. Changes apply
 /// on the next frame.
-#[derive(Component, Debug, Clone, Copy, PartialEq)]
+#[derive(Component, Reflect, Debug, Clone, Copy, PartialEq)]
+#[reflect(Component, Default, Debug, PartialEq)]
 pub struct MudStyle {
     /// Base colour of the dried mud.
     pub mud_color: Color,

@@ -1,4 +1,6 @@
-//! Frame and simulation timings for panels and logs.
+//! Frame and simulation timings for panels and logs: deprecated since 0.2 in favour of
+//! [`MudDiagnosticsPlugin`](crate::MudDiagnosticsPlugin), kept for one release.
+#![allow(deprecated)]
 
 use std::time::{Duration, Instant};
 
@@ -14,6 +16,10 @@ use crate::plugin::{MudSurface, MudcrackSystems, SurfaceClock, SurfaceSprings};
 ///
 /// `schedule` must be the schedule [`MudcrackPlugin`](crate::MudcrackPlugin) runs in
 /// (default `FixedUpdate`).
+#[deprecated(
+    since = "0.2.0",
+    note = "use `MudDiagnosticsPlugin` and Bevy's `DiagnosticsStore`"
+)]
 #[derive(Debug, Clone)]
 pub struct MudStatsPlugin {
     /// The simulation's schedule.
@@ -36,7 +42,7 @@ impl Plugin for MudStatsPlugin {
                 self.schedule,
                 (
                     start_timer.before(MudcrackSystems::Prepare),
-                    stop_timer.after(MudcrackSystems::Finish),
+                    stop_timer.after(MudcrackSystems::Writeback),
                 ),
             )
             .add_systems(First, end_frame);
@@ -44,6 +50,10 @@ impl Plugin for MudStatsPlugin {
 }
 
 /// Timings of the last frames, smoothed over about half a second.
+#[deprecated(
+    since = "0.2.0",
+    note = "use `MudDiagnosticsPlugin` and Bevy's `DiagnosticsStore`"
+)]
 #[derive(Resource, Debug, Clone, Default)]
 pub struct MudFrameStats {
     /// Frames since the app started.
@@ -77,6 +87,10 @@ impl MudFrameStats {
 
 /// Per-surface rates, smoothed like [`MudFrameStats`]; added to every surface by
 /// [`MudStatsPlugin`].
+#[deprecated(
+    since = "0.2.0",
+    note = "use `MudDiagnosticsPlugin` and Bevy's `DiagnosticsStore`"
+)]
 #[derive(Component, Debug, Clone, Copy, Default)]
 pub struct SurfaceStats {
     /// Simulation steps per wall-clock second.

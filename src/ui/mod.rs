@@ -2,19 +2,29 @@
 //!
 //! [`MudcrackUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters, the
 //! time-stepping scheme, substeps and kernel, and the seed (applied through
-//! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), play/pause, single step and reset buttons, the [`MudLayers`] toggles, and live
-//! statistics from [`MudStatsPlugin`].
+//! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), play/pause,
+//! single step and reset buttons, the [`MudLayers`] toggles, and live figures from the
+//! [`MudDiagnosticsPlugin`] diagnostics.
 
 use bevy::app::{App, Plugin};
 use bevy::ecs::prelude::*;
 use bevy::ecs::query::QueryData;
+use bevy::ecs::reflect::ReflectComponent;
+use bevy::reflect::Reflect;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 
 use crate::model::{Kernel, Scheme, SimParams, Substeps, ValueRange};
-use crate::plugin::{MudSurface, SurfaceClock, SurfaceControl, SurfaceSprings};
-use crate::render::{MudFrameStats, MudLayers, MudStatsPlugin, SurfaceStats};
+use bevy::diagnostic::{
+    DiagnosticPath, DiagnosticsPlugin, DiagnosticsStore, FrameTimeDiagnosticsPlugin,
+};
 
-/// Adds the panel (and [`EguiPlugin`] and [`MudStatsPlugin`] if the app lacks them).
+use crate::plugin::{
+    MudDiagnosticsPlugin, MudSurface, SurfaceClock, SurfaceControl, SurfaceHealth, SurfaceSprings,
+};
+use crate::render::MudLayers;
+
+/// Adds the panel, and what it reads if the app lacks it: [`EguiPlugin`], Bevy's
+/// `DiagnosticsPlugin` and `FrameTimeDiagnosticsPlugin`, and [`MudDiagnosticsPlugin`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MudcrackUiPlugin;
 
@@ -23,15 +33,23 @@ impl Plugin for MudcrackUiPlugin {
         if !app.is_plugin_added::<EguiPlugin>() {
             app.add_plugins(EguiPlugin::default());
         }
-        if !app.is_plugin_added::<MudStatsPlugin>() {
-            app.add_plugins(MudStatsPlugin::default());
+        if !app.is_plugin_added::<DiagnosticsPlugin>() {
+            app.add_plugins(DiagnosticsPlugin);
         }
-        app.add_systems(EguiPrimaryContextPass, panel);
+        if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
+            app.add_plugins(FrameTimeDiagnosticsPlugin::default());
+        }
+        if !app.is_plugin_added::<MudDiagnosticsPlugin>() {
+            app.add_plugins(MudDiagnosticsPlugin);
+        }
+        app.register_type::<MudSurfaceLabel>()
+            .add_systems(EguiPrimaryContextPass, panel);
     }
 }
 
 /// A label for the panel; give a surface one to name it there.
-#[derive(Component, Debug, Clone, PartialEq, Eq)]
+#[derive(Component, Reflect, Debug, Clone, PartialEq, Eq)]
+#[reflect(Component, Debug, PartialEq)]
 pub struct MudSurfaceLabel(pub String);
 
 #[derive(QueryData)]
@@ -43,7 +61,7 @@ struct PanelSurface {
     clock: &'static SurfaceClock,
     springs: &'static SurfaceSprings,
     layers: Option<&'static mut MudLayers>,
-    stats: Option<&'static SurfaceStats>,
+    health: &'static SurfaceHealth,
     label: Option<&'static MudSurfaceLabel>,
 }
 
@@ -91,7 +109,7 @@ fn params_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
 fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
     let mut changed = false;
     let name = match p.scheme {
-        Scheme::Seed => "seed (as specified)",
+        Scheme::Original => "seed (as specified)",
         Scheme::Exact { .. } => "exact shrink, damping per second",
         Scheme::Quasistatic { .. } => "quasistatic",
     };
@@ -101,7 +119,7 @@ fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
             .selected_text(name)
             .show_ui(ui, |ui| {
                 let options = [
-                    (Scheme::Seed, "seed (as specified)"),
+                    (Scheme::Original, "seed (as specified)"),
                     (
                         Scheme::Exact {
                             damping_per_second: 0.25,
@@ -120,7 +138,7 @@ fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
             });
     });
     match &mut p.scheme {
-        Scheme::Seed => {}
+        Scheme::Original => {}
         Scheme::Exact { damping_per_second } => {
             changed |= ui
                 .add(
@@ -171,7 +189,7 @@ fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
 fn panel(
     mut contexts: EguiContexts,
     mut surfaces: Query<PanelSurface>,
-    frame: Option<Res<MudFrameStats>>,
+    diagnostics: Res<DiagnosticsStore>,
     mut errors: Local<Vec<(Entity, String)>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
@@ -181,12 +199,16 @@ fn panel(
         .default_height(640.0)
         .vscroll(true)
         .show(ctx, |ui| {
-            if let Some(f) = &frame {
-                ui.label(format!(
-                    "{:.0} fps   frame {:.1} ms   simulation {:.2} ms/frame",
-                    f.fps, f.frame_ms, f.sim_ms_per_frame
-                ));
-            }
+            let smoothed = |path: &DiagnosticPath| {
+                diagnostics.get(path).and_then(|d| d.smoothed()).unwrap_or(0.0)
+            };
+            ui.label(format!(
+                "{:.0} fps   simulation {:.2} ms per frame\n{:.0} steps/s   {:.2} M spring updates/s",
+                smoothed(&FrameTimeDiagnosticsPlugin::FPS),
+                smoothed(&MudDiagnosticsPlugin::SIMULATION_TIME_PER_FRAME),
+                smoothed(&MudDiagnosticsPlugin::STEPS_PER_SECOND),
+                smoothed(&MudDiagnosticsPlugin::SPRING_UPDATES_PER_SECOND) / 1e6,
+            ));
             ui.horizontal(|ui| {
                 if ui.button("Pause all").clicked() {
                     surfaces.iter_mut().for_each(|mut s| s.control.pause());
@@ -198,7 +220,6 @@ fn panel(
                     surfaces.iter_mut().for_each(|mut s| s.control.reset());
                 }
             });
-            ui.label("Keys in the example: space pauses, R resets.");
             for (n, mut s) in surfaces.iter_mut().enumerate() {
                 let title = match s.label {
                     Some(l) => l.0.clone(),
@@ -253,12 +274,11 @@ fn surface_ui(
         springs.len(),
         springs.broken
     ));
-    if let Some(st) = s.stats {
-        ui.label(format!(
-            "{:.0} steps/s, {:.2} M spring updates/s",
-            st.steps_per_second,
-            st.spring_updates_per_second / 1e6
-        ));
+    if let Some(reason) = s.health.reason() {
+        ui.colored_label(
+            egui::Color32::LIGHT_RED,
+            format!("stopped: {reason}\nReset it or change a parameter to run it again."),
+        );
     }
     ui.separator();
     let mut params = s.surface.params().clone();

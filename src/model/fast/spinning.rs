@@ -1,11 +1,10 @@
 //! [`SpinningThreads`]: a [`BandExecutor`] with threads of its own that wait for work by
 //! spinning for a short while before they sleep.
 //!
-//! A fast step of a 200×200 surface takes about a tenth of a millisecond. Thread pools that put
-//! idle threads to sleep (Bevy's, and most others) wake one with a system call, and the woken
-//! thread takes tens of microseconds to run (more in a virtual machine), so splitting such a
-//! step across threads costs more than it saves. Threads that are still spinning when the next
-//! step comes take its band within a microsecond. They spin for a bounded time after each job
+//! Thread pools that put idle threads to sleep (Bevy's, and most others) wake one with a system
+//! call, and the woken thread takes tens of microseconds to run, so splitting a step of a tenth
+//! of a millisecond across threads costs more than it saves. Threads that are still spinning
+//! when the next step comes take its band at once. They spin for a bounded time after each job
 //! (the `spin` duration), then sleep until the next one, so an idle simulation costs at most
 //! that much CPU time per step.
 //!

@@ -5,7 +5,7 @@
 //! [`Substeps`](crate::model::Substeps) the
 //! parameters name:
 //!
-//! - [`Scheme::Seed`]: the model's own step ([`step`]'s three passes). With
+//! - [`Scheme::Original`]: the model's own step ([`step`]'s three passes). With
 //!   `n` substeps each pass runs with Δt/n and damping μ^(1/n) per substep, so the damping over
 //!   a full step stays μ. With one substep it is bit for bit the same as `Surface::step`.
 //! - [`Scheme::Exact`]: the same force and integration passes with μ = e^(−γh) per substep of
@@ -29,10 +29,11 @@ pub mod quasistatic;
 
 use bevy::math::Vec2;
 
+use super::divergence::{self, Divergence};
+use super::health::{self, check_state_with_bound};
 use super::params::{Scheme, SimParams};
 use super::stability::{
-    self, Divergence, POWER_ITERATIONS, PowerScratch, StableStep, check_state_with_bound,
-    substep_damping, substeps_of,
+    self, POWER_ITERATIONS, PowerScratch, StableStep, substep_damping, substeps_of,
 };
 use super::state::{PointArrays, SpringArrays};
 use super::step;
@@ -165,7 +166,7 @@ impl SchemeWorkspace {
         match self.bound {
             Some((len, b)) if len == springs.len() && self.bound_age < REFRESH_STEPS => b,
             _ => {
-                let b = stability::energy_bound(springs);
+                let b = health::energy_bound(springs);
                 self.bound = Some((springs.len(), b));
                 self.bound_age = 0;
                 b
@@ -218,7 +219,7 @@ pub fn advance(
     let stable = (!quasistatic).then(|| workspace.stable_step(points, springs, params));
     let n = match &stable {
         // Refuse a step that is certainly unstable before it is taken.
-        Some(stable) => stability::check_step(params, stable)?,
+        Some(stable) => divergence::check_step(params, stable)?,
         None => substeps_of(params, None),
     };
     let mut info = StepInfo {
@@ -229,7 +230,7 @@ pub fn advance(
         ..StepInfo::default()
     };
     match params.scheme {
-        Scheme::Seed => {
+        Scheme::Original => {
             if n == 1 {
                 step::accumulate_forces(points, springs, broken);
                 step::shrink_rest_lengths(springs, params);
@@ -288,11 +289,11 @@ pub fn seed_step_checked(
     workspace: &mut SchemeWorkspace,
     broken: &mut Vec<u32>,
 ) -> Result<StepInfo, Divergence> {
-    if matches!(params.scheme, Scheme::Seed) {
+    if matches!(params.scheme, Scheme::Original) {
         advance(points, springs, params, workspace, broken)
     } else {
         let seed = SimParams {
-            scheme: Scheme::Seed,
+            scheme: Scheme::Original,
             ..params.clone()
         };
         advance(points, springs, &seed, workspace, broken)

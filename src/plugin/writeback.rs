@@ -1,0 +1,142 @@
+//! The last stage of a tick: clocks advance, the game hears what happened, settled surfaces fall
+//! asleep.
+
+use bevy::ecs::change_detection::{DetectChanges, Ref};
+use bevy::ecs::entity::Entity;
+use bevy::ecs::message::MessageWriter;
+use bevy::ecs::name::Name;
+use bevy::ecs::query::Without;
+use bevy::ecs::system::{Commands, Query, Res, ResMut, SystemParam};
+use bevy::log::warn;
+use bevy::math::Vec3;
+use bevy::transform::components::GlobalTransform;
+
+use super::budget::BudgetTracker;
+use super::components::{
+    MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
+    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+};
+use super::messages::{CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled};
+use super::sleep::SleepSettings;
+use super::totals::SimulationTotals;
+
+/// What the writeback reads and writes of each awake surface.
+type WritebackData = (
+    Entity,
+    Option<&'static Name>,
+    &'static MudSurface,
+    &'static SurfaceControl,
+    &'static SurfaceBreaks,
+    &'static SurfaceWorkspace,
+    Ref<'static, SurfaceHealth>,
+    &'static mut SurfaceClock,
+    &'static SurfacePoints,
+    &'static SurfaceSprings,
+    Option<&'static GlobalTransform>,
+);
+
+/// The messages the writeback sends.
+#[derive(SystemParam)]
+pub(crate) struct Outbox<'w> {
+    broken: MessageWriter<'w, SpringBroken>,
+    diverged: MessageWriter<'w, SurfaceDiverged>,
+    settled: MessageWriter<'w, SurfaceSettled>,
+}
+
+/// What the stage reads and writes.
+#[derive(SystemParam)]
+pub(crate) struct Writeback<'w, 's> {
+    surfaces: Query<'w, 's, WritebackData, Without<Sleeping>>,
+    settings: Res<'w, SleepSettings>,
+    outbox: Outbox<'w>,
+    tracker: ResMut<'w, BudgetTracker>,
+    totals: ResMut<'w, SimulationTotals>,
+    commands: Commands<'w, 's>,
+}
+
+impl Writeback<'_, '_> {
+    /// The whole stage: per surface that stepped, a [`SpringBroken`] message per broken spring
+    /// and one [`CracksFormed`] event, its clock advanced (unless its step goes on next tick);
+    /// per surface stopped this tick, a warning and a [`SurfaceDiverged`] message; settled
+    /// surfaces put to sleep (checked every [`SleepSettings::check_every`] steps) with a
+    /// [`SurfaceSettled`] message. Then the tick's time is added to the frame's budget and to
+    /// the [`SimulationTotals`].
+    pub(crate) fn run(&mut self) {
+        let every = self.settings.check_every.max(1);
+        let Self {
+            surfaces,
+            settings,
+            outbox,
+            tracker,
+            totals,
+            commands,
+        } = self;
+        for item in surfaces.iter_mut() {
+            let (
+                entity,
+                name,
+                surface,
+                control,
+                breaks,
+                workspace,
+                health,
+                mut clock,
+                points,
+                springs,
+                transform,
+            ) = item;
+            if health.is_changed()
+                && let Some(reason) = health.reason()
+            {
+                let label = name.map_or_else(|| format!("{entity}"), |n| format!("{n} ({entity})"));
+                warn!("mud surface {label} stopped: {reason}");
+                outbox.diverged.write(SurfaceDiverged {
+                    surface: entity,
+                    reason: reason.to_string(),
+                });
+            }
+            if !control.stepping || health.is_stopped() {
+                continue;
+            }
+            let time = clock.time;
+            if !breaks.springs.is_empty() {
+                let to_world = transform.copied().unwrap_or_default();
+                let world =
+                    |p: bevy::math::Vec2| to_world.transform_point(Vec3::new(p.x, p.y, 0.0));
+                outbox
+                    .broken
+                    .write_batch(breaks.springs.iter().zip(&breaks.midpoints).map(
+                        |(&spring, &local_position)| SpringBroken {
+                            surface: entity,
+                            spring,
+                            local_position,
+                            position: world(local_position),
+                            time,
+                        },
+                    ));
+                commands.trigger(CracksFormed {
+                    surface: entity,
+                    springs: breaks.springs.clone(),
+                    local_positions: breaks.midpoints.clone(),
+                    time,
+                });
+            }
+            if !workspace.step_unfinished {
+                clock.steps += 1;
+                clock.time += surface.params.dt as f64;
+                totals.steps += 1;
+                totals.spring_updates += springs.live() as u64;
+            }
+            if settings.enabled
+                && !workspace.step_unfinished
+                && clock.steps % every == 0
+                && settings.is_settled(points, springs)
+            {
+                // The entity may be despawned by a command queued before this one.
+                commands.entity(entity).try_insert(Sleeping);
+                outbox.settled.write(SurfaceSettled { surface: entity });
+            }
+        }
+        totals.busy += tracker.spend();
+    }
+}
