@@ -12,6 +12,10 @@ const KIND_SPRING: u32 = 1;
 const KIND_POINT: u32 = 2;
 const KIND_FLOOR: u32 = 3;
 
+/// Bytes of one vertex of every layer's mesh: a position (3 × f32) and two `Uint32x4`
+/// attributes.
+pub(crate) const VERTEX_BYTES: u64 = 12 + 16 + 16;
+
 /// The lattice spacing: the mean initial length of (up to) the first 64 springs.
 pub(crate) fn spacing(lattice: &Lattice) -> f32 {
     let p = lattice.positions();
@@ -62,7 +66,7 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
             }
         }
     }
-    let n = tris.len() * 3 + 6 * lattice.grid_size().map_or(tris.len(), |(_, h)| h);
+    let n = mud_vertex_count(lattice);
     let (mut pos, mut a, mut b) = (
         Vec::with_capacity(n),
         Vec::with_capacity(n),
@@ -112,9 +116,17 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     build(pos, a, b)
 }
 
-/// For a grid lattice laid out row by row (point `r·w + c`, every row at one height), the four
-/// corners of each band between rows `r` and `r + 1`; `None` for other lattices.
-fn grid_bands(lattice: &Lattice) -> Option<Vec<[u32; 4]>> {
+/// Vertices of [`mud_mesh`]: three per triangle, and the floor's (six per band between rows on
+/// a grid, else three per triangle).
+pub(crate) fn mud_vertex_count(lattice: &Lattice) -> usize {
+    let tris = lattice.triangles().len();
+    let floor = banded_grid(lattice).map_or(3 * tris, |(_, h)| 6 * (h - 1));
+    3 * tris + floor
+}
+
+/// `(width, height)` of a grid lattice laid out row by row (point `r·w + c`, every row at one
+/// height) with two triangles per cell; `None` for other lattices.
+fn banded_grid(lattice: &Lattice) -> Option<(usize, usize)> {
     let (w, h) = lattice.grid_size()?;
     let p = lattice.positions();
     if w < 2 || h < 2 || p.len() != w * h {
@@ -124,6 +136,13 @@ fn grid_bands(lattice: &Lattice) -> Option<Vec<[u32; 4]>> {
     if !(0..h).all(row_ok) || lattice.triangles().len() != 2 * (w - 1) * (h - 1) {
         return None;
     }
+    Some((w, h))
+}
+
+/// For a grid lattice laid out in bands ([`banded_grid`]), the four corners of each band
+/// between rows `r` and `r + 1`; `None` for other lattices.
+fn grid_bands(lattice: &Lattice) -> Option<Vec<[u32; 4]>> {
+    let (w, h) = banded_grid(lattice)?;
     let id = |c: usize, r: usize| (r * w + c) as u32;
     Some(
         (0..h - 1)
@@ -229,6 +248,37 @@ mod tests {
             })
             .count();
         assert_eq!(interior_edges, 3 * tris.len() - boundary);
+    }
+
+    #[test]
+    fn vertex_counts_and_sizes_are_those_the_limits_are_checked_with() {
+        let grid = Lattice::grid(7, 5).build().unwrap();
+        let custom = Lattice::from_parts(
+            vec![
+                bevy::math::Vec2::ZERO,
+                bevy::math::Vec2::X,
+                bevy::math::Vec2::Y,
+            ],
+            vec![false; 3],
+            vec![[0, 1], [1, 2], [2, 0]],
+            vec![[0, 1, 2]],
+        )
+        .unwrap();
+        for lattice in [&grid, &custom] {
+            let mud = mud_mesh(lattice);
+            assert_eq!(mud.count_vertices(), mud_vertex_count(lattice));
+            for mesh in [mud, spring_mesh(lattice), point_mesh(lattice)] {
+                assert_eq!(mesh.get_vertex_size(), VERTEX_BYTES);
+                assert_eq!(
+                    mesh.get_vertex_buffer_size() as u64,
+                    mesh.count_vertices() as u64 * VERTEX_BYTES
+                );
+            }
+        }
+        // Custom: the floor copies the triangle.
+        assert_eq!(mud_vertex_count(&custom), 6);
+        // Grid: the floor is six vertices per band between rows.
+        assert_eq!(mud_vertex_count(&grid), 3 * 2 * 6 * 4 + 6 * 4);
     }
 
     #[test]

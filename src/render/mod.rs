@@ -7,7 +7,8 @@
 //! and the vertex shader reads the point positions, spring strain ratios and triangle flags from
 //! storage buffers that are written straight from the simulation's arrays once per frame, during
 //! extraction, into buffers that live on the GPU. No entity or transform per spring, and nothing
-//! is allocated per frame once the scratch arrays have grown to the largest surface.
+//! is allocated per frame once the scratch arrays have grown to the largest surface. Only the
+//! layers that are on have a mesh and buffers (see [`MudRenderState`]).
 //!
 //! The surface is drawn in its entity's **local XY plane** with +Z as the mud's upper side,
 //! exactly where the model's points are. To lay it on the ground of a Y-up 3D scene, rotate the
@@ -29,6 +30,8 @@
 //! The material is a 3D [`Material`], so the layers show in any `Camera3d` (perspective or
 //! orthographic, which also gives a flat top-down view); `Camera2d` is not supported.
 
+use std::sync::{Arc, Weak};
+
 mod material;
 mod mesh;
 mod stats;
@@ -39,11 +42,13 @@ use bevy::camera::visibility::{NoFrustumCulling, Visibility};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
-use bevy::math::Vec4;
+use bevy::ecs::system::SystemParam;
+use bevy::log::warn;
+use bevy::math::{Vec2, Vec4};
 use bevy::mesh::{Mesh, Mesh3d};
 use bevy::pbr::{MaterialPlugin, MeshMaterial3d};
 use bevy::render::render_asset::RenderAssets;
-use bevy::render::renderer::RenderQueue;
+use bevy::render::renderer::{RenderDevice, RenderQueue};
 use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
 use bevy::render::{Extract, ExtractSchedule, RenderApp};
 use bevy::transform::components::Transform;
@@ -52,6 +57,7 @@ pub use material::MudMaterial;
 use material::MudUniform;
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
 
+use crate::model::Lattice;
 use crate::model::health::check_shapes;
 use crate::plugin::{MudSurface, SurfacePoints, SurfaceSprings};
 
@@ -60,7 +66,7 @@ use crate::plugin::{MudSurface, SurfacePoints, SurfaceSprings};
 ///
 /// Surfaces without [`MudLayers`] get the default (mud only); a [`MudStyle`] sets their colours.
 /// Without a renderer (e.g. under `MinimalPlugins`) the plugin only attaches the layer
-/// entities, which nothing draws.
+/// entities and builds the meshes of the layers that are on, which nothing draws.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MudRenderPlugin;
 
@@ -68,25 +74,37 @@ impl Plugin for MudRenderPlugin {
     fn build(&self, app: &mut App) {
         embedded_asset!(app, "mud.wgsl");
         app.add_plugins(MaterialPlugin::<MudMaterial>::default());
-        app.add_systems(
-            PostUpdate,
-            (attach_render_state, sync_layers, sync_style)
-                .chain()
-                .in_set(MudRenderSystems),
-        );
+        add_main_world_systems(app);
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app.add_systems(ExtractSchedule, upload_surfaces);
         }
     }
 }
 
-/// The main-world systems of [`MudRenderPlugin`] (in `PostUpdate`): they attach the layer
-/// entities to new surfaces and apply [`MudLayers`] and [`MudStyle`] changes.
+/// The main-world part of [`MudRenderPlugin`] (all that runs without a renderer).
+fn add_main_world_systems(app: &mut App) {
+    app.add_observer(despawn_layers).add_systems(
+        PostUpdate,
+        (
+            rebuild_changed_surfaces,
+            attach_render_state,
+            sync_layers,
+            sync_style,
+        )
+            .chain()
+            .in_set(MudRenderSystems),
+    );
+}
+
+/// The main-world systems of [`MudRenderPlugin`] (in `PostUpdate`): they rebuild the render
+/// state of surfaces whose lattice changed, attach the layer entities to new surfaces and apply
+/// [`MudLayers`] and [`MudStyle`] changes.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct MudRenderSystems;
 
-/// Which layers of a surface are drawn. A layer that is off is hidden (not extracted, not
-/// drawn) and its per-frame data is not uploaded.
+/// Which layers of a surface are drawn. A layer that is off has no mesh and no buffers of its
+/// own (they are built when it is turned on and freed when it is turned off), so it costs
+/// neither memory nor uploads.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MudLayers {
     /// The mud: live triangles over the crack floor.
@@ -145,18 +163,60 @@ impl Default for MudStyle {
     }
 }
 
-/// The render state of a surface: its material, storage buffers and layer entities. Added by
-/// [`MudRenderPlugin`]; remove it to rebuild the layers (e.g. after replacing the
-/// [`MudSurface`]).
+/// The render state of a surface: its material, storage buffers, layer entities and the meshes
+/// of the layers that are drawn. Added by [`MudRenderPlugin`] and rebuilt by it when the
+/// surface's lattice changes (a new [`MudSurface`] inserted on the entity); removing it also
+/// rebuilds the layers.
+///
+/// Only the layers that are on have a mesh and their storage buffers: a layer turned off frees
+/// them, one turned on builds them. A layer whose mesh or buffers would exceed the GPU's limits
+/// (`max_buffer_size`, `max_storage_buffer_binding_size`) is not drawn, and a warning says so
+/// once.
 #[derive(Component, Debug, Clone)]
 pub struct MudRenderState {
     material: Handle<MudMaterial>,
+    /// Bound in the place of every buffer not in use (16 bytes).
+    empty: Handle<ShaderBuffer>,
+    /// The point positions (while any layer is drawn), else `empty`.
     positions: Handle<ShaderBuffer>,
+    /// The spring strain ratios (while the springs layer is drawn), else `empty`.
     springs: Handle<ShaderBuffer>,
+    /// The triangle flags (while the mud layer is drawn), else `empty`.
     triangles: Handle<ShaderBuffer>,
     layers: [Entity; 3],
+    /// The mesh of each drawn layer, in [`LAYER_NAMES`] order.
+    meshes: [Option<Handle<Mesh>>; 3],
+    /// Layers found too large for the GPU (warned about once).
+    too_large: [bool; 3],
+    /// The lattice the state was built for, and its counts and sizes.
+    lattice: Weak<Lattice>,
+    counts: Counts,
+    sizes: LayerSizes,
     spacing: f32,
 }
+
+/// Points, springs and triangles of the lattice a render state was built for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Counts {
+    points: usize,
+    springs: usize,
+    triangles: usize,
+}
+
+impl Counts {
+    fn of(lattice: &Lattice) -> Self {
+        Self {
+            points: lattice.point_count(),
+            springs: lattice.spring_count(),
+            triangles: lattice.triangles().len(),
+        }
+    }
+}
+
+/// The layers, in the order of [`MudRenderState::layer_entities`].
+const LAYER_NAMES: [&str; 3] = ["mud", "springs", "points"];
+/// The size of the buffer bound in the place of one not in use (the smallest storage buffer).
+const EMPTY_BUFFER_BYTES: u64 = 16;
 
 impl MudRenderState {
     /// The surface's material (shared by its three layers).
@@ -167,6 +227,148 @@ impl MudRenderState {
     /// The child entities drawing the mud, springs and points layers.
     pub fn layer_entities(&self) -> [Entity; 3] {
         self.layers
+    }
+
+    /// The layers drawn now: those on in [`MudLayers`] whose mesh and buffers fit the GPU's
+    /// limits.
+    pub fn drawn(&self) -> MudLayers {
+        let [mud, springs, points] = self.drawn_flags();
+        MudLayers {
+            mud,
+            springs,
+            points,
+        }
+    }
+
+    /// Bytes of GPU memory the surface's layers take: the vertex data of the drawn layers'
+    /// meshes and the storage buffers they read (a buffer not in use takes 16 bytes). A layer
+    /// that is off takes none.
+    pub fn gpu_bytes(&self) -> u64 {
+        self.sizes.gpu_bytes(self.drawn_flags())
+    }
+
+    fn drawn_flags(&self) -> [bool; 3] {
+        self.meshes.each_ref().map(Option::is_some)
+    }
+
+    /// Whether the state was built for this lattice (the same one, with the same counts).
+    fn is_built_for(&self, lattice: &Arc<Lattice>) -> bool {
+        std::ptr::eq(self.lattice.as_ptr(), Arc::as_ptr(lattice))
+            && self.counts == Counts::of(lattice)
+    }
+}
+
+/// Bytes of each layer's mesh and of each storage buffer for a lattice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct LayerSizes {
+    /// Vertex data of the mud, springs and points meshes.
+    vertex_bytes: [u64; 3],
+    positions: u64,
+    springs: u64,
+    triangles: u64,
+}
+
+impl LayerSizes {
+    fn of(lattice: &Lattice) -> Self {
+        let counts = Counts::of(lattice);
+        let v = mesh::VERTEX_BYTES;
+        Self {
+            vertex_bytes: [
+                mesh::mud_vertex_count(lattice) as u64 * v,
+                6 * counts.springs as u64 * v,
+                6 * counts.points as u64 * v,
+            ],
+            positions: 8 * counts.points as u64,
+            springs: 4 * counts.springs as u64,
+            triangles: 4 * counts.triangles as u64,
+        }
+    }
+
+    /// Bytes of GPU memory with the `drawn` layers (mud, springs, points) drawn: their meshes'
+    /// vertex data, the buffers they read, 16 bytes for each buffer not in use and for the
+    /// empty buffer bound in their place.
+    fn gpu_bytes(&self, drawn: [bool; 3]) -> u64 {
+        let meshes: u64 = (0..3)
+            .filter(|&i| drawn[i])
+            .map(|i| self.vertex_bytes[i])
+            .sum();
+        let buffer = |on: bool, bytes: u64| {
+            if on {
+                bytes.max(EMPTY_BUFFER_BYTES)
+            } else {
+                EMPTY_BUFFER_BYTES
+            }
+        };
+        meshes
+            + buffer(drawn.contains(&true), self.positions)
+            + buffer(drawn[1], self.springs)
+            + buffer(drawn[0], self.triangles)
+            + EMPTY_BUFFER_BYTES
+    }
+
+    /// Why layer `i` cannot be drawn within `limits`: the first of its buffers over a limit, as
+    /// (what, bytes, limit, the limit's name).
+    fn over_limit(
+        &self,
+        i: usize,
+        limits: BufferLimits,
+    ) -> Option<(&'static str, u64, u64, &'static str)> {
+        let mut buffers = vec![
+            ("mesh vertex buffer", self.vertex_bytes[i], false),
+            ("point position storage buffer", self.positions, true),
+        ];
+        match i {
+            0 => buffers.push(("triangle flag storage buffer", self.triangles, true)),
+            1 => buffers.push(("spring strain storage buffer", self.springs, true)),
+            _ => {}
+        }
+        buffers.into_iter().find_map(|(what, bytes, storage)| {
+            if bytes > limits.buffer {
+                Some((what, bytes, limits.buffer, "max_buffer_size"))
+            } else if storage && bytes > limits.storage_binding {
+                Some((
+                    what,
+                    bytes,
+                    limits.storage_binding,
+                    "max_storage_buffer_binding_size",
+                ))
+            } else {
+                None
+            }
+        })
+    }
+}
+
+/// The GPU's limits on buffer sizes that matter to the layers, read from the
+/// [`RenderDevice`]; a `BufferLimits` resource in the main world lowers them (for tests). With
+/// neither, nothing is limited (nothing is drawn either).
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct BufferLimits {
+    /// `max_storage_buffer_binding_size`.
+    pub storage_binding: u64,
+    /// `max_buffer_size`.
+    pub buffer: u64,
+}
+
+impl BufferLimits {
+    const NONE: Self = Self {
+        storage_binding: u64::MAX,
+        buffer: u64::MAX,
+    };
+
+    fn get(device: Option<&RenderDevice>, lower: Option<&BufferLimits>) -> Self {
+        let device = device.map_or(Self::NONE, |d| {
+            let l = d.limits();
+            Self {
+                storage_binding: l.max_storage_buffer_binding_size,
+                buffer: l.max_buffer_size,
+            }
+        });
+        let lower = lower.copied().unwrap_or(Self::NONE);
+        Self {
+            storage_binding: device.storage_binding.min(lower.storage_binding),
+            buffer: device.buffer.min(lower.buffer),
+        }
     }
 }
 
@@ -185,11 +387,50 @@ fn uniform(style: &MudStyle, spacing: f32) -> MudUniform {
     }
 }
 
-/// A storage buffer of `bytes` (at least 16 bytes), uploaded once and then written in place.
-fn gpu_buffer(bytes: &[u8]) -> ShaderBuffer {
-    let mut data = bytes.to_vec();
-    data.resize(data.len().max(16), 0);
-    ShaderBuffer::new(&data, RenderAssetUsages::RENDER_WORLD)
+/// A storage buffer holding `data` (padded to at least 16 bytes), uploaded once and then
+/// written in place.
+fn gpu_buffer(mut data: Vec<u8>) -> ShaderBuffer {
+    data.resize(data.len().max(EMPTY_BUFFER_BYTES as usize), 0);
+    ShaderBuffer {
+        data: Some(data),
+        asset_usage: RenderAssetUsages::RENDER_WORLD,
+        ..ShaderBuffer::default()
+    }
+}
+
+/// A storage buffer of `len` copies of `value`.
+fn filled_buffer<T: bytemuck::Pod>(value: T, len: usize) -> ShaderBuffer {
+    gpu_buffer(bytemuck::bytes_of(&value).repeat(len))
+}
+
+/// Rebuilds the render state of surfaces whose lattice changed (a new [`MudSurface`] inserted
+/// on the entity): the state is removed (its layer entities go with it, see
+/// [`despawn_layers`]) and [`attach_render_state`] makes a new one.
+fn rebuild_changed_surfaces(
+    mut commands: Commands,
+    changed: Query<(Entity, &MudSurface, &MudRenderState), Changed<MudSurface>>,
+) {
+    for (entity, surface, state) in &changed {
+        if !state.is_built_for(surface.lattice()) {
+            commands.entity(entity).try_remove::<MudRenderState>();
+        }
+    }
+}
+
+/// When a [`MudRenderState`] goes (removed, or its entity despawned), its layer entities go
+/// with it; their meshes, the material and the buffers are freed with their last handles.
+fn despawn_layers(
+    removed: On<Remove, MudRenderState>,
+    states: Query<&MudRenderState>,
+    mut commands: Commands,
+) {
+    if let Ok(state) = states.get(removed.entity) {
+        for layer in state.layers {
+            if let Ok(mut e) = commands.get_entity(layer) {
+                e.try_despawn();
+            }
+        }
+    }
 }
 
 type NewSurface<'a> = (
@@ -200,11 +441,11 @@ type NewSurface<'a> = (
     Has<Visibility>,
 );
 
-/// Gives each new surface its meshes, buffers, material and layer entities.
+/// Gives each new surface its material and its three layer entities, with no mesh and no
+/// buffer yet: [`sync_layers`] builds those of the layers that are on.
 fn attach_render_state(
     mut commands: Commands,
     new: Query<NewSurface, Without<MudRenderState>>,
-    mut meshes: ResMut<Assets<Mesh>>,
     mut buffers: ResMut<Assets<ShaderBuffer>>,
     mut materials: ResMut<Assets<MudMaterial>>,
 ) {
@@ -213,55 +454,40 @@ fn attach_render_state(
         let layers = layers.copied().unwrap_or_default();
         let style = style.copied().unwrap_or_default();
         let spacing = mesh::spacing(lattice);
-
-        let positions = buffers.add(gpu_buffer(bytemuck::cast_slice(lattice.positions())));
-        let springs = buffers.add(gpu_buffer(bytemuck::cast_slice(&vec![
-            0.0f32;
-            lattice
-                .spring_count()
-        ])));
-        let triangles = buffers.add(gpu_buffer(bytemuck::cast_slice(&vec![
-            1u32;
-            lattice
-                .triangles()
-                .len()
-        ])));
+        let empty = buffers.add(gpu_buffer(Vec::new()));
         let material = materials.add(MudMaterial {
             look: uniform(&style, spacing),
-            positions: positions.clone(),
-            springs: springs.clone(),
-            triangles: triangles.clone(),
+            positions: empty.clone(),
+            springs: empty.clone(),
+            triangles: empty.clone(),
         });
-
-        let layer_meshes = [
-            mesh::mud_mesh(lattice),
-            mesh::spring_mesh(lattice),
-            mesh::point_mesh(lattice),
-        ];
-        let on = [layers.mud, layers.springs, layers.points];
-        let mut ids = [Entity::PLACEHOLDER; 3];
-        for (i, m) in layer_meshes.into_iter().enumerate() {
-            ids[i] = commands
+        let ids = [(); 3].map(|()| {
+            commands
                 .spawn((
-                    Mesh3d(meshes.add(m)),
                     MeshMaterial3d(material.clone()),
                     Transform::IDENTITY,
-                    visibility(on[i]),
+                    Visibility::Hidden,
                     // Vertex positions come from the storage buffer, not from the mesh.
                     NoFrustumCulling,
                     ChildOf(entity),
                 ))
-                .id();
-        }
+                .id()
+        });
         // The surface may be despawned by a command queued before this one: never panic.
         let mut e = commands.entity(entity);
         e.try_insert((
             MudRenderState {
                 material,
-                positions,
-                springs,
-                triangles,
+                positions: empty.clone(),
+                springs: empty.clone(),
+                triangles: empty.clone(),
+                empty,
                 layers: ids,
+                meshes: [None, None, None],
+                too_large: [false; 3],
+                lattice: Arc::downgrade(lattice),
+                counts: Counts::of(lattice),
+                sizes: LayerSizes::of(lattice),
                 spacing,
             },
             layers,
@@ -280,17 +506,113 @@ fn visibility(on: bool) -> Visibility {
     }
 }
 
-/// Shows and hides layer entities after a [`MudLayers`] change.
+type LayerQuery<'a> = (
+    Entity,
+    &'a MudSurface,
+    &'a MudLayers,
+    &'a mut MudRenderState,
+);
+
+/// Surfaces whose layers were switched, or whose render state is new.
+type LayersToSync = Or<(Changed<MudLayers>, Added<MudRenderState>)>;
+
+/// The assets a layer's mesh and buffers live in.
+#[derive(SystemParam)]
+struct LayerAssets<'w> {
+    meshes: ResMut<'w, Assets<Mesh>>,
+    buffers: ResMut<'w, Assets<ShaderBuffer>>,
+    materials: ResMut<'w, Assets<MudMaterial>>,
+}
+
+/// Applies [`MudLayers`] to new surfaces and after a change: builds the mesh and buffers of
+/// each layer turned on (unless they exceed the GPU's limits: a warning, once, and the layer is
+/// not drawn), frees those of each layer turned off, and shows or hides the layer entities.
 fn sync_layers(
-    surfaces: Query<(&MudLayers, &MudRenderState), Changed<MudLayers>>,
+    mut commands: Commands,
+    mut surfaces: Query<LayerQuery, LayersToSync>,
     mut vis: Query<&mut Visibility>,
+    assets: LayerAssets,
+    device: Option<Res<RenderDevice>>,
+    lower: Option<Res<BufferLimits>>,
 ) {
-    for (layers, state) in &surfaces {
+    let LayerAssets {
+        mut meshes,
+        mut buffers,
+        mut materials,
+    } = assets;
+    let mut read_limits = None;
+    for (entity, surface, layers, mut state) in &mut surfaces {
+        let lattice = surface.lattice();
+        if !state.is_built_for(lattice) {
+            // Rebuilt next frame (see `rebuild_changed_surfaces`).
+            continue;
+        }
+        let limits = *read_limits
+            .get_or_insert_with(|| BufferLimits::get(device.as_deref(), lower.as_deref()));
         let on = [layers.mud, layers.springs, layers.points];
-        for (entity, on) in state.layers.iter().zip(on) {
-            if let Ok(mut v) = vis.get_mut(*entity) {
-                v.set_if_neq(visibility(on));
+        let state = &mut *state;
+        for i in 0..3 {
+            let layer = state.layers[i];
+            if on[i] && state.meshes[i].is_none() {
+                if let Some((what, bytes, limit, name)) = state.sizes.over_limit(i, limits) {
+                    if !state.too_large[i] {
+                        state.too_large[i] = true;
+                        warn!(
+                            "bevy_mudcrack: surface {entity}: the {} layer is not drawn: its {what} \
+                             would take {bytes} bytes, over this GPU's {name} of {limit} bytes \
+                             (use a smaller lattice or turn the layer off)",
+                            LAYER_NAMES[i]
+                        );
+                    }
+                } else {
+                    let mesh = match i {
+                        0 => mesh::mud_mesh(lattice),
+                        1 => mesh::spring_mesh(lattice),
+                        _ => mesh::point_mesh(lattice),
+                    };
+                    let handle = meshes.add(mesh);
+                    commands.entity(layer).try_insert(Mesh3d(handle.clone()));
+                    state.meshes[i] = Some(handle);
+                }
+            } else if !on[i]
+                && let Some(handle) = state.meshes[i].take()
+            {
+                commands.entity(layer).try_remove::<Mesh3d>();
+                meshes.remove(&handle);
             }
+            if let Ok(mut v) = vis.get_mut(layer) {
+                v.set_if_neq(visibility(state.meshes[i].is_some()));
+            }
+        }
+        // The buffers the drawn layers read; the others are the empty one.
+        let drawn = state.drawn_flags();
+        let mut changed = false;
+        let mut sync =
+            |slot: &mut Handle<ShaderBuffer>, need: bool, make: &dyn Fn() -> ShaderBuffer| {
+                let has = *slot != state.empty;
+                if need && !has {
+                    *slot = buffers.add(make());
+                } else if !need && has {
+                    buffers.remove(&*slot);
+                    *slot = state.empty.clone();
+                } else {
+                    return;
+                }
+                changed = true;
+            };
+        sync(&mut state.positions, drawn.contains(&true), &|| {
+            gpu_buffer(bytemuck::cast_slice(lattice.positions()).to_vec())
+        });
+        sync(&mut state.springs, drawn[1], &|| {
+            filled_buffer(0.0f32, lattice.spring_count())
+        });
+        sync(&mut state.triangles, drawn[0], &|| {
+            filled_buffer(1u32, lattice.triangles().len())
+        });
+        if changed && let Some(mut m) = materials.get_mut(&state.material) {
+            m.positions = state.positions.clone();
+            m.springs = state.springs.clone();
+            m.triangles = state.triangles.clone();
         }
     }
 }
@@ -310,15 +632,44 @@ fn sync_style(
 type UploadQuery<'a> = (
     Entity,
     &'a MudSurface,
-    &'a MudRenderState,
-    Ref<'a, MudLayers>,
+    Ref<'a, MudRenderState>,
     Ref<'a, SurfacePoints>,
     Ref<'a, SurfaceSprings>,
 );
 
-/// Render world, during extraction: writes each visible surface's positions, spring strain
+/// Whether a surface's arrays fit its lattice and its render state was built for that
+/// lattice, so that the upload indexes nothing out of bounds.
+fn fits_render_state(
+    surface: &MudSurface,
+    state: &MudRenderState,
+    points: &SurfacePoints,
+    springs: &SurfaceSprings,
+) -> bool {
+    let lattice = surface.lattice();
+    state.is_built_for(lattice)
+        && state.counts == Counts::of(lattice)
+        && check_shapes(lattice, points, springs).is_ok()
+}
+
+/// Strain ratio ε/ε_T of spring `i` for the shader (−1 when dead; 0 where its ends are not
+/// points, which a valid state never has).
+fn strain_ratio(springs: &SurfaceSprings, positions: &[Vec2], i: usize) -> f32 {
+    if !springs.alive[i] {
+        return -1.0;
+    }
+    let [a, b] = springs.ends[i];
+    let (Some(p), Some(q)) = (positions.get(a as usize), positions.get(b as usize)) else {
+        return 0.0;
+    };
+    let rest = springs.rest_lengths[i];
+    (((p.distance(*q) - rest) / rest) / springs.breaking_strain[i]).max(0.0)
+}
+
+/// Render world, during extraction: writes each drawn surface's positions, spring strain
 /// ratios and triangle flags into its GPU buffers, when they changed since the last frame (a
-/// sleeping or paused surface costs nothing) or were never written. The scratch arrays are
+/// sleeping or paused surface costs nothing) or were never written. Only the buffers of drawn
+/// layers are written; a surface whose arrays do not have the lengths its render state was
+/// built for (a new lattice not rebuilt yet) is skipped that frame. The scratch arrays are
 /// reused across frames.
 fn upload_surfaces(
     surfaces: Extract<Query<UploadQuery>>,
@@ -330,16 +681,15 @@ fn upload_surfaces(
     mut still_uploaded: Local<EntityHashSet>,
 ) {
     still_uploaded.clear();
-    for (entity, surface, state, layers, points, springs) in &surfaces {
-        if !(layers.mud || layers.springs || layers.points) {
-            continue;
-        }
+    for (entity, surface, state, points, springs) in &surfaces {
+        let drawn = state.drawn_flags();
         // Arrays that no longer fit the lattice (a component replaced from outside; the
-        // simulation stops such a surface): draw nothing new rather than read out of bounds.
-        if check_shapes(surface.lattice(), &points, &springs).is_err() {
+        // simulation stops such a surface) or a lattice not rebuilt yet: draw nothing new
+        // rather than read out of bounds.
+        if !drawn.contains(&true) || !fits_render_state(surface, &state, &points, &springs) {
             continue;
         }
-        let changed = points.is_changed() || springs.is_changed() || layers.is_changed();
+        let changed = points.is_changed() || springs.is_changed() || state.is_changed();
         if uploaded.contains(&entity) && !changed {
             still_uploaded.insert(entity);
             continue;
@@ -352,24 +702,16 @@ fn upload_surfaces(
                 queue.write_buffer(&buffer.buffer, 0, bytes);
                 return true;
             }
-            false
+            bytes.is_empty()
         };
-        // Until its buffers exist on the GPU, a surface is written again every frame.
-        if write(&state.positions, bytemuck::cast_slice(&points.positions)) {
-            still_uploaded.insert(entity);
-        }
-        if layers.springs {
+        // Until every buffer in use exists on the GPU, a surface is written again every frame.
+        let mut written = write(&state.positions, bytemuck::cast_slice(&points.positions));
+        if drawn[1] {
             ratios.clear();
-            ratios.extend((0..springs.len()).map(|i| {
-                if springs.alive[i] {
-                    (springs.strain(i, &points.positions) / springs.breaking_strain[i]).max(0.0)
-                } else {
-                    -1.0
-                }
-            }));
-            write(&state.springs, bytemuck::cast_slice(&ratios));
+            ratios.extend((0..springs.len()).map(|i| strain_ratio(&springs, &points.positions, i)));
+            written &= write(&state.springs, bytemuck::cast_slice(&ratios));
         }
-        if layers.mud {
+        if drawn[0] {
             alive.clear();
             alive.extend(
                 surface
@@ -378,8 +720,306 @@ fn upload_surfaces(
                     .iter()
                     .map(|s| s.iter().all(|&s| springs.alive[s as usize]) as u32),
             );
-            write(&state.triangles, bytemuck::cast_slice(&alive));
+            written &= write(&state.triangles, bytemuck::cast_slice(&alive));
+        }
+        if written {
+            still_uploaded.insert(entity);
         }
     }
     std::mem::swap(&mut *uploaded, &mut *still_uploaded);
+}
+
+#[cfg(test)]
+mod tests {
+    use bevy::MinimalPlugins;
+    use bevy::asset::{AssetApp, AssetPlugin};
+
+    use super::*;
+    use crate::model::{Lattice, SimParams};
+
+    /// The main-world part of the render plugin, without a renderer.
+    fn render_app() -> App {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, AssetPlugin::default()))
+            .init_asset::<Mesh>()
+            .init_asset::<ShaderBuffer>()
+            .init_asset::<MudMaterial>();
+        add_main_world_systems(&mut app);
+        app
+    }
+
+    fn grid(w: usize, h: usize) -> Lattice {
+        Lattice::grid(w, h).spacing(0.1).build().unwrap()
+    }
+
+    fn spawn(app: &mut App, lattice: Lattice, layers: MudLayers) -> Entity {
+        let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
+        let e = app.world_mut().spawn((surface, layers)).id();
+        // Two frames: the second sees the handles the first dropped.
+        app.update();
+        app.update();
+        e
+    }
+
+    fn state(app: &App, e: Entity) -> MudRenderState {
+        app.world().get::<MudRenderState>(e).unwrap().clone()
+    }
+
+    fn set_layers(app: &mut App, e: Entity, layers: MudLayers) {
+        *app.world_mut().get_mut::<MudLayers>(e).unwrap() = layers;
+        app.update();
+        app.update();
+    }
+
+    /// Every mesh's vertex bytes and every storage buffer's bytes in the assets.
+    fn asset_bytes(app: &App) -> (Vec<u64>, Vec<u64>) {
+        let meshes = app.world().resource::<Assets<Mesh>>();
+        let buffers = app.world().resource::<Assets<ShaderBuffer>>();
+        let mut m: Vec<u64> = meshes
+            .iter()
+            .map(|(_, m)| m.get_vertex_buffer_size() as u64)
+            .collect();
+        let mut b: Vec<u64> = buffers
+            .iter()
+            .map(|(_, b)| b.data.as_ref().map_or(0, |d| d.len() as u64))
+            .collect();
+        m.sort_unstable();
+        b.sort_unstable();
+        (m, b)
+    }
+
+    const NO_LAYERS: MudLayers = MudLayers {
+        mud: false,
+        springs: false,
+        points: false,
+    };
+
+    #[test]
+    fn layers_that_are_off_allocate_no_mesh_and_no_buffer() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(12, 10), NO_LAYERS);
+        let s = state(&app, e);
+        assert_eq!(s.drawn(), NO_LAYERS);
+        let (meshes, buffers) = asset_bytes(&app);
+        assert!(meshes.is_empty(), "{meshes:?}");
+        // Only the 16-byte buffer bound in the place of the others.
+        assert_eq!(buffers, vec![EMPTY_BUFFER_BYTES]);
+        assert_eq!(s.gpu_bytes(), 4 * EMPTY_BUFFER_BYTES);
+        for layer in s.layer_entities() {
+            assert!(app.world().get::<Mesh3d>(layer).is_none());
+            assert_eq!(
+                app.world().get::<Visibility>(layer),
+                Some(&Visibility::Hidden)
+            );
+        }
+    }
+
+    #[test]
+    fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
+        let mut app = render_app();
+        let lattice = grid(12, 10);
+        let (points, tris) = (
+            lattice.point_count() as u64,
+            lattice.triangles().len() as u64,
+        );
+        let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
+        let e = spawn(&mut app, lattice, MudLayers::default());
+        let s = state(&app, e);
+        assert_eq!(s.drawn(), MudLayers::default());
+        let (meshes, buffers) = asset_bytes(&app);
+        assert_eq!(meshes, vec![mud_bytes]);
+        // Empty, triangle flags, positions; the springs' strain buffer is the empty one.
+        assert_eq!(buffers, vec![EMPTY_BUFFER_BYTES, 4 * tris, 8 * points]);
+        assert_eq!(
+            s.gpu_bytes(),
+            mud_bytes + 8 * points + 4 * tris + 2 * EMPTY_BUFFER_BYTES
+        );
+        let [mud, springs, _] = s.layer_entities();
+        assert!(app.world().get::<Mesh3d>(mud).is_some());
+        assert!(app.world().get::<Mesh3d>(springs).is_none());
+        let material = app.world().resource::<Assets<MudMaterial>>();
+        let m = material.get(s.material()).unwrap();
+        assert_eq!(m.springs, s.empty);
+        assert_ne!(m.triangles, s.empty);
+    }
+
+    #[test]
+    fn a_layer_turned_on_builds_its_mesh_and_turned_off_frees_it() {
+        let mut app = render_app();
+        let lattice = grid(9, 8);
+        let springs = lattice.spring_count() as u64;
+        let e = spawn(&mut app, lattice, MudLayers::default());
+        let before = asset_bytes(&app);
+        set_layers(
+            &mut app,
+            e,
+            MudLayers {
+                springs: true,
+                ..Default::default()
+            },
+        );
+        let (meshes, buffers) = asset_bytes(&app);
+        assert_eq!(meshes.len(), 2);
+        assert!(meshes.contains(&(6 * springs * mesh::VERTEX_BYTES)));
+        assert!(buffers.contains(&(4 * springs)));
+        assert!(state(&app, e).drawn().springs);
+        set_layers(&mut app, e, MudLayers::default());
+        assert_eq!(asset_bytes(&app), before);
+        let s = state(&app, e);
+        assert!(app.world().get::<Mesh3d>(s.layer_entities()[1]).is_none());
+        set_layers(&mut app, e, NO_LAYERS);
+        assert_eq!(asset_bytes(&app), (vec![], vec![EMPTY_BUFFER_BYTES]));
+    }
+
+    #[test]
+    fn a_new_lattice_on_the_entity_rebuilds_the_render_state() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(6, 5), MudLayers::default());
+        // Only the layer entities: a clone of the state would keep its assets alive.
+        let old_layers = state(&app, e).layer_entities();
+        let lattice = grid(11, 9);
+        let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
+        let (points, tris) = (
+            lattice.point_count() as u64,
+            lattice.triangles().len() as u64,
+        );
+        let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
+        app.world_mut().entity_mut(e).insert(surface);
+        app.update();
+        app.update();
+        let new = state(&app, e);
+        let surface = app.world().get::<MudSurface>(e).unwrap();
+        assert!(new.is_built_for(surface.lattice()));
+        for layer in old_layers {
+            assert!(
+                app.world().get_entity(layer).is_err(),
+                "old layer {layer} left"
+            );
+        }
+        for layer in new.layer_entities() {
+            assert_eq!(
+                app.world().get::<ChildOf>(layer).map(|c| c.parent()),
+                Some(e)
+            );
+        }
+        // Only the new lattice's mesh and buffers are left.
+        assert_eq!(
+            asset_bytes(&app),
+            (
+                vec![mud_bytes],
+                vec![EMPTY_BUFFER_BYTES, 4 * tris, 8 * points]
+            )
+        );
+        // New parameters on the same lattice rebuild nothing.
+        let mut surface = app.world_mut().get_mut::<MudSurface>(e).unwrap();
+        let params = SimParams {
+            alpha: 0.7,
+            ..surface.params().clone()
+        };
+        surface.set_params(params).unwrap();
+        app.update();
+        assert_eq!(state(&app, e).layer_entities(), new.layer_entities());
+    }
+
+    #[test]
+    fn a_layer_over_the_gpu_limits_is_not_drawn() {
+        let mut app = render_app();
+        let lattice = grid(10, 10);
+        let springs = lattice.spring_count() as u64;
+        // The spring strain buffer is one byte over the storage binding limit; the mud and
+        // points layers fit.
+        app.insert_resource(BufferLimits {
+            storage_binding: 4 * springs - 1,
+            buffer: u64::MAX,
+        });
+        let all = MudLayers {
+            mud: true,
+            springs: true,
+            points: true,
+        };
+        let e = spawn(&mut app, lattice, all);
+        let s = state(&app, e);
+        assert_eq!(
+            s.drawn(),
+            MudLayers {
+                springs: false,
+                ..all
+            }
+        );
+        assert_eq!(s.too_large, [false, true, false]);
+        let (meshes, buffers) = asset_bytes(&app);
+        assert_eq!(meshes.len(), 2);
+        assert!(!buffers.contains(&(4 * springs)));
+        let springs_layer = s.layer_entities()[1];
+        assert!(app.world().get::<Mesh3d>(springs_layer).is_none());
+
+        // A mesh over max_buffer_size: nothing of the points layer either.
+        let mut app2 = render_app();
+        let lattice = grid(10, 10);
+        let point_mesh = 6 * lattice.point_count() as u64 * mesh::VERTEX_BYTES;
+        app2.insert_resource(BufferLimits {
+            storage_binding: u64::MAX,
+            buffer: point_mesh - 1,
+        });
+        let e = spawn(&mut app2, lattice, all);
+        assert!(!state(&app2, e).drawn().points);
+        assert!(state(&app2, e).drawn().mud);
+
+        // Positions over the limit: no layer at all.
+        let mut app3 = render_app();
+        app3.insert_resource(BufferLimits {
+            storage_binding: 8,
+            buffer: u64::MAX,
+        });
+        let e = spawn(&mut app3, grid(4, 4), all);
+        assert_eq!(state(&app3, e).drawn(), NO_LAYERS);
+        assert_eq!(asset_bytes(&app3), (vec![], vec![EMPTY_BUFFER_BYTES]));
+    }
+
+    #[test]
+    fn with_only_the_mud_on_a_million_points_take_a_fifth_of_the_gpu_memory() {
+        let lattice = grid(1000, 1000);
+        let springs = lattice.spring_count() as u64;
+        assert_eq!(springs, 2_996_001);
+        let sizes = LayerSizes::of(&lattice);
+        // Mud mesh (5 994 000 vertices of 44 bytes), positions, triangle flags, and the empty
+        // buffer twice (for the springs' strain ratios and as itself).
+        let mud_only = sizes.gpu_bytes([true, false, false]);
+        assert_eq!(mud_only, 263_736_000 + 8_000_000 + 7_984_008 + 2 * 16);
+        // Every layer, as every surface had before layers were built on demand (then without
+        // the empty buffer): the spring mesh alone is 264 bytes per spring.
+        let every = sizes.gpu_bytes([true; 3]);
+        assert_eq!(sizes.vertex_bytes[1], 264 * springs);
+        assert_eq!(every - 16, 1_346_648_276);
+        // About 93 bytes per spring instead of 449.
+        assert_eq!((mud_only / springs, (every - 16) / springs), (93, 449));
+    }
+
+    #[test]
+    fn arrays_shorter_than_the_lattice_are_not_uploaded() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(5, 5), MudLayers::default());
+        let world = app.world();
+        let (surface, s) = (
+            world.get::<MudSurface>(e).unwrap(),
+            world.get::<MudRenderState>(e).unwrap(),
+        );
+        let points = world.get::<SurfacePoints>(e).unwrap().clone();
+        let springs = world.get::<SurfaceSprings>(e).unwrap().clone();
+        assert!(fits_render_state(surface, s, &points, &springs));
+        let short_points = SurfacePoints::default();
+        assert!(!fits_render_state(surface, s, &short_points, &springs));
+        let short_springs = SurfaceSprings::default();
+        assert!(!fits_render_state(surface, s, &points, &short_springs));
+        // A spring whose end is not a point reads as unstrained instead of panicking.
+        let mut bad = (*springs).clone();
+        bad.ends[0] = [0, u32::MAX];
+        let bad_springs = SurfaceSprings::new(bad.clone());
+        assert_eq!(strain_ratio(&bad_springs, &points.positions, 0), 0.0);
+        bad.alive[0] = false;
+        assert_eq!(
+            strain_ratio(&SurfaceSprings::new(bad), &points.positions, 0),
+            -1.0
+        );
+    }
 }
