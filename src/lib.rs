@@ -6,6 +6,8 @@ pub mod model;
 pub mod plugin;
 #[cfg(feature = "render")]
 pub mod render;
+#[cfg(feature = "serialize")]
+pub mod snapshot;
 #[cfg(feature = "egui")]
 pub mod ui;
 
@@ -18,6 +20,8 @@ pub use plugin::{
     StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth, SurfacePoints,
     SurfaceSprings,
 };
+#[cfg(feature = "serialize")]
+pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SurfaceSnapshot};
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
 pub mod prelude {
@@ -28,6 +32,10 @@ pub mod prelude {
     };
     #[cfg(feature = "render")]
     pub use crate::render::{MudLayers, MudRenderPlugin, MudStatsPlugin, MudStyle};
+    #[cfg(feature = "serialize")]
+    pub use crate::snapshot::{
+        MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SnapshotQuery, SurfaceSnapshot,
+    };
     #[cfg(feature = "egui")]
     pub use crate::ui::{MudSurfaceLabel, MudcrackUiPlugin};
 }

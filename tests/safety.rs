@@ -10,6 +10,9 @@ use bevy_mudcrack::plugin::{SleepSettings, Sleeping, SurfaceDiverged};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{StopReason, Surface};
 
+mod common;
+use common::quick;
+
 #[derive(Resource, Default)]
 struct Log {
     diverged: Vec<SurfaceDiverged>,
@@ -34,18 +37,6 @@ fn app_with(plugin: MudcrackPlugin) -> App {
 
 fn app() -> App {
     app_with(MudcrackPlugin::default())
-}
-
-/// Cracks within a few hundred steps.
-fn quick(kernel: Kernel) -> SimParams {
-    SimParams {
-        dt: 0.05,
-        alpha: 0.7,
-        damping: 0.99,
-        shrink_rate: 0.1,
-        kernel,
-        ..SimParams::default()
-    }
 }
 
 fn spawn(app: &mut App, w: usize, h: usize, params: SimParams) -> Entity {

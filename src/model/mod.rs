@@ -30,5 +30,7 @@ pub use params::{
 };
 pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
 pub use stability::{Divergence, DivergenceCause, StableStep, check_state, stable_step};
+#[cfg(feature = "serialize")]
+pub(crate) use state::spring_draws;
 pub use state::{PointArrays, SpringArrays, SurfaceError};
 pub use surface::Surface;

@@ -4,6 +4,8 @@ use std::fmt;
 
 /// A closed range `[min, max]` from which a per-spring value is drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serialize", serde(deny_unknown_fields))]
 pub struct ValueRange {
     /// Smallest value.
     pub min: f32,
@@ -34,6 +36,7 @@ impl ValueRange {
 
 /// How a surface advances in time.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 pub enum Scheme {
     /// The model's own step, exactly as specified: damping μ per step and the explicit shrink
     /// `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt.
@@ -55,6 +58,7 @@ pub enum Scheme {
 
 /// Which implementation runs the seed scheme's step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 pub enum Kernel {
     /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
     /// spring in spring order, then shrink, then integrate. Works on every lattice.
@@ -69,6 +73,7 @@ pub enum Kernel {
 
 /// How many substeps each step is split into.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 pub enum Substeps {
     /// Exactly this many substeps of Δt/n each (1: no splitting).
     Fixed(u32),
@@ -94,7 +99,13 @@ impl Default for Substeps {
 /// done by step 1500 (23 s). Slow drying against fast elastic relaxation (s·Δt = 0.002 per
 /// step, Δt at about half the stable step) is what makes cracks run and join into cells rather
 /// than damage the whole surface at once.
+///
+/// With the `serialize` feature it reads and writes RON (`SimParams::from_ron`,
+/// `SimParams::to_ron`): a field left out takes its default, and a field the struct does not
+/// have is an error that names it.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serialize", serde(default, deny_unknown_fields))]
 pub struct SimParams {
     /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.
     pub alpha: f32,

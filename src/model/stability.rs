@@ -41,6 +41,7 @@ pub const MAX_AUTO_SUBSTEPS: u32 = super::params::MAX_SUBSTEPS;
 
 /// What [`stable_step`] found.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 pub struct StableStep {
     /// Gershgorin bound on λ_max(K/m): the largest over free points of
     /// (Σ k of its live springs + Σ k of those whose other end is free) / m.

@@ -185,12 +185,9 @@ impl SpringArrays {
         }
         self.alive.clear();
         reserve_exact(&mut self.alive, n, "alive flags")?;
-        let mut rng = Pcg64Mcg::seed_from_u64(params.seed);
-        for _ in 0..n {
-            self.stiffness
-                .push(params.stiffness.lerp(rng.random::<f32>()));
-            self.breaking_strain
-                .push(params.breaking_strain.lerp(rng.random::<f32>()));
+        for (k, e) in spring_draws(params).take(n) {
+            self.stiffness.push(k);
+            self.breaking_strain.push(e);
         }
         self.rest_lengths.extend_from_slice(l0);
         self.initial_lengths.extend_from_slice(l0);
@@ -244,6 +241,17 @@ impl SpringArrays {
             .map(|i| self.strain(i, positions))
             .reduce(f32::max)
     }
+}
+
+/// The per-spring draws `(k, ε_T)` of `params`, spring after spring: a `Pcg64Mcg` seeded with
+/// `params.seed` gives k then ε_T for each spring in turn ([`SpringArrays::try_from_lattice`]).
+pub(crate) fn spring_draws(params: &SimParams) -> impl Iterator<Item = (f32, f32)> + use<> {
+    let mut rng = Pcg64Mcg::seed_from_u64(params.seed);
+    let (stiffness, breaking_strain) = (params.stiffness, params.breaking_strain);
+    std::iter::repeat_with(move || {
+        let k = stiffness.lerp(rng.random::<f32>());
+        (k, breaking_strain.lerp(rng.random::<f32>()))
+    })
 }
 
 /// Why a surface could not be built.

@@ -22,7 +22,12 @@ pub fn fast_grid<'a>(
         .as_ref()
         .is_none_or(|f| f.layout() != layout || f.requested_bands() != bands)
     {
-        *slot = Some(FastGrid::new(layout, bands));
+        // Another band split of the same grid keeps counting its steps, so the kinetic energy
+        // is measured on the same steps whatever the threads.
+        let steps = (slot.as_ref())
+            .filter(|f| f.layout() == layout)
+            .map_or(0, FastGrid::steps);
+        *slot = Some(FastGrid::new(layout, bands).with_steps(steps));
     }
     slot.as_mut()
 }
@@ -41,8 +46,8 @@ pub fn fast_applies(params: &SimParams) -> bool {
 /// benchmarks and programs that do not use an ECS.
 #[derive(Clone, Debug)]
 pub struct Surface {
-    lattice: Arc<Lattice>,
-    params: SimParams,
+    pub(crate) lattice: Arc<Lattice>,
+    pub(crate) params: SimParams,
     /// Point state.
     pub points: PointArrays,
     /// Spring state.
@@ -55,11 +60,11 @@ pub struct Surface {
     pub last_breaks: Vec<u32>,
     /// Scratch of the checked step ([`super::schemes::advance`]) used by the exact and
     /// quasistatic schemes, substeps and [`Surface::try_step`].
-    workspace: super::schemes::SchemeWorkspace,
+    pub(crate) workspace: super::schemes::SchemeWorkspace,
     /// Why the surface stopped, once a checked step diverged (cleared by [`Surface::reset`]).
-    divergence: Option<super::stability::Divergence>,
+    pub(crate) divergence: Option<super::stability::Divergence>,
     /// Workspace of the fast kernel, made at its first step.
-    fast: Option<FastGrid>,
+    pub(crate) fast: Option<FastGrid>,
 }
 
 impl Surface {

@@ -52,6 +52,10 @@ pub struct MudSurface {
     /// one they last applied, so a mutable access that changes nothing (or a rejected change)
     /// neither wakes nor restarts the surface.
     pub(crate) generation: u64,
+    /// A saved state for the insert hook to put in place of a fresh one
+    /// (`MudSurface::from_snapshot`); taken by the hook.
+    #[cfg(feature = "serialize")]
+    pub(crate) restore: Option<Box<crate::snapshot::SurfaceSnapshot>>,
 }
 
 impl MudSurface {
@@ -63,6 +67,8 @@ impl MudSurface {
             lattice: lattice.into(),
             params,
             generation: 0,
+            #[cfg(feature = "serialize")]
+            restore: None,
         })
     }
 
@@ -129,6 +135,10 @@ pub(crate) fn initial_state(
 /// so the state always fits the lattice of the `MudSurface` it sits beside.
 fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
     let entity = context.entity;
+    #[cfg(feature = "serialize")]
+    if crate::snapshot::restore_on_insert(&mut world, entity) {
+        return;
+    }
     let Some(surface) = world.get::<MudSurface>(entity) else {
         return;
     };
@@ -411,7 +421,7 @@ pub struct Sleeping;
 #[derive(Component, Debug, Clone, Default, PartialEq)]
 pub struct SurfaceControl {
     paused: bool,
-    pending_steps: u32,
+    pub(crate) pending_steps: u32,
     pub(crate) reset: Option<Option<u64>>,
     wake_requests: u32,
     pub(crate) stepping: bool,

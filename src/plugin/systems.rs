@@ -589,7 +589,10 @@ pub(crate) fn wake_surfaces(
 ) {
     for (entity, surface, workspace, control) in &sleepers {
         let new_params = workspace.applied_generation != Some(surface.generation);
-        if !settings.enabled || new_params || control.is_changed() {
+        // A surface spawned asleep (loaded from a snapshot) stays asleep: its new control
+        // component counts as changed, but nothing asked it to wake.
+        let woken = control.is_changed() && !control.is_added();
+        if !settings.enabled || new_params || woken {
             // The entity may have been despawned by a command queued before this one.
             commands.entity(entity).try_remove::<Sleeping>();
         }

@@ -2,6 +2,21 @@
 
 use bevy::math::Vec2;
 use bevy_mudcrack::Lattice;
+use bevy_mudcrack::SimParams;
+use bevy_mudcrack::model::Kernel;
+
+/// The foundation issue's flags: fast drying that cracks within a few hundred steps.
+#[allow(dead_code)]
+pub fn quick(kernel: Kernel) -> SimParams {
+    SimParams {
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
+        kernel,
+        ..SimParams::default()
+    }
+}
 
 /// The smallest lattice with a spring: a fixed point at the origin, a free point at (1, 0),
 /// and one spring between them (rest length 1).

@@ -190,6 +190,18 @@ impl FastGrid {
         }
     }
 
+    /// Steps taken with this workspace (one in every [`ENERGY_EVERY`] of them, from the first,
+    /// measures the kinetic energy).
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The workspace, as if it had taken `steps` steps already: a surface that goes on from a
+    /// saved state measures its kinetic energy on the same steps as before.
+    pub fn with_steps(self, steps: u64) -> Self {
+        Self { steps, ..self }
+    }
+
     /// The grid's layout.
     pub fn layout(&self) -> GridLayout {
         self.layout

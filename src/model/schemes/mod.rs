@@ -24,8 +24,13 @@
 //! (positions, velocities, rest lengths, and springs that broke during the step) and returns a
 //! [`Divergence`], so the caller never sees a non-finite position.
 
+#[cfg(feature = "serialize")]
+mod carried;
 pub mod exact;
 pub mod quasistatic;
+
+#[cfg(feature = "serialize")]
+pub(crate) use carried::CarriedState;
 
 use bevy::math::Vec2;
 

@@ -123,6 +123,35 @@ impl Relaxer {
         self.valid = false;
     }
 
+    /// The f64 positions the next relaxation starts from, if it has a warm start: those it
+    /// last wrote, except where `positions` was changed since (see `load`), which it reloads.
+    #[cfg(feature = "serialize")]
+    pub(crate) fn warm_start(&self, positions: &[Vec2]) -> Option<Vec<DVec2>> {
+        let n = positions.len();
+        if !self.valid || self.x.len() != n || self.written.len() != n {
+            return None;
+        }
+        let reload =
+            |(&x, (&p, &w)): (&DVec2, (&Vec2, &Vec2))| if p != w { p.as_dvec2() } else { x };
+        Some(
+            self.x
+                .iter()
+                .zip(positions.iter().zip(&self.written))
+                .map(reload)
+                .collect(),
+        )
+    }
+
+    /// Starts the next relaxation from `x` (one per point of `positions`, the points' current
+    /// positions), as if this solver had just written `positions` from it.
+    #[cfg(feature = "serialize")]
+    pub(crate) fn set_warm_start(&mut self, x: Vec<DVec2>, positions: &[Vec2]) {
+        self.x = x;
+        self.written.clear();
+        self.written.extend_from_slice(positions);
+        self.valid = true;
+    }
+
     /// Loads f64 positions: keeps the warm start for points whose f32 position is the one this
     /// solver last wrote.
     fn load(&mut self, points: &PointArrays) {

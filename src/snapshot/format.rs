@@ -1,0 +1,509 @@
+//! The byte format of a snapshot (`docs/snapshot-format.md`): a fixed header, then a postcard
+//! payload whose layout is [`Payload`]'s.
+//!
+//! The payload stores each array the most compact way that gives back the same bits: one value
+//! for an array whose entries are all the same (the rest lengths of a grid, the masses, the
+//! velocities of a surface at rest), nothing for one that is the lattice's or follows from the
+//! parameters, bitsets for flags, and the seeded draws of k and ε_T as the checksum of the
+//! values they give.
+
+use std::sync::Arc;
+
+use bevy::math::{DVec2, Vec2};
+use serde::{Deserialize, Serialize};
+
+use super::{Corruption, EcsState, InvalidSnapshot, SnapshotError, SurfaceSnapshot};
+use crate::model::lattice::reserve_exact;
+use crate::model::schemes::CarriedState;
+use crate::model::schemes::quasistatic::Pending;
+use crate::model::spring_draws;
+use crate::model::stability::StableStep;
+use crate::model::{FixedPoints, Lattice, PointArrays, SimParams, SpringArrays, StateError};
+
+/// The first 8 bytes of every snapshot.
+pub const MAGIC: [u8; 8] = *b"MUDCRACK";
+/// The format version [`SurfaceSnapshot::to_bytes`] writes, and the newest one
+/// [`SurfaceSnapshot::from_bytes`] reads.
+pub const FORMAT_VERSION: u16 = 1;
+/// Bytes of the header: magic (8), version (2), reserved (2), payload length (8), CRC-32 (4).
+pub const HEADER_LEN: usize = 24;
+
+/// The payload of format version 1, in postcard's encoding (fields in this order; see
+/// `docs/snapshot-format.md`). Any change to it, or to the serde layout of [`SimParams`] and
+/// [`StableStep`], is a new format version.
+#[derive(Serialize, Deserialize)]
+pub(super) struct Payload {
+    lattice: LatticeWire,
+    params: SimParams,
+    time: f64,
+    steps: u64,
+    positions: Vec<[f32; 2]>,
+    velocities: Column<[f32; 2]>,
+    forces: Column<[f32; 2]>,
+    masses: Column<f32>,
+    /// `None`: the lattice's.
+    fixed: Option<Bits>,
+    /// `None`: the lattice's.
+    initial_lengths: Option<Column<f32>>,
+    rest_lengths: Column<f32>,
+    /// `None`: α·L0 of each spring.
+    target_lengths: Option<Column<f32>>,
+    draws: Draws,
+    alive: Bits,
+    broken: u64,
+    scheme: SchemeWire,
+    fast_steps: Option<u64>,
+    ecs: EcsState,
+    stopped: Option<String>,
+}
+
+/// The lattice: a grid by its size (rebuilt by [`Lattice::grid`]), a custom mesh by its parts
+/// (rebuilt and validated by [`Lattice::from_parts_with_limit`]).
+#[derive(Serialize, Deserialize)]
+enum LatticeWire {
+    Grid {
+        width: u64,
+        height: u64,
+        spacing: f32,
+        fixed: Bits,
+    },
+    Mesh {
+        positions: Vec<[f32; 2]>,
+        fixed: Bits,
+        springs: Vec<[u32; 2]>,
+        triangles: Vec<[u32; 3]>,
+    },
+}
+
+/// One value per entry, or one value for all of them.
+#[derive(Serialize, Deserialize)]
+enum Column<T> {
+    Same(T),
+    Each(Vec<T>),
+}
+
+/// Flags, eight to a byte: flag i is bit i % 8 of byte i / 8; the bits past the last flag are 0.
+#[derive(Serialize, Deserialize)]
+struct Bits(Vec<u8>);
+
+/// The springs' k and ε_T: as drawn from the parameters' seed and ranges (with the CRC-32 of
+/// the values, to check the draws give them again), or as they are.
+#[derive(Serialize, Deserialize)]
+enum Draws {
+    Seeded {
+        checksum: u32,
+    },
+    Each {
+        stiffness: Vec<f32>,
+        breaking_strain: Vec<f32>,
+    },
+}
+
+/// The kernels' state later steps depend on ([`CarriedState`]).
+#[derive(Serialize, Deserialize)]
+struct SchemeWire {
+    /// A quasistatic step under way: substeps left, and whether the current one is in its
+    /// avalanche.
+    pending: Option<(u32, bool)>,
+    stable: Option<(StableStep, u32)>,
+    power: Vec<[f64; 2]>,
+    bound: Option<(f64, u32)>,
+    warm_start: Option<Vec<[f64; 2]>>,
+}
+
+fn invalid(e: InvalidSnapshot) -> SnapshotError {
+    SnapshotError::Invalid(e)
+}
+
+fn inconsistent(what: &'static str) -> SnapshotError {
+    invalid(InvalidSnapshot::Inconsistent(what))
+}
+
+/// A wrong array length, as the state check names it.
+fn wrong_length(array: &'static str, len: usize, expected: usize) -> SnapshotError {
+    invalid(InvalidSnapshot::State(StateError {
+        array,
+        len,
+        expected,
+    }))
+}
+
+/// `n` copies of `value`, allocated fallibly.
+fn filled<T: Clone>(value: T, n: usize, what: &'static str) -> Result<Vec<T>, SnapshotError> {
+    let mut v = Vec::new();
+    reserve_exact(&mut v, n, what).map_err(|e| SnapshotError::OutOfMemory {
+        what: e.what,
+        bytes: e.bytes,
+    })?;
+    v.resize(n, value);
+    Ok(v)
+}
+
+/// The bits of a value, to tell values apart exactly (−0 from +0, NaN payloads).
+trait Exact: Copy {
+    fn bits(self) -> u64;
+}
+
+impl Exact for f32 {
+    fn bits(self) -> u64 {
+        self.to_bits().into()
+    }
+}
+
+impl Exact for Vec2 {
+    fn bits(self) -> u64 {
+        (u64::from(self.x.to_bits()) << 32) | u64::from(self.y.to_bits())
+    }
+}
+
+/// `true` when both slices hold the same bits.
+fn same_bits<T: Exact>(a: &[T], b: impl ExactSizeIterator<Item = T>) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.bits() == y.bits())
+}
+
+impl<T> Column<T> {
+    /// `values` as a column, each turned into its wire form by `wire`.
+    fn of<S: Exact>(values: &[S], wire: impl Fn(S) -> T) -> Self {
+        match values.split_first() {
+            Some((&first, rest)) if rest.iter().all(|v| v.bits() == first.bits()) => {
+                Self::Same(wire(first))
+            }
+            _ => Self::Each(values.iter().map(|&v| wire(v)).collect()),
+        }
+    }
+
+    /// The `n` values of the column, each turned back by `value`; `array` names it in errors.
+    fn expand<S: Clone>(
+        self,
+        n: usize,
+        array: &'static str,
+        value: impl Fn(T) -> S,
+    ) -> Result<Vec<S>, SnapshotError> {
+        match self {
+            Self::Same(v) => filled(value(v), n, array),
+            Self::Each(v) if v.len() == n => Ok(v.into_iter().map(value).collect()),
+            Self::Each(v) => Err(wrong_length(array, v.len(), n)),
+        }
+    }
+}
+
+impl Bits {
+    fn of(flags: &[bool]) -> Self {
+        let mut bytes = vec![0u8; flags.len().div_ceil(8)];
+        for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
+            bytes[i / 8] |= 1 << (i % 8);
+        }
+        Self(bytes)
+    }
+
+    /// The `n` flags; `what` says what is wrong when the bitset does not hold exactly `n`.
+    fn flags(&self, n: usize, what: &'static str) -> Result<Vec<bool>, SnapshotError> {
+        let past_end = match (self.0.last(), n % 8) {
+            (Some(&last), used) if used != 0 => last >> used != 0,
+            _ => false,
+        };
+        if self.0.len() != n.div_ceil(8) || past_end {
+            return Err(inconsistent(what));
+        }
+        Ok((0..n).map(|i| self.0[i / 8] >> (i % 8) & 1 == 1).collect())
+    }
+}
+
+/// CRC-32 of k then ε_T, each value's little-endian bytes.
+fn draws_checksum(stiffness: &[f32], breaking_strain: &[f32]) -> u32 {
+    let mut crc = crc32fast::Hasher::new();
+    for v in stiffness.iter().chain(breaking_strain) {
+        crc.update(&v.to_le_bytes());
+    }
+    crc.finalize()
+}
+
+fn vec2(v: [f32; 2]) -> Vec2 {
+    Vec2::from_array(v)
+}
+
+fn dvec2s(v: Vec<[f64; 2]>) -> Vec<DVec2> {
+    v.into_iter().map(DVec2::from_array).collect()
+}
+
+fn wire_dvec2s(v: &[DVec2]) -> Vec<[f64; 2]> {
+    v.iter().map(|d| d.to_array()).collect()
+}
+
+impl LatticeWire {
+    fn of(lattice: &Lattice) -> Self {
+        let fixed = Bits::of(lattice.fixed());
+        match lattice.grid_size() {
+            // Every spring of a grid has the spacing as its length (a 1×1 grid has none, and
+            // the spacing does not move its one point).
+            Some((width, height)) => Self::Grid {
+                width: width as u64,
+                height: height as u64,
+                spacing: lattice.initial_lengths().first().copied().unwrap_or(1.0),
+                fixed,
+            },
+            None => Self::Mesh {
+                positions: lattice.positions().iter().map(|p| p.to_array()).collect(),
+                fixed,
+                springs: lattice.springs().to_vec(),
+                triangles: lattice.triangles().to_vec(),
+            },
+        }
+    }
+
+    /// The lattice, for a state of `points` points, within `max_bytes`. The point count is
+    /// checked before a grid is built, so a small file cannot ask for a large grid.
+    fn build(self, points: usize, max_bytes: u64) -> Result<Lattice, SnapshotError> {
+        let lattice = match self {
+            Self::Grid {
+                width,
+                height,
+                spacing,
+                fixed,
+            } => {
+                let size = usize::try_from(width)
+                    .ok()
+                    .zip(usize::try_from(height).ok());
+                let n = size.and_then(|(w, h)| w.checked_mul(h));
+                let (Some((w, h)), Some(n)) = (size, n) else {
+                    return Err(inconsistent(
+                        "lattice: grid size past this machine's memory",
+                    ));
+                };
+                if n != points {
+                    return Err(wrong_length("points.positions", points, n));
+                }
+                let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+                Lattice::grid(w, h)
+                    .spacing(spacing)
+                    .fixed(FixedPoints::Mask(fixed))
+                    .max_bytes(max_bytes)
+                    .build()
+            }
+            Self::Mesh {
+                positions,
+                fixed,
+                springs,
+                triangles,
+            } => {
+                let n = positions.len();
+                let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+                let positions = positions.into_iter().map(vec2).collect();
+                Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
+            }
+        };
+        lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))
+    }
+}
+
+impl From<&SurfaceSnapshot> for Payload {
+    fn from(s: &SurfaceSnapshot) -> Self {
+        let (lattice, points, springs) = (&s.lattice, &s.points, &s.springs);
+        let alpha = s.params.alpha;
+        let derived_targets = springs.initial_lengths.iter().map(|&l0| alpha * l0);
+        let drawn = springs.stiffness.len() == springs.breaking_strain.len()
+            && spring_draws(&s.params)
+                .zip(springs.stiffness.iter().zip(&springs.breaking_strain))
+                .all(|((k, e), (&sk, &se))| k.bits() == sk.bits() && e.bits() == se.bits());
+        let draws = if drawn {
+            Draws::Seeded {
+                checksum: draws_checksum(&springs.stiffness, &springs.breaking_strain),
+            }
+        } else {
+            Draws::Each {
+                stiffness: springs.stiffness.clone(),
+                breaking_strain: springs.breaking_strain.clone(),
+            }
+        };
+        let carried = &s.carried;
+        Self {
+            lattice: LatticeWire::of(lattice),
+            params: s.params.clone(),
+            time: s.time,
+            steps: s.steps,
+            positions: points.positions.iter().map(|p| p.to_array()).collect(),
+            velocities: Column::of(&points.velocities, |v| v.to_array()),
+            forces: Column::of(&points.forces, |f| f.to_array()),
+            masses: Column::of(&points.masses, |m| m),
+            fixed: (points.fixed != lattice.fixed()).then(|| Bits::of(&points.fixed)),
+            initial_lengths: (!same_bits(
+                &springs.initial_lengths,
+                lattice.initial_lengths().iter().copied(),
+            ))
+            .then(|| Column::of(&springs.initial_lengths, |l| l)),
+            rest_lengths: Column::of(&springs.rest_lengths, |l| l),
+            target_lengths: (!same_bits(&springs.target_lengths, derived_targets))
+                .then(|| Column::of(&springs.target_lengths, |l| l)),
+            draws,
+            alive: Bits::of(&springs.alive),
+            broken: springs.broken as u64,
+            scheme: SchemeWire {
+                pending: carried.pending.map(|p| (p.substeps_left, p.in_avalanche)),
+                stable: carried.stable,
+                power: wire_dvec2s(&carried.power),
+                bound: carried.bound,
+                warm_start: carried.warm_start.as_deref().map(wire_dvec2s),
+            },
+            fast_steps: s.fast_steps,
+            ecs: s.ecs.clone(),
+            stopped: s.stopped.clone(),
+        }
+    }
+}
+
+impl Payload {
+    /// The snapshot the payload describes, its lattice within `max_bytes`, checked
+    /// ([`SurfaceSnapshot::check`]).
+    pub(super) fn into_snapshot(self, max_bytes: u64) -> Result<SurfaceSnapshot, SnapshotError> {
+        let lattice = self.lattice.build(self.positions.len(), max_bytes)?;
+        let params = self.params;
+        params
+            .validate()
+            .map_err(|e| invalid(InvalidSnapshot::Params(e)))?;
+        let (n, s) = (lattice.point_count(), lattice.spring_count());
+        let points = PointArrays {
+            positions: self.positions.into_iter().map(vec2).collect(),
+            velocities: self.velocities.expand(n, "points.velocities", vec2)?,
+            forces: self.forces.expand(n, "points.forces", vec2)?,
+            masses: self.masses.expand(n, "points.masses", |m| m)?,
+            fixed: match self.fixed {
+                Some(bits) => bits.flags(n, "points.fixed: not one bit per point")?,
+                None => lattice.fixed().to_vec(),
+            },
+        };
+        let initial_lengths = match self.initial_lengths {
+            Some(column) => column.expand(s, "springs.initial_lengths", |l| l)?,
+            None => lattice.initial_lengths().to_vec(),
+        };
+        let target_lengths = match self.target_lengths {
+            Some(column) => column.expand(s, "springs.target_lengths", |l| l)?,
+            None => initial_lengths
+                .iter()
+                .map(|&l0| params.alpha * l0)
+                .collect(),
+        };
+        let (stiffness, breaking_strain) = match self.draws {
+            Draws::Seeded { checksum } => {
+                let (k, e): (Vec<f32>, Vec<f32>) = spring_draws(&params).take(s).unzip();
+                if draws_checksum(&k, &e) != checksum {
+                    return Err(inconsistent(
+                        "springs.stiffness: the seeded draws do not give the saved values (the \
+                         snapshot was written by a build that draws differently)",
+                    ));
+                }
+                (k, e)
+            }
+            Draws::Each {
+                stiffness,
+                breaking_strain,
+            } => (stiffness, breaking_strain),
+        };
+        let springs = SpringArrays {
+            ends: lattice.springs().to_vec(),
+            rest_lengths: self.rest_lengths.expand(s, "springs.rest_lengths", |l| l)?,
+            initial_lengths,
+            target_lengths,
+            stiffness,
+            breaking_strain,
+            alive: self
+                .alive
+                .flags(s, "springs.alive: not one bit per spring")?,
+            broken: usize::try_from(self.broken).unwrap_or(usize::MAX),
+        };
+        let scheme = self.scheme;
+        let carried = CarriedState {
+            pending: scheme.pending.map(|(substeps_left, in_avalanche)| Pending {
+                substeps_left,
+                in_avalanche,
+            }),
+            stable: scheme.stable,
+            power: dvec2s(scheme.power),
+            bound: scheme.bound,
+            warm_start: scheme.warm_start.map(dvec2s),
+        };
+        let snapshot = SurfaceSnapshot {
+            lattice: Arc::new(lattice),
+            params,
+            time: self.time,
+            steps: self.steps,
+            points,
+            springs,
+            carried,
+            fast_steps: self.fast_steps,
+            ecs: self.ecs,
+            stopped: self.stopped,
+        };
+        snapshot.check()?;
+        Ok(snapshot)
+    }
+}
+
+/// The bytes of a snapshot: the header, then the postcard payload.
+pub(super) fn encode(payload: &Payload) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(HEADER_LEN);
+    bytes.extend_from_slice(&MAGIC);
+    bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    bytes.extend_from_slice(&0u16.to_le_bytes());
+    bytes.resize(HEADER_LEN, 0);
+    // Postcard writes any payload into a growing vector: every sequence has a known length.
+    let mut bytes = postcard::to_extend(payload, bytes).expect("postcard writes every payload");
+    let len = (bytes.len() - HEADER_LEN) as u64;
+    let crc = crc32fast::hash(&bytes[HEADER_LEN..]);
+    bytes[12..20].copy_from_slice(&len.to_le_bytes());
+    bytes[20..24].copy_from_slice(&crc.to_le_bytes());
+    bytes
+}
+
+/// The payload of a snapshot's bytes, after checking its header and checksum, in this order:
+/// magic, version, header length, reserved field, payload length, checksum, payload.
+pub(super) fn decode(bytes: &[u8]) -> Result<Payload, SnapshotError> {
+    let got = bytes.len() as u64;
+    let truncated = |expected: u64| SnapshotError::Truncated { expected, got };
+    let corrupt = |c| Err(SnapshotError::Corrupt(c));
+    let magic_len = bytes.len().min(MAGIC.len());
+    if bytes[..magic_len] != MAGIC[..magic_len] {
+        return Err(SnapshotError::NotASnapshot);
+    }
+    let Some(&[v0, v1]) = bytes.get(8..10) else {
+        return Err(truncated(HEADER_LEN as u64));
+    };
+    match u16::from_le_bytes([v0, v1]) {
+        0 => return corrupt(Corruption::Header("format version 0")),
+        found if found > FORMAT_VERSION => {
+            return Err(SnapshotError::FutureVersion {
+                found,
+                supported: FORMAT_VERSION,
+            });
+        }
+        _ => {}
+    }
+    let Some(header) = bytes.get(..HEADER_LEN) else {
+        return Err(truncated(HEADER_LEN as u64));
+    };
+    let field = |range: std::ops::Range<usize>| {
+        let mut b = [0u8; 8];
+        b[..range.len()].copy_from_slice(&header[range]);
+        u64::from_le_bytes(b)
+    };
+    if field(10..12) != 0 {
+        return corrupt(Corruption::Header("reserved field not 0"));
+    }
+    let (len, stored) = (field(12..20), field(20..24) as u32);
+    let expected = len.saturating_add(HEADER_LEN as u64);
+    if expected > got {
+        return Err(truncated(expected));
+    }
+    if expected < got {
+        return corrupt(Corruption::TrailingBytes(got - expected));
+    }
+    let payload = &bytes[HEADER_LEN..];
+    let computed = crc32fast::hash(payload);
+    if computed != stored {
+        return corrupt(Corruption::Checksum { stored, computed });
+    }
+    match postcard::take_from_bytes::<Payload>(payload) {
+        Ok((payload, [])) => Ok(payload),
+        Ok((_, rest)) => corrupt(Corruption::TrailingBytes(rest.len() as u64)),
+        Err(e) => corrupt(Corruption::Payload(e.to_string())),
+    }
+}
