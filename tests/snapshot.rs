@@ -277,6 +277,10 @@ fn spring_values_edited_by_hand_are_kept_and_seeded_ones_are_not_stored() {
 #[test]
 fn a_100_by_100_snapshot_is_small() {
     let mut surface = Surface::new(grid(100, 100), quick(Kernel::Fast)).unwrap();
+    let at_rest = surface.snapshot().to_bytes().len();
+    eprintln!("100×100 at rest: {at_rest} bytes");
+    // Positions; every velocity zero, every mass and rest length the same.
+    assert!(at_rest < 86_000, "{at_rest} bytes");
     surface.run(300);
     assert!(surface.springs.broken > 0);
     let bytes = surface.snapshot().to_bytes();

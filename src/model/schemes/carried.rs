@@ -54,7 +54,8 @@ impl CarriedState {
 }
 
 impl SchemeWorkspace {
-    /// `true` while a quasistatic step is still under way (see [`StepInfo::complete`]).
+    /// `true` while a quasistatic step is still under way (see
+    /// [`StepInfo::complete`](super::StepInfo::complete)).
     pub(crate) fn has_pending(&self) -> bool {
         self.pending.is_some()
     }
