@@ -6,6 +6,8 @@ pub mod model;
 pub mod plugin;
 #[cfg(feature = "render")]
 pub mod render;
+#[cfg(feature = "serialize")]
+pub mod snapshot;
 #[cfg(feature = "egui")]
 pub mod ui;
 
@@ -21,6 +23,8 @@ pub use plugin::{
     SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints, SurfaceSettled,
     SurfaceSprings, SurfaceWoke,
 };
+#[cfg(feature = "serialize")]
+pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SurfaceSnapshot};
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
 pub mod prelude {
@@ -36,6 +40,10 @@ pub mod prelude {
     };
     #[cfg(feature = "render")]
     pub use crate::render::{MudLayers, MudRenderPlugin, MudStyle};
+    #[cfg(feature = "serialize")]
+    pub use crate::snapshot::{
+        MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SnapshotQuery, SurfaceSnapshot,
+    };
     #[cfg(feature = "egui")]
     pub use crate::ui::{MudSurfaceLabel, MudcrackUiPlugin};
 }

@@ -160,6 +160,7 @@ pub fn energy_bound(springs: &SpringArrays) -> f64 {
 }
 
 /// Checks the state against a known `bound` on the kinetic energy; see [`check_state`].
+#[doc(hidden)]
 pub fn check_state_with_bound(
     points: &PointArrays,
     springs: &SpringArrays,
@@ -211,6 +212,7 @@ fn live_rest_lengths_fine(springs: &SpringArrays) -> bool {
 /// [`FastGrid::kinetic_energy`](super::fast::FastGrid::kinetic_energy)): only the rest lengths
 /// are left to check, and when every spring shares `uniform_rest`, only that one value. Looks
 /// at every point and spring, to name what failed, only when something did.
+#[doc(hidden)]
 pub fn check_measured_state(
     points: &PointArrays,
     springs: &SpringArrays,

@@ -11,6 +11,9 @@
 //! (the driver).
 
 pub mod divergence;
+/// The fast kernel's internals (its workspace, band executors and threads): public for the
+/// crate's tests and benchmarks, not part of the API.
+#[doc(hidden)]
 pub mod fast;
 pub mod health;
 pub mod lattice;
@@ -31,7 +34,11 @@ pub use params::{
     DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
     ValueRange,
 };
-pub use schemes::{SchemeWorkspace, StepInfo, advance, seed_step_checked};
+#[doc(hidden)]
+pub use schemes::{SchemeWorkspace, seed_step_checked};
+pub use schemes::{StepInfo, advance};
 pub use stability::{StableStep, stable_step};
+#[cfg(feature = "serialize")]
+pub(crate) use state::spring_draws;
 pub use state::{PointArrays, SpringArrays, SurfaceError};
 pub use surface::Surface;

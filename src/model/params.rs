@@ -7,6 +7,8 @@ use bevy::reflect::std_traits::ReflectDefault;
 
 /// A closed range `[min, max]` from which a per-spring value is drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serialize", serde(deny_unknown_fields))]
 #[reflect(Debug, PartialEq)]
 pub struct ValueRange {
     /// Smallest value.
@@ -38,6 +40,7 @@ impl ValueRange {
 
 /// How a surface advances in time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
     /// The model's original step, exactly as specified: damping μ per step and the explicit
@@ -68,6 +71,7 @@ impl Scheme {
 
 /// Which implementation runs the original scheme's step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Kernel {
     /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
@@ -83,6 +87,7 @@ pub enum Kernel {
 
 /// How many substeps each step is split into.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Substeps {
     /// Exactly this many substeps of Δt/n each (1: no splitting).
@@ -109,7 +114,13 @@ impl Default for Substeps {
 /// done by step 1500 (23 s). Slow drying against fast elastic relaxation (s·Δt = 0.002 per
 /// step, Δt at about half the stable step) is what makes cracks run and join into cells rather
 /// than damage the whole surface at once.
+///
+/// With the `serialize` feature it reads and writes RON (`SimParams::from_ron`,
+/// `SimParams::to_ron`): a field left out takes its default, and a field the struct does not
+/// have is an error that names it.
 #[derive(Clone, Debug, PartialEq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serialize", serde(default, deny_unknown_fields))]
 #[reflect(Default, Debug, PartialEq)]
 pub struct SimParams {
     /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.

@@ -27,10 +27,13 @@ use super::state::{PointArrays, SpringArrays};
 pub const SAFETY: f32 = 0.9;
 /// Power-iteration estimates are raised by this factor (the Rayleigh quotient approaches λ_max
 /// from below) and never exceed the Gershgorin bound.
+#[doc(hidden)]
 pub const POWER_MARGIN: f32 = 1.05;
 /// Power iterations of a cold start (from a fixed pseudo-random vector).
+#[doc(hidden)]
 pub const POWER_ITERATIONS: usize = 60;
 /// The kinetic energy bound is this many times the most energy the exact dynamics can hold.
+#[doc(hidden)]
 pub const ENERGY_FACTOR: f64 = 100.0;
 /// Most substeps `Substeps::Auto` will use for one step ([`MAX_SUBSTEPS`](super::params::MAX_SUBSTEPS)):
 /// a step that would need more is refused as unstable.
@@ -38,6 +41,7 @@ pub const MAX_AUTO_SUBSTEPS: u32 = super::params::MAX_SUBSTEPS;
 
 /// What [`stable_step`] found.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
 pub struct StableStep {
     /// Gershgorin bound on λ_max(K/m): the largest over free points of
     /// (Σ k of its live springs + Σ k of those whose other end is free) / m.
@@ -113,6 +117,7 @@ pub fn step_damping(params: &SimParams) -> f32 {
 /// Scratch vectors for the power iteration, kept between calls so a warm start costs no
 /// allocation.
 #[derive(Clone, Debug, Default)]
+#[doc(hidden)]
 pub struct PowerScratch {
     /// The current estimate of the top eigenvector (empty before the first call).
     pub(crate) v: Vec<DVec2>,
@@ -135,6 +140,7 @@ pub fn stable_step(points: &PointArrays, springs: &SpringArrays, params: &SimPar
 
 /// [`stable_step`] with reusable scratch vectors and a chosen number of power iterations;
 /// starts from the vector left in `scratch` when its length matches the point count.
+#[doc(hidden)]
 pub fn stable_step_with(
     points: &PointArrays,
     springs: &SpringArrays,

@@ -11,7 +11,7 @@ use super::step;
 /// The fast kernel's workspace for this surface, made on first use, when the parameters ask
 /// for the fast kernel and it applies (a grid lattice, the seed scheme, one substep); else
 /// `None`, and the plain passes run.
-pub fn fast_grid<'a>(
+pub(crate) fn fast_grid<'a>(
     slot: &'a mut Option<FastGrid>,
     lattice: &Lattice,
     params: &SimParams,
@@ -22,14 +22,19 @@ pub fn fast_grid<'a>(
         .as_ref()
         .is_none_or(|f| f.layout() != layout || f.requested_bands() != bands)
     {
-        *slot = Some(FastGrid::new(layout, bands));
+        // Another band split of the same grid keeps counting its steps, so the kinetic energy
+        // is measured on the same steps whatever the threads.
+        let steps = (slot.as_ref())
+            .filter(|f| f.layout() == layout)
+            .map_or(0, FastGrid::steps);
+        *slot = Some(FastGrid::new(layout, bands).with_steps(steps));
     }
     slot.as_mut()
 }
 
 /// `true` when the parameters ask for the fast kernel and it can run them: the seed scheme with
 /// one substep (on a grid lattice).
-pub fn fast_applies(params: &SimParams) -> bool {
+pub(crate) fn fast_applies(params: &SimParams) -> bool {
     params.kernel == Kernel::Fast
         && params.scheme == Scheme::Original
         && params.substeps == Substeps::Fixed(1)
@@ -41,8 +46,8 @@ pub fn fast_applies(params: &SimParams) -> bool {
 /// benchmarks and programs that do not use an ECS.
 #[derive(Clone, Debug)]
 pub struct Surface {
-    lattice: Arc<Lattice>,
-    params: SimParams,
+    pub(crate) lattice: Arc<Lattice>,
+    pub(crate) params: SimParams,
     /// Point state.
     pub points: PointArrays,
     /// Spring state.
@@ -55,11 +60,11 @@ pub struct Surface {
     pub last_breaks: Vec<u32>,
     /// Scratch of the checked step ([`super::schemes::advance`]) used by the exact and
     /// quasistatic schemes, substeps and [`Surface::try_step`].
-    workspace: super::schemes::SchemeWorkspace,
+    pub(crate) workspace: super::schemes::SchemeWorkspace,
     /// Why the surface stopped, once a checked step diverged (cleared by [`Surface::reset`]).
-    divergence: Option<super::divergence::Divergence>,
+    pub(crate) divergence: Option<super::divergence::Divergence>,
     /// Workspace of the fast kernel, made at its first step.
-    fast: Option<FastGrid>,
+    pub(crate) fast: Option<FastGrid>,
 }
 
 impl Surface {
@@ -128,12 +133,14 @@ impl Surface {
     }
 
     /// Like [`Surface::step`], running the fast kernel's bands on `executor`.
+    #[doc(hidden)]
     pub fn step_with(&mut self, executor: &impl BandExecutor) {
         self.step_with_bands(executor, 1);
     }
 
     /// Like [`Surface::step_with`], the fast kernel's rows split into `bands` bands (the result
     /// does not depend on it).
+    #[doc(hidden)]
     pub fn step_with_bands(&mut self, executor: &impl BandExecutor, bands: usize) {
         if self.divergence.is_some() || self.state_error().is_some() {
             // Stopped by a checked step that diverged, or arrays that no longer fit the

@@ -262,6 +262,8 @@ fn register_types(app: &mut App) {
         .register_type::<SurfaceControl>()
         .register_type::<SurfaceHealth>()
         .register_type::<SurfaceBreaks>()
+        .register_type::<SurfacePoints>()
+        .register_type::<SurfaceSprings>()
         .register_type::<Sleeping>()
         .register_type::<SleepSettings>()
         .register_type::<StepBudget>()

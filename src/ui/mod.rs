@@ -109,7 +109,7 @@ fn params_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
 fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
     let mut changed = false;
     let name = match p.scheme {
-        Scheme::Original => "seed (as specified)",
+        Scheme::Original => "original (as specified)",
         Scheme::Exact { .. } => "exact shrink, damping per second",
         Scheme::Quasistatic { .. } => "quasistatic",
     };
@@ -119,7 +119,7 @@ fn scheme_ui(ui: &mut egui::Ui, p: &mut SimParams) -> bool {
             .selected_text(name)
             .show_ui(ui, |ui| {
                 let options = [
-                    (Scheme::Original, "seed (as specified)"),
+                    (Scheme::Original, "original (as specified)"),
                     (
                         Scheme::Exact {
                             damping_per_second: 0.25,

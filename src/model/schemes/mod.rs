@@ -24,8 +24,13 @@
 //! (positions, velocities, rest lengths, and springs that broke during the step) and returns a
 //! [`Divergence`], so the caller never sees a non-finite position.
 
+#[cfg(feature = "serialize")]
+mod carried;
 pub mod exact;
 pub mod quasistatic;
+
+#[cfg(feature = "serialize")]
+pub(crate) use carried::CarriedState;
 
 use bevy::math::Vec2;
 
@@ -39,8 +44,10 @@ use super::state::{PointArrays, SpringArrays};
 use super::step;
 
 /// Steps between two refreshes of the cached stable step and energy bound.
+#[doc(hidden)]
 pub const REFRESH_STEPS: u32 = 64;
 /// Power iterations of a warm refresh of the stable step.
+#[doc(hidden)]
 pub const WARM_POWER_ITERATIONS: usize = 20;
 
 /// What one [`advance`] did.
@@ -78,6 +85,7 @@ pub struct StepInfo {
 /// One workspace belongs to one surface. Call [`SchemeWorkspace::clear`] after resetting the
 /// surface or replacing its arrays from outside.
 #[derive(Clone, Debug, Default)]
+#[doc(hidden)]
 pub struct SchemeWorkspace {
     saved_positions: Vec<Vec2>,
     saved_velocities: Vec<Vec2>,
@@ -282,6 +290,7 @@ pub fn advance(
 /// of [`advance`]: on `Err` the state is restored to the one before the step, so no NaN is ever
 /// written into positions. With one substep the state it leaves is bit for bit that of
 /// `step::accumulate_forces`, `step::shrink_rest_lengths`, `step::integrate`.
+#[doc(hidden)]
 pub fn seed_step_checked(
     points: &mut PointArrays,
     springs: &mut SpringArrays,
