@@ -228,7 +228,9 @@ fn a_rejected_set_params_neither_wakes_nor_restarts() {
         .unwrap();
     run_fixed_steps(&mut app, 1);
     assert!(app.world().get::<Sleeping>(e).is_none(), "woken");
-    assert_eq!(steps(&app, e), 3);
+    assert_eq!(steps(&app, e), 2, "woken at the end of the tick");
+    run_fixed_steps(&mut app, 1);
+    assert_eq!(steps(&app, e), 3, "and stepping from the next");
 }
 
 #[test]

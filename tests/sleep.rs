@@ -59,10 +59,13 @@ fn wake_parameter_change_and_reset_wake_it() {
     assert!(asleep(&app, e));
 
     app.world_mut().get_mut::<SurfaceControl>(e).unwrap().wake();
+    // Woken at the end of the first tick, it steps from the second on.
     run_fixed_steps(&mut app, 5);
     assert!(!asleep(&app, e));
-    assert_eq!(steps(&app, e), 37);
+    assert_eq!(steps(&app, e), 36);
     run_fixed_steps(&mut app, 27);
+    assert!(!asleep(&app, e), "awake until the next check, at step 64");
+    run_fixed_steps(&mut app, 1);
     assert!(asleep(&app, e), "and falls asleep again at the next check");
 
     // Drying again: a parameter change wakes it and it stays awake while it dries.
@@ -74,7 +77,7 @@ fn wake_parameter_change_and_reset_wake_it() {
     surface.set_params(drying).unwrap();
     run_fixed_steps(&mut app, 200);
     assert!(!asleep(&app, e));
-    assert_eq!(steps(&app, e), 264);
+    assert_eq!(steps(&app, e), 263);
 
     app.world_mut()
         .get_mut::<SurfaceControl>(e)
