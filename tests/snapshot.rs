@@ -911,6 +911,9 @@ fn parameters_round_trip_through_ron() {
         let text = params.to_ron();
         assert_eq!(SimParams::from_ron(&text).unwrap(), params, "{text}");
     }
+    // Presets written before the scheme's rename still read.
+    let old = SimParams::from_ron("(scheme: Seed)").unwrap();
+    assert_eq!(old.scheme, bevy_mudcrack::Scheme::Original);
     let preset = include_str!("../assets/presets/clay.mudparams.ron");
     let clay = SimParams::from_ron(preset).unwrap();
     assert_eq!(clay.alpha, 0.85);

@@ -44,8 +44,10 @@ impl ValueRange {
 #[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
     /// The model's original step, exactly as specified: damping μ per step and the explicit
-    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. (Called `Seed` before 0.2.)
+    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. (Called `Seed` before 0.2; RON
+    /// files that say `Seed` still read.)
     #[default]
+    #[cfg_attr(feature = "serialize", serde(alias = "Seed"))]
     Original,
     /// Damping given per second (μ = e^(−γΔt)) and the exact shrink
     /// `L ← αL0 + (L − αL0)·e^(−sΔt)`, so that results converge as Δt shrinks.

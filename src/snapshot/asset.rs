@@ -65,7 +65,7 @@ impl std::error::Error for ParamsFileError {
 
 impl SimParams {
     /// The parameters as RON, every field written (for example
-    /// `(alpha: 0.9, damping: 0.9, …, scheme: Seed, substeps: Fixed(1), …)`); read back by
+    /// `(alpha: 0.9, damping: 0.9, …, scheme: Original, substeps: Fixed(1), …)`); read back by
     /// [`SimParams::from_ron`] to the same values.
     pub fn to_ron(&self) -> String {
         let pretty = ron::ser::PrettyConfig::new().struct_names(false);
