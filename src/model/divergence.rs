@@ -39,7 +39,7 @@ pub enum DivergenceCause {
         /// Its rest length.
         value: f32,
     },
-    /// The kinetic energy passed [`energy_bound`].
+    /// The kinetic energy passed [`energy_bound`](super::health::energy_bound).
     EnergyGrowth {
         /// Kinetic energy of the free points.
         energy: f64,

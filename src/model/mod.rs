@@ -11,8 +11,8 @@
 //! (the driver).
 
 pub mod divergence;
-/// The fast kernel's internals (its workspace, band executors and threads): public for the
-/// crate's tests and benchmarks, not part of the API.
+// The fast kernel's internals (its workspace, band executors and threads): public for the
+// crate's tests and benchmarks, not part of the API.
 #[doc(hidden)]
 pub mod fast;
 pub mod health;
