@@ -218,30 +218,8 @@ impl Plugin for MudcrackPlugin {
                 MudcrackSystems::Finish.in_set(MudcrackSystems::Writeback),
             ),
         );
-        if std::env::var_os("MUDCRACK_SEPARATE_STAGES").is_some() {
-            app.add_systems(
-                self.schedule,
-                (
-                    prepare_stage.in_set(MudcrackSystems::Prepare),
-                    step_stage.in_set(MudcrackSystems::Step),
-                    writeback_stage.in_set(MudcrackSystems::Writeback),
-                )
-                    .chain_ignore_deferred(),
-            );
-        } else {
-            app.add_systems(self.schedule, simulate.in_set(MudcrackSystems::Step));
-        }
+        app.add_systems(self.schedule, simulate.in_set(MudcrackSystems::Step));
     }
-}
-
-fn prepare_stage(mut stage: prepare::Prepare) {
-    stage.run();
-}
-fn step_stage(mut stage: step::Step) {
-    stage.run();
-}
-fn writeback_stage(mut stage: writeback::Writeback) {
-    stage.run();
 }
 
 /// One tick of the simulation, in one system: the three stages in order. A system that only
