@@ -12,10 +12,9 @@ use aos_baseline::AosSurface;
 use bevy::tasks::TaskPoolBuilder;
 use bevy_mudcrack::Surface;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use std::time::Duration;
 
 use bevy_mudcrack::model::Kernel;
-use bevy_mudcrack::model::fast::SpinningThreads;
+use bevy_mudcrack::model::fast::BandPool;
 use bevy_mudcrack::plugin::TaskPoolExecutor;
 use bevy_mudcrack::prelude::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -40,12 +39,12 @@ fn throughput(c: &mut Criterion) {
     let mut group = c.benchmark_group("step");
     group.sample_size(10);
     let two = TaskPoolBuilder::new().num_threads(2).build();
-    let spinning = SpinningThreads::new(2, Duration::from_millis(2)).unwrap();
+    let dedicated = BandPool::new(2).unwrap();
     for n in [64usize, 256, 1000] {
         let mut plain = surface(n, Kernel::Plain);
         let mut fast = surface(n, Kernel::Fast);
         let mut fast2 = surface(n, Kernel::Fast);
-        let mut fast_spinning = surface(n, Kernel::Fast);
+        let mut fast_dedicated = surface(n, Kernel::Fast);
         group.throughput(Throughput::Elements(plain.springs.len() as u64));
         let mut aos = AosSurface::from_surface(&plain);
         group.bench_function(BenchmarkId::new("aos_baseline", n), |b| {
@@ -58,8 +57,8 @@ fn throughput(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("fast_2_threads", n), |b| {
             b.iter(|| fast2.step_with_bands(&TaskPoolExecutor(&two), 2))
         });
-        group.bench_function(BenchmarkId::new("fast_2_spinning_threads", n), |b| {
-            b.iter(|| fast_spinning.step_with_bands(&spinning, 2))
+        group.bench_function(BenchmarkId::new("fast_2_dedicated_threads", n), |b| {
+            b.iter(|| fast_dedicated.step_with_bands(&dedicated, 2))
         });
     }
     group.finish();

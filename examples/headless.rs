@@ -96,14 +96,15 @@ struct Cli {
     #[arg(long)]
     damping_per_second: Option<f32>,
     /// Threads that run the simulation (default: as many as Bevy's compute pool has, 1 on 2
-    /// cores): the compute pool's, and the spinning band threads' (at most 64). Results are
+    /// cores): the compute pool's, and the dedicated band threads' (at most 64). Results are
     /// bit-identical at any count.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
     /// Which threads split a large surface's rows: `pool` (Bevy's compute pool, whose idle
-    /// threads sleep) or `spinning` (threads of the plugin's own that spin between back-to-back
-    /// steps). The pool is the default: it degrades far better while other processes hold the
-    /// cores (see the README's Performance section).
+    /// threads sleep) or `dedicated` (a rayon pool of the plugin's own, whose threads look for
+    /// work a while before they sleep; `spinning` is the old name of the same). The pool is the
+    /// default: it degrades better while other processes hold the cores (see the README's
+    /// Performance section).
     #[arg(long, value_enum, default_value_t = BandThreadsArg::Pool)]
     band_threads: BandThreadsArg,
     /// Implementation of the seed step: `fast` (row-streamed, multi-threaded) or `plain` (the
@@ -115,7 +116,9 @@ struct Cli {
 /// The `--band-threads` choices.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum BandThreadsArg {
-    /// `BandThreads::Spinning`.
+    /// `BandThreads::Dedicated`.
+    Dedicated,
+    /// The old name of `dedicated` (the plugin's spinning threads, which a rayon pool replaced).
     Spinning,
     /// `BandThreads::ComputePool`.
     Pool,
@@ -227,7 +230,9 @@ fn main() -> ExitCode {
     let threads = cli.threads.map(|n| n as usize);
     let band_threads = match cli.band_threads {
         // 0: as many as the compute pool has.
-        BandThreadsArg::Spinning => BandThreads::spinning(threads.unwrap_or(0)),
+        BandThreadsArg::Dedicated | BandThreadsArg::Spinning => {
+            BandThreads::dedicated(threads.unwrap_or(0))
+        }
         BandThreadsArg::Pool => BandThreads::ComputePool,
     };
     let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
@@ -273,6 +278,7 @@ fn main() -> ExitCode {
         "height": cli.height,
         "threads": app.world().resource::<BandThreads>().threads(),
         "band_threads": match cli.band_threads {
+            BandThreadsArg::Dedicated => "dedicated",
             BandThreadsArg::Spinning => "spinning",
             BandThreadsArg::Pool => "pool",
         },

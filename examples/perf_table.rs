@@ -13,7 +13,7 @@
 //! interleaved (A B C A B C …), and the fastest repeat of each is kept, so a noisy shared
 //! machine slows all of them alike.
 //!
-//! The rows marked "one core busy" run 200×200 and 1000×1000 (250 steps) on 1 thread, 2 spinning
+//! The rows marked "one core busy" run 200×200 and 1000×1000 (250 steps) on 1 thread, 2 dedicated
 //! threads and 2 threads of the compute pool while another process (this program with `--burn`)
 //! spins on one core, as a game's render or audio thread would.
 //!
@@ -31,7 +31,6 @@ use aos_baseline::AosSurface;
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
-use bevy_mudcrack::model::fast::{BandExecutor, BandJob};
 use bevy_mudcrack::plugin::Sleeping;
 use bevy_mudcrack::plugin::TaskPoolExecutor;
 use bevy_mudcrack::prelude::*;
@@ -208,9 +207,9 @@ fn main() {
             repeats,
             &mut [
                 &mut || aos_run(n, steps),
-                &mut || headless_run(n, steps, "plain", 1, "spinning"),
-                &mut || headless_run(n, steps, "fast", 1, "spinning"),
-                &mut || headless_run(n, steps, "fast", 2, "spinning"),
+                &mut || headless_run(n, steps, "plain", 1, "dedicated"),
+                &mut || headless_run(n, steps, "fast", 1, "dedicated"),
+                &mut || headless_run(n, steps, "fast", 2, "dedicated"),
                 &mut || headless_run(n, steps, "fast", 2, "pool"),
             ],
         );
@@ -231,7 +230,7 @@ fn main() {
             "",
         );
         row(
-            format!("{n}²: fast kernel, 2 spinning threads, ×AoS"),
+            format!("{n}²: fast kernel, 2 dedicated threads, ×AoS"),
             t[0] / t[3],
             "≥ 8",
         );
@@ -256,8 +255,8 @@ fn main() {
         let t = best_of(
             repeats,
             &mut [
-                &mut || headless_run(n, steps, "fast", 1, "spinning"),
-                &mut || headless_run(n, steps, "fast", 2, "spinning"),
+                &mut || headless_run(n, steps, "fast", 1, "dedicated"),
+                &mut || headless_run(n, steps, "fast", 2, "dedicated"),
                 &mut || headless_run(n, steps, "fast", 2, "pool"),
             ],
         );
@@ -269,7 +268,7 @@ fn main() {
             "",
         );
         row(
-            format!("{n}², one core busy: 2 spinning threads ÷ 1 thread"),
+            format!("{n}², one core busy: 2 dedicated threads ÷ 1 thread"),
             t[0] / t[1],
             "≥ 1",
         );
@@ -409,51 +408,21 @@ fn main() {
     print_table(rows);
 }
 
-/// Runs bands on a rayon thread pool: the caller takes the first band, the pool's threads the
-/// others (the maintained-crate alternative to the spinning threads, measured beside them).
-struct RayonBands(rayon::ThreadPool);
-
-impl BandExecutor for RayonBands {
-    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
-        self.0.in_place_scope(|scope| {
-            let mut jobs = jobs;
-            let own = jobs.next();
-            for job in jobs {
-                scope.spawn(move |_| job.run());
-            }
-            if let Some(job) = own {
-                job.run();
-            }
-        });
-    }
-}
-
-/// The model alone, stepping one surface in 2 bands on each executor: one thread, the spinning
-/// threads, a rayon pool and Bevy's compute pool, idle and with one core busy.
+/// The model alone, stepping one surface in 2 bands on each executor: one thread, the plugin's
+/// dedicated threads (a rayon pool) and a Bevy task pool, idle and with one core busy.
 fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
-    let spinning = bevy_mudcrack::model::fast::SpinningThreads::new(2, Duration::from_millis(2))
-        .expect("spinning threads");
-    let rayon = RayonBands(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .expect("rayon pool"),
-    );
+    let dedicated = bevy_mudcrack::model::fast::BandPool::new(2).expect("dedicated threads");
     let pool = bevy::tasks::TaskPoolBuilder::new().num_threads(2).build();
     let pool = TaskPoolExecutor(&pool);
     for (n, steps) in [(200usize, steps), (1000, (steps / 10).max(20))] {
         for busy in [false, true] {
             let _busy = busy.then(BusyCore::start);
-            let surfaces: Vec<Surface> = (0..4)
+            let surfaces: Vec<Surface> = (0..3)
                 .map(|_| Surface::new(grid(n), foundation(Kernel::Fast)).unwrap())
                 .collect();
             let mut s = surfaces.into_iter();
-            let (mut one, mut spin, mut ray, mut bevy_pool) = (
-                s.next().unwrap(),
-                s.next().unwrap(),
-                s.next().unwrap(),
-                s.next().unwrap(),
-            );
+            let (mut one, mut own, mut bevy_pool) =
+                (s.next().unwrap(), s.next().unwrap(), s.next().unwrap());
             let time = |run: &mut dyn FnMut()| {
                 let start = Instant::now();
                 for _ in 0..steps {
@@ -465,31 +434,20 @@ fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &
                 repeats,
                 &mut [
                     &mut || time(&mut || one.step()),
-                    &mut || time(&mut || spin.step_with_bands(&spinning, 2)),
-                    &mut || time(&mut || ray.step_with_bands(&rayon, 2)),
+                    &mut || time(&mut || own.step_with_bands(&dedicated, 2)),
                     &mut || time(&mut || bevy_pool.step_with_bands(&pool, 2)),
                 ],
             );
             let what = if busy { ", one core busy" } else { "" };
             row(
-                format!("{n}²{what}: model, 2 spinning threads ÷ 1 thread"),
+                format!("{n}²{what}: model, 2 dedicated threads (rayon) ÷ 1 thread"),
                 t[0] / t[1],
                 "",
             );
             row(
-                format!("{n}²{what}: model, 2 rayon threads ÷ 1 thread"),
+                format!("{n}²{what}: model, 2 threads of a Bevy task pool ÷ 1 thread"),
                 t[0] / t[2],
                 "",
-            );
-            row(
-                format!("{n}²{what}: model, 2 threads of a Bevy task pool ÷ 1 thread"),
-                t[0] / t[3],
-                "",
-            );
-            row(
-                format!("{n}²{what}: model, rayon ÷ spinning (throughput)"),
-                t[1] / t[2],
-                "≥ 0.9 to prefer rayon",
             );
         }
     }
@@ -587,6 +545,11 @@ fn game_rows(repeats: usize, updates: u64, row: &mut impl FnMut(String, f64, &st
             format!("{n}², game app step ÷ headless step"),
             t[1] / t[2],
             if n == 112 { "≤ 1.5" } else { "" },
+        );
+        row(
+            format!("{n}², game app: (step − empty app step) ÷ headless step"),
+            (t[1] - t[0]) / t[2],
+            "",
         );
     }
 }

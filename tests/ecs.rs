@@ -148,8 +148,8 @@ fn state_hash(state: &[SurfaceState]) -> u64 {
 }
 
 #[test]
-fn same_seed_is_bit_identical_on_any_number_of_spinning_threads() {
-    // The spinning threads are the plugin's own, made per app, so their count is real here.
+fn same_seed_is_bit_identical_on_any_number_of_dedicated_threads() {
+    // The dedicated threads are the plugin's own, made per app, so their count is real here.
     // (This process's compute pool is whichever one the first test in it made; see the next
     // test for the pool's thread count.)
     let run = |band_threads| five_surfaces(Some(1), band_threads);
@@ -160,12 +160,12 @@ fn same_seed_is_bit_identical_on_any_number_of_spinning_threads() {
         "two runs of the same seed"
     );
     for threads in [2, 3] {
-        let spinning = common::within(120, "a run on spinning threads", move || {
-            run(BandThreads::spinning(threads))
+        let dedicated = common::within(120, "a run on dedicated threads", move || {
+            run(BandThreads::dedicated(threads))
         });
         assert_eq!(
-            one, spinning,
-            "the compute pool against {threads} spinning threads"
+            one, dedicated,
+            "the compute pool against {threads} dedicated threads"
         );
     }
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 mod common;
 
 use bevy_mudcrack::model::Kernel;
-use bevy_mudcrack::model::fast::{BandExecutor, BandJob, FastGrid, SpinningThreads};
+use bevy_mudcrack::model::fast::{BandExecutor, BandJob, BandPool, FastGrid};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
 
 fn params(kernel: Kernel, seed: u64) -> SimParams {
@@ -214,25 +214,25 @@ fn tiny_grids_step_and_agree_with_the_plain_kernel() {
 }
 
 #[test]
-fn spinning_threads_do_not_change_a_bit() {
+fn dedicated_threads_do_not_change_a_bit() {
     let (lattice, p, reference) = cracked_reference(41, 37);
     for threads in [2usize, 3, 5] {
         let (lattice, p) = (lattice.clone(), p.clone());
         // A helper that never wakes would hang the step: bounded, it fails the test instead.
-        let s = common::within(120, "300 steps on spinning threads", move || {
-            let spinning = SpinningThreads::new(threads, Duration::from_micros(200)).unwrap();
-            assert_eq!(spinning.threads(), threads);
+        let s = common::within(120, "300 steps on dedicated threads", move || {
+            let pool = BandPool::new(threads).unwrap();
+            assert_eq!(pool.threads(), threads);
             let mut s = Surface::new(lattice, p).unwrap();
             for step in 0..300 {
-                s.step_with_bands(&spinning, threads);
+                s.step_with_bands(&pool, threads);
                 if step == 150 {
-                    // Let the helpers fall asleep: they must wake for the next step.
+                    // Let the pool's threads fall asleep: they must wake for the next step.
                     std::thread::sleep(Duration::from_millis(5));
                 }
             }
             s
         });
-        assert_eq!(bits(&s), bits(&reference), "{threads} spinning threads");
+        assert_eq!(bits(&s), bits(&reference), "{threads} dedicated threads");
         assert_eq!(s.springs.alive, reference.springs.alive);
     }
 }
@@ -250,13 +250,13 @@ impl BandJob for Boom {
 #[test]
 fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
     // Bounded: a helper that never wakes fails the test instead of hanging it.
-    common::within(120, "the bands on spinning threads", || {
-        let spinning = SpinningThreads::new(3, Duration::from_millis(1)).unwrap();
+    common::within(120, "the bands on dedicated threads", || {
+        let pool = BandPool::new(3).unwrap();
         for panicking in 0..3 {
             let ran = Arc::new(AtomicUsize::new(0));
             let jobs = (0..3).map(|i| Boom(i == panicking, Arc::clone(&ran)));
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                spinning.run_all(jobs);
+                pool.run_all(jobs);
             }));
             assert!(
                 result.is_err(),
@@ -266,7 +266,7 @@ fn a_panicking_band_panics_the_caller_after_every_band_is_done() {
         }
         // Still usable afterwards.
         let ran = Arc::new(AtomicUsize::new(0));
-        spinning.run_all((0..5).map(|_| Boom(false, Arc::clone(&ran))));
+        pool.run_all((0..5).map(|_| Boom(false, Arc::clone(&ran))));
         assert_eq!(
             ran.load(Ordering::SeqCst),
             5,

@@ -3,7 +3,7 @@
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 
 use super::components::{MudSurface, SurfaceWorkspace};
-use crate::model::fast::{BandExecutor, BandJob, FastGrid, Sequential, SpinningThreads};
+use crate::model::fast::{BandExecutor, BandJob, BandPool, FastGrid, Sequential};
 use crate::model::surface::fast_applies;
 use crate::model::{Scheme, SimParams, Substeps};
 
@@ -54,20 +54,20 @@ impl BandExecutor for TaskPoolExecutor<'_> {
 }
 
 /// Where a surface's fast-kernel bands run: inline, across Bevy's compute pool, or on the
-/// plugin's spinning threads.
+/// plugin's dedicated threads.
 #[derive(Clone, Copy)]
 pub(crate) enum Executor<'a> {
     Inline,
     Pool(&'static ComputeTaskPool),
-    Spinning(&'a SpinningThreads),
+    Dedicated(&'a BandPool),
 }
 
 impl Executor<'_> {
-    /// The executor that splits large surfaces: the spinning threads when the plugin has more
+    /// The executor that splits large surfaces: the dedicated threads when the plugin has more
     /// than one, else the compute pool when it has more than one thread, else none.
-    pub(crate) fn parallel(spinning: Option<&SpinningThreads>) -> Option<Executor<'_>> {
-        match spinning.filter(|threads| threads.threads() > 1) {
-            Some(threads) => Some(Executor::Spinning(threads)),
+    pub(crate) fn parallel(dedicated: Option<&BandPool>) -> Option<Executor<'_>> {
+        match dedicated.filter(|threads| threads.threads() > 1) {
+            Some(threads) => Some(Executor::Dedicated(threads)),
             None => ComputeTaskPool::try_get()
                 .filter(|pool| pool.thread_num() > 1)
                 .map(Executor::Pool),
@@ -79,7 +79,7 @@ impl Executor<'_> {
         match self {
             Self::Inline => 1,
             Self::Pool(pool) => pool.thread_num(),
-            Self::Spinning(threads) => threads.threads(),
+            Self::Dedicated(threads) => threads.threads(),
         }
     }
 }
@@ -89,7 +89,7 @@ impl BandExecutor for Executor<'_> {
         match self {
             Self::Inline => Sequential.run_all(jobs),
             Self::Pool(pool) => TaskPoolExecutor(pool).run_all(jobs),
-            Self::Spinning(threads) => threads.run_all(jobs),
+            Self::Dedicated(threads) => threads.run_all(jobs),
         }
     }
 }

@@ -4,6 +4,7 @@
 //! The model lives in [`crate::model`]; this module only stores it in components of one entity
 //! per surface and runs its passes in a fixed-timestep schedule.
 
+mod band_threads;
 mod budget;
 mod components;
 mod diagnostics;
@@ -20,16 +21,12 @@ use std::time::Duration;
 
 use bevy::app::{App, FixedUpdate, Plugin};
 use bevy::ecs::intern::Interned;
-use bevy::ecs::reflect::ReflectResource;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
-use bevy::ecs::system::ParamSet;
-use bevy::log::warn;
-use bevy::reflect::Reflect;
-use bevy::tasks::ComputeTaskPool;
+use bevy::ecs::system::{NonSendMarker, ParamSet};
 
-use crate::model::fast::SpinningThreads;
-
+pub use band_threads::BandThreads;
+pub(crate) use band_threads::BandWorkers;
 pub(crate) use budget::BudgetTracker;
 pub use budget::StepBudget;
 #[allow(deprecated)]
@@ -46,57 +43,6 @@ pub use messages::{CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled, 
 pub use sets::MudcrackSystems;
 pub use sleep::SleepSettings;
 pub use totals::SimulationTotals;
-
-/// Which threads share the rows of a large surface (one of at least [`PARALLEL_SPRINGS`]
-/// springs on the fast kernel) between them. Results are bit-identical either way.
-///
-/// Set it with [`MudcrackPlugin::with_band_threads`]; the plugin also keeps the choice it made
-/// as a resource (with the thread count it got), which [`BandThreads::threads`] reads.
-#[derive(Resource, Reflect, Debug, Clone, PartialEq)]
-#[reflect(Resource, Debug, PartialEq)]
-pub enum BandThreads {
-    /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, and waking one takes
-    /// tens of microseconds, so this pays for surfaces whose step takes well over that (about
-    /// 1000×1000), and costs nothing when the simulation is idle.
-    ComputePool,
-    /// `threads` threads of the plugin's own: the system's thread and `threads − 1` helpers
-    /// that, after each job, spin for `spin` before they sleep. Steps that follow each other
-    /// within `spin` (a headless run, several fixed steps in one frame) hand a band over within
-    /// a microsecond; each helper burns up to `spin` of CPU time after each step. Every thread
-    /// takes bands until none are left, so a helper that is late (asleep, or off its core while
-    /// another process holds it) leaves its band to the system's thread, and one that keeps
-    /// being late is left out (asleep) for a while.
-    Spinning {
-        /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
-        /// when the plugin is added.
-        threads: usize,
-        /// How long an idle helper spins before it sleeps.
-        spin: Duration,
-    },
-}
-
-impl BandThreads {
-    /// [`BandThreads::Spinning`] on `threads` threads with the default spin of 2 ms.
-    pub fn spinning(threads: usize) -> Self {
-        Self::Spinning {
-            threads,
-            spin: Duration::from_millis(2),
-        }
-    }
-
-    /// Threads a large surface's rows are split across: those of Bevy's compute pool (1 before
-    /// it exists), or the spinning threads'.
-    pub fn threads(&self) -> usize {
-        match self {
-            Self::ComputePool => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
-            Self::Spinning { threads, .. } => *threads,
-        }
-    }
-}
-
-/// The plugin's spinning threads, when [`MudcrackPlugin::band_threads`] asks for them.
-#[derive(Resource, Debug)]
-pub(crate) struct BandWorkers(pub SpinningThreads);
 
 /// The schedule [`MudcrackPlugin`] runs in, for plugins that place systems beside it.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
@@ -155,32 +101,11 @@ impl MudcrackPlugin {
             ..self
         }
     }
-
-    /// Starts the spinning threads asked for, if any; the band threads in use.
-    fn start_band_threads(&self, app: &mut App) -> BandThreads {
-        let BandThreads::Spinning { threads, spin } = self.band_threads else {
-            return BandThreads::ComputePool;
-        };
-        let threads = match threads {
-            0 => BandThreads::ComputePool.threads(),
-            n => n,
-        };
-        match SpinningThreads::new(threads, spin) {
-            Ok(workers) => {
-                app.insert_resource(BandWorkers(workers));
-                BandThreads::Spinning { threads, spin }
-            }
-            Err(e) => {
-                warn!("mudcrack: no spinning band threads ({e}); using the compute pool");
-                BandThreads::ComputePool
-            }
-        }
-    }
 }
 
 impl Plugin for MudcrackPlugin {
     fn build(&self, app: &mut App) {
-        let band_threads = self.start_band_threads(app);
+        let band_threads = band_threads::start(&self.band_threads, app);
         register_types(app);
         app.add_message::<SpringBroken>()
             .add_message::<SurfaceDiverged>()
@@ -226,7 +151,15 @@ impl Plugin for MudcrackPlugin {
 /// reads or writes surface components and the plugin's resources, so the game's systems that
 /// touch neither run beside it; its commands (waking, rebuilding, falling asleep, the
 /// [`CracksFormed`] events) take effect at the end of the schedule.
-fn simulate(mut stages: ParamSet<(prepare::Prepare, step::Step, writeback::Writeback)>) {
+///
+/// The [`NonSendMarker`] keeps it on the thread that runs the schedule (the main thread): the
+/// multi-threaded executor then runs it without waking a worker thread, which on a small surface
+/// costs more than the step itself, and the game's systems still run beside it on the workers.
+/// Large surfaces split their rows across threads inside the step ([`BandThreads`]).
+fn simulate(
+    _on_the_schedule_thread: NonSendMarker,
+    mut stages: ParamSet<(prepare::Prepare, step::Step, writeback::Writeback)>,
+) {
     stages.p0().run();
     stages.p1().run();
     stages.p2().run();

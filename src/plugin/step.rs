@@ -49,8 +49,8 @@ impl Step<'_, '_> {
     /// A surface whose arrays no longer fit its lattice (replaced after the first stage) is
     /// stopped here instead of stepped.
     pub(crate) fn run(&mut self) {
-        let spinning = self.band_threads.as_deref().map(|workers| &workers.0);
-        let parallel = Executor::parallel(spinning);
+        let dedicated = self.band_threads.as_deref().map(|workers| &workers.0);
+        let parallel = Executor::parallel(dedicated);
         let large =
             |springs: &SpringArrays| parallel.is_some() && springs.len() >= PARALLEL_SPRINGS;
         let stepping = |item: &QueryItem<'_, '_, StepData>| item.1.stepping && !item.6.is_stopped();

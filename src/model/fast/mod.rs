@@ -35,18 +35,17 @@
 
 mod aligned;
 mod band;
+mod band_pool;
 mod points;
-mod spinning;
 mod springs;
-mod sync;
 
 use bevy::math::Vec2;
 
 use aligned::LineAligned;
 pub use band::BandStep;
 use band::{BandScratch, PADDING, RestMode, SpringSlices, split_lanes, up_springs};
+pub use band_pool::{BandPool, MAX_BAND_THREADS};
 use points::Lanes;
-pub use spinning::{MAX_SPINNING_THREADS, SpinningThreads};
 
 use super::lattice::GridLayout;
 use super::params::SimParams;

@@ -1,0 +1,104 @@
+//! Which threads split a large surface's rows: Bevy's compute pool or a pool of the plugin's own.
+// The deprecated `BandThreads::Spinning` variant is still handled here (and by its derives).
+#![allow(deprecated)]
+
+use std::time::Duration;
+
+use bevy::app::App;
+use bevy::ecs::reflect::ReflectResource;
+use bevy::ecs::resource::Resource;
+use bevy::log::warn;
+use bevy::reflect::Reflect;
+use bevy::tasks::ComputeTaskPool;
+
+use crate::model::fast::BandPool;
+
+/// Which threads share the rows of a large surface (one of at least
+/// [`PARALLEL_SPRINGS`](super::PARALLEL_SPRINGS) springs on the fast kernel) between them.
+/// Results are bit-identical either way.
+///
+/// Set it with [`MudcrackPlugin::with_band_threads`](super::MudcrackPlugin::with_band_threads);
+/// the plugin also keeps the choice it made as a resource (with the thread count it got), which
+/// [`BandThreads::threads`] reads.
+#[derive(Resource, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Resource, Debug, PartialEq)]
+pub enum BandThreads {
+    /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, and waking one takes
+    /// tens of microseconds, so this pays for surfaces whose step takes well over that (about
+    /// 1000×1000), and costs nothing when the simulation is idle.
+    ComputePool,
+    /// `threads` threads of the plugin's own: the system's thread and a rayon pool of
+    /// `threads − 1`, whose idle threads look for work a short while before they sleep. Steps
+    /// that follow each other closely (a headless run, several fixed steps in one frame) hand a
+    /// band over without waking a thread, so even a 200×200 surface runs faster on two threads
+    /// than on one.
+    Dedicated {
+        /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
+        /// when the plugin is added.
+        threads: usize,
+    },
+    /// The plugin's own spinning threads, now the same as [`BandThreads::Dedicated`] (a rayon
+    /// pool replaced them; `spin` is ignored).
+    #[deprecated(
+        since = "0.3.0",
+        note = "use `BandThreads::Dedicated` (`spin` is ignored)"
+    )]
+    Spinning {
+        /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has.
+        threads: usize,
+        /// Ignored.
+        spin: Duration,
+    },
+}
+
+impl BandThreads {
+    /// [`BandThreads::Dedicated`] on `threads` threads.
+    pub fn dedicated(threads: usize) -> Self {
+        Self::Dedicated { threads }
+    }
+
+    /// [`BandThreads::Dedicated`] on `threads` threads (the spinning threads it used to start
+    /// were replaced by a rayon pool).
+    #[deprecated(since = "0.3.0", note = "use `BandThreads::dedicated`")]
+    pub fn spinning(threads: usize) -> Self {
+        Self::dedicated(threads)
+    }
+
+    /// Threads a large surface's rows are split across: those of Bevy's compute pool (1 before
+    /// it exists), or the dedicated pool's.
+    pub fn threads(&self) -> usize {
+        match self {
+            Self::ComputePool => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
+            Self::Dedicated { threads } | Self::Spinning { threads, .. } => *threads,
+        }
+    }
+}
+
+/// The plugin's own band threads, when [`MudcrackPlugin::band_threads`](super::MudcrackPlugin)
+/// asks for them.
+#[derive(Resource, Debug)]
+pub(crate) struct BandWorkers(pub BandPool);
+
+/// Starts the dedicated threads `asked` names, if any; the band threads in use (the compute
+/// pool, with a warning, when they cannot be started).
+pub(super) fn start(asked: &BandThreads, app: &mut App) -> BandThreads {
+    let (BandThreads::Dedicated { threads } | BandThreads::Spinning { threads, .. }) = *asked
+    else {
+        return BandThreads::ComputePool;
+    };
+    let threads = match threads {
+        0 => BandThreads::ComputePool.threads(),
+        n => n,
+    };
+    match BandPool::new(threads) {
+        Ok(pool) => {
+            let threads = pool.threads();
+            app.insert_resource(BandWorkers(pool));
+            BandThreads::Dedicated { threads }
+        }
+        Err(e) => {
+            warn!("mudcrack: no dedicated band threads ({e}); using the compute pool");
+            BandThreads::ComputePool
+        }
+    }
+}
