@@ -8,6 +8,10 @@ use bevy::math::{Rect, Vec2};
 /// Height of one lattice row relative to the spacing: √3/2, so every triangle is equilateral.
 pub const ROW_HEIGHT_FACTOR: f32 = 0.866_025_4;
 
+/// The largest jitter [`LatticeBuilder::jitter`] accepts, in spacings: below half a spacing, no
+/// two points can meet.
+pub const MAX_JITTER: f32 = 0.45;
+
 /// Which points of a grid lattice are held in place.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub enum FixedPoints {
@@ -116,6 +120,14 @@ pub enum LatticeError {
         /// Index of the triangle.
         triangle: usize,
     },
+    /// The jitter amplitude is not in 0 to [`MAX_JITTER`] spacings.
+    BadJitter(f32),
+    /// A shape ([`Polygon`](super::shapes::Polygon), [`AlphaMask`](super::shapes::AlphaMask),
+    /// or a mask that keeps nothing) cannot make a lattice.
+    BadShape {
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 impl fmt::Display for LatticeError {
@@ -190,6 +202,11 @@ impl fmt::Display for LatticeError {
                 f,
                 "triangle {triangle} refers to a point out of range or to two points with no spring between them"
             ),
+            Self::BadJitter(j) => write!(
+                f,
+                "jitter = {j} is invalid: it must be between 0 and {MAX_JITTER} spacings"
+            ),
+            Self::BadShape { reason } => write!(f, "the lattice's shape is invalid: {reason}"),
         }
     }
 }
@@ -245,6 +262,8 @@ pub struct Lattice {
     triangles: Vec<[u32; 3]>,
     triangle_springs: Vec<[u32; 3]>,
     grid: Option<(usize, usize)>,
+    /// A grid's spacing and jitter (amplitude in spacings, seed); `None` for other lattices.
+    grid_spec: Option<(f32, f32, u64)>,
 }
 
 /// Bytes a surface allocates per point: the lattice's position and fixed flag (9), the
@@ -356,6 +375,8 @@ impl Lattice {
             spacing: 1.0,
             fixed: FixedPoints::Rim,
             max_bytes: None,
+            jitter: 0.0,
+            jitter_seed: 0,
         }
     }
 
@@ -506,7 +527,14 @@ impl Lattice {
             triangles,
             triangle_springs,
             grid: None,
+            grid_spec: None,
         })
+    }
+
+    /// A grid lattice's spacing, jitter amplitude (in spacings) and jitter seed, as built by
+    /// [`Lattice::grid`]; `None` for other lattices.
+    pub fn grid_spec(&self) -> Option<(f32, f32, u64)> {
+        self.grid_spec
     }
 
     /// Initial point positions, in the surface's local XY plane.
@@ -664,9 +692,38 @@ pub struct LatticeBuilder {
     spacing: f32,
     fixed: FixedPoints,
     max_bytes: Option<u64>,
+    jitter: f32,
+    jitter_seed: u64,
 }
 
 impl LatticeBuilder {
+    /// Moves every point by a seeded random offset, uniform in a disc of `amplitude` spacings
+    /// (0 to [`MAX_JITTER`]), so that cracks are not held to the lattice's three directions.
+    /// Rest lengths are the jittered distances; the grid's springs and rows stay as they are, so
+    /// the fast kernel still runs it. The same seed gives the same points.
+    pub fn jitter(mut self, amplitude: f32, seed: u64) -> Self {
+        self.jitter = amplitude;
+        self.jitter_seed = seed;
+        self
+    }
+
+    /// The fixed points asked for.
+    pub(crate) fn fixed_points(&self) -> &FixedPoints {
+        &self.fixed
+    }
+
+    /// The rectangle the grid's unjittered points span: `[0, (W − ½)·a] × [0, (H − 1)·a·√3/2]`
+    /// (a one-row or one-column grid has no half-row shift in its width).
+    pub fn grid_rect(&self) -> Rect {
+        let shift = if self.height > 1 { 0.5 } else { 0.0 };
+        Rect::new(
+            0.0,
+            0.0,
+            (self.width.saturating_sub(1) as f32 + shift) * self.spacing,
+            self.height.saturating_sub(1) as f32 * self.spacing * ROW_HEIGHT_FACTOR,
+        )
+    }
+
     /// Sets the distance between neighbouring points (default 1).
     pub fn spacing(mut self, spacing: f32) -> Self {
         self.spacing = spacing;
@@ -719,6 +776,9 @@ impl LatticeBuilder {
         }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(LatticeError::BadSpacing(self.spacing));
+        }
+        if !(0.0..=MAX_JITTER).contains(&self.jitter) {
+            return Err(LatticeError::BadJitter(self.jitter));
         }
         let too_large = |bytes: u64, reason| LatticeError::TooLarge {
             width: w,
@@ -848,9 +908,18 @@ impl LatticeBuilder {
         }
         let mut initial_lengths = Vec::new();
         reserve_exact(&mut initial_lengths, spring_count, "initial lengths")?;
-        // Every rest length is exactly the spacing (the distances computed from the positions
-        // can differ from it in the last bit).
-        initial_lengths.resize(spring_count, self.spacing);
+        if self.jitter > 0.0 {
+            jitter_points(&mut positions, self.jitter * self.spacing, self.jitter_seed);
+            initial_lengths.extend(
+                springs
+                    .iter()
+                    .map(|&[a, b]| positions[a as usize].distance(positions[b as usize])),
+            );
+        } else {
+            // Every rest length is exactly the spacing (the distances computed from the
+            // positions can differ from it in the last bit).
+            initial_lengths.resize(spring_count, self.spacing);
+        }
         Ok(Lattice {
             positions,
             fixed,
@@ -859,7 +928,20 @@ impl LatticeBuilder {
             triangles,
             triangle_springs,
             grid: Some((w, h)),
+            grid_spec: Some((self.spacing, self.jitter, self.jitter_seed)),
         })
+    }
+}
+
+/// Moves each point by an offset uniform in a disc of `radius`, from a `Pcg64Mcg` seeded with
+/// `seed` (two draws per point, in point order).
+fn jitter_points(positions: &mut [Vec2], radius: f32, seed: u64) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+    for p in positions {
+        let r = radius * rng.random::<f32>().sqrt();
+        let angle = std::f32::consts::TAU * rng.random::<f32>();
+        *p += r * Vec2::from_angle(angle);
     }
 }
 

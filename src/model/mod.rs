@@ -5,7 +5,8 @@
 //! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 //!
-//! Layers, each using only those above it in this list: `lattice` and `params`; `state` (the
+//! Layers, each using only those above it in this list: `lattice` and `params`; `shapes`
+//! (masked lattices); `state` (the
 //! arrays); `step` (the passes as written) and `stability` (stable steps); `divergence` (why a
 //! surface stops) and `health` (state checks); `fast` and `schemes` (the kernels); `surface`
 //! (the driver).
@@ -19,6 +20,7 @@ pub mod health;
 pub mod lattice;
 pub mod params;
 pub mod schemes;
+pub mod shapes;
 pub mod stability;
 mod state;
 pub mod step;
@@ -27,8 +29,8 @@ pub mod surface;
 pub use divergence::{Divergence, DivergenceCause};
 pub use health::{StateError, StopReason, check_shapes, check_state};
 pub use lattice::{
-    FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, default_max_lattice_bytes,
-    state_bytes,
+    FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, MAX_JITTER,
+    default_max_lattice_bytes, state_bytes,
 };
 pub use params::{
     DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
@@ -37,6 +39,7 @@ pub use params::{
 #[doc(hidden)]
 pub use schemes::{SchemeWorkspace, seed_step_checked};
 pub use schemes::{StepInfo, advance};
+pub use shapes::{AlphaMask, Polygon};
 pub use stability::{StableStep, stable_step};
 #[cfg(feature = "serialize")]
 pub(crate) use state::spring_draws;

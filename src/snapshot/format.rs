@@ -73,6 +73,16 @@ enum LatticeWire {
         springs: Vec<[u32; 2]>,
         triangles: Vec<[u32; 3]>,
     },
+    /// A grid with jittered points (added after `Mesh`, so older files read as before):
+    /// rebuilt from its seed.
+    JitteredGrid {
+        width: u64,
+        height: u64,
+        spacing: f32,
+        jitter: f32,
+        seed: u64,
+        fixed: Bits,
+    },
 }
 
 /// One value per entry, or one value for all of them.
@@ -233,13 +243,21 @@ fn wire_dvec2s(v: &[DVec2]) -> Vec<[f64; 2]> {
 impl LatticeWire {
     fn of(lattice: &Lattice) -> Self {
         let fixed = Bits::of(lattice.fixed());
-        match lattice.grid_size() {
-            // Every spring of a grid has the spacing as its length (a 1×1 grid has none, and
-            // the spacing does not move its one point).
-            Some((width, height)) => Self::Grid {
+        match lattice.grid_size().zip(lattice.grid_spec()) {
+            Some(((width, height), (spacing, jitter, seed))) if jitter > 0.0 => {
+                Self::JitteredGrid {
+                    width: width as u64,
+                    height: height as u64,
+                    spacing,
+                    jitter,
+                    seed,
+                    fixed,
+                }
+            }
+            Some(((width, height), (spacing, _, _))) => Self::Grid {
                 width: width as u64,
                 height: height as u64,
-                spacing: lattice.initial_lengths().first().copied().unwrap_or(1.0),
+                spacing,
                 fixed,
             },
             None => Self::Mesh {
@@ -260,26 +278,23 @@ impl LatticeWire {
                 height,
                 spacing,
                 fixed,
-            } => {
-                let size = usize::try_from(width)
-                    .ok()
-                    .zip(usize::try_from(height).ok());
-                let n = size.and_then(|(w, h)| w.checked_mul(h));
-                let (Some((w, h)), Some(n)) = (size, n) else {
-                    return Err(inconsistent(
-                        "lattice: grid size past this machine's memory",
-                    ));
-                };
-                if n != points {
-                    return Err(wrong_length("points.positions", points, n));
-                }
-                let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
-                Lattice::grid(w, h)
-                    .spacing(spacing)
-                    .fixed(FixedPoints::Mask(fixed))
-                    .max_bytes(max_bytes)
-                    .build()
-            }
+            } => grid(width, height, spacing, (0.0, 0), fixed, points, max_bytes)?,
+            Self::JitteredGrid {
+                width,
+                height,
+                spacing,
+                jitter,
+                seed,
+                fixed,
+            } => grid(
+                width,
+                height,
+                spacing,
+                (jitter, seed),
+                fixed,
+                points,
+                max_bytes,
+            )?,
             Self::Mesh {
                 positions,
                 fixed,
@@ -294,6 +309,38 @@ impl LatticeWire {
         };
         lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))
     }
+}
+
+/// A grid lattice of a state of `points` points, within `max_bytes`; the point count is checked
+/// before the grid is built, so a small file cannot ask for a large grid.
+fn grid(
+    width: u64,
+    height: u64,
+    spacing: f32,
+    (jitter, seed): (f32, u64),
+    fixed: Bits,
+    points: usize,
+    max_bytes: u64,
+) -> Result<Result<Lattice, crate::model::LatticeError>, SnapshotError> {
+    let size = usize::try_from(width)
+        .ok()
+        .zip(usize::try_from(height).ok());
+    let n = size.and_then(|(w, h)| w.checked_mul(h));
+    let (Some((w, h)), Some(n)) = (size, n) else {
+        return Err(inconsistent(
+            "lattice: grid size past this machine's memory",
+        ));
+    };
+    if n != points {
+        return Err(wrong_length("points.positions", points, n));
+    }
+    let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+    Ok(Lattice::grid(w, h)
+        .spacing(spacing)
+        .jitter(jitter, seed)
+        .fixed(FixedPoints::Mask(fixed))
+        .max_bytes(max_bytes)
+        .build())
 }
 
 impl From<&SurfaceSnapshot> for Payload {
