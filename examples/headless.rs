@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
+use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
 use bevy_mudcrack::model::{Scheme, Substeps, stable_step};
 use bevy_mudcrack::plugin::{BandThreads, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
@@ -110,6 +111,10 @@ struct Cli {
     /// three passes exactly as written).
     #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
     kernel: KernelArg,
+    /// Add the crack statistics of the final pattern (`model::analysis::CrackStats`) as a
+    /// `stats` object (see docs/analysis.md).
+    #[arg(long)]
+    stats: bool,
 }
 
 /// The `--band-threads` choices.
@@ -173,6 +178,43 @@ impl Cli {
 fn usage_error(message: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {message}");
     ExitCode::from(2)
+}
+
+/// The `stats` object: the scalar statistics, the orientation histogram and the junctions'
+/// largest angles in 10° bins (the junctions themselves would make the line long).
+fn stats_json(stats: &CrackStats) -> serde_json::Value {
+    let mut largest_angle_histogram = [0u32; 18];
+    for j in &stats.junctions {
+        let largest = j.angles.iter().copied().fold(0.0, f32::max);
+        largest_angle_histogram[((largest / 10.0) as usize).min(17)] += 1;
+    }
+    let t_junctions = stats
+        .junctions
+        .iter()
+        .filter(|j| j.kind == JunctionKind::T)
+        .count();
+    serde_json::json!({
+        "crack_area_fraction": stats.crack_area_fraction,
+        "total_area": stats.total_area,
+        "crack_area": stats.crack_area,
+        "cells": stats.cells,
+        "rim_cells": stats.rim_cells,
+        "rim_cell_area": stats.rim_cell_area,
+        "mean_cell_area": stats.mean_cell_area,
+        "cell_areas": stats.cell_areas,
+        "mean_corners": stats.mean_corners,
+        "mean_neighbours": stats.mean_neighbours,
+        "junctions": stats.junctions.len(),
+        "t_junctions": t_junctions,
+        "y_junctions": stats.junctions.len() - t_junctions,
+        "t_share": stats.t_share,
+        "largest_angle_histogram": largest_angle_histogram,
+        "specks": stats.specks,
+        "speck_share": stats.speck_share,
+        "crack_length": stats.crack_length,
+        "orientation_histogram": stats.orientation_histogram,
+        "orientation_max_over_min": stats.orientation_max_over_min,
+    })
 }
 
 fn main() -> ExitCode {
@@ -292,6 +334,16 @@ fn main() -> ExitCode {
         Substeps::Auto => serde_json::json!("auto"),
     };
     json["dt_crit"] = serde_json::json!(dt_crit.is_finite().then_some(dt_crit));
+    if cli.stats {
+        let lattice = world
+            .get::<MudSurface>(surface)
+            .expect("surface exists")
+            .lattice();
+        json["stats"] = match CrackStats::measure(lattice, &springs.alive) {
+            Ok(stats) => stats_json(&stats),
+            Err(e) => serde_json::json!({ "error": e.to_string() }),
+        };
+    }
     // Divergence status: the plugin stops a surface whose state diverged (or whose step was
     // certainly unstable) and records why in its `SurfaceHealth`.
     let diverged = world

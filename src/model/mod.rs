@@ -8,8 +8,9 @@
 //! Layers, each using only those above it in this list: `lattice` and `params`; `state` (the
 //! arrays); `step` (the passes as written) and `stability` (stable steps); `divergence` (why a
 //! surface stops) and `health` (state checks); `fast` and `schemes` (the kernels); `surface`
-//! (the driver).
+//! (the driver). `analysis` (crack statistics of a pattern) uses only `lattice`.
 
+pub mod analysis;
 pub mod divergence;
 // The fast kernel's internals (its workspace, band executors and threads): public for the
 // crate's tests and benchmarks, not part of the API.
@@ -24,6 +25,7 @@ mod state;
 pub mod step;
 pub mod surface;
 
+pub use analysis::{AnalysisError, CrackStats, Junction, JunctionKind};
 pub use divergence::{Divergence, DivergenceCause};
 pub use health::{StateError, StopReason, check_shapes, check_state};
 pub use lattice::{
