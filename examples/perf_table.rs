@@ -179,6 +179,7 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let only_game = std::env::args().any(|a| a == "--game");
     let only_executors = std::env::args().any(|a| a == "--executors");
+    let only_shapes = std::env::args().any(|a| a == "--shapes");
     let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
     let mut row = |name: String, value: f64, target: &str| {
@@ -191,6 +192,11 @@ fn main() {
 
     if only_executors {
         executor_rows(repeats, steps_small, &mut row);
+        print_table(rows);
+        return;
+    }
+    if only_shapes {
+        shape_rows(repeats, steps_small, &mut row);
         print_table(rows);
         return;
     }
@@ -451,6 +457,67 @@ fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &
             );
         }
     }
+}
+
+/// Shaped and jittered lattices against the plain 200² grid, the model alone on one thread, per
+/// live spring: a jittered grid (fast kernel, rest lengths spring by spring) and a disc cut from
+/// the grid (a lattice of its own points, plain kernel).
+fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
+    let n = 200;
+    let params = || SimParams {
+        shrink_rate: 1e-4,
+        ..foundation(Kernel::Fast)
+    };
+    let full = grid(n);
+    let centre = full.bounds().center();
+    let radius = 0.5 * full.bounds().width().min(full.bounds().height());
+    let disc = Lattice::grid(n, n)
+        .build_masked(|p| p.distance(centre) <= radius)
+        .unwrap();
+    let jittered = Lattice::grid(n, n).jitter(0.3, 1).build().unwrap();
+    let per_spring = |lattice: &Lattice| lattice.spring_count() as f64;
+    let (springs_full, springs_disc, springs_jittered) =
+        (per_spring(&full), per_spring(&disc), per_spring(&jittered));
+    let mut uniform = Surface::new(full, params()).unwrap();
+    let mut plain = Surface::new(
+        grid(n),
+        SimParams {
+            kernel: Kernel::Plain,
+            ..params()
+        },
+    )
+    .unwrap();
+    let mut jittered = Surface::new(jittered, params()).unwrap();
+    let mut disc = Surface::new(disc, params()).unwrap();
+    let mut time = |surface: &mut Surface| {
+        let start = Instant::now();
+        surface.run(steps);
+        start.elapsed()
+    };
+    let t = best_of(
+        repeats,
+        &mut [
+            &mut || time(&mut uniform),
+            &mut || time(&mut jittered),
+            &mut || time(&mut plain),
+            &mut || time(&mut disc),
+        ],
+    );
+    row(
+        format!("{n}²: jittered grid ÷ uniform grid, fast kernel, time per spring"),
+        (t[1] / springs_jittered) / (t[0] / springs_full),
+        "≤ 1.3",
+    );
+    row(
+        format!("{n}²: disc cut from the grid ÷ full grid, time per live spring"),
+        (t[3] / springs_disc) / (t[0] / springs_full),
+        "≤ 1.3",
+    );
+    row(
+        format!("{n}²: disc ÷ full grid on the plain kernel, time per live spring"),
+        (t[3] / springs_disc) / (t[2] / springs_full),
+        "",
+    );
 }
 
 fn print_table(rows: Vec<(String, f64, String)>) {
