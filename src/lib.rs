@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod bake;
 pub mod headless;
 pub mod model;
 pub mod plugin;

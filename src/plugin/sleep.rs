@@ -37,7 +37,7 @@ impl Default for SleepSettings {
 impl SleepSettings {
     /// `true` when every rest length is within tolerance of its target and the points are at
     /// rest.
-    pub(crate) fn is_settled(&self, points: &PointArrays, springs: &SpringArrays) -> bool {
+    pub fn is_settled(&self, points: &PointArrays, springs: &SpringArrays) -> bool {
         // The rest lengths first: while drying, the first spring already fails.
         let n = points.len().max(1) as f64;
         springs

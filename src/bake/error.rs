@@ -1,0 +1,127 @@
+//! [`BakeError`]: why a bake was refused, naming the setting or input at fault.
+
+use std::fmt;
+
+use bevy::math::{Rect, Vec2};
+
+/// Why [`bake`](super::bake) refused its input or settings. Nothing is allocated for the maps
+/// before the input and settings have been checked.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BakeError {
+    /// The maps' width or height is 0 or over [`MAX_BAKE_SIZE`](super::MAX_BAKE_SIZE).
+    Size {
+        /// Requested width in pixels.
+        width: u32,
+        /// Requested height in pixels.
+        height: u32,
+    },
+    /// Supersampling outside 1..=4 samples per pixel side.
+    Supersampling(u32),
+    /// A numeric setting is not finite or outside its range.
+    BadSetting {
+        /// The setting's field name in [`BakeSettings`](super::BakeSettings).
+        name: &'static str,
+        /// The value given.
+        value: f32,
+        /// The range it must be in, in words.
+        allowed: &'static str,
+    },
+    /// The region to bake is not finite or has no area.
+    BadRegion(Rect),
+    /// The period of a tileable bake is not finite and positive on both axes.
+    BadPeriod(Vec2),
+    /// An input array does not have one entry per point or spring of the lattice.
+    Length {
+        /// Which array.
+        what: &'static str,
+        /// Entries given.
+        got: usize,
+        /// Entries expected.
+        expected: usize,
+    },
+    /// A point position is NaN or infinite.
+    NonFinitePosition {
+        /// Index of the point.
+        point: usize,
+    },
+    /// A break time is NaN or negative (alive springs hold `f32::INFINITY`).
+    BadBreakTime {
+        /// Index of the spring.
+        spring: usize,
+        /// The value given.
+        time: f32,
+    },
+    /// The allocator could not provide memory for one of the maps.
+    OutOfMemory {
+        /// Which buffer.
+        what: &'static str,
+        /// Bytes asked for.
+        bytes: u64,
+    },
+}
+
+impl fmt::Display for BakeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Size { width, height } => write!(
+                f,
+                "map size {width}×{height} is invalid: width and height must be in 1..={}",
+                super::MAX_BAKE_SIZE
+            ),
+            Self::Supersampling(n) => write!(
+                f,
+                "supersampling = {n} is invalid: it must be 1, 2, 3 or 4 samples per pixel side"
+            ),
+            Self::BadSetting {
+                name,
+                value,
+                allowed,
+            } => write!(f, "{name} = {value} is invalid: it must be {allowed}"),
+            Self::BadRegion(r) => write!(
+                f,
+                "bake region from {} to {} is invalid: it must be finite with a positive width and height",
+                r.min, r.max
+            ),
+            Self::BadPeriod(p) => write!(
+                f,
+                "period {p} is invalid: both components must be finite and > 0"
+            ),
+            Self::Length {
+                what,
+                got,
+                expected,
+            } => write!(
+                f,
+                "{what} has {got} entries but the lattice needs {expected}"
+            ),
+            Self::NonFinitePosition { point } => {
+                write!(f, "point {point} has a non-finite position")
+            }
+            Self::BadBreakTime { spring, time } => write!(
+                f,
+                "break time {time} of spring {spring} is invalid: it must be ≥ 0 (or infinite for a spring that never broke)"
+            ),
+            Self::OutOfMemory { what, bytes } => write!(
+                f,
+                "out of memory: could not allocate {bytes} bytes for the bake's {what}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BakeError {}
+
+/// A buffer of `n` copies of `value`, or [`BakeError::OutOfMemory`] naming `what`.
+pub(crate) fn filled<T: Clone>(
+    n: usize,
+    value: T,
+    what: &'static str,
+) -> Result<Vec<T>, BakeError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| BakeError::OutOfMemory {
+        what,
+        bytes: (n as u64).saturating_mul(size_of::<T>() as u64),
+    })?;
+    v.resize(n, value);
+    Ok(v)
+}

@@ -1,0 +1,154 @@
+//! Triangle rasterization: which cells of a grid (coverage samples or pixel centres) a
+//! triangle covers, with a fill rule under which triangles that share an edge never both cover,
+//! nor both miss, a cell on it; and the periodic copies of a triangle.
+
+use bevy::math::{Rect, Vec2};
+
+/// Maps the surface's plane onto a grid of `cols`×`rows` cells covering `region`: cell
+/// `(c, r)` has its centre at `(c + ½, r + ½)` in grid coordinates, row 0 at the region's top.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Grid {
+    pub cols: u32,
+    pub rows: u32,
+    left: f32,
+    top: f32,
+    scale: Vec2,
+}
+
+impl Grid {
+    /// A grid of `cols`×`rows` cells over `region` (which has area).
+    pub fn new(region: Rect, cols: u32, rows: u32) -> Self {
+        Self {
+            cols,
+            rows,
+            left: region.min.x,
+            top: region.max.y,
+            scale: Vec2::new(cols as f32 / region.width(), rows as f32 / region.height()),
+        }
+    }
+
+    /// A point of the plane in grid coordinates.
+    #[inline]
+    pub fn to_grid(&self, p: Vec2) -> Vec2 {
+        Vec2::new(
+            (p.x - self.left) * self.scale.x,
+            (self.top - p.y) * self.scale.y,
+        )
+    }
+}
+
+/// An edge with its endpoints in a canonical order (lower y first, then lower x), so two
+/// triangles that share it compute the same crossings, bit for bit.
+#[derive(Clone, Copy)]
+struct Edge {
+    lo: Vec2,
+    hi: Vec2,
+}
+
+impl Edge {
+    fn new(a: Vec2, b: Vec2) -> Self {
+        if (a.y, a.x) <= (b.y, b.x) {
+            Self { lo: a, hi: b }
+        } else {
+            Self { lo: b, hi: a }
+        }
+    }
+
+    /// Where the edge crosses the line at height `y`, if it spans `[lo.y, hi.y)` there
+    /// (horizontal edges never do).
+    #[inline]
+    fn crossing(&self, y: f32) -> Option<f32> {
+        (self.lo.y <= y && y < self.hi.y).then(|| {
+            self.lo.x + (y - self.lo.y) * (self.hi.x - self.lo.x) / (self.hi.y - self.lo.y)
+        })
+    }
+}
+
+/// First cell index whose centre is at or after `x` (cells `i` with `i + ½ ≥ x`), clamped
+/// to `0..=limit`.
+#[inline]
+fn first_at_or_after(x: f32, limit: u32) -> u32 {
+    (x - 0.5).ceil().clamp(0.0, limit as f32) as u32
+}
+
+/// Calls `span(row, start, end)` for each grid row whose centre line crosses the triangle
+/// `corners` (grid coordinates, either orientation), with the cells `start..end` of that row
+/// whose centres are inside. A centre is inside when it lies in `[left, right)` of the row's
+/// crossing and its row's centre in `[top, bottom)` of the triangle (top-left rule).
+pub(crate) fn for_each_span(grid: &Grid, corners: [Vec2; 3], mut span: impl FnMut(u32, u32, u32)) {
+    let edges = [
+        Edge::new(corners[0], corners[1]),
+        Edge::new(corners[1], corners[2]),
+        Edge::new(corners[2], corners[0]),
+    ];
+    let y_min = corners[0].y.min(corners[1].y).min(corners[2].y);
+    let y_max = corners[0].y.max(corners[1].y).max(corners[2].y);
+    let (first, last) = (
+        first_at_or_after(y_min, grid.rows),
+        first_at_or_after(y_max, grid.rows),
+    );
+    for row in first..last {
+        let y = row as f32 + 0.5;
+        let mut xs = [0.0f32; 2];
+        let mut n = 0;
+        for edge in &edges {
+            if let Some(x) = edge.crossing(y)
+                && n < 2
+            {
+                xs[n] = x;
+                n += 1;
+            }
+        }
+        if n < 2 {
+            continue;
+        }
+        let (left, right) = (xs[0].min(xs[1]), xs[0].max(xs[1]));
+        let (start, end) = (
+            first_at_or_after(left, grid.cols),
+            first_at_or_after(right, grid.cols),
+        );
+        if start < end {
+            span(row, start, end);
+        }
+    }
+}
+
+/// The copies of one triangle to draw: its corners in the plane, each moved by a whole number
+/// of periods so that all three sit at the minimum image of the first, and then repeated at
+/// every multiple of the period whose copy overlaps `region`. Without a period, the corners as
+/// they are. Each corner is computed as `corner + n·period` in one expression, so a corner
+/// shared by two triangles lands on the same value in both.
+pub(crate) fn for_each_copy(
+    corners: [Vec2; 3],
+    period: Option<Vec2>,
+    region: Rect,
+    mut draw: impl FnMut([Vec2; 3]),
+) {
+    let Some(p) = period else {
+        draw(corners);
+        return;
+    };
+    let shift = |c: Vec2| ((corners[0] - c) / p).round();
+    let n = [Vec2::ZERO, shift(corners[1]), shift(corners[2])];
+    let wrapped = [0, 1, 2].map(|k| corners[k] + n[k] * p);
+    let lo = wrapped[0].min(wrapped[1]).min(wrapped[2]);
+    let hi = wrapped[0].max(wrapped[1]).max(wrapped[2]);
+    // Whole periods k with the copy's box [lo + k·p, hi + k·p] overlapping the region.
+    let k_min = ((region.min - hi) / p).ceil();
+    let k_max = ((region.max - lo) / p).floor();
+    let mut ky = k_min.y;
+    while ky <= k_max.y {
+        let mut kx = k_min.x;
+        while kx <= k_max.x {
+            let k = Vec2::new(kx, ky);
+            draw([0, 1, 2].map(|i| corners[i] + (n[i] + k) * p));
+            kx += 1.0;
+        }
+        ky += 1.0;
+    }
+}
+
+/// Area of a triangle (either orientation).
+pub(crate) fn area(c: [Vec2; 3]) -> f32 {
+    0.5 * (c[1] - c[0]).perp_dot(c[2] - c[0]).abs()
+}
