@@ -95,7 +95,7 @@ struct Cli {
     #[arg(long)]
     tileable: bool,
     /// Most steps to simulate before baking, settled or not.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = 20_000)]
     max_steps: u64,
     /// Coverage samples per pixel side (1..=4).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=4))]
@@ -204,6 +204,7 @@ fn main() -> ExitCode {
         "settled": settled,
         "springs": surface.springs.len(),
         "broken": surface.springs.broken,
+        "kinetic_energy": surface.points.kinetic_energy(),
         "simulate_seconds": simulate_seconds,
     });
     if let Some(d) = surface.divergence() {

@@ -77,22 +77,23 @@ pub(crate) fn rasterize(
             };
             for_each_span(
                 &sample_grid,
-                c.map(|p| sample_grid.to_grid(p)),
+                c.map(|p| sample_grid.place(p)),
                 |row, start, end| {
                     let (py, sub) = (row as usize / s, row as usize % s);
                     let (start, end) = (start as usize, end as usize);
                     let line = &mut bits[py * w..(py + 1) * w];
-                    for px in start / s..=(end - 1) / s {
+                    let first = start / s;
+                    for (px, pixel) in (first..).zip(&mut line[first..=(end - 1) / s]) {
                         let lo = start.max(px * s);
                         let hi = end.min((px + 1) * s);
                         let run = ((1u32 << (hi - lo)) - 1) << (sub * s + lo - px * s);
-                        line[px] |= run as u16;
+                        *pixel |= run as u16;
                     }
                 },
             );
             for_each_span(
                 &pixel_grid,
-                c.map(|p| pixel_grid.to_grid(p)),
+                c.map(|p| pixel_grid.place(p)),
                 |row, start, end| {
                     let line = row as usize * w;
                     let range = line + start as usize..line + end as usize;

@@ -26,7 +26,7 @@
 //! assert!(maps.cell_count >= 1);
 //! ```
 //!
-//! The baking itself needs no feature; writing the maps as PNG files ([`write`]) needs the
+//! The baking itself needs no feature; writing the maps as PNG files (`bake::write`) needs the
 //! `bake` feature (the `image` crate).
 //!
 //! [`Surface`]: crate::model::Surface

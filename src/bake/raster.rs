@@ -29,7 +29,7 @@ impl Grid {
 
     /// A point of the plane in grid coordinates.
     #[inline]
-    pub fn to_grid(&self, p: Vec2) -> Vec2 {
+    pub fn place(self, p: Vec2) -> Vec2 {
         Vec2::new(
             (p.x - self.left) * self.scale.x,
             (self.top - p.y) * self.scale.y,
