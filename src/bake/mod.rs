@@ -11,9 +11,10 @@
 //! ```
 //! use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, bake};
 //! use bevy_mudcrack::prelude::*;
+//! use bevy_mudcrack::Surface;
 //!
 //! let lattice = Lattice::grid(24, 24).build().unwrap();
-//! let params = SimParams { dt: 0.05, alpha: 0.7, damping: 0.99, shrink_rate: 0.1, ..default() };
+//! let params = SimParams { dt: 0.05, alpha: 0.7, damping: 0.99, shrink_rate: 0.1, ..SimParams::default() };
 //! let mut surface = Surface::new(lattice, params).unwrap();
 //! let mut times = BreakTimes::new(surface.springs.len());
 //! for _ in 0..400 {
