@@ -489,7 +489,7 @@ fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str
     .unwrap();
     let mut jittered = Surface::new(jittered, params()).unwrap();
     let mut disc = Surface::new(disc, params()).unwrap();
-    let mut time = |surface: &mut Surface| {
+    let time = |surface: &mut Surface| {
         let start = Instant::now();
         surface.run(steps);
         start.elapsed()
