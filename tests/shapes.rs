@@ -216,3 +216,17 @@ fn a_jittered_grid_survives_a_snapshot() {
     loaded.run(50);
     assert_eq!(surface.points.positions, loaded.points.positions);
 }
+
+#[cfg(feature = "image")]
+#[test]
+fn an_alpha_mask_reads_an_images_alpha() {
+    // 2×1 pixels: opaque left, clear right; a grey image without alpha is opaque everywhere.
+    let mut rgba = image::RgbaImage::new(2, 1);
+    rgba.put_pixel(0, 0, image::Rgba([10, 20, 30, 255]));
+    rgba.put_pixel(1, 0, image::Rgba([10, 20, 30, 0]));
+    let mask = AlphaMask::from_image(&image::DynamicImage::ImageRgba8(rgba), 128).unwrap();
+    assert_eq!(mask, AlphaMask::new(2, 1, vec![255, 0], 128).unwrap());
+    let grey = image::DynamicImage::ImageLuma8(image::GrayImage::new(3, 2));
+    let opaque = AlphaMask::from_image(&grey, 128).unwrap();
+    assert_eq!(opaque, AlphaMask::new(3, 2, vec![255; 6], 128).unwrap());
+}

@@ -100,6 +100,16 @@ impl AlphaMask {
         })
     }
 
+    /// The alpha channel of `image` (any colour type; no alpha reads as opaque), top row
+    /// first, as the `image` crate stores it.
+    #[cfg(feature = "image")]
+    pub fn from_image(image: &image::DynamicImage, threshold: u8) -> Result<Self, LatticeError> {
+        let rgba = image.to_rgba8();
+        let (width, height) = (rgba.width() as usize, rgba.height() as usize);
+        let alpha = rgba.pixels().map(|p| p.0[3]).collect();
+        Self::new(width, height, alpha, threshold)
+    }
+
     /// Whether `p` falls on a pixel at or over the threshold, with the image stretched over
     /// `area` (outside `area`: not covered).
     pub fn covers(&self, area: Rect, p: Vec2) -> bool {
