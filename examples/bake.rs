@@ -20,6 +20,8 @@ use bevy_mudcrack::Surface;
 use bevy_mudcrack::bake::write::write_maps;
 use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, MAX_BAKE_SIZE, bake};
 use bevy_mudcrack::model::Substeps;
+use bevy_mudcrack::model::lattice::ROW_HEIGHT_FACTOR;
+use bevy_mudcrack::model::periodic::MIN_PERIODIC_SIDE;
 use bevy_mudcrack::plugin::SleepSettings;
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
@@ -91,7 +93,9 @@ struct Cli {
     /// Parameter preset.
     #[arg(long, value_enum, default_value_t = Preset::Default)]
     preset: Preset,
-    /// Tileable maps. Needs a periodic lattice, which the simulation does not have yet: refused.
+    /// Tileable maps: the lattice wraps around (a periodic grid of `points` columns and the
+    /// even number of rows nearest a square period), no point is fixed, and the maps cover one
+    /// period, so they tile seamlessly.
     #[arg(long)]
     tileable: bool,
     /// Most steps to simulate before baking, settled or not.
@@ -135,19 +139,20 @@ fn main() -> ExitCode {
             return usage_error(line.trim_start_matches("error: "));
         }
     };
-    if cli.tileable {
-        return usage_error(
-            "--tileable needs a periodic lattice, which the simulation does not support yet \
-             (bevy_mudcrack::bake bakes periodic states given a period)",
-        );
-    }
     let params = SimParams {
         seed: cli.seed,
         substeps: Substeps::Auto,
         ..cli.preset.params()
     };
     let n = cli.points as usize;
-    let mut surface = match Lattice::grid(n, n)
+    let builder = if cli.tileable {
+        // Rows a·√3/2 apart: the even row count whose period is nearest the width's.
+        let rows = (n as f32 / ROW_HEIGHT_FACTOR / 2.0).round() as usize * 2;
+        Lattice::grid(n, rows.max(MIN_PERIODIC_SIDE)).periodic()
+    } else {
+        Lattice::grid(n, n)
+    };
+    let mut surface = match builder
         .build()
         .map_err(SurfaceError::from)
         .and_then(|lattice| Surface::new(lattice, params.clone()))
@@ -262,6 +267,17 @@ fn main() -> ExitCode {
     json["last_break_time"] = serde_json::json!(maps.last_break_time);
     json["max_distance"] = serde_json::json!(maps.max_distance());
     json["height_scale"] = serde_json::json!(maps.height_scale);
+    if let Some(seam) = maps.seam().filter(|_| cli.tileable) {
+        json["seam"] = serde_json::json!({
+            "wrap_columns": seam.wrap_columns,
+            "wrap_rows": seam.wrap_rows,
+            "interior_columns_mean": seam.interior_columns_mean,
+            "interior_columns_max": seam.interior_columns_max,
+            "interior_rows_mean": seam.interior_rows_mean,
+            "interior_rows_max": seam.interior_rows_max,
+            "seamless": seam.is_seamless(),
+        });
+    }
     json["bake_seconds"] = serde_json::json!(bake_seconds);
     json["write_seconds"] = serde_json::json!(write_seconds);
     println!("{json}");

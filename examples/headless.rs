@@ -112,6 +112,15 @@ struct Cli {
     /// three passes exactly as written).
     #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
     kernel: KernelArg,
+    /// Wrap the grid's rows and columns around (a torus, `LatticeBuilder::periodic`): no point
+    /// is fixed (`--fixed` is ignored), the height must be even and both sides at least 4, and
+    /// the plain kernel runs.
+    #[arg(long)]
+    periodic: bool,
+    /// Jitter every point by up to this many spacings (0 to 0.45, `LatticeBuilder::jitter`),
+    /// seeded with `--seed`.
+    #[arg(long, default_value_t = 0.0)]
+    jitter: f32,
     /// Add the crack statistics of the final pattern (`model::analysis::CrackStats`) as a
     /// `stats` object (see docs/analysis.md).
     #[arg(long)]
@@ -258,9 +267,16 @@ fn main() -> ExitCode {
         Fixed::Rim => FixedPoints::Rim,
         Fixed::None => FixedPoints::None,
     };
-    let bundle = match Lattice::grid(cli.width, cli.height)
+    let builder = Lattice::grid(cli.width, cli.height)
         .spacing(cli.spacing)
         .fixed(fixed)
+        .jitter(cli.jitter, cli.seed);
+    let builder = if cli.periodic {
+        builder.periodic()
+    } else {
+        builder
+    };
+    let bundle = match builder
         .build()
         .map_err(SurfaceError::from)
         .and_then(|lattice| MudSurface::new(lattice, params.clone()))
@@ -318,6 +334,8 @@ fn main() -> ExitCode {
         "seed": cli.seed,
         "width": cli.width,
         "height": cli.height,
+        "periodic": cli.periodic,
+        "jitter": cli.jitter,
         "threads": app.world().resource::<BandThreads>().threads(),
         "band_threads": match cli.band_threads {
             BandThreadsArg::Dedicated => "dedicated",

@@ -25,14 +25,15 @@ pub struct BakeInput<'a> {
 }
 
 impl<'a> BakeInput<'a> {
-    /// The current state of `surface`, with no break times and no period.
+    /// The current state of `surface`, with no break times, periodic with the lattice's period
+    /// when it has one ([`Lattice::period`]).
     pub fn from_surface(surface: &'a Surface) -> Self {
         Self {
             lattice: surface.lattice(),
             positions: &surface.points.positions,
             alive: &surface.springs.alive,
             break_times: None,
-            period: None,
+            period: surface.lattice().period(),
         }
     }
 

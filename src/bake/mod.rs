@@ -39,6 +39,7 @@ mod error;
 mod input;
 mod maps;
 mod raster;
+mod seam;
 mod settings;
 #[cfg(feature = "bake")]
 pub mod write;
@@ -47,6 +48,7 @@ use bevy::math::{Rect, Vec2};
 
 pub use error::BakeError;
 pub use input::{BakeInput, BreakTimes};
+pub use seam::SeamMetric;
 pub use settings::{BakeSettings, MAX_BAKE_SIZE};
 
 use error::filled;
@@ -115,6 +117,11 @@ impl CrackMaps {
             .copied()
             .filter(|d| d.is_finite())
             .fold(0.0, f32::max)
+    }
+
+    /// How well the height map tiles ([`SeamMetric`]); `None` below 2×2 pixels.
+    pub fn seam(&self) -> Option<SeamMetric> {
+        SeamMetric::measure(&self.heights, self.width as usize, self.height as usize)
     }
 
     /// Width and height of one pixel, in lattice units.

@@ -5,6 +5,8 @@ use std::fmt;
 
 use bevy::math::{Rect, Vec2};
 
+use super::periodic::{self, CellSprings, MIN_PERIODIC_SIDE};
+
 /// Height of one lattice row relative to the spacing: √3/2, so every triangle is equilateral.
 pub const ROW_HEIGHT_FACTOR: f32 = 0.866_025_4;
 
@@ -128,6 +130,17 @@ pub enum LatticeError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A periodic grid needs at least
+    /// [`MIN_PERIODIC_SIDE`] points per side and an even
+    /// number of rows (so the odd rows' half-spacing shift continues across the wrap).
+    BadPeriodicGrid {
+        /// Points per row asked for.
+        width: usize,
+        /// Rows asked for.
+        height: usize,
+    },
+    /// A periodic grid has no rim to fix: [`FixedPoints::Rim`] was asked for one.
+    PeriodicRim,
 }
 
 impl fmt::Display for LatticeError {
@@ -207,6 +220,16 @@ impl fmt::Display for LatticeError {
                 "jitter = {j} is invalid: it must be between 0 and {MAX_JITTER} spacings"
             ),
             Self::BadShape { reason } => write!(f, "the lattice's shape is invalid: {reason}"),
+            Self::BadPeriodicGrid { width, height } => write!(
+                f,
+                "a periodic grid of {width}×{height} points cannot wrap: it needs at least \
+                 {MIN_PERIODIC_SIDE} points per side and an even number of rows"
+            ),
+            Self::PeriodicRim => write!(
+                f,
+                "a periodic grid has no rim: fix no points (FixedPoints::None) or choose them \
+                 with FixedPoints::Mask"
+            ),
         }
     }
 }
@@ -264,6 +287,8 @@ pub struct Lattice {
     grid: Option<(usize, usize)>,
     /// A grid's spacing and jitter (amplitude in spacings, seed); `None` for other lattices.
     grid_spec: Option<(f32, f32, u64)>,
+    /// A periodic grid's size and period; `None` for other lattices.
+    torus: Option<((usize, usize), Vec2)>,
 }
 
 /// Bytes a surface allocates per point: the lattice's position and fixed flag (9), the
@@ -377,6 +402,7 @@ impl Lattice {
             max_bytes: None,
             jitter: 0.0,
             jitter_seed: 0,
+            periodic: false,
         }
     }
 
@@ -528,6 +554,7 @@ impl Lattice {
             triangle_springs,
             grid: None,
             grid_spec: None,
+            torus: None,
         })
     }
 
@@ -535,6 +562,51 @@ impl Lattice {
     /// [`Lattice::grid`]; `None` for other lattices.
     pub fn grid_spec(&self) -> Option<(f32, f32, u64)> {
         self.grid_spec
+    }
+
+    /// The period of a periodic grid ([`LatticeBuilder::periodic`]): the plane repeats every
+    /// `period.x` along x and `period.y` along y, and springs join points across the wrap.
+    /// `None` for other lattices.
+    pub fn period(&self) -> Option<Vec2> {
+        self.torus.map(|(_, p)| p)
+    }
+
+    /// A periodic grid's size and period, for the lattices made from it.
+    pub(crate) fn torus(&self) -> Option<((usize, usize), Vec2)> {
+        self.torus
+    }
+
+    /// The lattice with the periodic grid's `torus` (size and period): its rest lengths become
+    /// the springs' minimum-image lengths. For a masked periodic grid, whose springs are those
+    /// of the grid.
+    /// A spring whose two ends are copies of one point across the period is refused.
+    pub(crate) fn on_torus(mut self, torus: ((usize, usize), Vec2)) -> Result<Self, LatticeError> {
+        self.torus = Some(torus);
+        let period = Some(torus.1);
+        for (spring, (l, &[a, b])) in self
+            .initial_lengths
+            .iter_mut()
+            .zip(&self.springs)
+            .enumerate()
+        {
+            let (pa, pb) = (self.positions[a as usize], self.positions[b as usize]);
+            *l = periodic::separation(pa, pb, period).length();
+            if *l <= 0.0 || l.is_nan() {
+                return Err(LatticeError::ZeroLengthSpring { spring });
+            }
+        }
+        Ok(self)
+    }
+
+    /// A periodic grid's points per row and rows; `None` for other lattices.
+    pub fn periodic_size(&self) -> Option<(usize, usize)> {
+        self.torus.map(|(size, _)| size)
+    }
+
+    /// The vector from point `a` to point `b` at positions `positions` (initial or current):
+    /// `b − a`, or its minimum image on a periodic lattice.
+    pub fn separation(&self, a: Vec2, b: Vec2) -> Vec2 {
+        periodic::separation(a, b, self.period())
     }
 
     /// Initial point positions, in the surface's local XY plane.
@@ -694,9 +766,23 @@ pub struct LatticeBuilder {
     max_bytes: Option<u64>,
     jitter: f32,
     jitter_seed: u64,
+    periodic: bool,
 }
 
 impl LatticeBuilder {
+    /// Wraps the grid's rows and columns around (a torus): the last column is joined to the
+    /// first and the last row to the first, so every point has six neighbours and a pattern
+    /// tiles seamlessly with period `(W·a, H·a·√3/2)` ([`Lattice::period`]). Needs at least
+    /// [`MIN_PERIODIC_SIDE`] points per side and an even number of rows. A torus has no rim,
+    /// so this also fixes no point (choose some with [`FixedPoints::Mask`]); the layer is held
+    /// by its own period, which does not shrink. The fast kernel does not run periodic grids:
+    /// they take the plain passes.
+    pub fn periodic(mut self) -> Self {
+        self.periodic = true;
+        self.fixed = FixedPoints::None;
+        self
+    }
+
     /// Moves every point by a seeded random offset, uniform in a disc of `amplitude` spacings
     /// (0 to [`MAX_JITTER`]), so that cracks are not held to the lattice's three directions.
     /// Rest lengths are the jittered distances; the grid's springs and rows stay as they are, so
@@ -754,14 +840,24 @@ impl LatticeBuilder {
     /// Bytes of simulation state a surface on the `width`×`height` lattice allocates
     /// ([`state_bytes`]), or `None` on overflow.
     pub fn estimated_bytes(&self) -> Option<u64> {
-        let points = self.width.checked_mul(self.height)?;
-        let springs = Lattice::grid_spring_count(self.width, self.height)?;
-        let triangles = self
-            .width
+        let (points, springs, triangles) = self.counts()?;
+        let grid = (!self.periodic).then_some((self.width, self.height));
+        state_bytes(points, springs, triangles, grid)
+    }
+
+    /// Points, springs and triangles of the grid asked for, or `None` on overflow.
+    fn counts(&self) -> Option<(usize, usize, usize)> {
+        let (w, h) = (self.width, self.height);
+        let points = w.checked_mul(h)?;
+        if self.periodic {
+            return Some((points, points.checked_mul(3)?, points.checked_mul(2)?));
+        }
+        let springs = Lattice::grid_spring_count(w, h)?;
+        let triangles = w
             .saturating_sub(1)
-            .checked_mul(self.height.saturating_sub(1))?
+            .checked_mul(h.saturating_sub(1))?
             .checked_mul(2)?;
-        state_bytes(points, springs, triangles, Some((self.width, self.height)))
+        Some((points, springs, triangles))
     }
 
     /// Builds the lattice, or says why it cannot (among others, a lattice over the memory
@@ -780,6 +876,15 @@ impl LatticeBuilder {
         if !(0.0..=MAX_JITTER).contains(&self.jitter) {
             return Err(LatticeError::BadJitter(self.jitter));
         }
+        if self.periodic && !periodic::periodic_size_ok(w, h) {
+            return Err(LatticeError::BadPeriodicGrid {
+                width: w,
+                height: h,
+            });
+        }
+        if self.periodic && self.fixed == FixedPoints::Rim {
+            return Err(LatticeError::PeriodicRim);
+        }
         let too_large = |bytes: u64, reason| LatticeError::TooLarge {
             width: w,
             height: h,
@@ -793,7 +898,8 @@ impl LatticeBuilder {
         if points > u32::MAX as usize {
             return Err(too_large(bytes, "point indices must fit in 32 bits"));
         }
-        let spring_count = Lattice::grid_spring_count(w, h)
+        let (_, spring_count, triangle_count) = self
+            .counts()
             .ok_or(too_large(bytes, "the spring count overflows"))?;
         let limit = self.limit();
         if bytes > limit {
@@ -837,7 +943,6 @@ impl LatticeBuilder {
         let mut springs = Vec::new();
         let mut triangles = Vec::new();
         let mut triangle_springs = Vec::new();
-        let triangle_count = 2 * (w - 1) * (h - 1);
         reserve_exact(&mut positions, points, "positions")?;
         reserve_exact(&mut springs, spring_count, "springs")?;
         reserve_exact(&mut triangles, triangle_count, "triangles")?;
@@ -853,68 +958,22 @@ impl LatticeBuilder {
                 ));
             }
         }
-        let id = |c: usize, r: usize| (r * w + c) as u32;
-        // Springs row by row, each row in three contiguous runs (see [`GridLayout`]): the row's
-        // w−1 horizontal springs, its w springs up to the next row, and its w−1 diagonals.
-        for r in 0..h {
-            for c in 0..w - 1 {
-                springs.push([id(c, r), id(c + 1, r)]);
-            }
-            if r + 1 == h {
-                break;
-            }
-            for c in 0..w {
-                springs.push([id(c, r), id(c, r + 1)]);
-            }
-            for c in 0..w - 1 {
-                // Even rows are not shifted and the row above is: the diagonal runs from
-                // (c+1, r) up-left to (c, r+1). Odd rows mirror that: (c, r) to (c+1, r+1).
-                springs.push(if r % 2 == 0 {
-                    [id(c + 1, r), id(c, r + 1)]
-                } else {
-                    [id(c, r), id(c + 1, r + 1)]
-                });
-            }
+        if self.periodic {
+            periodic::periodic_grid(w, h, &mut springs, &mut triangles, &mut triangle_springs);
+        } else {
+            open_grid(w, h, &mut springs, &mut triangles, &mut triangle_springs);
         }
         debug_assert_eq!(springs.len(), spring_count);
-        let layout = GridLayout {
-            width: w,
-            height: h,
-        };
-        let horizontal = |c: usize, r: usize| layout.horizontal(r, c) as u32;
-        let vertical = |c: usize, r: usize| layout.vertical(r, c) as u32;
-        let diagonal = |c: usize, r: usize| layout.diagonal(r, c) as u32;
-        for r in 0..h - 1 {
-            for c in 0..w - 1 {
-                let (a, b, cc, d) = (id(c, r), id(c + 1, r), id(c, r + 1), id(c + 1, r + 1));
-                if r % 2 == 0 {
-                    // Diagonal b–cc.
-                    triangles.push([a, b, cc]);
-                    triangle_springs.push([horizontal(c, r), diagonal(c, r), vertical(c, r)]);
-                    triangles.push([b, d, cc]);
-                    triangle_springs.push([
-                        vertical(c + 1, r),
-                        horizontal(c, r + 1),
-                        diagonal(c, r),
-                    ]);
-                } else {
-                    // Diagonal a–d.
-                    triangles.push([a, b, d]);
-                    triangle_springs.push([horizontal(c, r), vertical(c + 1, r), diagonal(c, r)]);
-                    triangles.push([a, d, cc]);
-                    triangle_springs.push([diagonal(c, r), horizontal(c, r + 1), vertical(c, r)]);
-                }
-            }
-        }
+        let period = self
+            .periodic
+            .then(|| Vec2::new(w as f32 * self.spacing, h as f32 * row_height));
         let mut initial_lengths = Vec::new();
         reserve_exact(&mut initial_lengths, spring_count, "initial lengths")?;
         if self.jitter > 0.0 {
             jitter_points(&mut positions, self.jitter * self.spacing, self.jitter_seed);
-            initial_lengths.extend(
-                springs
-                    .iter()
-                    .map(|&[a, b]| positions[a as usize].distance(positions[b as usize])),
-            );
+            initial_lengths.extend(springs.iter().map(|&[a, b]| {
+                periodic::separation(positions[a as usize], positions[b as usize], period).length()
+            }));
         } else {
             // Every rest length is exactly the spacing (the distances computed from the
             // positions can differ from it in the last bit).
@@ -927,9 +986,61 @@ impl LatticeBuilder {
             initial_lengths,
             triangles,
             triangle_springs,
-            grid: Some((w, h)),
+            grid: (!self.periodic).then_some((w, h)),
             grid_spec: Some((self.spacing, self.jitter, self.jitter_seed)),
+            torus: period.map(|p| ((w, h), p)),
         })
+    }
+}
+
+/// The springs and triangles of an open `w`×`h` grid, in the order [`GridLayout`] describes,
+/// pushed onto the given vectors.
+fn open_grid(
+    w: usize,
+    h: usize,
+    springs: &mut Vec<[u32; 2]>,
+    triangles: &mut Vec<[u32; 3]>,
+    triangle_springs: &mut Vec<[u32; 3]>,
+) {
+    let id = |c: usize, r: usize| (r * w + c) as u32;
+    // Springs row by row, each row in three contiguous runs (see [`GridLayout`]): the row's
+    // w−1 horizontal springs, its w springs up to the next row, and its w−1 diagonals.
+    for r in 0..h {
+        for c in 0..w - 1 {
+            springs.push([id(c, r), id(c + 1, r)]);
+        }
+        if r + 1 == h {
+            break;
+        }
+        for c in 0..w {
+            springs.push([id(c, r), id(c, r + 1)]);
+        }
+        for c in 0..w - 1 {
+            // Even rows are not shifted and the row above is: the diagonal runs from
+            // (c+1, r) up-left to (c, r+1). Odd rows mirror that: (c, r) to (c+1, r+1).
+            springs.push(if r % 2 == 0 {
+                [id(c + 1, r), id(c, r + 1)]
+            } else {
+                [id(c, r), id(c + 1, r + 1)]
+            });
+        }
+    }
+    let layout = GridLayout {
+        width: w,
+        height: h,
+    };
+    for r in 0..h - 1 {
+        for c in 0..w - 1 {
+            let corners = [id(c, r), id(c + 1, r), id(c, r + 1), id(c + 1, r + 1)];
+            let cell = CellSprings {
+                bottom: layout.horizontal(r, c) as u32,
+                top: layout.horizontal(r + 1, c) as u32,
+                left: layout.vertical(r, c) as u32,
+                right: layout.vertical(r, c + 1) as u32,
+                diagonal: layout.diagonal(r, c) as u32,
+            };
+            periodic::push_cell_triangles(r, corners, cell, triangles, triangle_springs);
+        }
     }
 }
 

@@ -5,7 +5,8 @@
 //! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 //!
-//! Layers, each using only those above it in this list: `lattice` and `params`; `shapes`
+//! Layers, each using only those above it in this list: `periodic` (the minimum image);
+//! `lattice` and `params`; `shapes`
 //! (masked lattices); `state` (the
 //! arrays); `step` (the passes as written) and `stability` (stable steps); `divergence` (why a
 //! surface stops) and `health` (state checks); `fast` and `schemes` (the kernels); `surface`
@@ -20,6 +21,7 @@ pub mod fast;
 pub mod health;
 pub mod lattice;
 pub mod params;
+pub mod periodic;
 pub mod schemes;
 pub mod shapes;
 pub mod stability;

@@ -177,7 +177,11 @@ impl LatticeBuilder {
             .filter(|t| t.iter().all(|&p| keep[p as usize]))
             .map(|t| t.map(|p| index[p as usize]))
             .collect();
-        Lattice::from_parts_with_limit(positions, fixed, springs, triangles, limit)
+        let lattice = Lattice::from_parts_with_limit(positions, fixed, springs, triangles, limit)?;
+        Ok(match full.torus() {
+            Some(torus) => lattice.on_torus(torus)?,
+            None => lattice,
+        })
     }
 
     /// [`LatticeBuilder::build_masked`] with the points inside `polygon`.

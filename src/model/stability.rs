@@ -257,7 +257,7 @@ fn stiffness_times(points: &PointArrays, springs: &SpringArrays, v: &[DVec2], ou
         }
         let [a, b] = springs.ends[i];
         let (a, b) = (a as usize, b as usize);
-        let d = (pos[b] - pos[a]).as_dvec2();
+        let d = springs.vector(i, pos).as_dvec2();
         let l = d.length();
         if l <= 0.0 {
             continue;

@@ -9,6 +9,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::lattice::{AllocFailure, Lattice, LatticeError, gib, reserve_exact};
 use super::params::{ParamError, SimParams};
+use super::periodic::separation;
 
 /// Point state, one entry per point in each array (struct of arrays).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -128,6 +129,9 @@ pub struct SpringArrays {
     pub alive: Vec<bool>,
     /// Number of dead springs.
     pub broken: usize,
+    /// The lattice's period ([`Lattice::period`]): on a periodic lattice a spring's vector is
+    /// the minimum image of `x_b − x_a`. `None` on the open plane.
+    pub period: Option<Vec2>,
 }
 
 impl SpringArrays {
@@ -195,6 +199,7 @@ impl SpringArrays {
             .extend(l0.iter().map(|&l0| params.alpha * l0));
         self.alive.resize(n, true);
         self.broken = 0;
+        self.period = lattice.period();
         Ok(())
     }
 
@@ -229,9 +234,16 @@ impl SpringArrays {
     /// Strain ε = (ℓ − L)/L of spring `i` at the given point positions.
     #[inline]
     pub fn strain(&self, i: usize, positions: &[Vec2]) -> f32 {
-        let [a, b] = self.ends[i];
-        let l = positions[a as usize].distance(positions[b as usize]);
+        let l = self.vector(i, positions).length();
         (l - self.rest_lengths[i]) / self.rest_lengths[i]
+    }
+
+    /// The vector of spring `i` from its end `a` to its end `b` at the given point positions:
+    /// `x_b − x_a`, or its minimum image on a periodic lattice.
+    #[inline]
+    pub fn vector(&self, i: usize, positions: &[Vec2]) -> Vec2 {
+        let [a, b] = self.ends[i];
+        separation(positions[a as usize], positions[b as usize], self.period)
     }
 
     /// Largest strain over live springs (`None` if every spring is dead).

@@ -4,12 +4,15 @@
 //!    ε = (ℓ − L)/L. If ε ≥ ε_T the spring dies (and is never simulated again); otherwise the
 //!    force k(ℓ − L) along the spring is added to both ends with opposite signs.
 //! 2. [`shrink_rest_lengths`]: L ← L + Δt·s·(αL0 − L).
+//!
+//!    On a periodic lattice the spring's vector is the minimum image of `x_b − x_a`.
 //! 3. [`integrate`]: each free point gets v ← μ(v + Δt·F/m), x ← x + Δt·v; then F ← 0 for every
 //!    point.
 
 use bevy::math::Vec2;
 
 use super::params::SimParams;
+use super::periodic::min_image;
 use super::state::{PointArrays, SpringArrays};
 
 /// Pass 1: spring forces and breaking.
@@ -22,6 +25,22 @@ pub fn accumulate_forces(
     springs: &mut SpringArrays,
     broken: &mut Vec<u32>,
 ) {
+    // One loop per plane, so the open plane's loop is the model's exactly, with no test of
+    // the period per spring.
+    match springs.period {
+        None => forces_on(points, springs, broken, |d| d),
+        Some(period) => forces_on(points, springs, broken, move |d| min_image(d, period)),
+    }
+}
+
+/// [`accumulate_forces`] with each spring's vector `x_b − x_a` passed through `vector`.
+#[inline(always)]
+fn forces_on(
+    points: &mut PointArrays,
+    springs: &mut SpringArrays,
+    broken: &mut Vec<u32>,
+    vector: impl Fn(Vec2) -> Vec2,
+) {
     let positions = &points.positions;
     let forces = &mut points.forces;
     for i in 0..springs.ends.len() {
@@ -30,7 +49,7 @@ pub fn accumulate_forces(
         }
         let [a, b] = springs.ends[i];
         let (a, b) = (a as usize, b as usize);
-        let d = positions[b] - positions[a];
+        let d = vector(positions[b] - positions[a]);
         let l = d.length();
         let rest = springs.rest_lengths[i];
         let strain = (l - rest) / rest;

@@ -163,8 +163,8 @@ fn take_step(
         }
     }
     breaks.midpoints.extend(breaks.springs.iter().map(|&i| {
-        let [a, b] = springs.ends[i as usize];
-        (points.positions[a as usize] + points.positions[b as usize]) * 0.5
+        let [a, _] = springs.ends[i as usize];
+        points.positions[a as usize] + springs.vector(i as usize, &points.positions) * 0.5
     }));
 }
 

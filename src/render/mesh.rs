@@ -31,6 +31,21 @@ pub(crate) fn spacing(lattice: &Lattice) -> f32 {
     if s.is_finite() && s > 0.0 { s } else { 1.0 }
 }
 
+/// `true` for an element (triangle or spring, by its points) of a periodic lattice that joins
+/// points across the wrap: drawn as it is it would stretch across the whole surface, so the
+/// layers leave it out (a periodic surface is drawn as its open grid).
+fn crosses_wrap(lattice: &Lattice, points: &[u32]) -> bool {
+    let Some(period) = lattice.period() else {
+        return false;
+    };
+    let p = lattice.positions();
+    let first = p[points[0] as usize];
+    points.iter().any(|&i| {
+        let d = (p[i as usize] - first).abs();
+        d.x > 0.5 * period.x || d.y > 0.5 * period.y
+    })
+}
+
 fn build(positions: Vec<[f32; 3]>, a: Vec<[u32; 4]>, b: Vec<[u32; 4]>) -> Mesh {
     Mesh::new(
         PrimitiveTopology::TriangleList,
@@ -85,6 +100,9 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
         }
         None => {
             for (t, corners) in tris.iter().enumerate() {
+                if crosses_wrap(lattice, corners) {
+                    continue;
+                }
                 for (i, &corner) in corners.iter().enumerate() {
                     let q = p[corner as usize];
                     pos.push([q.x, q.y, 0.0]);
@@ -95,6 +113,9 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
         }
     }
     for (t, (corners, springs)) in tris.iter().zip(tri_springs).enumerate() {
+        if crosses_wrap(lattice, corners) {
+            continue;
+        }
         let mut across = [NONE; 3];
         for (i, &corner) in corners.iter().enumerate() {
             // The spring opposite corner i is the one not touching it.
@@ -119,7 +140,9 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
 /// Vertices of [`mud_mesh`]: three per triangle, and the floor's (six per band between rows on
 /// a grid, else three per triangle).
 pub(crate) fn mud_vertex_count(lattice: &Lattice) -> usize {
-    let tris = lattice.triangles().len();
+    let tris = (lattice.triangles().iter())
+        .filter(|t| !crosses_wrap(lattice, &t[..]))
+        .count();
     let floor = banded_grid(lattice).map_or(3 * tris, |(_, h)| 6 * (h - 1));
     3 * tris + floor
 }
@@ -161,6 +184,9 @@ pub(crate) fn spring_mesh(lattice: &Lattice) -> Mesh {
         Vec::with_capacity(n),
     );
     for (s, &[e0, e1]) in lattice.springs().iter().enumerate() {
+        if crosses_wrap(lattice, &[e0, e1]) {
+            continue;
+        }
         for corner in 0..6u32 {
             let end = if matches!(corner, 1 | 2 | 4) { e1 } else { e0 };
             let q = p[end as usize];
@@ -293,5 +319,29 @@ mod tests {
             lattice.point_count() * 6
         );
         assert!((spacing(&lattice) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_periodic_surface_is_drawn_without_its_wrap_around_elements() {
+        let (w, h) = (6, 4);
+        let lattice = Lattice::grid(w, h).periodic().build().unwrap();
+        let period = lattice.period().unwrap();
+        // The open grid's triangles and springs are drawn, those across the wrap are not.
+        let open_triangles = 2 * (w - 1) * (h - 1);
+        assert_eq!(mud_vertex_count(&lattice), 2 * 3 * open_triangles);
+        let mud = mud_mesh(&lattice);
+        assert_eq!(mud.count_vertices(), mud_vertex_count(&lattice));
+        let Some(VertexAttributeValues::Float32x3(pos)) = mud.attribute(Mesh::ATTRIBUTE_POSITION)
+        else {
+            panic!("positions")
+        };
+        for t in pos.chunks(3) {
+            for c in t {
+                assert!((c[0] - t[0][0]).abs() < 0.5 * period.x, "{t:?}");
+                assert!((c[1] - t[0][1]).abs() < 0.5 * period.y, "{t:?}");
+            }
+        }
+        let open_springs = Lattice::grid_spring_count(w, h).unwrap();
+        assert_eq!(spring_mesh(&lattice).count_vertices(), 6 * open_springs);
     }
 }

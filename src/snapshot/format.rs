@@ -83,6 +83,24 @@ enum LatticeWire {
         seed: u64,
         fixed: Bits,
     },
+    /// A periodic grid (added after `JitteredGrid`): rebuilt from its size, spacing and jitter.
+    PeriodicGrid {
+        width: u64,
+        height: u64,
+        spacing: f32,
+        jitter: f32,
+        seed: u64,
+        fixed: Bits,
+    },
+    /// A masked periodic grid: its parts, with the full grid's size and period.
+    PeriodicMesh {
+        positions: Vec<[f32; 2]>,
+        fixed: Bits,
+        springs: Vec<[u32; 2]>,
+        triangles: Vec<[u32; 3]>,
+        size: [u64; 2],
+        period: [f32; 2],
+    },
 }
 
 /// One value per entry, or one value for all of them.
@@ -243,6 +261,30 @@ fn wire_dvec2s(v: &[DVec2]) -> Vec<[f64; 2]> {
 impl LatticeWire {
     fn of(lattice: &Lattice) -> Self {
         let fixed = Bits::of(lattice.fixed());
+        if let Some(((width, height), period)) = lattice.periodic_size().zip(lattice.period())
+            && lattice.point_count() != width * height
+        {
+            return Self::PeriodicMesh {
+                positions: lattice.positions().iter().map(|p| p.to_array()).collect(),
+                fixed,
+                springs: lattice.springs().to_vec(),
+                triangles: lattice.triangles().to_vec(),
+                size: [width as u64, height as u64],
+                period: period.to_array(),
+            };
+        }
+        if let Some(((width, height), (spacing, jitter, seed))) =
+            lattice.periodic_size().zip(lattice.grid_spec())
+        {
+            return Self::PeriodicGrid {
+                width: width as u64,
+                height: height as u64,
+                spacing,
+                jitter,
+                seed,
+                fixed,
+            };
+        }
         match lattice.grid_size().zip(lattice.grid_spec()) {
             Some(((width, height), (spacing, jitter, seed))) if jitter > 0.0 => {
                 Self::JitteredGrid {
@@ -278,7 +320,14 @@ impl LatticeWire {
                 height,
                 spacing,
                 fixed,
-            } => grid(width, height, spacing, (0.0, 0), fixed, points, max_bytes)?,
+            } => grid(
+                (width, height, false),
+                spacing,
+                (0.0, 0),
+                fixed,
+                points,
+                max_bytes,
+            )?,
             Self::JitteredGrid {
                 width,
                 height,
@@ -287,8 +336,22 @@ impl LatticeWire {
                 seed,
                 fixed,
             } => grid(
+                (width, height, false),
+                spacing,
+                (jitter, seed),
+                fixed,
+                points,
+                max_bytes,
+            )?,
+            Self::PeriodicGrid {
                 width,
                 height,
+                spacing,
+                jitter,
+                seed,
+                fixed,
+            } => grid(
+                (width, height, true),
                 spacing,
                 (jitter, seed),
                 fixed,
@@ -306,6 +369,27 @@ impl LatticeWire {
                 let positions = positions.into_iter().map(vec2).collect();
                 Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
             }
+            Self::PeriodicMesh {
+                positions,
+                fixed,
+                springs,
+                triangles,
+                size,
+                period,
+            } => {
+                let period = vec2(period);
+                let size = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+                if !(period.is_finite() && period.x > 0.0 && period.y > 0.0) {
+                    return Err(inconsistent(
+                        "lattice: the period is not finite and positive",
+                    ));
+                }
+                let n = positions.len();
+                let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+                let positions = positions.into_iter().map(vec2).collect();
+                Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
+                    .and_then(|l| l.on_torus(((size[0], size[1]), period)))
+            }
         };
         lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))
     }
@@ -314,8 +398,7 @@ impl LatticeWire {
 /// A grid lattice of a state of `points` points, within `max_bytes`; the point count is checked
 /// before the grid is built, so a small file cannot ask for a large grid.
 fn grid(
-    width: u64,
-    height: u64,
+    (width, height, periodic): (u64, u64, bool),
     spacing: f32,
     (jitter, seed): (f32, u64),
     fixed: Bits,
@@ -335,7 +418,13 @@ fn grid(
         return Err(wrong_length("points.positions", points, n));
     }
     let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
-    Ok(Lattice::grid(w, h)
+    let builder = Lattice::grid(w, h);
+    let builder = if periodic {
+        builder.periodic()
+    } else {
+        builder
+    };
+    Ok(builder
         .spacing(spacing)
         .jitter(jitter, seed)
         .fixed(FixedPoints::Mask(fixed))
@@ -456,6 +545,7 @@ impl Payload {
                 .alive
                 .flags(s, "springs.alive: not one bit per spring")?,
             broken: usize::try_from(self.broken).unwrap_or(usize::MAX),
+            period: lattice.period(),
         };
         let scheme = self.scheme;
         let carried = CarriedState {

@@ -143,15 +143,21 @@ impl CrackGraph {
         }
     }
 
-    /// The centroids of a polyline's nodes.
+    /// The centroids of a polyline's nodes, each at its periodic copy nearest the one before on
+    /// a periodic lattice.
     pub fn points<'a>(
         &'a self,
         topo: &'a Topology,
         line: &Polyline,
     ) -> impl Iterator<Item = Vec2> + 'a {
-        self.nodes[line.nodes.clone()]
-            .iter()
-            .map(|&t| topo.centroids[t as usize])
+        let nodes = &self.nodes[line.nodes.clone()];
+        let first = nodes
+            .first()
+            .map_or(Vec2::ZERO, |&t| topo.centroids[t as usize]);
+        nodes.iter().scan(first, |last, &t| {
+            *last = topo.centroid_near(*last, t);
+            Some(*last)
+        })
     }
 }
 
@@ -187,6 +193,11 @@ fn degrees(topo: &Topology, alive: &[bool], in_graph: &[bool], degree: &mut [u8]
 pub(crate) fn length(topo: &Topology, nodes: &[u32]) -> f32 {
     nodes
         .windows(2)
-        .map(|w| topo.centroids[w[0] as usize].distance(topo.centroids[w[1] as usize]))
+        .map(|w| {
+            let a = topo.centroids[w[0] as usize];
+            topo.lattice
+                .separation(a, topo.centroids[w[1] as usize])
+                .length()
+        })
         .sum()
 }

@@ -201,8 +201,10 @@ impl<'a> Walker<'a> {
                 return;
             }
             let mut end = start;
+            let mut last = points.last().copied().unwrap_or(origin);
             for t in self.nodes(arm) {
-                let p = self.topo.centroids[t as usize];
+                let p = self.topo.centroid_near(last, t);
+                last = p;
                 points.push(p);
                 if p.distance(origin) >= reach {
                     return;
@@ -215,7 +217,7 @@ impl<'a> Walker<'a> {
             }
             // Go on along the other arm of `end` that keeps the walk straightest, judged by
             // where it is one spacing on.
-            let here = self.topo.centroids[end as usize];
+            let here = last;
             let heading = (here - origin).normalize_or_zero();
             let back = Arm {
                 line: arm.line,
@@ -228,7 +230,7 @@ impl<'a> Walker<'a> {
                 }
                 let mut ahead = here;
                 for t in self.nodes(other) {
-                    ahead = self.topo.centroids[t as usize];
+                    ahead = self.topo.centroid_near(ahead, t);
                     if ahead.distance(here) >= self.topo.spacing {
                         break;
                     }

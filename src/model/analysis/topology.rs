@@ -83,8 +83,10 @@ impl<'a> Topology<'a> {
         let (areas, centroids) = triangles
             .iter()
             .map(|t| {
-                let [a, b, c] = t.map(|i| positions[i as usize]);
-                (0.5 * (b - a).perp_dot(c - a).abs(), (a + b + c) / 3.0)
+                // Corners at their minimum images from the first, on a periodic lattice.
+                let a = positions[t[0] as usize];
+                let [ab, ac] = [t[1], t[2]].map(|i| lattice.separation(a, positions[i as usize]));
+                (0.5 * ab.perp_dot(ac).abs(), a + (ab + ac) / 3.0)
             })
             .unzip();
         let lengths = lattice.initial_lengths();
@@ -103,6 +105,16 @@ impl<'a> Topology<'a> {
             centroids,
             spacing,
         })
+    }
+
+    /// The copy of triangle `t`'s centroid nearest to `reference`: the centroid itself on an
+    /// open lattice, its nearest periodic image on a periodic one, so that paths through
+    /// centroids stay unbroken across the wrap.
+    pub fn centroid_near(&self, reference: Vec2, t: u32) -> Vec2 {
+        reference
+            + self
+                .lattice
+                .separation(reference, self.centroids[t as usize])
     }
 
     /// Number of triangles.

@@ -26,6 +26,7 @@
 use bevy::math::{DVec2, Vec2};
 
 use super::super::params::SimParams;
+use super::super::periodic::min_image_f64;
 use super::super::state::{PointArrays, SpringArrays};
 use super::StepInfo;
 use super::exact::shrink_exact;
@@ -84,6 +85,15 @@ pub fn residual_scale(points: &PointArrays, springs: &SpringArrays, params: &Sim
     k * l0 * e * free.sqrt()
 }
 
+/// A spring's vector `d = x_b − x_a`, reduced to its minimum image on a periodic lattice.
+#[inline]
+fn wrapped(d: DVec2, springs: &SpringArrays) -> DVec2 {
+    match springs.period {
+        Some(p) => min_image_f64(d, p.as_dvec2()),
+        None => d,
+    }
+}
+
 /// Energy and gradient (−force) at `x`, the gradient zero on fixed points.
 fn energy_gradient(x: &[DVec2], springs: &SpringArrays, fixed: &[bool], g: &mut [DVec2]) -> f64 {
     g.fill(DVec2::ZERO);
@@ -94,7 +104,7 @@ fn energy_gradient(x: &[DVec2], springs: &SpringArrays, fixed: &[bool], g: &mut 
         }
         let [a, b] = springs.ends[i];
         let (a, b) = (a as usize, b as usize);
-        let d = x[b] - x[a];
+        let d = wrapped(x[b] - x[a], springs);
         let l = d.length();
         let stretch = l - springs.rest_lengths[i] as f64;
         let k = springs.stiffness[i] as f64;
@@ -209,7 +219,7 @@ impl Relaxer {
             }
             let [a, b] = springs.ends[i];
             let (a, b) = (a as usize, b as usize);
-            let d = self.x[b] - self.x[a];
+            let d = wrapped(self.x[b] - self.x[a], springs);
             let l = d.length();
             if l <= 0.0 {
                 continue;
@@ -380,7 +390,7 @@ impl Relaxer {
                 continue;
             }
             let [a, b] = springs.ends[i];
-            let l = (self.x[b as usize] - self.x[a as usize]).length();
+            let l = wrapped(self.x[b as usize] - self.x[a as usize], springs).length();
             let rest = springs.rest_lengths[i] as f64;
             let strain = (l - rest) / rest;
             let limit = springs.breaking_strain[i] as f64;
