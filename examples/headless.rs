@@ -16,7 +16,7 @@ use std::time::Instant;
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
-use bevy_mudcrack::model::{Scheme, Substeps, stable_step};
+use bevy_mudcrack::model::{Scheme, Substeps, Substrate, stable_step};
 use bevy_mudcrack::plugin::{BandThreads, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
@@ -112,6 +112,15 @@ struct Cli {
     /// three passes exactly as written).
     #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
     kernel: KernelArg,
+    /// Substrate tether stiffness k_s (`SimParams::substrate`; 0: no substrate).
+    #[arg(long, default_value_t = 0.0)]
+    substrate_stiffness: f32,
+    /// Friction threshold of a tether: the force past which its anchor slides (default: never).
+    #[arg(long, default_value_t = f32::INFINITY)]
+    slip_force: f32,
+    /// Distance from its anchor at which a tether breaks (default: never).
+    #[arg(long, default_value_t = f32::INFINITY)]
+    detach_distance: f32,
     /// Wrap the grid's rows and columns around (a torus, `LatticeBuilder::periodic`): no point
     /// is fixed (`--fixed` is ignored), the height must be even and both sides at least 4, and
     /// the plain kernel runs.
@@ -261,6 +270,11 @@ fn main() -> ExitCode {
     let params = SimParams {
         scheme: cli.scheme(),
         substeps: cli.substeps,
+        substrate: Substrate {
+            stiffness: cli.substrate_stiffness,
+            slip_force: cli.slip_force,
+            detach_distance: cli.detach_distance,
+        },
         ..params
     };
     let fixed = match cli.fixed {
@@ -335,6 +349,8 @@ fn main() -> ExitCode {
         "width": cli.width,
         "height": cli.height,
         "periodic": cli.periodic,
+        "substrate_stiffness": cli.substrate_stiffness,
+        "tethered": points.tethered.iter().filter(|&&t| t).count(),
         "jitter": cli.jitter,
         "threads": app.world().resource::<BandThreads>().threads(),
         "band_threads": match cli.band_threads {

@@ -3,7 +3,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
+use bevy_mudcrack::model::{Kernel, Scheme, Substeps, Substrate};
 use bevy_mudcrack::plugin::{SurfaceDiverged, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{Surface, ValueRange};
@@ -119,6 +119,19 @@ fn the_plugin_runs_each_scheme_as_the_model_does() {
         },
         SimParams {
             substeps: Substeps::Fixed(3),
+            ..SimParams::default()
+        },
+        // A substrate: the plain passes with the tethers' pass.
+        SimParams {
+            substrate: Substrate {
+                stiffness: 0.05,
+                slip_force: 0.02,
+                detach_distance: 0.5,
+            },
+            dt: 0.05,
+            alpha: 0.7,
+            damping: 0.99,
+            shrink_rate: 0.1,
             ..SimParams::default()
         },
     ] {

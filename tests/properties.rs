@@ -6,7 +6,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
+use bevy_mudcrack::model::{Kernel, Scheme, Substeps, Substrate};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{LatticeError, ValueRange};
 use proptest::prelude::*;
@@ -85,6 +85,11 @@ prop_compose! {
             substeps,
             kernel: if plain { Kernel::Plain } else { Kernel::Fast },
             relaxation_budget: budget,
+            substrate: Substrate {
+                stiffness: v[9],
+                slip_force: if plain { 1.0 } else { f32::INFINITY },
+                detach_distance: f32::INFINITY,
+            },
         }
     }
 }
@@ -115,6 +120,10 @@ fn within_documented_ranges(p: &SimParams) -> bool {
         Substeps::Auto => true,
         Substeps::Fixed(n) => (1..=1024).contains(&n),
     };
+    let ks = p.substrate.stiffness;
+    let substrate = ks.is_finite()
+        && ks >= 0.0
+        && (ks == 0.0 || !matches!(p.scheme, Scheme::Quasistatic { .. }));
     finite
         && p.alpha > 0.0
         && p.alpha <= 1.0
@@ -129,6 +138,7 @@ fn within_documented_ranges(p: &SimParams) -> bool {
         && p.mass > 0.0
         && scheme
         && substeps
+        && substrate
         && p.relaxation_budget >= 1
 }
 

@@ -329,7 +329,7 @@ fn the_header_is_documented_as_written() {
     assert_eq!(&bytes[..8], b"MUDCRACK");
     assert_eq!(MAGIC, *b"MUDCRACK");
     assert_eq!(u16::from_le_bytes([bytes[8], bytes[9]]), FORMAT_VERSION);
-    assert_eq!(FORMAT_VERSION, 1);
+    assert_eq!(FORMAT_VERSION, 2);
     assert_eq!(&bytes[10..12], &[0, 0]);
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
     assert_eq!(len as usize, bytes.len() - HEADER_LEN);
@@ -675,16 +675,14 @@ fn a_snapshot_sits_inside_another_serde_format() {
     assert!(e.to_string().contains("alpha"), "{e}");
 }
 
-/// The format of version 1, pinned: a snapshot written by this build is byte for byte the one
+/// The format of version 2, pinned: a snapshot written by this build is byte for byte the one
 /// in tests/data, and that file still loads. A change to the payload's layout (or to what the
-/// seed draws) fails here: give it a new format version, and keep reading version 1.
+/// seed draws) fails here: give it a new format version, and keep reading the older ones.
 #[test]
-fn the_version_1_format_is_pinned() {
-    let mut surface = Surface::new(grid(6, 5), quick(Kernel::Plain)).unwrap();
-    surface.run(160);
-    surface.springs.rest_lengths[2] = 1.5;
+fn the_version_2_format_is_pinned() {
+    let surface = pinned_surface();
     let bytes = surface.snapshot().to_bytes();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v1.bin");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v2.bin");
     if std::env::var_os("MUDCRACK_BLESS").is_some() {
         std::fs::write(path, &bytes).unwrap();
     }
@@ -692,6 +690,27 @@ fn the_version_1_format_is_pinned() {
     assert_eq!(bytes, pinned, "the snapshot format changed");
     let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&pinned).unwrap()).unwrap();
     assert_same_surface(&loaded, &surface);
+}
+
+/// Version 1 files (written by 0.3 and earlier, before the substrate) still load, to the same
+/// surface with no substrate.
+#[test]
+fn version_1_files_still_load() {
+    let surface = pinned_surface();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v1.bin");
+    let old = std::fs::read(path).unwrap();
+    assert_eq!(u16::from_le_bytes([old[8], old[9]]), 1);
+    let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&old).unwrap()).unwrap();
+    assert_same_surface(&loaded, &surface);
+    assert_eq!(loaded.params(), surface.params());
+}
+
+/// The surface the pinned files hold.
+fn pinned_surface() -> Surface {
+    let mut surface = Surface::new(grid(6, 5), quick(Kernel::Plain)).unwrap();
+    surface.run(160);
+    surface.springs.rest_lengths[2] = 1.5;
+    surface
 }
 
 // --- the plugin ---

@@ -27,6 +27,7 @@ pub mod shapes;
 pub mod stability;
 mod state;
 pub mod step;
+pub mod substrate;
 pub mod surface;
 
 pub use analysis::{AnalysisError, CrackStats, Junction, JunctionKind};
@@ -38,7 +39,7 @@ pub use lattice::{
 };
 pub use params::{
     DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
-    ValueRange,
+    Substrate, ValueRange,
 };
 #[doc(hidden)]
 pub use schemes::{SchemeWorkspace, seed_step_checked};

@@ -38,6 +38,80 @@ impl ValueRange {
     }
 }
 
+/// The substrate a layer lies on: every free point tied to the ground under it by a spring of
+/// stiffness k_s that slips past a friction threshold and breaks at a detach distance (see
+/// [`model::substrate`](super::substrate)). The default, [`Substrate::NONE`], has no
+/// tethers: the model as specified.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serialize", serde(default, deny_unknown_fields))]
+#[reflect(Default, Debug, PartialEq)]
+pub struct Substrate {
+    /// Tether stiffness k_s ≥ 0; 0 turns the substrate off.
+    pub stiffness: f32,
+    /// Friction threshold: the largest force a tether holds before its anchor slides (> 0;
+    /// `f32::INFINITY`: it never slips).
+    pub slip_force: f32,
+    /// A tether breaks when its point is this far from its anchor (> 0; `f32::INFINITY`: never).
+    pub detach_distance: f32,
+}
+
+impl Substrate {
+    /// No substrate: no tethers.
+    pub const NONE: Self = Self {
+        stiffness: 0.0,
+        slip_force: f32::INFINITY,
+        detach_distance: f32::INFINITY,
+    };
+
+    /// `true` when the layer is tied to the ground (k_s > 0).
+    pub fn is_active(&self) -> bool {
+        self.stiffness > 0.0
+    }
+
+    /// Checks k_s ≥ 0 (finite), slip force > 0 and detach distance > 0 (either may be infinite,
+    /// neither NaN).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let error = |field, value, allowed| {
+            Err(ParamError {
+                field,
+                value,
+                allowed,
+            })
+        };
+        if !(self.stiffness.is_finite() && self.stiffness >= 0.0) {
+            return error("substrate.stiffness", self.stiffness, ">= 0 and finite");
+        }
+        if self.slip_force.is_nan() || self.slip_force <= 0.0 {
+            return error(
+                "substrate.slip_force",
+                self.slip_force,
+                "> 0 (inf: never slips)",
+            );
+        }
+        if self.detach_distance.is_nan() || self.detach_distance <= 0.0 {
+            return error(
+                "substrate.detach_distance",
+                self.detach_distance,
+                "> 0 (inf: never detaches)",
+            );
+        }
+        Ok(())
+    }
+
+    /// The farthest a tethered point can be from its anchor: the slip length `slip_force/k_s`
+    /// or the detach distance, whichever is shorter (infinite when both are).
+    pub fn reach(&self) -> f32 {
+        (self.slip_force / self.stiffness).min(self.detach_distance)
+    }
+}
+
+impl Default for Substrate {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// How a surface advances in time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 #[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
@@ -153,6 +227,10 @@ pub struct SimParams {
     /// next call, and the step completes (the clock advances) when it ends, so one tick never
     /// runs an unbounded avalanche; the result does not depend on the budget.
     pub relaxation_budget: u32,
+    /// The ground the layer lies on (default [`Substrate::NONE`]: no tethers, the model as
+    /// specified). With a substrate the plain passes run (not the fast kernel); the quasistatic
+    /// scheme does not model it yet.
+    pub substrate: Substrate,
 }
 
 /// Most substeps a step may be split into, fixed or automatic: a step that needs more is refused
@@ -177,6 +255,7 @@ impl SimParams {
         substeps: Substeps::Fixed(1),
         kernel: Kernel::Fast,
         relaxation_budget: DEFAULT_RELAXATION_BUDGET,
+        substrate: Substrate::NONE,
     };
 }
 
@@ -285,6 +364,14 @@ impl SimParams {
             self.relaxation_budget >= 1,
             ">= 1",
         )?;
+        self.substrate.validate()?;
+        if self.substrate.is_active() && matches!(self.scheme, Scheme::Quasistatic { .. }) {
+            return Err(ParamError {
+                field: "substrate.stiffness",
+                value: self.substrate.stiffness,
+                allowed: "0 with the quasistatic scheme (it does not model the substrate yet)",
+            });
+        }
         Ok(())
     }
 }

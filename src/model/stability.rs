@@ -175,6 +175,15 @@ pub fn stable_step_with(
             row[b].x += both * k;
         }
     }
+    // A tether adds k_s to its point's diagonal (a spring to a fixed anchor).
+    let tether = tether_stiffness(params);
+    if tether > 0.0 {
+        for (i, r) in row.iter_mut().enumerate() {
+            if !fixed[i] && tethered(points, i) {
+                r.x += tether;
+            }
+        }
+    }
     let mut lambda_bound = 0.0f64;
     let mut mass = f32::INFINITY;
     for i in 0..n {
@@ -189,7 +198,7 @@ pub fn stable_step_with(
     scratch.w = row;
 
     let lambda_power = if lambda_bound > 0.0 && iterations > 0 {
-        power_iteration(points, springs, scratch, iterations)
+        power_iteration(points, springs, tether, scratch, iterations)
     } else {
         0.0
     };
@@ -246,9 +255,30 @@ fn auto_count(dt: f32, lambda: f32, dt_shrink: f32, mu: impl Fn(u32) -> f32) -> 
     n
 }
 
-/// Tangent stiffness times `v` (free points only): for each live spring
+/// The substrate's tether stiffness k_s (0 without a substrate).
+fn tether_stiffness(params: &SimParams) -> f64 {
+    if params.substrate.is_active() {
+        params.substrate.stiffness as f64
+    } else {
+        0.0
+    }
+}
+
+/// `true` when free point `i` is tethered; before the first step with a substrate has made
+/// the tethers, every free point will be.
+fn tethered(points: &PointArrays, i: usize) -> bool {
+    points.tethered.get(i).copied().unwrap_or(true)
+}
+
+/// Tangent stiffness times `v` (and k_s·v at tethered points) (free points only): for each live spring
 /// `k[(e·Δv)e + max(0, 1 − L/ℓ)(Δv − (e·Δv)e)]`.
-fn stiffness_times(points: &PointArrays, springs: &SpringArrays, v: &[DVec2], out: &mut [DVec2]) {
+fn stiffness_times(
+    points: &PointArrays,
+    springs: &SpringArrays,
+    tether: f64,
+    v: &[DVec2],
+    out: &mut [DVec2],
+) {
     out.fill(DVec2::ZERO);
     let (pos, fixed) = (&points.positions, &points.fixed);
     for i in 0..springs.len() {
@@ -274,6 +304,8 @@ fn stiffness_times(points: &PointArrays, springs: &SpringArrays, v: &[DVec2], ou
     for i in 0..out.len() {
         if fixed[i] {
             out[i] = DVec2::ZERO;
+        } else if tether > 0.0 && tethered(points, i) {
+            out[i] += tether * v[i];
         }
     }
 }
@@ -283,6 +315,7 @@ fn stiffness_times(points: &PointArrays, springs: &SpringArrays, v: &[DVec2], ou
 fn power_iteration(
     points: &PointArrays,
     springs: &SpringArrays,
+    tether: f64,
     scratch: &mut PowerScratch,
     iterations: usize,
 ) -> f64 {
@@ -331,7 +364,7 @@ fn power_iteration(
         for i in 0..n {
             u[i] = v[i] * scale(i);
         }
-        stiffness_times(points, springs, u, w);
+        stiffness_times(points, springs, tether, u, w);
         for (i, wi) in w.iter_mut().enumerate() {
             *wi *= scale(i);
         }

@@ -24,6 +24,12 @@ pub struct PointArrays {
     pub masses: Vec<f32>,
     /// `true` where the point is held in place.
     pub fixed: Vec<bool>,
+    /// Where each point's tether holds it to the ground ([`Substrate`](super::Substrate)):
+    /// filled with the positions at the first step with a substrate; empty without one.
+    pub anchors: Vec<Vec2>,
+    /// `true` while a point's tether holds (false for fixed points and detached tethers);
+    /// empty without a substrate.
+    pub tethered: Vec<bool>,
 }
 
 impl PointArrays {
@@ -75,6 +81,9 @@ impl PointArrays {
         self.fixed.clear();
         reserve_exact(&mut self.fixed, n, "fixed flags")?;
         self.fixed.extend_from_slice(lattice.fixed());
+        // Tethers are made at the first step with a substrate.
+        self.anchors.clear();
+        self.tethered.clear();
         Ok(())
     }
 

@@ -83,6 +83,7 @@ pub fn integrate(points: &mut PointArrays, params: &SimParams) {
         forces,
         masses,
         fixed,
+        ..
     } = points;
     for i in 0..positions.len() {
         if !fixed[i] {

@@ -7,6 +7,7 @@ use super::lattice::Lattice;
 use super::params::{Kernel, Scheme, SimParams, Substeps};
 pub use super::state::{PointArrays, SpringArrays, SurfaceError};
 use super::step;
+use super::substrate;
 
 /// The fast kernel's workspace for this surface, made on first use, when the parameters ask
 /// for the fast kernel and it applies (a grid lattice, the seed scheme, one substep); else
@@ -33,9 +34,10 @@ pub(crate) fn fast_grid<'a>(
 }
 
 /// `true` when the parameters ask for the fast kernel and it can run them: the seed scheme with
-/// one substep (on a grid lattice).
+/// one substep and no substrate (on a grid lattice).
 pub(crate) fn fast_applies(params: &SimParams) -> bool {
     params.kernel == Kernel::Fast
+        && !params.substrate.is_active()
         && params.scheme == Scheme::Original
         && params.substeps == Substeps::Fixed(1)
 }
@@ -166,6 +168,11 @@ impl Surface {
             );
         } else {
             step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
+            substrate::tether_forces(
+                &mut self.points,
+                &self.params.substrate,
+                self.springs.period,
+            );
             step::shrink_rest_lengths(&mut self.springs, &self.params);
             step::integrate(&mut self.points, &self.params);
         }

@@ -18,6 +18,7 @@ use crate::model::health::{
     StopReason, check_measured_state, check_shapes, check_state_with_bound, energy_bound,
 };
 use crate::model::schemes::advance;
+use crate::model::substrate::tether_forces;
 use crate::model::surface::fast_grid;
 use crate::model::{PointArrays, SpringArrays, step};
 
@@ -157,6 +158,7 @@ fn take_step(
             Some(fast) => fast.step(points, springs, params, broken, executor),
             None => {
                 step::accumulate_forces(points, springs, broken);
+                tether_forces(points, &params.substrate, springs.period);
                 step::shrink_rest_lengths(springs, params);
                 step::integrate(points, params);
             }

@@ -18,23 +18,26 @@ use crate::model::schemes::CarriedState;
 use crate::model::schemes::quasistatic::Pending;
 use crate::model::spring_draws;
 use crate::model::stability::StableStep;
-use crate::model::{FixedPoints, Lattice, PointArrays, SimParams, SpringArrays, StateError};
+use crate::model::{
+    FixedPoints, Kernel, Lattice, PointArrays, Scheme, SimParams, SpringArrays, StateError,
+    Substeps, Substrate, ValueRange,
+};
 
 /// The first 8 bytes of every snapshot.
 pub const MAGIC: [u8; 8] = *b"MUDCRACK";
 /// The format version [`SurfaceSnapshot::to_bytes`] writes, and the newest one
 /// [`SurfaceSnapshot::from_bytes`] reads.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 /// Bytes of the header: magic (8), version (2), reserved (2), payload length (8), CRC-32 (4).
 pub const HEADER_LEN: usize = 24;
 
 /// The payload of format version 1, in postcard's encoding (fields in this order; see
-/// `docs/snapshot-format.md`). Any change to it, or to the serde layout of [`SimParams`] and
-/// [`StableStep`], is a new format version.
+/// `docs/snapshot-format.md`); version 2 follows it with an [`Extension`]. Any change to it, or
+/// to the serde layout of [`ParamsV1`] and [`StableStep`], is a new format version.
 #[derive(Serialize, Deserialize)]
 pub(super) struct Payload {
     lattice: LatticeWire,
-    params: SimParams,
+    params: ParamsV1,
     time: f64,
     steps: u64,
     positions: Vec<[f32; 2]>,
@@ -55,6 +58,111 @@ pub(super) struct Payload {
     fast_steps: Option<u64>,
     ecs: EcsState,
     stopped: Option<String>,
+}
+
+/// What format version 2 adds after the version-1 payload: the substrate and its tethers.
+#[derive(Serialize, Deserialize, Default)]
+pub(super) struct Extension {
+    /// `None`: no substrate ([`Substrate::NONE`]).
+    substrate: Option<SubstrateWire>,
+    /// `None`: no tethers made yet.
+    anchors: Option<Vec<[f32; 2]>>,
+    tethered: Option<Bits>,
+}
+
+/// [`Substrate`] with its infinite limits as `None`, so that formats without infinities (JSON)
+/// carry it too.
+#[derive(Serialize, Deserialize)]
+struct SubstrateWire {
+    stiffness: f32,
+    slip_force: Option<f32>,
+    detach_distance: Option<f32>,
+}
+
+impl SubstrateWire {
+    fn of(s: &Substrate) -> Option<Self> {
+        let finite = |v: f32| v.is_finite().then_some(v);
+        (*s != Substrate::NONE).then(|| Self {
+            stiffness: s.stiffness,
+            slip_force: finite(s.slip_force),
+            detach_distance: finite(s.detach_distance),
+        })
+    }
+
+    fn substrate(wire: Option<Self>) -> Substrate {
+        wire.map_or(Substrate::NONE, |w| Substrate {
+            stiffness: w.stiffness,
+            slip_force: w.slip_force.unwrap_or(f32::INFINITY),
+            detach_distance: w.detach_distance.unwrap_or(f32::INFINITY),
+        })
+    }
+}
+
+impl From<&SurfaceSnapshot> for Extension {
+    fn from(s: &SurfaceSnapshot) -> Self {
+        let points = &s.points;
+        let made = !points.anchors.is_empty();
+        Self {
+            substrate: SubstrateWire::of(&s.params.substrate),
+            anchors: made.then(|| points.anchors.iter().map(|p| p.to_array()).collect()),
+            tethered: made.then(|| Bits::of(&points.tethered)),
+        }
+    }
+}
+
+/// [`SimParams`] as format version 1 lays it out: every field up to `relaxation_budget`; the
+/// fields added since are in the [`Extension`].
+#[derive(Serialize, Deserialize)]
+struct ParamsV1 {
+    alpha: f32,
+    damping: f32,
+    shrink_rate: f32,
+    dt: f32,
+    stiffness: ValueRange,
+    breaking_strain: ValueRange,
+    mass: f32,
+    seed: u64,
+    scheme: Scheme,
+    substeps: Substeps,
+    kernel: Kernel,
+    relaxation_budget: u32,
+}
+
+impl ParamsV1 {
+    fn of(p: &SimParams) -> Self {
+        Self {
+            alpha: p.alpha,
+            damping: p.damping,
+            shrink_rate: p.shrink_rate,
+            dt: p.dt,
+            stiffness: p.stiffness,
+            breaking_strain: p.breaking_strain,
+            mass: p.mass,
+            seed: p.seed,
+            scheme: p.scheme,
+            substeps: p.substeps,
+            kernel: p.kernel,
+            relaxation_budget: p.relaxation_budget,
+        }
+    }
+
+    fn with(self, substrate: Substrate) -> SimParams {
+        SimParams {
+            alpha: self.alpha,
+            damping: self.damping,
+            shrink_rate: self.shrink_rate,
+            dt: self.dt,
+            stiffness: self.stiffness,
+            breaking_strain: self.breaking_strain,
+            mass: self.mass,
+            seed: self.seed,
+            scheme: self.scheme,
+            substeps: self.substeps,
+            kernel: self.kernel,
+            relaxation_budget: self.relaxation_budget,
+            substrate,
+        }
+    }
 }
 
 /// The lattice: a grid by its size (rebuilt by [`Lattice::grid`]), a custom mesh by its parts
@@ -454,7 +562,7 @@ impl From<&SurfaceSnapshot> for Payload {
         let carried = &s.carried;
         Self {
             lattice: LatticeWire::of(lattice),
-            params: s.params.clone(),
+            params: ParamsV1::of(&s.params),
             time: s.time,
             steps: s.steps,
             positions: points.positions.iter().map(|p| p.to_array()).collect(),
@@ -490,13 +598,35 @@ impl From<&SurfaceSnapshot> for Payload {
 impl Payload {
     /// The snapshot the payload describes, its lattice within `max_bytes`, checked
     /// ([`SurfaceSnapshot::check`]).
-    pub(super) fn into_snapshot(self, max_bytes: u64) -> Result<SurfaceSnapshot, SnapshotError> {
+    pub(super) fn into_snapshot(
+        self,
+        extension: Extension,
+        max_bytes: u64,
+    ) -> Result<SurfaceSnapshot, SnapshotError> {
         let lattice = self.lattice.build(self.positions.len(), max_bytes)?;
-        let params = self.params;
+        let params = (self.params).with(SubstrateWire::substrate(extension.substrate));
         params
             .validate()
             .map_err(|e| invalid(InvalidSnapshot::Params(e)))?;
         let (n, s) = (lattice.point_count(), lattice.spring_count());
+        let (anchors, tethered) = match (extension.anchors, extension.tethered) {
+            (Some(a), Some(t)) if a.len() == n => {
+                if a.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(inconsistent("points.anchors: not every anchor is finite"));
+                }
+                (
+                    a.into_iter().map(vec2).collect(),
+                    t.flags(n, "points.tethered: not one bit per point")?,
+                )
+            }
+            (Some(a), Some(_)) => return Err(wrong_length("points.anchors", a.len(), n)),
+            (None, None) => (Vec::new(), Vec::new()),
+            _ => {
+                return Err(inconsistent(
+                    "points.anchors and points.tethered: one is saved without the other",
+                ));
+            }
+        };
         let points = PointArrays {
             positions: self.positions.into_iter().map(vec2).collect(),
             velocities: self.velocities.expand(n, "points.velocities", vec2)?,
@@ -506,6 +636,8 @@ impl Payload {
                 Some(bits) => bits.flags(n, "points.fixed: not one bit per point")?,
                 None => lattice.fixed().to_vec(),
             },
+            anchors,
+            tethered,
         };
         let initial_lengths = match self.initial_lengths {
             Some(column) => column.expand(s, "springs.initial_lengths", |l| l)?,
@@ -576,14 +708,15 @@ impl Payload {
 }
 
 /// The bytes of a snapshot: the header, then the postcard payload.
-pub(super) fn encode(payload: &Payload) -> Vec<u8> {
+pub(super) fn encode(payload: &Payload, extension: &Extension) -> Vec<u8> {
     let mut bytes = Vec::with_capacity(HEADER_LEN);
     bytes.extend_from_slice(&MAGIC);
     bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     bytes.extend_from_slice(&0u16.to_le_bytes());
     bytes.resize(HEADER_LEN, 0);
     // Postcard writes any payload into a growing vector: every sequence has a known length.
-    let mut bytes = postcard::to_extend(payload, bytes).expect("postcard writes every payload");
+    let bytes = postcard::to_extend(payload, bytes).expect("postcard writes every payload");
+    let mut bytes = postcard::to_extend(extension, bytes).expect("postcard writes every payload");
     let len = (bytes.len() - HEADER_LEN) as u64;
     let crc = crc32fast::hash(&bytes[HEADER_LEN..]);
     bytes[12..20].copy_from_slice(&len.to_le_bytes());
@@ -593,7 +726,7 @@ pub(super) fn encode(payload: &Payload) -> Vec<u8> {
 
 /// The payload of a snapshot's bytes, after checking its header and checksum, in this order:
 /// magic, version, header length, reserved field, payload length, checksum, payload.
-pub(super) fn decode(bytes: &[u8]) -> Result<Payload, SnapshotError> {
+pub(super) fn decode(bytes: &[u8]) -> Result<(Payload, Extension), SnapshotError> {
     let got = bytes.len() as u64;
     let truncated = |expected: u64| SnapshotError::Truncated { expected, got };
     let corrupt = |c| Err(SnapshotError::Corrupt(c));
@@ -604,7 +737,8 @@ pub(super) fn decode(bytes: &[u8]) -> Result<Payload, SnapshotError> {
     let Some(&[v0, v1]) = bytes.get(8..10) else {
         return Err(truncated(HEADER_LEN as u64));
     };
-    match u16::from_le_bytes([v0, v1]) {
+    let version = u16::from_le_bytes([v0, v1]);
+    match version {
         0 => return corrupt(Corruption::Header("format version 0")),
         found if found > FORMAT_VERSION => {
             return Err(SnapshotError::FutureVersion {
@@ -638,9 +772,21 @@ pub(super) fn decode(bytes: &[u8]) -> Result<Payload, SnapshotError> {
     if computed != stored {
         return corrupt(Corruption::Checksum { stored, computed });
     }
-    match postcard::take_from_bytes::<Payload>(payload) {
-        Ok((payload, [])) => Ok(payload),
-        Ok((_, rest)) => corrupt(Corruption::TrailingBytes(rest.len() as u64)),
-        Err(e) => corrupt(Corruption::Payload(e.to_string())),
+    let (payload, rest) = match postcard::take_from_bytes::<Payload>(payload) {
+        Ok(read) => read,
+        Err(e) => return corrupt(Corruption::Payload(e.to_string())),
+    };
+    // Version 1 ends with the payload; version 2 adds the extension.
+    let (extension, rest) = if version >= 2 {
+        match postcard::take_from_bytes::<Extension>(rest) {
+            Ok(read) => read,
+            Err(e) => return corrupt(Corruption::Payload(e.to_string())),
+        }
+    } else {
+        (Extension::default(), rest)
+    };
+    match rest {
+        [] => Ok((payload, extension)),
+        rest => corrupt(Corruption::TrailingBytes(rest.len() as u64)),
     }
 }

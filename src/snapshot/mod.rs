@@ -245,7 +245,7 @@ impl SurfaceSnapshot {
     /// (magic, version, payload length, CRC-32 of the payload) and the postcard payload; see
     /// `docs/snapshot-format.md`.
     pub fn to_bytes(&self) -> Vec<u8> {
-        format::encode(&format::Payload::from(self))
+        format::encode(&format::Payload::from(self), &format::Extension::from(self))
     }
 
     /// Reads a snapshot written by [`SurfaceSnapshot::to_bytes`], refusing a lattice whose
@@ -262,7 +262,8 @@ impl SurfaceSnapshot {
     /// [`SurfaceSnapshot::from_bytes`] with the caller's limit on the lattice's simulation
     /// state, in bytes ([`state_bytes`](crate::model::state_bytes)).
     pub fn from_bytes_with_limit(bytes: &[u8], max_bytes: u64) -> Result<Self, SnapshotError> {
-        format::decode(bytes)?.into_snapshot(max_bytes)
+        let (payload, extension) = format::decode(bytes)?;
+        payload.into_snapshot(extension, max_bytes)
     }
 
     /// The lattice.
@@ -329,15 +330,19 @@ impl fmt::Debug for SurfaceSnapshot {
 
 impl serde::Serialize for SurfaceSnapshot {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serde::Serialize::serialize(&format::Payload::from(self), serializer)
+        let payload = (format::Payload::from(self), format::Extension::from(self));
+        serde::Serialize::serialize(&payload, serializer)
     }
 }
 
 impl<'de> serde::Deserialize<'de> for SurfaceSnapshot {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let payload = <format::Payload as serde::Deserialize>::deserialize(deserializer)?;
+        let (payload, extension) =
+            <(format::Payload, format::Extension) as serde::Deserialize>::deserialize(
+                deserializer,
+            )?;
         payload
-            .into_snapshot(default_max_lattice_bytes())
+            .into_snapshot(extension, default_max_lattice_bytes())
             .map_err(serde::de::Error::custom)
     }
 }

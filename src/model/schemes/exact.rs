@@ -8,6 +8,7 @@
 use super::super::params::SimParams;
 use super::super::state::{PointArrays, SpringArrays};
 use super::super::step;
+use super::super::substrate::tether_forces;
 
 /// The exact shrink of every rest length over a time h: `L ← αL0 + (L − αL0)·factor` with
 /// `factor = e^(−s·h)`.
@@ -35,6 +36,7 @@ pub fn steps(
     let factor = (-params.shrink_rate * h).exp();
     for _ in 0..n.max(1) {
         step::accumulate_forces(points, springs, broken);
+        tether_forces(points, &params.substrate, springs.period);
         shrink_exact(springs, factor);
         step::integrate(points, &sub);
     }

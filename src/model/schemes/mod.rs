@@ -42,6 +42,7 @@ use super::stability::{
 };
 use super::state::{PointArrays, SpringArrays};
 use super::step;
+use super::substrate::tether_forces;
 
 /// Steps between two refreshes of the cached stable step and energy bound.
 #[doc(hidden)]
@@ -90,6 +91,8 @@ pub struct SchemeWorkspace {
     saved_positions: Vec<Vec2>,
     saved_velocities: Vec<Vec2>,
     saved_rest: Vec<f32>,
+    saved_anchors: Vec<Vec2>,
+    saved_tethered: Vec<bool>,
     power: PowerScratch,
     stable: Option<(StableKey, StableStep)>,
     stable_age: u32,
@@ -108,6 +111,7 @@ struct StableKey {
     shrink_rate: f32,
     mass: f32,
     scheme: Scheme,
+    substrate: f32,
     points: usize,
     springs: usize,
 }
@@ -120,6 +124,7 @@ impl StableKey {
             shrink_rate: params.shrink_rate,
             mass: params.mass,
             scheme: params.scheme,
+            substrate: params.substrate.stiffness,
             points: points.len(),
             springs: springs.len(),
         }
@@ -186,6 +191,8 @@ impl SchemeWorkspace {
         self.saved_positions.clone_from(&points.positions);
         self.saved_velocities.clone_from(&points.velocities);
         self.saved_rest.clone_from(&springs.rest_lengths);
+        self.saved_anchors.clone_from(&points.anchors);
+        self.saved_tethered.clone_from(&points.tethered);
     }
 
     fn restore(
@@ -199,6 +206,8 @@ impl SchemeWorkspace {
         points.velocities.clone_from(&self.saved_velocities);
         points.forces.fill(Vec2::ZERO);
         springs.rest_lengths.clone_from(&self.saved_rest);
+        points.anchors.clone_from(&self.saved_anchors);
+        points.tethered.clone_from(&self.saved_tethered);
         for &i in &broken[first_new..] {
             springs.alive[i as usize] = true;
         }
@@ -241,6 +250,7 @@ pub fn advance(
         Scheme::Original => {
             if n == 1 {
                 step::accumulate_forces(points, springs, broken);
+                tether_forces(points, &params.substrate, springs.period);
                 step::shrink_rest_lengths(springs, params);
                 step::integrate(points, params);
             } else {
@@ -251,6 +261,7 @@ pub fn advance(
                 };
                 for _ in 0..n {
                     step::accumulate_forces(points, springs, broken);
+                    tether_forces(points, &sub.substrate, springs.period);
                     step::shrink_rest_lengths(springs, &sub);
                     step::integrate(points, &sub);
                 }
