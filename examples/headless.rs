@@ -121,6 +121,17 @@ struct Cli {
     /// Distance from its anchor at which a tether breaks (default: never).
     #[arg(long, default_value_t = f32::INFINITY)]
     detach_distance: f32,
+    /// Wet/dry cycles after the first drying: each rewets the surface (`SurfaceControl::rewet`),
+    /// runs `--cycle-steps` steps, dries it (`SurfaceControl::dry`) and runs `--cycle-steps`
+    /// steps more.
+    #[arg(long, default_value_t = 0)]
+    cycles: u32,
+    /// Steps of each half of a wet/dry cycle.
+    #[arg(long, default_value_t = 1000)]
+    cycle_steps: u32,
+    /// Fraction of its breaking strain a crack heals to on rewetting (0: cracks stay open).
+    #[arg(long, default_value_t = 0.5)]
+    heal: f32,
     /// Wrap the grid's rows and columns around (a torus, `LatticeBuilder::periodic`): no point
     /// is fixed (`--fixed` is ignored), the height must be even and both sides at least 4, and
     /// the plain kernel runs.
@@ -299,6 +310,12 @@ fn main() -> ExitCode {
         Err(e) => return usage_error(e),
     };
 
+    if !(0.0..=1.0).contains(&cli.heal) {
+        return usage_error(format!(
+            "--heal = {} is out of range: it must be in [0, 1]",
+            cli.heal
+        ));
+    }
     let threads = cli.threads.map(|n| n as usize);
     let band_threads = match cli.band_threads {
         // 0: as many as the compute pool has.
@@ -323,6 +340,20 @@ fn main() -> ExitCode {
 
     let start = Instant::now();
     run_fixed_steps(&mut app, cli.steps);
+    for _ in 0..cli.cycles {
+        let mut control = app
+            .world_mut()
+            .get_mut::<SurfaceControl>(surface)
+            .expect("surface exists");
+        control.rewet(cli.heal);
+        run_fixed_steps(&mut app, cli.cycle_steps as u64);
+        let mut control = app
+            .world_mut()
+            .get_mut::<SurfaceControl>(surface)
+            .expect("surface exists");
+        control.dry();
+        run_fixed_steps(&mut app, cli.cycle_steps as u64);
+    }
     let wall_seconds = start.elapsed().as_secs_f64();
 
     let world = app.world();
@@ -349,6 +380,7 @@ fn main() -> ExitCode {
         "width": cli.width,
         "height": cli.height,
         "periodic": cli.periodic,
+        "cycles": cli.cycles,
         "substrate_stiffness": cli.substrate_stiffness,
         "tethered": points.tethered.iter().filter(|&&t| t).count(),
         "jitter": cli.jitter,

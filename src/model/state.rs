@@ -212,6 +212,42 @@ impl SpringArrays {
         Ok(())
     }
 
+    /// Rewetting: every rest length swells back towards its initial length L0 from now on (the
+    /// shrink pass moves it towards its target, which becomes L0), and with `heal` > 0 every
+    /// dead spring heals: it comes back to life unstressed (its rest length the current
+    /// distance between its points, which then swells back towards L0 too, pulling the crack
+    /// closed) with its breaking strain times `heal`, so a healed crack is weaker than the mud
+    /// around it. `heal` = 0 leaves the cracks open. Returns the number of springs healed.
+    /// [`SpringArrays::dry`] starts the next drying.
+    pub fn rewet(&mut self, positions: &[Vec2], heal: f32) -> usize {
+        self.target_lengths.clone_from(&self.initial_lengths);
+        if !(heal > 0.0 && heal.is_finite()) {
+            return 0;
+        }
+        let mut healed = 0;
+        for i in 0..self.len() {
+            if self.alive[i] {
+                continue;
+            }
+            let l = self.vector(i, positions).length();
+            if l > 0.0 && l.is_finite() {
+                self.alive[i] = true;
+                self.rest_lengths[i] = l;
+                self.breaking_strain[i] *= heal;
+                healed += 1;
+            }
+        }
+        self.broken -= healed;
+        healed
+    }
+
+    /// Drying again after [`SpringArrays::rewet`]: every rest length shrinks towards α·L0 again.
+    pub fn dry(&mut self, alpha: f32) {
+        for (target, &l0) in self.target_lengths.iter_mut().zip(&self.initial_lengths) {
+            *target = alpha * l0;
+        }
+    }
+
     /// Number of springs, live or dead.
     pub fn len(&self) -> usize {
         self.ends.len()

@@ -70,6 +70,33 @@ pub struct Surface {
 }
 
 impl Surface {
+    /// Rewets the surface (a wet/dry cycle): rest lengths swell back towards L0, dead springs
+    /// heal to `heal` times their breaking strain (0: cracks stay open; see
+    /// [`SpringArrays::rewet`]), and the substrate's tethers are made again where the points
+    /// are now (the wet layer sticks to the ground anew). Call [`Surface::dry`] to dry it again.
+    /// Returns the number of springs healed.
+    pub fn rewet(&mut self, heal: f32) -> usize {
+        let healed = self.springs.rewet(&self.points.positions, heal);
+        self.points.anchors.clear();
+        self.points.tethered.clear();
+        self.changed_from_outside();
+        healed
+    }
+
+    /// Starts the next drying after [`Surface::rewet`]: rest lengths shrink towards α·L0 again.
+    pub fn dry(&mut self) {
+        self.springs.dry(self.params.alpha);
+        self.changed_from_outside();
+    }
+
+    /// Forgets what the kernels cached about the rest lengths and targets.
+    fn changed_from_outside(&mut self) {
+        self.workspace.clear();
+        if let Some(fast) = self.fast.as_mut() {
+            fast.forget_uniform_rest();
+        }
+    }
+
     /// A surface at rest on `lattice`, after validating `params`; an allocator failure is
     /// returned as [`SurfaceError::OutOfMemory`].
     pub fn new(lattice: impl Into<Arc<Lattice>>, params: SimParams) -> Result<Self, SurfaceError> {

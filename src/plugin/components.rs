@@ -451,6 +451,8 @@ pub struct SurfaceControl {
     paused: bool,
     pub(crate) pending_steps: u32,
     pub(crate) reset: Option<Option<u64>>,
+    /// A wet/dry request for the next tick: `Some(Some(heal))` rewet, `Some(None)` dry.
+    pub(crate) wetting: Option<Option<f32>>,
     wake_requests: u32,
     pub(crate) stepping: bool,
     /// Whether this tick's step used up a single-step request (to hand it back if the step
@@ -501,10 +503,32 @@ impl SurfaceControl {
         self.reset = Some(Some(seed));
     }
 
+    /// Rewets the surface on the next tick (a wet/dry cycle, [`Surface::rewet`]): rest lengths
+    /// swell back towards L0, dead springs heal to `heal` times their breaking strain (0: the
+    /// cracks stay open), and the substrate's tethers are made again. A sleeping surface wakes.
+    /// [`SurfaceControl::dry`] starts the next drying. (A request not yet taken is not saved
+    /// in snapshots.)
+    ///
+    /// [`Surface::rewet`]: crate::model::Surface::rewet
+    pub fn rewet(&mut self, heal: f32) {
+        self.wetting = Some(Some(heal));
+    }
+
+    /// Dries the surface again on the next tick, after [`SurfaceControl::rewet`]: rest lengths
+    /// shrink towards α·L0 again.
+    pub fn dry(&mut self) {
+        self.wetting = Some(None);
+    }
+
     /// `true` if the surface took a step in the current tick (between
     /// [`MudcrackSystems::Prepare`](super::MudcrackSystems::Prepare) and the next tick).
     pub fn stepped_this_tick(&self) -> bool {
         self.stepping
+    }
+
+    /// Takes the wet/dry request, if any.
+    pub(crate) fn take_wetting(&mut self) -> Option<Option<f32>> {
+        self.wetting.take()
     }
 
     /// Takes the reset request, if any: `Some(None)` for the same seed, `Some(Some(s))` for

@@ -221,6 +221,24 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
             points.arrays_mut().masses.fill(mass);
         }
     }
+    let wetting = control.bypass_change_detection().take_wetting();
+    if let Some(wet) = wetting.filter(|_| shapes.is_ok()) {
+        match wet {
+            Some(heal) => {
+                springs.arrays_mut().rewet(&points.positions, heal);
+                // The wet layer sticks to the ground anew where it is.
+                let p = points.arrays_mut();
+                p.anchors.clear();
+                p.tethered.clear();
+            }
+            None => springs.arrays_mut().dry(surface.params.alpha),
+        }
+        workspace.scheme.clear();
+        workspace.energy_bound = None;
+        if let Some(fast) = &mut workspace.fast {
+            fast.forget_uniform_rest();
+        }
+    }
     if reset.is_some() || new_params {
         // New state or parameters: forget cached figures and any step under way, run again,
         // and refuse up front a seed step that is certainly unstable (the other schemes check
