@@ -18,6 +18,10 @@
 //! The cell-size relation: the adhesion preset on a `sweep-size`² grid for k_s from 0.001 to
 //! 0.05 (k/k_s from 1000 to 20 with the mean k of 1), two seeds each.
 //!
+//! Wet/dry cycles: each preset on a `sweep-size`² grid, two seeds, dried `steps` steps, then
+//! 10 cycles of `steps/3` wet and `steps/3` dry steps (cracks healing to half their strength):
+//! the T share and the junctions after the first drying and after the cycles.
+//!
 //! `--quick` runs a small version (for CI: 48², 2 seeds, 800 steps).
 
 use std::fmt::Write as _;
@@ -182,6 +186,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sweep.push((1.0 / ks as f64, mean as f64));
         }
     }
+    let cycles: Vec<[CycleResult; 2]> = PRESETS
+        .iter()
+        .map(|&preset| {
+            let r = cycle_run(preset, cli.sweep_size, cli.steps);
+            eprintln!(
+                "{} cycles: T share {:?} → {:?}",
+                preset.name, r[0].t_share, r[1].t_share
+            );
+            r
+        })
+        .collect();
     let logs: Vec<(f64, f64)> = sweep.iter().map(|&(x, y)| (x.ln(), y.ln())).collect();
     let (exponent, intercept) = if logs.len() >= 2 {
         fit(&logs)
@@ -189,7 +204,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (f64::NAN, f64::NAN)
     };
 
-    write_table(&cli, &results, &sweep, exponent)?;
+    write_table(&cli, &results, &sweep, exponent, &cycles)?;
     plot_junctions(&cli.out, &results)?;
     plot_cells(&cli.out, &results)?;
     plot_orientation(&cli.out, &results)?;
@@ -204,6 +219,7 @@ fn write_table(
     results: &[Vec<Run>],
     sweep: &[(f64, f64)],
     exponent: f64,
+    cycles: &[[CycleResult; 2]],
 ) -> std::io::Result<()> {
     let mut s = String::new();
     let (size, seeds, steps) = (cli.size, cli.seeds, cli.steps);
@@ -288,8 +304,34 @@ fn write_table(
     .unwrap();
     writeln!(
         s,
-        "\nNot measured: the Y share after repeated wetting and drying (the model has no \
-         rewetting yet).\n\n## Cell size against adhesion\n\nThe adhesion preset on \
+        "\n## Wet/dry cycles\n\n{0}×{0} grids, seeds 1 and 2 together: dried {1} steps, then \
+         {CYCLES} cycles of {2} wet and {2} dry steps, cracks healing to half their strength \
+         (target: the Y share at least 0.2 higher after the cycles than after the first \
+         drying).\n\n| preset | T share, first drying | T share, after {CYCLES} cycles | \
+         Y share change | junctions (first, after) |\n|---|---|---|---|---|",
+        cli.sweep_size,
+        cli.steps,
+        cli.steps / 3
+    )
+    .unwrap();
+    for (preset, [first, after]) in PRESETS.iter().zip(cycles) {
+        let f = |v: Option<f32>| v.map_or("–".into(), |v| format!("{v:.3}"));
+        let change = first.t_share.zip(after.t_share).map(|(a, b)| a - b);
+        writeln!(
+            s,
+            "| {} | {} | {} | {} | {}, {} |",
+            preset.name,
+            f(first.t_share),
+            f(after.t_share),
+            f(change),
+            first.junctions,
+            after.junctions
+        )
+        .unwrap();
+    }
+    writeln!(
+        s,
+        "\n## Cell size against adhesion\n\nThe adhesion preset on \
          {0}×{0} grids, two seeds each, mean cell area against k/k_s (mean k = 1):\n",
         cli.sweep_size
     )
@@ -312,6 +354,45 @@ fn write_table(
     )
     .unwrap();
     std::fs::write(cli.out.join("crack_report.md"), s)
+}
+
+/// Wet/dry cycles of the cycle experiment.
+const CYCLES: u32 = 10;
+
+/// T share and junction count over both seeds.
+#[derive(Clone, Copy, Debug)]
+struct CycleResult {
+    t_share: Option<f32>,
+    junctions: usize,
+}
+
+/// The preset on a `size`² grid, seeds 1 and 2: after the first drying (`steps`) and after
+/// [`CYCLES`] wet/dry cycles of `steps / 3` steps each way, healing to half strength.
+fn cycle_run(preset: Preset, size: usize, steps: u64) -> [CycleResult; 2] {
+    let mut counts = [(0usize, 0usize); 2];
+    for seed in 1..=2 {
+        let mut r = run(preset, size, seed, steps);
+        let mut tally = |i: usize, stats: &CrackStats| {
+            counts[i].0 += stats.junctions.len();
+            counts[i].1 += (stats.junctions.iter())
+                .filter(|j| j.kind == JunctionKind::T)
+                .count();
+        };
+        tally(0, &r.stats);
+        for _ in 0..CYCLES {
+            r.surface.rewet(0.5);
+            r.surface.run(steps / 3);
+            r.surface.dry();
+            r.surface.run(steps / 3);
+        }
+        let stats = CrackStats::measure(r.surface.lattice(), &r.surface.springs.alive)
+            .expect("a grid has triangles");
+        tally(1, &stats);
+    }
+    counts.map(|(junctions, t)| CycleResult {
+        t_share: (junctions > 0).then(|| t as f32 / junctions as f32),
+        junctions,
+    })
 }
 
 const COLOURS: [RGBColor; 2] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];

@@ -3,6 +3,7 @@
 
 use super::error::{BakeError, filled};
 use crate::model::Lattice;
+use crate::model::union_find::UnionFind;
 
 /// No triangle on this side of a spring.
 const NONE: u32 = u32::MAX;
@@ -29,15 +30,11 @@ pub(crate) fn triangle_cells(
             }
         }
     }
-    let mut parent = filled(triangles.len(), 0u32, "cell forest")?;
-    for (t, p) in parent.iter_mut().enumerate() {
-        *p = t as u32;
-    }
+    let forest = filled(triangles.len(), 0u32, "cell forest")?;
+    let mut sets = UnionFind::over(forest, triangles.len());
     for &[a, b] in &sides {
         if a != NONE && b != NONE && intact[a as usize] && intact[b as usize] {
-            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-            // The lower index becomes the root; any choice gives the same numbering below.
-            parent[ra.max(rb) as usize] = ra.min(rb);
+            sets.union(a, b);
         }
     }
     drop(sides);
@@ -48,7 +45,7 @@ pub(crate) fn triangle_cells(
         if !intact[t] {
             continue;
         }
-        let root = find(&mut parent, t as u32) as usize;
+        let root = sets.find(t as u32) as usize;
         if label[root] == 0 {
             count += 1;
             label[root] = count;
@@ -56,14 +53,4 @@ pub(crate) fn triangle_cells(
         ids[t] = label[root];
     }
     Ok((ids, count))
-}
-
-/// The root of `x`'s tree, halving the path on the way.
-fn find(parent: &mut [u32], mut x: u32) -> u32 {
-    while parent[x as usize] != x {
-        let grand = parent[parent[x as usize] as usize];
-        parent[x as usize] = grand;
-        x = grand;
-    }
-    x
 }

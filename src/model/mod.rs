@@ -28,6 +28,7 @@ pub mod stability;
 mod state;
 pub mod step;
 pub mod substrate;
+pub(crate) mod union_find;
 pub mod surface;
 
 pub use analysis::{AnalysisError, CrackStats, Junction, JunctionKind};

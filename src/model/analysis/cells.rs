@@ -2,7 +2,8 @@
 //! spring (a triangle is intact when all three of its springs are alive, so a spring between
 //! two intact triangles is alive).
 
-use super::topology::{NONE, Topology, UnionFind};
+use super::topology::{NONE, Topology};
+use crate::model::union_find::UnionFind;
 
 /// The cells of a pattern.
 pub(crate) struct Cells {

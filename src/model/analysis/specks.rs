@@ -1,7 +1,8 @@
 //! Specks: small isolated patches of broken triangles (one dead spring inside a cell breaks
 //! its two triangles), which real mud does not show and which the crack graph leaves out.
 
-use super::topology::{NONE, Topology, UnionFind};
+use super::topology::{NONE, Topology};
+use crate::model::union_find::UnionFind;
 
 /// The largest component of broken triangles, in triangles, that counts as a speck.
 pub const SPECK_MAX_TRIANGLES: usize = 4;
