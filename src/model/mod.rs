@@ -28,8 +28,8 @@ pub mod stability;
 mod state;
 pub mod step;
 pub mod substrate;
-pub(crate) mod union_find;
 pub mod surface;
+pub(crate) mod union_find;
 
 pub use analysis::{AnalysisError, CrackStats, Junction, JunctionKind};
 pub use divergence::{Divergence, DivergenceCause};

@@ -151,4 +151,3 @@ pub(crate) fn broken_triangles(lattice: &Lattice, alive: &[bool]) -> Vec<bool> {
         .map(|s| s.iter().any(|&s| !alive[s as usize]))
         .collect()
 }
-
