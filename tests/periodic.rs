@@ -4,7 +4,7 @@
 mod common;
 
 use bevy::math::Vec2;
-use bevy_mudcrack::bake::{BakeInput, BakeSettings, SeamMetric, bake};
+use bevy_mudcrack::bake::{BakeInput, BakeSettings, CrackMaps, SeamMetric, bake};
 use bevy_mudcrack::model::lattice::ROW_HEIGHT_FACTOR;
 use bevy_mudcrack::model::periodic::min_image;
 use bevy_mudcrack::model::{CrackStats, Kernel, Scheme, ValueRange};
@@ -311,13 +311,7 @@ fn a_crack_across_the_wrap_edge_is_baked_on_both_sides() {
     for x in w / 8..w - w / 8 {
         assert_eq!(column(x), 0.0, "column {x}");
     }
-    let relative = (maps.crack_area() - maps.broken_area).abs() / maps.broken_area;
-    assert!(
-        relative < 0.1,
-        "mask {} against {}",
-        maps.crack_area(),
-        maps.broken_area
-    );
+    assert_mask_matches_broken_area(&maps);
     // Each row of pixels meets the crack once, at the wrap: on a torus its plate pixels lie
     // between the two edges of one strip, the farthest half the plate's width from both.
     let y = h / 2;
@@ -329,6 +323,17 @@ fn a_crack_across_the_wrap_edge_is_baked_on_both_sides() {
     assert!(
         (farthest - half).abs() <= 3.0,
         "{farthest} px against {half}"
+    );
+}
+
+/// The crack mask's area is within 10 % of the broken triangles' area.
+fn assert_mask_matches_broken_area(maps: &CrackMaps) {
+    let relative = (maps.crack_area() - maps.broken_area).abs() / maps.broken_area;
+    assert!(
+        relative < 0.1,
+        "mask {} against {}",
+        maps.crack_area(),
+        maps.broken_area
     );
 }
 
@@ -347,13 +352,7 @@ fn a_dried_torus_bakes_to_maps_without_a_seam() {
         seam.wrap_columns > 0.0 || seam.wrap_rows > 0.0,
         "cracks cross the edges"
     );
-    let relative = (maps.crack_area() - maps.broken_area).abs() / maps.broken_area;
-    assert!(
-        relative < 0.1,
-        "mask {} against {}",
-        maps.crack_area(),
-        maps.broken_area
-    );
+    assert_mask_matches_broken_area(&maps);
 }
 
 #[test]

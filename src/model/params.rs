@@ -98,12 +98,6 @@ impl Substrate {
         }
         Ok(())
     }
-
-    /// The farthest a tethered point can be from its anchor: the slip length `slip_force/k_s`
-    /// or the detach distance, whichever is shorter (infinite when both are).
-    pub fn reach(&self) -> f32 {
-        (self.slip_force / self.stiffness).min(self.detach_distance)
-    }
 }
 
 impl Default for Substrate {

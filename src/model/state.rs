@@ -81,10 +81,15 @@ impl PointArrays {
         self.fixed.clear();
         reserve_exact(&mut self.fixed, n, "fixed flags")?;
         self.fixed.extend_from_slice(lattice.fixed());
-        // Tethers are made at the first step with a substrate.
+        self.untether();
+        Ok(())
+    }
+
+    /// Forgets the substrate's tethers: they are made again, where the points are then, at the
+    /// next step with a substrate (after a reset, and when a rewetted layer sticks anew).
+    pub fn untether(&mut self) {
         self.anchors.clear();
         self.tethered.clear();
-        Ok(())
     }
 
     /// Number of points.
@@ -241,7 +246,8 @@ impl SpringArrays {
         healed
     }
 
-    /// Drying again after [`SpringArrays::rewet`]: every rest length shrinks towards α·L0 again.
+    /// Every rest length shrinks towards α·L0 from now on: drying again after
+    /// [`SpringArrays::rewet`], or a new α.
     pub fn dry(&mut self, alpha: f32) {
         for (target, &l0) in self.target_lengths.iter_mut().zip(&self.initial_lengths) {
             *target = alpha * l0;

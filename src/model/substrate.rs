@@ -69,18 +69,3 @@ pub fn tether_forces(points: &mut PointArrays, substrate: &Substrate, period: Op
         forces[i] -= ks * d;
     }
 }
-
-/// Elastic energy the tethers hold: Σ ½·k_s·|x − anchor|² over tethered free points.
-pub fn tether_energy(points: &PointArrays, substrate: &Substrate, period: Option<Vec2>) -> f64 {
-    if !substrate.is_active() || points.anchors.len() != points.positions.len() {
-        return 0.0;
-    }
-    let ks = substrate.stiffness as f64;
-    (0..points.positions.len())
-        .filter(|&i| points.tethered[i] && !points.fixed[i])
-        .map(|i| {
-            let d = separation(points.anchors[i], points.positions[i], period).as_dvec2();
-            0.5 * ks * d.length_squared()
-        })
-        .sum()
-}

@@ -77,8 +77,7 @@ impl Surface {
     /// Returns the number of springs healed.
     pub fn rewet(&mut self, heal: f32) -> usize {
         let healed = self.springs.rewet(&self.points.positions, heal);
-        self.points.anchors.clear();
-        self.points.tethered.clear();
+        self.points.untether();
         self.changed_from_outside();
         healed
     }

@@ -209,14 +209,7 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
     if reset.is_none() && new_params && workspace.applied_generation.is_some() && shapes.is_ok() {
         // α and the mass live in per-spring and per-point arrays: refresh them.
         let (alpha, mass) = (surface.params.alpha, surface.params.mass);
-        let springs = springs.arrays_mut();
-        for (target, &l0) in springs
-            .target_lengths
-            .iter_mut()
-            .zip(&springs.initial_lengths)
-        {
-            *target = alpha * l0;
-        }
+        springs.arrays_mut().dry(alpha);
         if points.masses.first() != Some(&mass) {
             points.arrays_mut().masses.fill(mass);
         }
@@ -227,9 +220,7 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
             Some(heal) => {
                 springs.arrays_mut().rewet(&points.positions, heal);
                 // The wet layer sticks to the ground anew where it is.
-                let p = points.arrays_mut();
-                p.anchors.clear();
-                p.tethered.clear();
+                points.arrays_mut().untether();
             }
             None => springs.arrays_mut().dry(surface.params.alpha),
         }
