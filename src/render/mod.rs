@@ -32,6 +32,7 @@
 
 use std::sync::{Arc, Weak};
 
+mod baked;
 mod material;
 mod mesh;
 mod stats;
@@ -56,6 +57,7 @@ use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
 use bevy::render::{Extract, ExtractSchedule, RenderApp};
 use bevy::transform::components::Transform;
 
+pub use baked::{BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, baked_material};
 pub use material::MudMaterial;
 use material::MudUniform;
 #[allow(deprecated)]
@@ -96,6 +98,7 @@ fn add_main_world_systems(app: &mut App) {
             attach_render_state,
             sync_layers,
             sync_style,
+            baked::bake_sleeping_surfaces,
         )
             .chain()
             .in_set(MudRenderSystems),
