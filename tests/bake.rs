@@ -7,7 +7,9 @@ mod common;
 
 use bevy::math::{Rect, Vec2};
 use bevy_mudcrack::Lattice;
-use bevy_mudcrack::bake::{BakeError, BakeInput, BakeSettings, BreakTimes, CrackMaps, bake};
+use bevy_mudcrack::bake::{
+    BakeError, BakeInput, BakeSettings, BreakTimes, CrackMaps, CrackOpening, bake,
+};
 use bevy_mudcrack::model::{Kernel, Surface};
 
 /// A square lattice of `n`×`m` points at integer coordinates, each unit square split by its
@@ -165,18 +167,32 @@ fn straight_crack() -> (Squares, Vec<bool>, Vec<Vec2>, Vec<f32>) {
     (sq, alive, positions, times)
 }
 
+/// The straight crack's maps, 10×8 pixels over [0, 5]×[0, 4].
+fn bake_straight_crack(
+    sq: &Squares,
+    alive: &[bool],
+    positions: &[Vec2],
+    times: Option<&[f32]>,
+) -> CrackMaps {
+    let input = BakeInput {
+        lattice: &sq.lattice,
+        positions,
+        alive,
+        break_times: times,
+        period: None,
+    };
+    bake(
+        &input,
+        &settings(10, 8, Some(Rect::new(0.0, 0.0, 5.0, 4.0))),
+    )
+    .unwrap()
+}
+
 #[test]
 fn a_straight_crack_is_exactly_its_band() {
     let (sq, alive, positions, times) = straight_crack();
-    let input = BakeInput {
-        lattice: &sq.lattice,
-        positions: &positions,
-        alive: &alive,
-        break_times: Some(&times),
-        period: None,
-    };
     let region = Rect::new(0.0, 0.0, 5.0, 4.0);
-    let maps = bake(&input, &settings(10, 8, Some(region))).unwrap();
+    let maps = bake_straight_crack(&sq, &alive, &positions, Some(&times));
     assert_eq!(maps.region, region);
     let w = maps.width;
     // Mask: exactly the band's four columns, with no anti-aliasing blur (its edges lie on
@@ -235,6 +251,52 @@ fn a_straight_crack_is_exactly_its_band() {
     // (centre (3.75, 0.25)) is inside it, pixel (4, 6) (centre (2.25, 0.75)) is not.
     assert_eq!(times[(7 * w + 7) as usize], 1.0);
     assert_eq!(times[(6 * w + 4) as usize], 3.0);
+}
+
+#[test]
+fn a_straight_crack_opens_along_its_middle_first_then_widens() {
+    let (sq, alive, positions, times) = straight_crack();
+    let maps = bake_straight_crack(&sq, &alive, &positions, Some(&times));
+    // Crack columns 4..=7 (centres 2.25 … 3.75) lie 0.5, 1, 1, 0.5 from the nearest plate
+    // centre (1.75 or 4.25): the middle two open at the break, the edges after the widening.
+    let depth = maps.distance_to_plates().unwrap();
+    assert_eq!(&depth[..10], &[0., 0., 0., 0., 0.5, 1.0, 1.0, 0.5, 0., 0.]);
+    let opening = CrackOpening::from_maps(&maps).unwrap();
+    assert_eq!(opening.last_break, 3.0);
+    let w = maps.width as usize;
+    for y in 0..6 {
+        let row: Vec<[f32; 2]> = opening.pixels[y * w..(y + 1) * w].to_vec();
+        let z = [0.0, 0.0];
+        assert_eq!(
+            row,
+            [
+                z,
+                z,
+                z,
+                z,
+                [3.0, 0.5],
+                [3.0, 0.0],
+                [3.0, 0.0],
+                [3.0, 0.5],
+                z,
+                z
+            ],
+            "row {y}"
+        );
+        let open_at =
+            |t: f32| -> Vec<bool> { (4..8).map(|x| opening.is_open(y * w + x, t, 2.0)).collect() };
+        assert_eq!(open_at(2.9), [false; 4]);
+        assert_eq!(open_at(3.5), [false, true, true, false]);
+        assert_eq!(open_at(4.0), [true; 4]);
+    }
+    // The spring that broke at t = 1 opens its part of the bottom rows first.
+    assert_eq!(opening.pixels[7 * w + 7][0], 1.0);
+    // Without break times every crack pixel opens at 0, widening alone orders them.
+    let maps = bake_straight_crack(&sq, &alive, &positions, None);
+    let opening = CrackOpening::from_maps(&maps).unwrap();
+    assert_eq!(opening.last_break, 0.0);
+    assert_eq!(opening.pixels[5], [0.0, 0.0]);
+    assert_eq!(opening.pixels[4], [0.0, 0.5]);
 }
 
 #[test]

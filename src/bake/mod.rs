@@ -36,6 +36,7 @@ mod cells;
 mod coverage;
 mod distance;
 mod error;
+mod growth;
 mod input;
 mod maps;
 mod raster;
@@ -47,6 +48,7 @@ pub mod write;
 use bevy::math::{Rect, Vec2};
 
 pub use error::BakeError;
+pub use growth::CrackOpening;
 pub use input::{BakeInput, BreakTimes};
 pub use seam::SeamMetric;
 pub use settings::{BakeSettings, MAX_BAKE_SIZE};
@@ -122,6 +124,21 @@ impl CrackMaps {
     /// How well the height map tiles ([`SeamMetric`]); `None` below 2×2 pixels.
     pub fn seam(&self) -> Option<SeamMetric> {
         SeamMetric::measure(&self.heights, self.width as usize, self.height as usize)
+    }
+
+    /// Distance from each pixel centre to the nearest plate pixel centre (a pixel whose centre
+    /// an intact triangle covers): the depth of a crack pixel into its crack, 0 on plates,
+    /// `f32::INFINITY` everywhere when there is no plate. Computed on demand (one distance
+    /// transform); the growth material orders the widening of cracks by it.
+    pub fn distance_to_plates(&self) -> Result<Vec<f32>, BakeError> {
+        let pixel = self.pixel_size();
+        distance::distance_transform(
+            |i| self.cells[i] != 0,
+            self.width as usize,
+            self.height as usize,
+            [pixel.x as f64, pixel.y as f64],
+            self.period.is_some(),
+        )
     }
 
     /// Width and height of one pixel, in lattice units.

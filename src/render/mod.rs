@@ -27,12 +27,13 @@
 //! # Ok(()) }
 //! ```
 //!
-//! The material is a 3D [`Material`], so the layers show in any `Camera3d` (perspective or
+//! The material is a 3D [`Material`](bevy::pbr::Material), so the layers show in any `Camera3d` (perspective or
 //! orthographic, which also gives a flat top-down view); `Camera2d` is not supported.
 
 use std::sync::{Arc, Weak};
 
 mod baked;
+mod growth;
 mod material;
 mod mesh;
 mod stats;
@@ -57,7 +58,11 @@ use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
 use bevy::render::{Extract, ExtractSchedule, RenderApp};
 use bevy::transform::components::Transform;
 
-pub use baked::{BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, baked_material};
+pub use baked::{
+    BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION,
+    SpringBreakTimes, baked_material,
+};
+pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 pub use material::MudMaterial;
 use material::MudUniform;
 #[allow(deprecated)]
@@ -79,9 +84,13 @@ pub struct MudRenderPlugin;
 impl Plugin for MudRenderPlugin {
     fn build(&self, app: &mut App) {
         embedded_asset!(app, "mud.wgsl");
+        embedded_asset!(app, "growth.wgsl");
         app.register_type::<MudLayers>()
             .register_type::<MudStyle>()
-            .add_plugins(MaterialPlugin::<MudMaterial>::default());
+            .add_plugins((
+                MaterialPlugin::<MudMaterial>::default(),
+                MaterialPlugin::<CrackGrowthMaterial>::default(),
+            ));
         add_main_world_systems(app);
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app.add_systems(ExtractSchedule, upload_surfaces);
@@ -91,6 +100,8 @@ impl Plugin for MudRenderPlugin {
 
 /// The main-world part of [`MudRenderPlugin`] (all that runs without a renderer).
 fn add_main_world_systems(app: &mut App) {
+    // The bake's break-time record reads these; the simulation plugin adds them too.
+    app.add_message::<crate::plugin::SpringBroken>();
     app.add_observer(despawn_layers).add_systems(
         PostUpdate,
         (
@@ -98,6 +109,7 @@ fn add_main_world_systems(app: &mut App) {
             attach_render_state,
             sync_layers,
             sync_style,
+            baked::record_break_times,
             baked::bake_sleeping_surfaces,
         )
             .chain()

@@ -7,6 +7,10 @@
 //! Drag with the left mouse button to orbit, with the right one to pan, scroll to zoom. Space
 //! pauses every patch, R resets them. With the `egui` feature a panel edits every parameter.
 //!
+//! Beside the small patch lies a baked copy of it (same lattice and seed, simulated to the end
+//! at startup and baked to images): one quad drawn by Bevy's PBR through the crate's growth
+//! material, its cracks opening at the live patches' pace with no simulation. G replays it.
+//!
 //! Flags: `--frames N` exits after N frames; `--screenshot PATH` saves the last frame as a PNG
 //! just before exiting (and the patches' screen-space corners to `PATH.json`, for the picture
 //! test in CI). With `--frames`, the game clock advances exactly `1/--sim-fps` seconds per frame
@@ -27,6 +31,8 @@ use bevy::time::TimeUpdateStrategy;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::{MudLayers, MudRenderPlugin};
 use clap::Parser;
+
+mod baked_patch;
 
 #[derive(Parser, Debug, Resource, Clone)]
 #[command(about = "Patches of drying mud cracking in a 3D scene")]
@@ -49,6 +55,14 @@ struct Args {
     /// Print the frame time every this many frames (0: never).
     #[arg(long, default_value_t = 0)]
     progress: u64,
+    /// Instead of the patches, one large baked quad (the small patch's bake at
+    /// --quad-pixels²): `growth` (the crate's growth material) or `textured` (a plain
+    /// StandardMaterial with the same colour texture), to compare their frame times.
+    #[arg(long, value_enum)]
+    quad: Option<baked_patch::QuadKind>,
+    /// The baked maps' width and height with --quad.
+    #[arg(long, default_value_t = 2048)]
+    quad_pixels: u32,
 }
 
 /// One patch of the scene: a grid, its spacing, its seed and where its centre lies.
@@ -112,8 +126,16 @@ fn main() -> AppExit {
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
     .init_resource::<FrameTimes>()
-    .add_systems(Startup, setup)
-    .add_systems(Update, (keys, orbit_camera, frame_limit))
+    .add_systems(Startup, (setup, baked_patch::spawn))
+    .add_systems(
+        Update,
+        (
+            keys,
+            orbit_camera,
+            frame_limit,
+            baked_patch::grow_baked_patches,
+        ),
+    )
     .add_systems(Last, FrameTimes::measure);
     #[cfg(feature = "egui")]
     app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin);
@@ -180,7 +202,7 @@ fn setup(
         ..default()
     });
     let orbit = Orbit {
-        target: Vec3::new(-0.4, 0.0, 0.3),
+        target: Vec3::new(-0.4, 0.0, 0.9),
         yaw: 0.0,
         pitch: 1.0,
         distance: 10.0,
@@ -191,6 +213,11 @@ fn setup(
         _ => Msaa::Sample4,
     };
     commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+
+    if args.quad.is_some() {
+        // Only the baked quad (see baked_patch::spawn).
+        return Ok(());
+    }
 
     for p in &PATCHES {
         let lattice = Lattice::grid(p.size.0, p.size.1)
@@ -224,6 +251,7 @@ fn setup(
         #[cfg(not(feature = "egui"))]
         let _ = (&mut e, p.name);
     }
+
     Ok(())
 }
 
@@ -403,6 +431,7 @@ fn frame_limit(
         &GlobalTransform,
         &PatchCorners,
     )>,
+    corners: Query<(&GlobalTransform, &PatchCorners)>,
     camera: Query<(&Camera, &GlobalTransform)>,
     mut exit: MessageWriter<AppExit>,
 ) {
@@ -448,7 +477,7 @@ fn frame_limit(
     match state.requested_at {
         None => {
             state.requested_at = Some(state.frame);
-            write_corners(path, &surfaces, &camera);
+            write_corners(path, &corners, &camera);
             commands
                 .spawn(Screenshot::primary_window())
                 .observe(save_to_disk(path.clone()))
@@ -471,22 +500,17 @@ fn frame_limit(
     }
 }
 
-/// Writes each patch's four corners in window pixels to `PATH.json`.
+/// Writes each patch's four corners (live and baked) in window pixels to `PATH.json`.
 fn write_corners(
     path: &std::path::Path,
-    surfaces: &Query<(
-        &SurfaceClock,
-        &SurfaceSprings,
-        &GlobalTransform,
-        &PatchCorners,
-    )>,
+    patches_corners: &Query<(&GlobalTransform, &PatchCorners)>,
     camera: &Query<(&Camera, &GlobalTransform)>,
 ) {
     let Ok((camera, cam_tf)) = camera.single() else {
         return;
     };
     let mut patches = Vec::new();
-    for (_, _, tf, corners) in surfaces {
+    for (tf, corners) in patches_corners {
         let e = corners.0;
         let pts: Vec<String> = [Vec2::ZERO, Vec2::new(e.x, 0.0), e, Vec2::new(0.0, e.y)]
             .iter()

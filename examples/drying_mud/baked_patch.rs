@@ -1,0 +1,198 @@
+//! The baked patch: a live patch's lattice and seed simulated to the end at startup (no Bevy
+//! involved), baked to images and drawn as one quad by the crate's growth material, its cracks
+//! opening at the pace of the live patches' clock. G replays the growth from the start.
+
+use std::time::Instant;
+
+use std::f32::consts::FRAC_PI_2;
+
+use bevy::mesh::Mesh;
+use bevy::prelude::*;
+use bevy_mudcrack::Surface;
+use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, bake};
+use bevy_mudcrack::plugin::SleepSettings;
+use bevy_mudcrack::prelude::*;
+use bevy_mudcrack::render::{BakedColours, BakedImages, CrackGrowthMaterial, growth_material};
+
+use super::{Args, PATCHES, PatchCorners};
+
+/// Startup: bakes the small patch's lattice and seed and spawns the baked patch beside it, or
+/// with `--quad` the single quad of the frame-time comparison.
+pub fn spawn(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut baked: ResMut<Assets<CrackGrowthMaterial>>,
+    mut standard: ResMut<Assets<StandardMaterial>>,
+    mut images: ResMut<Assets<Image>>,
+    args: Res<Args>,
+) -> Result {
+    let p = &PATCHES[2];
+    let lattice = Lattice::grid(p.size.0, p.size.1)
+        .spacing(p.spacing)
+        .fixed(FixedPoints::Rim)
+        .build()?;
+    let params = SimParams {
+        seed: p.seed,
+        ..default()
+    };
+    let pixels = if args.quad.is_some() {
+        args.quad_pixels
+    } else {
+        512
+    };
+    let (mesh, material, patch, size) =
+        bake_patch(lattice, p.spacing, params, pixels, &mut images)?;
+    if let Some(kind) = args.quad {
+        // The frame-time comparison: one quad QUAD_SIDE across, at the view's centre.
+        let scale = QUAD_SIDE / size.x;
+        let mut transform = Transform::from_rotation(Quat::from_rotation_x(-FRAC_PI_2))
+            .with_scale(Vec3::splat(scale));
+        transform.translation =
+            Vec3::new(-0.4, 0.01, 0.9) - transform.rotation * (size * 0.5 * scale).extend(0.0);
+        let mut quad = commands.spawn((Mesh3d(meshes.add(mesh)), transform));
+        match kind {
+            QuadKind::Growth => {
+                let mut grown = material;
+                grown.extension.time = grown.extension.end();
+                quad.insert(MeshMaterial3d(baked.add(grown)));
+            }
+            QuadKind::Textured => {
+                let plain = StandardMaterial {
+                    base_color_texture: material.base.base_color_texture.clone(),
+                    perceptual_roughness: 0.95,
+                    ..default()
+                };
+                quad.insert(MeshMaterial3d(standard.add(plain)));
+            }
+        }
+        return Ok(());
+    }
+
+    // The baked copy of the small patch, beside it.
+    let rotation = Quat::from_rotation_y(BAKED_TURN) * Quat::from_rotation_x(-FRAC_PI_2);
+    let translation =
+        Vec3::new(BAKED_CENTRE.x, 0.01, BAKED_CENTRE.y) - rotation * (size * 0.5).extend(0.0);
+    commands.spawn((
+        Mesh3d(meshes.add(mesh)),
+        MeshMaterial3d(baked.add(material)),
+        Transform::from_translation(translation).with_rotation(rotation),
+        patch,
+        PatchCorners(size),
+    ));
+    Ok(())
+}
+
+/// Where the baked patch's centre lies on the ground, and its turn about the vertical.
+const BAKED_CENTRE: Vec2 = Vec2::new(0.9, 3.45);
+const BAKED_TURN: f32 = -0.2;
+/// The width of the quad of `--quad`, in world units.
+const QUAD_SIDE: f32 = 7.0;
+
+/// What the large quad of `--quad` is drawn with.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QuadKind {
+    /// The crate's growth material: PBR with the bake's albedo, normal, occlusion and opening
+    /// maps.
+    Growth,
+    /// A plain `StandardMaterial` with the bake's albedo only.
+    Textured,
+}
+
+/// Most steps simulated before baking, settled or not.
+const MAX_STEPS: u64 = 12_000;
+
+/// A quad drawn by a [`CrackGrowthMaterial`] whose growth clock runs at the live patches' pace.
+#[derive(Component)]
+pub struct BakedPatch {
+    /// The baked surface's Δt: simulated seconds per tick of the fixed clock.
+    dt: f32,
+}
+
+/// Simulates `lattice` (points `spacing` apart) with `params` until it has dried and settled, bakes it to `pixels`²
+/// maps and returns the quad's mesh (over the baked region, in the surface's local XY plane
+/// with the region's lower-left corner at the origin) and material, its growth at 0.
+pub fn bake_patch(
+    lattice: Lattice,
+    spacing: f32,
+    params: SimParams,
+    pixels: u32,
+    images: &mut Assets<Image>,
+) -> Result<(Mesh, CrackGrowthMaterial, BakedPatch, Vec2)> {
+    let dt = params.dt;
+    let start = Instant::now();
+    let mut surface = Surface::new(lattice, params)?;
+    let mut times = BreakTimes::new(surface.springs.len());
+    let sleep = SleepSettings::default();
+    while surface.steps < MAX_STEPS {
+        surface.step();
+        times.record(&surface);
+        if surface.divergence().is_some() {
+            return Err("the baked patch's simulation diverged".into());
+        }
+        if surface.steps.is_multiple_of(sleep.check_every)
+            && sleep.is_settled(&surface.points, &surface.springs)
+        {
+            break;
+        }
+    }
+    let simulated = start.elapsed();
+    let input = BakeInput::from_surface(&surface).with_break_times(times.as_slice());
+    let settings = BakeSettings {
+        // Plates a third of a spacing thick, rims curled up by a tenth of one.
+        plate_height: 0.3 * spacing,
+        curl: 0.1 * spacing,
+        curl_width: 1.5 * spacing,
+        ..BakeSettings::square(pixels)
+    };
+    let maps = bake(&input, &settings)?;
+    let colours = BakedColours::default();
+    let baked = BakedImages::from_maps(&maps, colours)?.add_to(images);
+    info!(
+        "drying_mud: baked patch simulated in {} steps ({:.2} s), baked to {pixels}² in {:.2} s",
+        surface.steps,
+        simulated.as_secs_f64(),
+        (start.elapsed() - simulated).as_secs_f64()
+    );
+    let mut material = growth_material(&baked, colours);
+    material.extension.time = 0.0;
+    let size = maps.region.size();
+    let mesh = quad(size);
+    Ok((mesh, material, BakedPatch { dt }, size))
+}
+
+/// A `size` rectangle from the origin, +Z up, UVs with `v` down the image (row 0 at the top, as
+/// the bake writes it), tangents along +X for the normal map.
+fn quad(size: Vec2) -> Mesh {
+    Mesh::from(Rectangle::from_size(size))
+        .translated_by((size * 0.5).extend(0.0))
+        .with_inserted_attribute(Mesh::ATTRIBUTE_TANGENT, vec![[1.0f32, 0.0, 0.0, 1.0]; 4])
+}
+
+/// Advances each baked patch's growth by the simulated time the live patches advanced this
+/// frame (their Δt per fixed tick), and restarts it with G.
+pub fn grow_baked_patches(
+    time: Res<Time>,
+    fixed: Res<Time<Fixed>>,
+    input: Res<ButtonInput<KeyCode>>,
+    patches: Query<(&BakedPatch, &MeshMaterial3d<CrackGrowthMaterial>)>,
+    mut materials: ResMut<Assets<CrackGrowthMaterial>>,
+) {
+    let replay = input.just_pressed(KeyCode::KeyG);
+    let ticks = time.delta_secs() / fixed.timestep().as_secs_f32().max(f32::MIN_POSITIVE);
+    for (patch, handle) in &patches {
+        let Some(growth) = materials.get(&handle.0).map(|m| &m.extension) else {
+            continue;
+        };
+        let next = if replay {
+            0.0
+        } else {
+            (growth.time + ticks * patch.dt).min(growth.end())
+        };
+        // Only a change re-uploads the material.
+        if next != growth.time
+            && let Some(mut material) = materials.get_mut(&handle.0)
+        {
+            material.extension.time = next;
+        }
+    }
+}
