@@ -7,12 +7,15 @@ use std::time::Instant;
 use std::f32::consts::FRAC_PI_2;
 
 use bevy::mesh::Mesh;
+use bevy::pbr::decal::{ForwardDecal, ForwardDecalMaterial};
 use bevy::prelude::*;
 use bevy_mudcrack::Surface;
 use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, bake};
 use bevy_mudcrack::plugin::SleepSettings;
 use bevy_mudcrack::prelude::*;
-use bevy_mudcrack::render::{BakedColours, BakedImages, CrackGrowthMaterial, growth_material};
+use bevy_mudcrack::render::{
+    BakedColours, BakedCrackMaps, BakedImages, CrackGrowthMaterial, baked_decal, growth_material,
+};
 
 use super::{Args, PATCHES, PatchCorners};
 
@@ -23,6 +26,7 @@ pub fn spawn(
     mut meshes: ResMut<Assets<Mesh>>,
     mut baked: ResMut<Assets<CrackGrowthMaterial>>,
     mut standard: ResMut<Assets<StandardMaterial>>,
+    mut decals: ResMut<Assets<ForwardDecalMaterial<StandardMaterial>>>,
     mut images: ResMut<Assets<Image>>,
     args: Res<Args>,
 ) -> Result {
@@ -40,45 +44,60 @@ pub fn spawn(
     } else {
         512
     };
-    let (mesh, material, patch, size) =
-        bake_patch(lattice, p.spacing, params, pixels, &mut images)?;
-    if let Some(kind) = args.quad {
-        // The frame-time comparison: one quad QUAD_SIDE across, at the view's centre.
-        let scale = QUAD_SIDE / size.x;
-        let mut transform = Transform::from_rotation(Quat::from_rotation_x(-FRAC_PI_2))
-            .with_scale(Vec3::splat(scale));
-        transform.translation =
-            Vec3::new(-0.4, 0.01, 0.9) - transform.rotation * (size * 0.5 * scale).extend(0.0);
-        let mut quad = commands.spawn((Mesh3d(meshes.add(mesh)), transform));
-        match kind {
-            QuadKind::Growth => {
-                let mut grown = material;
-                grown.extension.time = grown.extension.end();
-                quad.insert(MeshMaterial3d(baked.add(grown)));
-            }
-            QuadKind::Textured => {
-                let plain = StandardMaterial {
-                    base_color_texture: material.base.base_color_texture.clone(),
-                    perceptual_roughness: 0.95,
-                    ..default()
-                };
-                quad.insert(MeshMaterial3d(standard.add(plain)));
-            }
-        }
+    let (maps, patch, size) = bake_patch(lattice, p.spacing, params, pixels, &mut images)?;
+    let colours = BakedColours::default();
+    let mut growth = growth_material(&maps, colours);
+    let Some(kind) = args.quad else {
+        // The baked copy of the small patch, beside it, growing from the start.
+        growth.extension.time = 0.0;
+        let rotation = Quat::from_rotation_y(BAKED_TURN) * Quat::from_rotation_x(-FRAC_PI_2);
+        let translation =
+            Vec3::new(BAKED_CENTRE.x, 0.01, BAKED_CENTRE.y) - rotation * (size * 0.5).extend(0.0);
+        commands.spawn((
+            Mesh3d(meshes.add(quad(size))),
+            MeshMaterial3d(baked.add(growth)),
+            Transform::from_translation(translation).with_rotation(rotation),
+            patch,
+            PatchCorners(size),
+        ));
         return Ok(());
+    };
+    // The frame-time comparison: one patch QUAD_SIDE across at the view's centre, fully grown.
+    let extent = Vec2::new(QUAD_SIDE, QUAD_SIDE * size.y / size.x);
+    let centre = Vec3::new(-0.4, 0.01, 0.9);
+    let flat = Quat::from_rotation_x(-FRAC_PI_2);
+    let on_ground = Transform::from_translation(centre - flat * (extent * 0.5).extend(0.0))
+        .with_rotation(flat)
+        .with_scale(Vec3::splat(QUAD_SIDE / size.x));
+    match kind {
+        QuadKind::Growth => {
+            commands.spawn((
+                Mesh3d(meshes.add(quad(size))),
+                MeshMaterial3d(baked.add(growth)),
+                on_ground,
+            ));
+        }
+        QuadKind::Textured => {
+            let plain = StandardMaterial {
+                base_color_texture: Some(maps.albedo.clone()),
+                perceptual_roughness: 0.95,
+                ..default()
+            };
+            commands.spawn((
+                Mesh3d(meshes.add(quad(size))),
+                MeshMaterial3d(standard.add(plain)),
+                on_ground,
+            ));
+        }
+        QuadKind::Decal => {
+            // A unit square in the decal's local XZ plane, projected down onto the ground.
+            commands.spawn((
+                ForwardDecal,
+                MeshMaterial3d(decals.add(baked_decal(&maps, 0.5))),
+                Transform::from_translation(centre).with_scale(Vec3::new(extent.x, 1.0, extent.y)),
+            ));
+        }
     }
-
-    // The baked copy of the small patch, beside it.
-    let rotation = Quat::from_rotation_y(BAKED_TURN) * Quat::from_rotation_x(-FRAC_PI_2);
-    let translation =
-        Vec3::new(BAKED_CENTRE.x, 0.01, BAKED_CENTRE.y) - rotation * (size * 0.5).extend(0.0);
-    commands.spawn((
-        Mesh3d(meshes.add(mesh)),
-        MeshMaterial3d(baked.add(material)),
-        Transform::from_translation(translation).with_rotation(rotation),
-        patch,
-        PatchCorners(size),
-    ));
     Ok(())
 }
 
@@ -96,6 +115,9 @@ pub enum QuadKind {
     Growth,
     /// A plain `StandardMaterial` with the bake's albedo only.
     Textured,
+    /// The bake as a Bevy forward decal on the ground (`baked_decal`; the camera gets a depth
+    /// prepass).
+    Decal,
 }
 
 /// Most steps simulated before baking, settled or not.
@@ -108,16 +130,17 @@ pub struct BakedPatch {
     dt: f32,
 }
 
-/// Simulates `lattice` (points `spacing` apart) with `params` until it has dried and settled, bakes it to `pixels`²
-/// maps and returns the quad's mesh (over the baked region, in the surface's local XY plane
-/// with the region's lower-left corner at the origin) and material, its growth at 0.
+/// Simulates `lattice` (points `spacing` apart) with `params` until it has dried and
+/// settled, bakes it to `pixels`² maps and adds their images; returns their handles, the
+/// patch's growth clock and the baked region's size (the region's lower-left corner is the
+/// surface's local origin).
 pub fn bake_patch(
     lattice: Lattice,
     spacing: f32,
     params: SimParams,
     pixels: u32,
     images: &mut Assets<Image>,
-) -> Result<(Mesh, CrackGrowthMaterial, BakedPatch, Vec2)> {
+) -> Result<(BakedCrackMaps, BakedPatch, Vec2)> {
     let dt = params.dt;
     let start = Instant::now();
     let mut surface = Surface::new(lattice, params)?;
@@ -145,19 +168,14 @@ pub fn bake_patch(
         ..BakeSettings::square(pixels)
     };
     let maps = bake(&input, &settings)?;
-    let colours = BakedColours::default();
-    let baked = BakedImages::from_maps(&maps, colours)?.add_to(images);
+    let baked = BakedImages::from_maps(&maps, BakedColours::default())?.add_to(images);
     info!(
         "drying_mud: baked patch simulated in {} steps ({:.2} s), baked to {pixels}² in {:.2} s",
         surface.steps,
         simulated.as_secs_f64(),
         (start.elapsed() - simulated).as_secs_f64()
     );
-    let mut material = growth_material(&baked, colours);
-    material.extension.time = 0.0;
-    let size = maps.region.size();
-    let mesh = quad(size);
-    Ok((mesh, material, BakedPatch { dt }, size))
+    Ok((baked, BakedPatch { dt }, maps.region.size()))
 }
 
 /// A `size` rectangle from the origin, +Z up, UVs with `v` down the image (row 0 at the top, as

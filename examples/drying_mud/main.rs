@@ -55,9 +55,10 @@ struct Args {
     /// Print the frame time every this many frames (0: never).
     #[arg(long, default_value_t = 0)]
     progress: u64,
-    /// Instead of the patches, one large baked quad (the small patch's bake at
-    /// --quad-pixels²): `growth` (the crate's growth material) or `textured` (a plain
-    /// StandardMaterial with the same colour texture), to compare their frame times.
+    /// Instead of the patches, one large baked patch (the small patch's bake at
+    /// --quad-pixels²): `growth` (a quad with the crate's growth material), `textured` (a quad
+    /// with a plain StandardMaterial and the same colour texture), to compare their frame
+    /// times, or `decal` (the bake as a Bevy forward decal on the ground).
     #[arg(long, value_enum)]
     quad: Option<baked_patch::QuadKind>,
     /// The baked maps' width and height with --quad.
@@ -212,7 +213,11 @@ fn setup(
         2 => Msaa::Sample2,
         _ => Msaa::Sample4,
     };
-    commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+    let mut camera = commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+    if args.quad == Some(baked_patch::QuadKind::Decal) {
+        // Forward decals read the scene's depth from the prepass.
+        camera.insert(bevy::core_pipeline::prepass::DepthPrepass);
+    }
 
     if args.quad.is_some() {
         // Only the baked quad (see baked_patch::spawn).

@@ -15,22 +15,14 @@ pub(crate) fn distance_transform(
     wrap: bool,
 ) -> Result<Vec<f32>, BakeError> {
     // Squared distances, first along each column, then along each row.
-    let mut d2 = filled(width * height, f64::INFINITY, "distance map")?;
-    for (i, d) in d2.iter_mut().enumerate() {
-        if feature(i) {
-            *d = 0.0;
-        }
-    }
-    let longest = width.max(height) * if wrap { 3 } else { 1 };
+    let mut d2 = column_pass(feature, width, height, pixel[1], wrap)?;
+    let longest = width * if wrap { 3 } else { 1 };
     let mut line = Line {
         f: filled(longest, 0.0, "distance scratch")?,
         out: filled(longest, 0.0, "distance scratch")?,
         v: filled(longest, 0usize, "distance scratch")?,
         z: filled(longest + 1, 0.0, "distance scratch")?,
     };
-    for x in 0..width {
-        line.transform(&mut d2, x, width, height, pixel[1], wrap);
-    }
     for y in 0..height {
         line.transform(&mut d2, y * width, 1, width, pixel[0], wrap);
     }
@@ -39,6 +31,73 @@ pub(crate) fn distance_transform(
         *o = d.sqrt() as f32;
     }
     Ok(out)
+}
+
+/// The first pass for a binary mask: the squared distance along its column from each pixel to
+/// the nearest feature, `(y·h − q·h)²`, as the lower envelope gives it for features at 0.
+/// Computed by a sweep down and a sweep up the rows, each row at once, so that memory is read
+/// in order (a column at a time strides across the whole image). With `wrap`, rows are indexed
+/// over three copies of the column, as [`Line::transform`] does, and the sweeps run over two.
+fn column_pass(
+    feature: impl Fn(usize) -> bool,
+    width: usize,
+    height: usize,
+    h: f64,
+    wrap: bool,
+) -> Result<Vec<f64>, BakeError> {
+    let is_feature = {
+        let mut mask = filled(width * height, false, "distance mask")?;
+        for (i, m) in mask.iter_mut().enumerate() {
+            *m = feature(i);
+        }
+        mask
+    };
+    // The nearest feature row at or above each pixel (in the tripled index when wrapping).
+    const NONE: i64 = i64::MIN;
+    let offset = if wrap { height } else { 0 };
+    let mut above = filled(width * height, NONE, "distance scratch")?;
+    let mut last = filled(width, NONE, "distance scratch")?;
+    for t in 0..offset + height {
+        let y = t % height;
+        let row = &is_feature[y * width..(y + 1) * width];
+        for (l, &f) in last.iter_mut().zip(row) {
+            if f {
+                *l = t as i64;
+            }
+        }
+        if t >= offset {
+            above[y * width..(y + 1) * width].copy_from_slice(&last);
+        }
+    }
+    let mut d2 = filled(width * height, f64::INFINITY, "distance map")?;
+    let x = |i: i64| i as f64 * h;
+    last.fill(NONE);
+    for t in (offset..height + 2 * offset).rev() {
+        let y = t % height;
+        let row = &is_feature[y * width..(y + 1) * width];
+        for (l, &f) in last.iter_mut().zip(row) {
+            if f {
+                *l = t as i64;
+            }
+        }
+        if t < offset + height {
+            let p = x(t as i64);
+            let out = &mut d2[y * width..(y + 1) * width];
+            for ((o, &a), &b) in out.iter_mut().zip(&above[y * width..]).zip(&last) {
+                let mut best = f64::INFINITY;
+                if a != NONE {
+                    let dx = p - x(a);
+                    best = dx * dx;
+                }
+                if b != NONE {
+                    let dx = p - x(b);
+                    best = best.min(dx * dx);
+                }
+                *o = best;
+            }
+        }
+    }
+    Ok(d2)
 }
 
 /// Scratch for the one-dimensional transform, sized once for the longest (wrapped) line.
@@ -124,5 +183,53 @@ fn lower_envelope(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64], h:
         }
         let dx = x(p) - x(v[k]);
         *o = dx * dx + f[v[k]];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::distance_transform;
+
+    /// The transform against the brute-force minimum over every feature (and, wrapping, its
+    /// periodic copies), on pseudo-random masks of several densities and shapes.
+    #[test]
+    fn matches_brute_force() {
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        for &(w, h, density, wrap) in &[
+            (17, 9, 5, false),
+            (9, 17, 40, false),
+            (16, 12, 2, true),
+            (12, 16, 30, true),
+            (1, 7, 30, false),
+            (7, 1, 30, true),
+        ] {
+            let mask: Vec<bool> = (0..w * h).map(|_| next() % 100 < density).collect();
+            let pixel = [0.7, 1.3];
+            let d = distance_transform(|i| mask[i], w, h, pixel, wrap).unwrap();
+            for (p, &got) in d.iter().enumerate() {
+                let (px, py) = ((p % w) as f64, (p / w) as f64);
+                let mut best = f64::INFINITY;
+                for q in (0..w * h).filter(|&q| mask[q]) {
+                    let (mut dx, mut dy) =
+                        (((q % w) as f64 - px).abs(), ((q / w) as f64 - py).abs());
+                    if wrap {
+                        dx = dx.min(w as f64 - dx);
+                        dy = dy.min(h as f64 - dy);
+                    }
+                    best = best.min((dx * pixel[0]).powi(2) + (dy * pixel[1]).powi(2));
+                }
+                let expected = best.sqrt() as f32;
+                assert!(
+                    (got - expected).abs() <= 1e-5 * expected.max(1.0) || got == expected,
+                    "{w}×{h} wrap {wrap}, pixel {p}: {got} against {expected}"
+                );
+            }
+        }
     }
 }

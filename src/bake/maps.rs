@@ -33,6 +33,15 @@ pub(crate) fn heights(
     Ok(out)
 }
 
+/// A component of a unit vector, −1..=1, as a byte: `round((c + 1) / 2 · 255)` (half away from
+/// zero), written without `f32::round`, which is a library call on targets without SSE4.1.
+#[inline]
+fn encode_unit(c: f32) -> u8 {
+    let v = ((c + 1.0) * 0.5 * 255.0).clamp(0.0, 255.0);
+    let t = v as u32;
+    (if v - t as f32 >= 0.5 { t + 1 } else { t }) as u8
+}
+
 /// Tangent-space normals of the height field (+X right, +Y up the image, +Z out of the
 /// surface), from central differences over pixels of size `pixel` (one-sided at the image's
 /// edges, or across them with `wrap`), encoded as RGB8: `round((n + 1) / 2 · 255)`.
@@ -71,8 +80,24 @@ pub(crate) fn normals(
             };
             let len = (gx * gx + gy * gy + 1.0).sqrt();
             let n = [-gx / len, -gy / len, 1.0 / len];
-            out[y * width + x] = n.map(|c| ((c + 1.0) * 0.5 * 255.0).round() as u8);
+            out[y * width + x] = n.map(encode_unit);
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::encode_unit;
+
+    #[test]
+    fn encode_unit_rounds_half_away_from_zero() {
+        for i in 0..=20_000 {
+            let c = -1.0 + i as f32 / 10_000.0;
+            let expected = ((c + 1.0) * 0.5 * 255.0).round() as u8;
+            assert_eq!(encode_unit(c), expected, "c = {c}");
+        }
+        assert_eq!(encode_unit(0.0), 128);
+        assert_eq!((encode_unit(-1.0), encode_unit(1.0)), (0, 255));
+    }
 }

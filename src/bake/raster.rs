@@ -43,24 +43,31 @@ impl Grid {
 struct Edge {
     lo: Vec2,
     hi: Vec2,
+    /// dx/dy along the edge (computed once from `lo` and `hi`, so it is the same for both
+    /// triangles that share the edge; unused for horizontal edges).
+    slope: f32,
 }
 
 impl Edge {
     fn new(a: Vec2, b: Vec2) -> Self {
-        if (a.y, a.x) <= (b.y, b.x) {
-            Self { lo: a, hi: b }
+        let (lo, hi) = if (a.y, a.x) <= (b.y, b.x) {
+            (a, b)
         } else {
-            Self { lo: b, hi: a }
-        }
+            (b, a)
+        };
+        let slope = if hi.y > lo.y {
+            (hi.x - lo.x) / (hi.y - lo.y)
+        } else {
+            0.0
+        };
+        Self { lo, hi, slope }
     }
 
     /// Where the edge crosses the line at height `y`, if it spans `[lo.y, hi.y)` there
     /// (horizontal edges never do).
     #[inline]
     fn crossing(&self, y: f32) -> Option<f32> {
-        (self.lo.y <= y && y < self.hi.y).then(|| {
-            self.lo.x + (y - self.lo.y) * (self.hi.x - self.lo.x) / (self.hi.y - self.lo.y)
-        })
+        (self.lo.y <= y && y < self.hi.y).then_some(self.lo.x + (y - self.lo.y) * self.slope)
     }
 }
 
@@ -68,7 +75,12 @@ impl Edge {
 /// to `0..=limit`.
 #[inline]
 fn first_at_or_after(x: f32, limit: u32) -> u32 {
-    (x - 0.5).ceil().clamp(0.0, limit as f32) as u32
+    // ceil(x − ½) by truncation, exact for the grid's range and inlined (`f32::ceil` is a
+    // library call on targets without SSE4.1, and this runs for every span of every triangle).
+    let v = (x - 0.5).clamp(-1.0, limit as f32);
+    let t = v as i32;
+    let ceil = if (t as f32) < v { t + 1 } else { t };
+    ceil.clamp(0, limit as i32) as u32
 }
 
 /// Calls `span(row, start, end)` for each grid row whose centre line crosses the triangle
@@ -151,4 +163,25 @@ pub(crate) fn for_each_copy(
 /// Area of a triangle (either orientation).
 pub(crate) fn area(c: [Vec2; 3]) -> f32 {
     0.5 * (c[1] - c[0]).perp_dot(c[2] - c[0]).abs()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_at_or_after;
+
+    #[test]
+    fn first_at_or_after_is_the_clamped_ceiling() {
+        let limit = 100;
+        let mut x = -3.0f32;
+        while x < 104.0 {
+            for v in [x, x.next_up(), x.next_down()] {
+                let expected = (v - 0.5).ceil().clamp(0.0, limit as f32) as u32;
+                assert_eq!(first_at_or_after(v, limit), expected, "x = {v}");
+            }
+            x += 0.125;
+        }
+        assert_eq!(first_at_or_after(f32::NAN, limit), 0);
+        assert_eq!(first_at_or_after(f32::INFINITY, limit), limit);
+        assert_eq!(first_at_or_after(f32::NEG_INFINITY, limit), 0);
+    }
 }

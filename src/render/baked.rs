@@ -16,7 +16,8 @@ use bevy::ecs::message::MessageReader;
 use bevy::ecs::prelude::*;
 use bevy::image::Image;
 use bevy::log::warn;
-use bevy::pbr::StandardMaterial;
+use bevy::pbr::decal::{ForwardDecalMaterial, ForwardDecalMaterialExt};
+use bevy::pbr::{ExtendedMaterial, StandardMaterial};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 
 use crate::bake::{BakeError, BakeInput, BakeSettings, CrackMaps, CrackOpening, bake};
@@ -202,6 +203,26 @@ pub fn baked_material(maps: &BakedCrackMaps, relief: f32) -> StandardMaterial {
         reflectance: 0.3,
         alpha_mode: bevy::material::AlphaMode::Mask(0.5),
         ..StandardMaterial::default()
+    }
+}
+
+/// The bake as one of Bevy's forward decals: [`baked_material`] (alpha-blended, no parallax)
+/// projected onto whatever lies inside the decal's box (terrain, a floor), fading out where that
+/// surface is more than `depth_fade` (world units) from the decal's plane. Spawn it with
+/// `ForwardDecal` and a `Transform` whose scale is the patch's size (the decal is a unit square
+/// in its local XZ plane); the camera needs `DepthPrepass`.
+pub fn baked_decal(
+    maps: &BakedCrackMaps,
+    depth_fade: f32,
+) -> ForwardDecalMaterial<StandardMaterial> {
+    ExtendedMaterial {
+        base: StandardMaterial {
+            alpha_mode: bevy::material::AlphaMode::Blend,
+            ..baked_material(maps, 0.0)
+        },
+        extension: ForwardDecalMaterialExt {
+            depth_fade_factor: depth_fade,
+        },
     }
 }
 
@@ -435,6 +456,10 @@ mod tests {
         let material = baked_material(&baked, 0.05);
         assert_eq!(material.normal_map_texture, Some(baked.normal.clone()));
         assert_eq!(material.depth_map, Some(baked.depth.clone()));
+        let decal = baked_decal(&baked, 0.5);
+        assert_eq!(decal.base.base_color_texture, Some(baked.albedo.clone()));
+        assert_eq!(decal.base.alpha_mode, bevy::material::AlphaMode::Blend);
+        assert_eq!(decal.extension.depth_fade_factor, 0.5);
         let growth = super::super::growth_material(&baked, BakedColours::default());
         assert_eq!(growth.base.depth_map, None, "no parallax under the growth");
         assert_eq!(growth.extension.opening, baked.opening);

@@ -60,7 +60,7 @@ use bevy::transform::components::Transform;
 
 pub use baked::{
     BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION,
-    SpringBreakTimes, baked_material,
+    SpringBreakTimes, baked_decal, baked_material,
 };
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 pub use material::MudMaterial;
