@@ -40,7 +40,7 @@ mod stats;
 
 use bevy::app::{App, Plugin, PostUpdate};
 use bevy::asset::{Assets, Handle, RenderAssetUsages, embedded_asset};
-use bevy::camera::visibility::{NoFrustumCulling, Visibility};
+use bevy::camera::visibility::{NoFrustumCulling, RenderLayers, Visibility};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
@@ -109,12 +109,43 @@ fn add_main_world_systems(app: &mut App) {
             attach_render_state,
             sync_layers,
             sync_style,
+            sync_render_layers,
             baked::record_break_times,
             baked::bake_sleeping_surfaces,
         )
             .chain()
             .in_set(MudRenderSystems),
     );
+}
+
+/// Surfaces whose `RenderLayers` changed or whose layer entities were just made.
+type LayersChangedOrNew = Or<(Changed<RenderLayers>, Added<MudRenderState>)>;
+
+/// Gives the layer entities of each surface the surface's `RenderLayers` (Bevy does not pass
+/// them on to children), when they change, when the layers are made, and takes them off when the
+/// surface loses them. `Visibility` needs nothing: the layers inherit it.
+fn sync_render_layers(
+    mut commands: Commands,
+    changed: Query<(&MudRenderState, Option<&RenderLayers>), LayersChangedOrNew>,
+    mut removed: RemovedComponents<RenderLayers>,
+    states: Query<&MudRenderState>,
+) {
+    for (state, layers) in &changed {
+        for layer in state.layers {
+            // A layer entity may be gone with its surface by now: never panic.
+            match layers {
+                Some(l) => commands.entity(layer).try_insert(l.clone()),
+                None => commands.entity(layer).try_remove::<RenderLayers>(),
+            };
+        }
+    }
+    for entity in removed.read() {
+        if let Ok(state) = states.get(entity) {
+            for layer in state.layers {
+                commands.entity(layer).try_remove::<RenderLayers>();
+            }
+        }
+    }
 }
 
 /// The main-world systems of [`MudRenderPlugin`] (in `PostUpdate`): they rebuild the render
@@ -773,6 +804,39 @@ mod tests {
 
     fn grid(w: usize, h: usize) -> Lattice {
         Lattice::grid(w, h).spacing(0.1).build().unwrap()
+    }
+
+    #[test]
+    fn render_layers_of_a_surface_reach_its_layer_entities() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(6, 5), MudLayers::default());
+        let layers = state(&app, e).layer_entities();
+        let on = |app: &App| layers.map(|l| app.world().get::<RenderLayers>(l).cloned());
+        assert_eq!(on(&app), [None, None, None]);
+        app.world_mut().entity_mut(e).insert(RenderLayers::layer(3));
+        app.update();
+        assert_eq!(on(&app), [(); 3].map(|()| Some(RenderLayers::layer(3))));
+        app.world_mut().entity_mut(e).insert(RenderLayers::layer(5));
+        app.update();
+        assert_eq!(on(&app), [(); 3].map(|()| Some(RenderLayers::layer(5))));
+        app.world_mut().entity_mut(e).remove::<RenderLayers>();
+        app.update();
+        assert_eq!(on(&app), [None, None, None]);
+        // A surface spawned with layers gives them to its layer entities from the start.
+        let f = app
+            .world_mut()
+            .spawn((
+                MudSurface::new(grid(6, 5), SimParams::default()).unwrap(),
+                RenderLayers::layer(2),
+            ))
+            .id();
+        app.update();
+        for layer in state(&app, f).layer_entities() {
+            assert_eq!(
+                app.world().get::<RenderLayers>(layer),
+                Some(&RenderLayers::layer(2))
+            );
+        }
     }
 
     fn spawn(app: &mut App, lattice: Lattice, layers: MudLayers) -> Entity {
