@@ -27,12 +27,16 @@
 //! # Ok(()) }
 //! ```
 //!
+//! The layers inherit the surface's `Visibility`, get its `RenderLayers`, and carry an `Aabb`
+//! that holds everything they draw, so frustum culling skips a surface off screen.
+//!
 //! The material is a 3D [`Material`](bevy::pbr::Material), so the layers show in any `Camera3d` (perspective or
 //! orthographic, which also gives a flat top-down view); `Camera2d` is not supported.
 
 use std::sync::{Arc, Weak};
 
 mod baked;
+mod bounds;
 mod growth;
 mod material;
 mod mesh;
@@ -40,14 +44,14 @@ mod stats;
 
 use bevy::app::{App, Plugin, PostUpdate};
 use bevy::asset::{Assets, Handle, RenderAssetUsages, embedded_asset};
-use bevy::camera::visibility::{NoFrustumCulling, RenderLayers, Visibility};
+use bevy::camera::visibility::{NoAutoAabb, RenderLayers, Visibility};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
 use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::system::SystemParam;
 use bevy::log::warn;
-use bevy::math::{Vec2, Vec4};
+use bevy::math::{Rect, Vec2, Vec4};
 use bevy::mesh::{Mesh, Mesh3d};
 use bevy::pbr::{MaterialPlugin, MeshMaterial3d};
 use bevy::reflect::Reflect;
@@ -110,12 +114,53 @@ fn add_main_world_systems(app: &mut App) {
             sync_layers,
             sync_style,
             sync_render_layers,
+            update_bounds,
             baked::record_break_times,
             baked::bake_sleeping_surfaces,
         )
             .chain()
             .in_set(MudRenderSystems),
     );
+}
+
+/// Surfaces whose points moved, whose style changed or whose layer entities were just made.
+type BoundsToCheck = Or<(
+    Changed<SurfacePoints>,
+    Changed<MudStyle>,
+    Added<MudRenderState>,
+)>;
+
+/// What [`update_bounds`] reads of a surface.
+type BoundsInputs = (
+    &'static mut MudRenderState,
+    &'static MudSurface,
+    &'static SurfacePoints,
+    Option<Ref<'static, MudStyle>>,
+);
+
+/// Keeps each surface's layer entities bounded by an `Aabb` that holds every vertex drawn (see
+/// [`bounds`]), growing it with some slack when the points move out of it, so that frustum
+/// culling skips a surface off screen. One pass over the points of a surface whose points moved.
+fn update_bounds(mut commands: Commands, mut surfaces: Query<BoundsInputs, BoundsToCheck>) {
+    for (mut state, surface, points, style) in &mut surfaces {
+        // A new style may change the margins and the height: start the box again.
+        let restyled = style.as_ref().is_some_and(|s| s.is_changed());
+        let look = uniform(
+            &style.as_deref().copied().unwrap_or_default(),
+            state.spacing,
+        );
+        let needed = bounds::drawn_rect(surface.lattice().bounds(), &points.positions, &look);
+        let current = if restyled { None } else { state.bounds };
+        let Some(rect) = bounds::grown(current, needed) else {
+            continue;
+        };
+        // Not a change the upload needs to see.
+        state.bypass_change_detection().bounds = Some(rect);
+        let aabb = bounds::aabb(rect, &look);
+        for layer in state.layers {
+            commands.entity(layer).try_insert(aabb);
+        }
+    }
 }
 
 /// Surfaces whose `RenderLayers` changed or whose layer entities were just made.
@@ -247,6 +292,8 @@ pub struct MudRenderState {
     counts: Counts,
     sizes: LayerSizes,
     spacing: f32,
+    /// The rectangle the layers' `Aabb` covers (`None` until the first).
+    bounds: Option<Rect>,
 }
 
 /// Points, springs and triangles of the lattice a render state was built for.
@@ -521,8 +568,9 @@ fn attach_render_state(
                     MeshMaterial3d(material.clone()),
                     Transform::IDENTITY,
                     Visibility::Hidden,
-                    // Vertex positions come from the storage buffer, not from the mesh.
-                    NoFrustumCulling,
+                    // Vertex positions come from the storage buffer, not from the mesh: the box
+                    // is ours (`update_bounds`).
+                    NoAutoAabb,
                     ChildOf(entity),
                 ))
                 .id()
@@ -543,6 +591,7 @@ fn attach_render_state(
                 counts: Counts::of(lattice),
                 sizes: LayerSizes::of(lattice),
                 spacing,
+                bounds: None,
             },
             layers,
         ));
@@ -804,6 +853,48 @@ mod tests {
 
     fn grid(w: usize, h: usize) -> Lattice {
         Lattice::grid(w, h).spacing(0.1).build().unwrap()
+    }
+
+    #[test]
+    fn render_layer_boxes_hold_the_points_and_grow_with_them() {
+        use bevy::camera::primitives::Aabb;
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(6, 5), MudLayers::default());
+        let layers = state(&app, e).layer_entities();
+        let boxes = |app: &App| layers.map(|l| *app.world().get::<Aabb>(l).expect("a box"));
+        let holds = |aabb: &Aabb, p: Vec2| {
+            let (lo, hi) = (aabb.min(), aabb.max());
+            lo.x <= p.x && p.x <= hi.x && lo.y <= p.y && p.y <= hi.y
+        };
+        let first = boxes(&app);
+        let positions = app
+            .world()
+            .get::<SurfacePoints>(e)
+            .unwrap()
+            .positions
+            .clone();
+        for aabb in &first {
+            assert!(positions.iter().all(|&p| holds(aabb, p)));
+            assert_eq!(aabb.min().z, 0.0);
+            assert!(aabb.max().z > 0.0);
+        }
+        // A point far outside: the boxes grow to hold it.
+        let far = Vec2::new(100.0, -50.0);
+        app.world_mut()
+            .get_mut::<SurfacePoints>(e)
+            .unwrap()
+            .positions_mut()[3] = far;
+        app.update();
+        let second = boxes(&app);
+        assert!(second.iter().all(|aabb| holds(aabb, far)));
+        assert_ne!(first[0].max(), second[0].max());
+        // Moving back inside keeps the box (no shrinking every frame).
+        app.world_mut()
+            .get_mut::<SurfacePoints>(e)
+            .unwrap()
+            .positions_mut()[3] = positions[3];
+        app.update();
+        assert_eq!(boxes(&app)[0].max(), second[0].max());
     }
 
     #[test]
