@@ -24,7 +24,7 @@ pub(crate) fn distance_transform(
         z: filled(longest + 1, 0.0, "distance scratch")?,
     };
     for y in 0..height {
-        line.transform(&mut d2, y * width, 1, width, pixel[0], wrap);
+        line.transform(&mut d2[y * width..(y + 1) * width], pixel[0], wrap);
     }
     let mut out = filled(width * height, 0.0f32, "distance map")?;
     for (o, &d) in out.iter_mut().zip(&d2) {
@@ -37,7 +37,7 @@ pub(crate) fn distance_transform(
 /// the nearest feature, `(y·h − q·h)²`, as the lower envelope gives it for features at 0.
 /// Computed by a sweep down and a sweep up the rows, each row at once, so that memory is read
 /// in order (a column at a time strides across the whole image). With `wrap`, rows are indexed
-/// over three copies of the column, as [`Line::transform`] does, and the sweeps run over two.
+/// over three copies of the column, as [`Line::transform`] does for a row, and the sweeps run over two.
 fn column_pass(
     feature: impl Fn(usize) -> bool,
     width: usize,
@@ -109,21 +109,14 @@ struct Line {
 }
 
 impl Line {
-    /// Transforms the `n` values of `d2` at `start, start + stride, …` in place: each becomes
-    /// min over q of `d2[q] + (h·(p − q))²` (q over three copies of the line when wrapping).
-    fn transform(
-        &mut self,
-        d2: &mut [f64],
-        start: usize,
-        stride: usize,
-        n: usize,
-        h: f64,
-        wrap: bool,
-    ) {
+    /// Transforms the values of `row` in place: each becomes min over q of
+    /// `row[q] + (h·(p − q))²` (q over three copies of the row when wrapping).
+    fn transform(&mut self, row: &mut [f64], h: f64, wrap: bool) {
+        let n = row.len();
         let copies = if wrap { 3 } else { 1 };
         let len = n * copies;
-        for i in 0..len {
-            self.f[i] = d2[start + (i % n) * stride];
+        for (i, f) in self.f[..len].iter_mut().enumerate() {
+            *f = row[i % n];
         }
         lower_envelope(
             &self.f[..len],
@@ -133,9 +126,7 @@ impl Line {
             h,
         );
         let offset = if wrap { n } else { 0 };
-        for i in 0..n {
-            d2[start + i * stride] = self.out[offset + i];
-        }
+        row.copy_from_slice(&self.out[offset..offset + n]);
     }
 }
 

@@ -35,16 +35,13 @@ impl CrackOpening {
             .fold(0.0f32, f32::max);
         let wrap = maps.period.is_some();
         let time_at = |x: usize, y: usize| -> f32 {
-            let centre = maps
-                .break_time
-                .as_ref()
-                .map_or(f32::INFINITY, |t| t[y * w + x]);
-            if centre.is_finite() {
-                return centre;
-            }
             let Some(times) = &maps.break_time else {
                 return 0.0;
             };
+            let centre = times[y * w + x];
+            if centre.is_finite() {
+                return centre;
+            }
             let mut earliest = f32::INFINITY;
             for dy in [-1isize, 0, 1] {
                 for dx in [-1isize, 0, 1] {

@@ -116,12 +116,30 @@ impl BreakTimes {
     pub fn record(&mut self, surface: &Surface) {
         let now = surface.time as f32;
         for &spring in &surface.last_breaks {
-            if let Some(t) = self.times.get_mut(spring as usize)
-                && t.is_infinite()
-            {
-                *t = now;
-            }
+            self.record_spring(spring, now);
         }
+    }
+
+    /// Records that `spring` broke at `time`, unless it already has a time; `false` when it
+    /// had one or is out of range.
+    pub fn record_spring(&mut self, spring: u32, time: f32) -> bool {
+        match self.times.get_mut(spring as usize) {
+            Some(t) if t.is_infinite() => {
+                *t = time;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Number of springs the record is for.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// `true` for a record of no springs.
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
     }
 
     /// One time per spring, in spring order.

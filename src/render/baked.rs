@@ -20,7 +20,7 @@ use bevy::pbr::decal::{ForwardDecalMaterial, ForwardDecalMaterialExt};
 use bevy::pbr::{ExtendedMaterial, StandardMaterial};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 
-use crate::bake::{BakeError, BakeInput, BakeSettings, CrackMaps, CrackOpening, bake};
+use crate::bake::{BakeError, BakeInput, BakeSettings, BreakTimes, CrackMaps, CrackOpening, bake};
 use crate::plugin::{
     MudSurface, Sleeping, SpringBroken, SurfaceClock, SurfacePoints, SurfaceSprings,
 };
@@ -116,42 +116,14 @@ impl BakedImages {
             .iter()
             .flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes()))
             .collect();
+        let image =
+            |data: Vec<u8>, format| Image::new(size, TextureDimension::D2, data, format, usage);
         Ok(Self {
-            albedo: Image::new(
-                size,
-                TextureDimension::D2,
-                albedo,
-                TextureFormat::Rgba8UnormSrgb,
-                usage,
-            ),
-            normal: Image::new(
-                size,
-                TextureDimension::D2,
-                normal,
-                TextureFormat::Rgba8Unorm,
-                usage,
-            ),
-            depth: Image::new(
-                size,
-                TextureDimension::D2,
-                depth,
-                TextureFormat::R8Unorm,
-                usage,
-            ),
-            occlusion: Image::new(
-                size,
-                TextureDimension::D2,
-                occlusion,
-                TextureFormat::R8Unorm,
-                usage,
-            ),
-            opening: Image::new(
-                size,
-                TextureDimension::D2,
-                opening_bytes,
-                TextureFormat::Rg32Float,
-                usage,
-            ),
+            albedo: image(albedo, TextureFormat::Rgba8UnormSrgb),
+            normal: image(normal, TextureFormat::Rgba8Unorm),
+            depth: image(depth, TextureFormat::R8Unorm),
+            occlusion: image(occlusion, TextureFormat::R8Unorm),
+            opening: image(opening_bytes, TextureFormat::Rg32Float),
             last_break: opening.last_break,
         })
     }
@@ -244,29 +216,34 @@ pub struct BakeWhenAsleep {
 ///
 /// A message older than the latest recorded break means the surface was reset: the record
 /// starts over. It also starts over when the lattice's spring count changes.
-#[derive(Component, Clone, Debug, Default, PartialEq)]
+#[derive(Component, Clone, Debug, PartialEq)]
 pub struct SpringBreakTimes {
-    times: Vec<f32>,
+    times: BreakTimes,
     latest: f32,
+}
+
+impl Default for SpringBreakTimes {
+    fn default() -> Self {
+        Self {
+            times: BreakTimes::new(0),
+            latest: 0.0,
+        }
+    }
 }
 
 impl SpringBreakTimes {
     /// One time per spring, in spring order (empty before the first break).
     pub fn as_slice(&self) -> &[f32] {
-        &self.times
+        self.times.as_slice()
     }
 
     /// Records that `spring` of a surface of `springs` springs broke at `time`.
     fn record(&mut self, spring: u32, springs: usize, time: f32) {
         if self.times.len() != springs || time < self.latest {
-            self.times.clear();
-            self.times.resize(springs, f32::INFINITY);
+            self.times = BreakTimes::new(springs);
             self.latest = 0.0;
         }
-        if let Some(t) = self.times.get_mut(spring as usize)
-            && t.is_infinite()
-        {
-            *t = time;
+        if self.times.record_spring(spring, time) {
             self.latest = self.latest.max(time);
         }
     }
@@ -275,7 +252,7 @@ impl SpringBreakTimes {
     /// was recorded for this lattice; records later than `now` (from before a reset) dropped.
     fn for_bake(&self, springs: usize, now: f32) -> Option<Vec<f32>> {
         (self.times.len() == springs).then(|| {
-            (self.times.iter())
+            (self.as_slice().iter())
                 .map(|&t| if t <= now { t } else { f32::INFINITY })
                 .collect()
         })
