@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Picture test for the drying_mud example: does the screenshot show dried mud AND open cracks?
 
-Usage: check_screenshot.py SHOT.png [--exclude X0,Y0,X1,Y1]...
+Usage: check_screenshot.py SHOT.png [--light] [--exclude X0,Y0,X1,Y1]...
 
 The example writes SHOT.png.json beside the screenshot with the four window-pixel corners of each
 mud patch. Inside each patch (its quad shrunk by 10% towards its centre, so the fixed rim and the
@@ -12,7 +12,14 @@ pixel is classified by its sRGB colour:
   crack: luma <= CRACK_LUMA: the dark crack floor seen through an open crack.
 
 The check passes if, in every patch, the mud share is at least MIN_MUD and the crack share at
-least MIN_CRACK (see the constants below for why these values). Standard library only: the PNG
+least MIN_CRACK (see the constants below for why these values), and if the light measurements
+hold. The sidecar file also gives "probes": screen-space squares of ground regions inside the
+patches (left out of the shares above): "rock_shadow" (in the rock's shadow) and "sunlit" in
+the large patch, "lantern_near" (under the lantern) and "lantern_far" in the medium patch. The
+brightness of the mud in a probe is the mean luma of its brightest 40% of pixels (a probe is
+about half plate and half crack, so these are the plates, however they are lit). It requires
+shadow <= MAX_SHADOW_RATIO x sunlit and near >= MIN_LANTERN_RATIO x far: the mud takes the
+scene's shadows and point lights. With --light the probes must be there. Standard library only: the PNG
 is decoded with zlib (8-bit RGB or RGBA, not interlaced, as Bevy's screenshots are).
 """
 
@@ -23,17 +30,22 @@ import zlib
 
 # Luma (0-255, Rec. 709 weights on sRGB values) of a mud pixel at least / a crack pixel at most.
 # Measured on the example's screenshots: lit mud 100-170 (plate rims next to a crack, darkened
-# on purpose, down to about 60), the crack floor 20-30, the ground around the patches 70-95.
-# The gap between the classes leaves room for other lighting; the ground falls in neither class,
-# so a patch that is not drawn cannot pass as mud or as crack.
+# on purpose, down to about 60), the live crack floor 30-39, the baked patch's crack floor 40-49
+# (its normal map lights the crack walls), mud in the rock's shadow 55-58, the ground around the
+# patches 70-95. The ground falls in neither class, so a patch that is not drawn cannot pass as
+# mud or as crack.
 MUD_LUMA = 100
-CRACK_LUMA = 45
+CRACK_LUMA = 50
 # Measured inside the patches: before the first cracks (40 frames, 3 s of game time) 99.9% mud
 # and 0.1% crack; with the pattern formed (360 frames, 24 s) about 50% mud and 38-40% crack.
 # The thresholds sit well between: a patch must still be mostly intact mud and show crack
 # pixels a hundred times the uncracked level.
 MIN_MUD = 0.40
 MIN_CRACK = 0.10
+# Light measurements (see the docstring), measured under lavapipe: shadow / sunlit 0.42,
+# near / far 1.55. Unlit or shadowless mud gives 1.0 for both.
+MAX_SHADOW_RATIO = 0.7
+MIN_LANTERN_RATIO = 1.25
 
 
 def read_png(path):
@@ -96,11 +108,68 @@ def span(poly, y):
     return (min(xs), max(xs)) if len(xs) >= 2 else None
 
 
+def inside(poly, x, y):
+    """Whether (x, y) is inside a convex polygon."""
+    s = span(poly, y)
+    return s is not None and s[0] <= x < s[1]
+
+
+def pixels(rows, bpp, width, height, poly):
+    """(x, y, r, g, b, luma) of every pixel inside a convex polygon."""
+    for y in range(max(0, int(min(p[1] for p in poly))), min(height, int(max(p[1] for p in poly)) + 1)):
+        s = span(poly, y + 0.5)
+        if s is None:
+            continue
+        row = rows[y]
+        for x in range(max(0, int(s[0] + 0.5)), min(width, int(s[1] + 0.5))):
+            r, g, b = row[x * bpp], row[x * bpp + 1], row[x * bpp + 2]
+            yield x, y, r, g, b, 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+
+def lumas(rows, bpp, width, height, poly):
+    """Luma of every pixel inside a convex polygon."""
+    return [p[5] for p in pixels(rows, bpp, width, height, poly)]
+
+
+def plate_brightness(values):
+    """Mean of the brightest 40% of the values (None if there are too few)."""
+    if len(values) < 100:
+        return None
+    top = sorted(values)[int(0.6 * len(values)) :]
+    return sum(top) / len(top)
+
+
+def check_light(rows, bpp, width, height, probes, required):
+    """The light measurements; True when they hold (or the file has none and none is required)."""
+    if not probes and not required:
+        return True
+    b = {name: plate_brightness(lumas(rows, bpp, width, height, q)) for name, q in probes.items()}
+    ok = True
+    for dark, bright, limit, what in [
+        ("rock_shadow", "sunlit", MAX_SHADOW_RATIO, "at most"),
+        ("lantern_near", "lantern_far", MIN_LANTERN_RATIO, "at least"),
+    ]:
+        if b.get(dark) is None or b.get(bright) is None:
+            print(f"light: {dark} / {bright}: a probe is missing or off screen: FAIL")
+            ok = False
+            continue
+        ratio = b[dark] / b[bright]
+        good = ratio <= limit if what == "at most" else ratio >= limit
+        ok &= good
+        print(
+            f"light: {dark} {b[dark]:.1f} / {bright} {b[bright]:.1f} = {ratio:.2f} "
+            f"({what} {limit}): {'ok' if good else 'FAIL'}"
+        )
+    return ok
+
+
 def main(argv):
-    path, excludes = None, []
+    path, excludes, light = None, [], False
     args = iter(argv[1:])
     for a in args:
-        if a == "--exclude":
+        if a == "--light":
+            light = True
+        elif a == "--exclude":
             excludes.append([float(v) for v in next(args).split(",")])
         else:
             path = a
@@ -109,7 +178,9 @@ def main(argv):
         return 2
     width, height, bpp, rows = read_png(path)
     with open(path + ".json") as f:
-        patches = json.load(f)["patches"]
+        sidecar = json.load(f)
+    patches = sidecar["patches"]
+    probes = {k: [tuple(p) for p in v] for k, v in sidecar.get("probes", {}).items() if len(v) == 4}
     ok = True
     print(f"{path}: {width}x{height}")
     for n, quad in enumerate(patches, 1):
@@ -120,21 +191,16 @@ def main(argv):
         cy = sum(p[1] for p in quad) / 4
         poly = [(cx + 0.9 * (x - cx), cy + 0.9 * (y - cy)) for x, y in quad]
         total = mud = crack = 0
-        for y in range(max(0, int(min(p[1] for p in poly))), min(height, int(max(p[1] for p in poly)) + 1)):
-            s = span(poly, y + 0.5)
-            if s is None:
+        for x, y, r, g, b, luma in pixels(rows, bpp, width, height, poly):
+            if any(e[0] <= x < e[2] and e[1] <= y < e[3] for e in excludes):
                 continue
-            row = rows[y]
-            for x in range(max(0, int(s[0] + 0.5)), min(width, int(s[1] + 0.5))):
-                if any(e[0] <= x < e[2] and e[1] <= y < e[3] for e in excludes):
-                    continue
-                r, g, b = row[x * bpp], row[x * bpp + 1], row[x * bpp + 2]
-                luma = 0.2126 * r + 0.7152 * g + 0.0722 * b
-                total += 1
-                if luma <= CRACK_LUMA:
-                    crack += 1
-                elif luma >= MUD_LUMA and r > b + 20 and r >= g:
-                    mud += 1
+            if any(inside(q, x + 0.5, y + 0.5) for q in probes.values()):
+                continue
+            total += 1
+            if luma <= CRACK_LUMA:
+                crack += 1
+            elif luma >= MUD_LUMA and r > b + 20 and r >= g:
+                mud += 1
         if total < 1000:
             print(f"patch {n}: only {total} pixels visible, skipped")
             continue
@@ -145,6 +211,7 @@ def main(argv):
             f"patch {n}: {total} pixels, mud {100 * m:.1f}% (min {100 * MIN_MUD:.0f}%), "
             f"crack {100 * c:.1f}% (min {100 * MIN_CRACK:.0f}%): {'ok' if good else 'FAIL'}"
         )
+    ok &= check_light(rows, bpp, width, height, probes, light)
     print("picture check:", "passed" if ok else "FAILED")
     return 0 if ok else 1
 

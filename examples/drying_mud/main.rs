@@ -21,12 +21,10 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use bevy::app::AppExit;
-use bevy::asset::uuid_handle;
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::light::CascadeShadowConfigBuilder;
 use bevy::prelude::*;
-use bevy::render::render_resource::AsBindGroup;
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
-use bevy::shader::ShaderRef;
 use bevy::time::TimeUpdateStrategy;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::{MudLayers, MudRenderPlugin};
@@ -118,11 +116,7 @@ fn main() -> AppExit {
         }),
         ..default()
     }))
-    .add_plugins((
-        MudcrackPlugin::default(),
-        MudRenderPlugin,
-        MaterialPlugin::<GroundMaterial>::default(),
-    ))
+    .add_plugins((MudcrackPlugin::default(), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.55, 0.68, 0.82)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
@@ -175,33 +169,40 @@ fn patch_extent(p: &Patch) -> Vec2 {
 fn setup(
     mut commands: Commands,
     mut meshes: ResMut<Assets<Mesh>>,
-    mut grounds: ResMut<Assets<GroundMaterial>>,
-    mut shaders: ResMut<Assets<Shader>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
     args: Res<Args>,
 ) -> Result {
-    // Ground: damp, darker soil around the drying patches.
-    shaders.insert(
-        GROUND_SHADER.id(),
-        Shader::from_wgsl(GROUND_WGSL, "drying_mud/ground.wgsl"),
-    )?;
+    // Ground: damp, darker soil around the drying patches, lit like the mud.
     commands.spawn((
         Mesh3d(meshes.add(Plane3d::default().mesh().size(40.0, 40.0))),
-        MeshMaterial3d(grounds.add(GroundMaterial {
-            color: LinearRgba::from(Color::srgb(0.30, 0.25, 0.19)),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::srgb(0.30, 0.25, 0.19),
+            perceptual_roughness: 0.95,
+            reflectance: 0.2,
+            ..default()
         })),
     ));
+    // A low sun from the east, casting shadows.
     commands.spawn((
         DirectionalLight {
-            illuminance: 5_000.0,
-            shadow_maps_enabled: false,
+            illuminance: 9_000.0,
+            shadow_maps_enabled: true,
             ..default()
         },
-        Transform::from_xyz(-4.0, 8.0, 5.0).looking_at(Vec3::ZERO, Vec3::Y),
+        Transform::from_translation(SUN_TOWARDS).looking_at(Vec3::ZERO, Vec3::Y),
+        CascadeShadowConfigBuilder {
+            num_cascades: 2,
+            first_cascade_far_bound: 9.0,
+            maximum_distance: 25.0,
+            ..default()
+        }
+        .build(),
     ));
     commands.insert_resource(GlobalAmbientLight {
-        brightness: 450.0,
+        brightness: 400.0,
         ..default()
     });
+    spawn_rock_and_lantern(&mut commands, &mut meshes, &mut materials);
     let orbit = Orbit {
         target: Vec3::new(-0.4, 0.0, 0.9),
         yaw: 0.0,
@@ -262,46 +263,84 @@ fn setup(
 
 use std::f32::consts::FRAC_PI_2;
 
-/// The ground's shader: diffuse light from the scene's lights over a soil colour with some
-/// grain. Written for the example instead of a `StandardMaterial` because a software renderer
-/// (lavapipe, used by the picture test in CI) takes about ten times longer per pixel for the
-/// full PBR shader.
-const GROUND_SHADER: Handle<Shader> = uuid_handle!("0b6f4f0e-2d55-4c8e-9a3c-6f1d2b9e7a41");
-const GROUND_WGSL: &str = r"
-#import bevy_pbr::{forward_io::VertexOutput, mesh_view_bindings::{lights, view}}
+/// Towards the sun from the scene's centre: low (about 26° up), from the east and a little
+/// from the camera's side, so the rock's shadow falls west across the large patch.
+const SUN_TOWARDS: Vec3 = Vec3::new(0.9, 0.45, 0.25);
+/// The rock: standing on the large patch near its east side.
+const ROCK: Vec3 = Vec3::new(0.9, 0.25, -1.5);
+/// The lantern: hanging low over the medium patch.
+const LANTERN: Vec3 = Vec3::new(4.3, 0.5, -1.6);
 
-@group(#{MATERIAL_BIND_GROUP}) @binding(0) var<uniform> color: vec4<f32>;
-
-fn hash(p: vec2<f32>) -> f32 {
-    var q = fract(p * vec2<f32>(123.34, 456.21));
-    q += dot(q, q + 45.32);
-    return fract(q.x * q.y);
+/// A region of the ground whose screen-space square the screenshot's sidecar file gives, for
+/// the picture test's light measurements: its name, centre (on the ground) and half side.
+#[derive(Clone, Copy)]
+struct Probe {
+    name: &'static str,
+    centre: Vec3,
+    half: f32,
 }
 
-@fragment
-fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
-    let n = normalize(in.world_normal);
-    var light = lights.ambient_color.rgb;
-    for (var i = 0u; i < lights.n_directional_lights; i++) {
-        let l = lights.directional_lights[i].direction_to_light;
-        light += lights.directional_lights[i].color.rgb * 0.3183099 * max(dot(n, l), 0.0);
-    }
-    let grain = 0.85 + 0.3 * hash(floor(in.world_position.xz * 40.0));
-    return vec4<f32>(color.rgb * grain * light * view.exposure, 1.0);
-}
-";
+/// In the large patch, in the rock's shadow and in the sun; in the medium patch, under the
+/// lantern and far from it.
+const PROBES: [Probe; 4] = [
+    Probe {
+        name: "rock_shadow",
+        centre: Vec3::new(-0.1, 0.0, -1.75),
+        half: 0.18,
+    },
+    Probe {
+        name: "sunlit",
+        centre: Vec3::new(-2.0, 0.0, 1.0),
+        half: 0.3,
+    },
+    Probe {
+        name: "lantern_near",
+        centre: Vec3::new(LANTERN.x, 0.0, LANTERN.z),
+        half: 0.22,
+    },
+    Probe {
+        name: "lantern_far",
+        centre: Vec3::new(2.85, 0.0, 0.35),
+        half: 0.22,
+    },
+];
 
-/// A flat-coloured, diffusely lit ground.
-#[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
-struct GroundMaterial {
-    #[uniform(0)]
-    color: LinearRgba,
-}
-
-impl Material for GroundMaterial {
-    fn fragment_shader() -> ShaderRef {
-        GROUND_SHADER.into()
-    }
+/// A rock that casts the sun's shadow across the large patch, and a lantern (a point light
+/// and a glowing bulb) over the medium patch.
+fn spawn_rock_and_lantern(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+) {
+    commands.spawn((
+        Mesh3d(meshes.add(Sphere::new(0.45).mesh().uv(24, 16))),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::srgb(0.42, 0.41, 0.39),
+            perceptual_roughness: 0.85,
+            ..default()
+        })),
+        Transform::from_translation(ROCK)
+            .with_scale(Vec3::new(1.3, 1.0, 1.1))
+            .with_rotation(Quat::from_rotation_y(0.6)),
+    ));
+    commands.spawn((
+        PointLight {
+            intensity: 20_000.0,
+            range: 4.0,
+            color: Color::srgb(1.0, 0.78, 0.5),
+            ..default()
+        },
+        Transform::from_translation(LANTERN),
+    ));
+    commands.spawn((
+        Mesh3d(meshes.add(Sphere::new(0.05).mesh().uv(12, 8))),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::BLACK,
+            emissive: LinearRgba::rgb(12.0, 8.0, 3.0),
+            ..default()
+        })),
+        Transform::from_translation(LANTERN + Vec3::Y * 0.07),
+    ));
 }
 
 /// The local extent of a patch, for the screenshot's sidecar file.
@@ -505,7 +544,8 @@ fn frame_limit(
     }
 }
 
-/// Writes each patch's four corners (live and baked) in window pixels to `PATH.json`.
+/// Writes each patch's four corners (live and baked) and each probe's square in window pixels
+/// to `PATH.json`.
 fn write_corners(
     path: &std::path::Path,
     patches_corners: &Query<(&GlobalTransform, &PatchCorners)>,
@@ -528,7 +568,25 @@ fn write_corners(
             .collect();
         patches.push(format!("[{}]", pts.join(", ")));
     }
-    let json = format!("{{\"patches\": [{}]}}\n", patches.join(", "));
+    let probes: Vec<String> = PROBES
+        .iter()
+        .map(|p| {
+            let pts: Vec<String> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .iter()
+                .filter_map(|&(x, z)| {
+                    let at = p.centre + Vec3::new(x * p.half, 0.01, z * p.half);
+                    camera.world_to_viewport(cam_tf, at).ok()
+                })
+                .map(|q| format!("[{:.1}, {:.1}]", q.x, q.y))
+                .collect();
+            format!("\"{}\": [{}]", p.name, pts.join(", "))
+        })
+        .collect();
+    let json = format!(
+        "{{\"patches\": [{}], \"probes\": {{{}}}}}\n",
+        patches.join(", "),
+        probes.join(", ")
+    );
     let mut side = path.as_os_str().to_owned();
     side.push(".json");
     if let Err(e) = std::fs::write(&side, json) {

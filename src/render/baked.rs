@@ -384,6 +384,7 @@ mod tests {
             .init_asset::<bevy::mesh::Mesh>()
             .init_asset::<bevy::render::storage::ShaderBuffer>()
             .init_asset::<super::super::MudMaterial>()
+            .init_asset::<super::super::MudPlatesMaterial>()
             .init_asset::<Image>();
         super::super::add_main_world_systems(&mut app);
         let surface = MudSurface::new(

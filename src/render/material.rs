@@ -1,8 +1,13 @@
-//! The material shared by a surface's layers.
+//! The materials of a surface's layers: [`MudPlatesMaterial`] (Bevy's PBR) for the mud, the
+//! unlit [`MudMaterial`] for the springs and points debugging views.
 
 use bevy::asset::{Asset, Handle};
 use bevy::math::Vec4;
 use bevy::mesh::{Mesh, MeshVertexAttribute, MeshVertexBufferLayoutRef};
+use bevy::pbr::{
+    ExtendedMaterial, MaterialExtension, MaterialExtensionKey, MaterialExtensionPipeline,
+    StandardMaterial,
+};
 use bevy::pbr::{Material, MaterialPipeline, MaterialPipelineKey};
 use bevy::reflect::TypePath;
 use bevy::render::render_resource::{
@@ -11,10 +16,11 @@ use bevy::render::render_resource::{
 use bevy::render::storage::ShaderBuffer;
 use bevy::shader::ShaderRef;
 
-/// The shader, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
+/// The shaders, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER: &str = "embedded://bevy_mudcrack/render/mud.wgsl";
+const PLATES_SHADER: &str = "embedded://bevy_mudcrack/render/plates.wgsl";
 
-/// Per vertex: (point, element, corner, kind); see `mud.wgsl`.
+/// Per vertex: (point, element, corner, kind); see `look.wgsl`.
 pub(crate) const ATTRIBUTE_MUD_A: MeshVertexAttribute =
     MeshVertexAttribute::new("MudcrackA", 2_718_281_828, VertexFormat::Uint32x4);
 /// Per vertex: kind-specific indices (neighbour triangles, the spring's other end, fixed flag).
@@ -30,8 +36,8 @@ pub(crate) struct MudUniform {
     pub extra: Vec4,
 }
 
-/// The material of a surface's layers: its look and the storage buffers the vertex shader reads
-/// (point positions, spring strain ratios, triangle flags). Made by
+/// The unlit material of a surface's springs and points layers: its look and the storage
+/// buffers the vertex shader reads (point positions, spring strain ratios). Made by
 /// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
 #[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
 pub struct MudMaterial {
@@ -41,8 +47,86 @@ pub struct MudMaterial {
     pub(crate) positions: Handle<ShaderBuffer>,
     #[storage(2, read_only)]
     pub(crate) springs: Handle<ShaderBuffer>,
-    #[storage(3, read_only)]
+}
+
+/// The material of a surface's mud layer: a [`StandardMaterial`] (its base colour, colour
+/// texture, roughness, normal map, ... as a game sets them, see
+/// [`MudBaseMaterial`](super::MudBaseMaterial)) drawn through Bevy's PBR, so the mud gets every
+/// light, casts and receives shadows and is in the prepass; [`MudPlates`] places the triangles
+/// from the simulation and varies the look.
+pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
+
+/// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
+/// stage reads (point positions, triangle flags). Made by
+/// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
+#[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
+pub struct MudPlates {
+    #[uniform(100)]
+    pub(crate) look: MudUniform,
+    #[storage(101, read_only)]
+    pub(crate) positions: Handle<ShaderBuffer>,
+    #[storage(102, read_only)]
     pub(crate) triangles: Handle<ShaderBuffer>,
+}
+
+/// The layers' vertex buffer layout: the position and the two index attributes (see
+/// `look.wgsl`), whatever the pass would lay out from the mesh.
+fn layer_vertex_layout(
+    descriptor: &mut RenderPipelineDescriptor,
+    layout: &MeshVertexBufferLayoutRef,
+) -> Result<(), SpecializedMeshPipelineError> {
+    let vertex_layout = layout.0.get_layout(&[
+        Mesh::ATTRIBUTE_POSITION.at_shader_location(0),
+        ATTRIBUTE_MUD_A.at_shader_location(1),
+        ATTRIBUTE_MUD_B.at_shader_location(2),
+    ])?;
+    descriptor.vertex.buffers = vec![vertex_layout];
+    // Triangles and quads wind either way; the mud is seen from above.
+    descriptor.primitive.cull_mode = None;
+    Ok(())
+}
+
+impl MaterialExtension for MudPlates {
+    fn vertex_shader() -> ShaderRef {
+        PLATES_SHADER.into()
+    }
+
+    fn fragment_shader() -> ShaderRef {
+        PLATES_SHADER.into()
+    }
+
+    fn prepass_vertex_shader() -> ShaderRef {
+        PLATES_SHADER.into()
+    }
+
+    fn deferred_vertex_shader() -> ShaderRef {
+        PLATES_SHADER.into()
+    }
+
+    fn specialize(
+        _pipeline: &MaterialExtensionPipeline,
+        descriptor: &mut RenderPipelineDescriptor,
+        layout: &MeshVertexBufferLayoutRef,
+        _key: MaterialExtensionKey<Self>,
+    ) -> Result<(), SpecializedMeshPipelineError> {
+        layer_vertex_layout(descriptor, layout)?;
+        // The vertex stage makes UVs, tangents and a colour (the look, for the prepass and
+        // deferred fragment stages) that the mesh does not carry: the StandardMaterial's
+        // fragment code reads them under these definitions.
+        let defs = [
+            "VERTEX_UVS",
+            "VERTEX_UVS_A",
+            "VERTEX_TANGENTS",
+            "VERTEX_COLORS",
+        ];
+        for def in defs {
+            descriptor.vertex.shader_defs.push(def.into());
+            if let Some(fragment) = descriptor.fragment.as_mut() {
+                fragment.shader_defs.push(def.into());
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Material for MudMaterial {
@@ -68,14 +152,6 @@ impl Material for MudMaterial {
         layout: &MeshVertexBufferLayoutRef,
         _key: MaterialPipelineKey<Self>,
     ) -> Result<(), SpecializedMeshPipelineError> {
-        let vertex_layout = layout.0.get_layout(&[
-            Mesh::ATTRIBUTE_POSITION.at_shader_location(0),
-            ATTRIBUTE_MUD_A.at_shader_location(1),
-            ATTRIBUTE_MUD_B.at_shader_location(2),
-        ])?;
-        descriptor.vertex.buffers = vec![vertex_layout];
-        // Spring quads wind either way; the mud is only seen from above anyway.
-        descriptor.primitive.cull_mode = None;
-        Ok(())
+        layer_vertex_layout(descriptor, layout)
     }
 }

@@ -56,9 +56,10 @@ fn build(positions: Vec<[f32; 3]>, a: Vec<[u32; 4]>, b: Vec<[u32; 4]>) -> Mesh {
     .with_inserted_attribute(ATTRIBUTE_MUD_B, b)
 }
 
-/// The crack floor (static, at the initial positions), then every triangle of the mud (moves,
-/// vanishes when a spring of the triangle breaks). Corner `i`'s `b[i]` is the triangle across
-/// the edge opposite corner `i`.
+/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then the
+/// crack floor (static, at the initial positions). Corner `i`'s `b[i]` is the triangle across
+/// the edge opposite corner `i`. The mud comes first so that the depth test rejects the floor
+/// under it before it is shaded (a software rasteriser pays per shaded pixel).
 ///
 /// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
 /// exactly the union of its triangles), elsewhere a copy of every triangle: a software
@@ -87,6 +88,28 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
         Vec::with_capacity(n),
         Vec::with_capacity(n),
     );
+    for (t, (corners, springs)) in tris.iter().zip(tri_springs).enumerate() {
+        if crosses_wrap(lattice, corners) {
+            continue;
+        }
+        let mut across = [NONE; 3];
+        for (i, &corner) in corners.iter().enumerate() {
+            // The spring opposite corner i is the one not touching it.
+            if let Some(&s) = springs
+                .iter()
+                .find(|&&s| !ends[s as usize].contains(&corner))
+            {
+                let [x, y] = sides[s as usize];
+                across[i] = if x == t as u32 { y } else { x };
+            }
+        }
+        for (i, &corner) in corners.iter().enumerate() {
+            let q = p[corner as usize];
+            pos.push([q.x, q.y, 0.0]);
+            a.push([corner, t as u32, i as u32, KIND_MUD]);
+            b.push([across[0], across[1], across[2], 0]);
+        }
+    }
     match grid_bands(lattice) {
         Some(bands) => {
             for quad in bands {
@@ -110,28 +133,6 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
                     b.push([NONE; 4]);
                 }
             }
-        }
-    }
-    for (t, (corners, springs)) in tris.iter().zip(tri_springs).enumerate() {
-        if crosses_wrap(lattice, corners) {
-            continue;
-        }
-        let mut across = [NONE; 3];
-        for (i, &corner) in corners.iter().enumerate() {
-            // The spring opposite corner i is the one not touching it.
-            if let Some(&s) = springs
-                .iter()
-                .find(|&&s| !ends[s as usize].contains(&corner))
-            {
-                let [x, y] = sides[s as usize];
-                across[i] = if x == t as u32 { y } else { x };
-            }
-        }
-        for (i, &corner) in corners.iter().enumerate() {
-            let q = p[corner as usize];
-            pos.push([q.x, q.y, 0.0]);
-            a.push([corner, t as u32, i as u32, KIND_MUD]);
-            b.push([across[0], across[1], across[2], 0]);
         }
     }
     build(pos, a, b)
@@ -240,7 +241,7 @@ mod tests {
         assert_eq!(mesh.count_vertices(), floor + tris.len() * 3);
         let (a, b) = (attr(&mesh, ATTRIBUTE_MUD_A), attr(&mesh, ATTRIBUTE_MUD_B));
         let mut interior_edges = 0;
-        for v in (floor..a.len()).step_by(3) {
+        for v in (0..a.len() - floor).step_by(3) {
             let t = a[v][1] as usize;
             assert_eq!(a[v][3], KIND_MUD);
             for i in 0..3 {

@@ -30,8 +30,14 @@
 //! The layers inherit the surface's `Visibility`, get its `RenderLayers`, and carry an `Aabb`
 //! that holds everything they draw, so frustum culling skips a surface off screen.
 //!
-//! The material is a 3D [`Material`](bevy::pbr::Material), so the layers show in any `Camera3d` (perspective or
-//! orthographic, which also gives a flat top-down view); `Camera2d` is not supported.
+//! The mud layer is drawn through Bevy's PBR ([`MudPlatesMaterial`], an extension of
+//! `StandardMaterial`): it is lit by every light of the scene, casts and receives shadows, and is
+//! in the prepass (SSAO, TAA, depth of field) and deferred rendering like any `StandardMaterial`
+//! mesh. [`MudBaseMaterial`] gives it a `StandardMaterial` of the game's own (a colour texture,
+//! a normal map, roughness); without one it is made from [`MudStyle`]. The springs and points
+//! layers are unlit debugging views ([`MudMaterial`]). The materials are 3D materials, so the
+//! layers show in any `Camera3d` (perspective or orthographic, which also gives a flat top-down
+//! view); `Camera2d` is not supported.
 
 use std::sync::{Arc, Weak};
 
@@ -53,7 +59,7 @@ use bevy::ecs::system::SystemParam;
 use bevy::log::warn;
 use bevy::math::{Rect, Vec2, Vec4};
 use bevy::mesh::{Mesh, Mesh3d};
-use bevy::pbr::{MaterialPlugin, MeshMaterial3d};
+use bevy::pbr::{MaterialPlugin, MeshMaterial3d, StandardMaterial};
 use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
 use bevy::render::render_asset::RenderAssets;
@@ -67,8 +73,8 @@ pub use baked::{
     SpringBreakTimes, baked_decal, baked_material,
 };
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
-pub use material::MudMaterial;
 use material::MudUniform;
+pub use material::{MudMaterial, MudPlates, MudPlatesMaterial};
 #[allow(deprecated)]
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
 
@@ -87,12 +93,15 @@ pub struct MudRenderPlugin;
 
 impl Plugin for MudRenderPlugin {
     fn build(&self, app: &mut App) {
+        bevy::shader::load_shader_library!(app, "look.wgsl");
         embedded_asset!(app, "mud.wgsl");
+        embedded_asset!(app, "plates.wgsl");
         embedded_asset!(app, "growth.wgsl");
         app.register_type::<MudLayers>()
             .register_type::<MudStyle>()
             .add_plugins((
                 MaterialPlugin::<MudMaterial>::default(),
+                MaterialPlugin::<MudPlatesMaterial>::default(),
                 MaterialPlugin::<CrackGrowthMaterial>::default(),
             ));
         add_main_world_systems(app);
@@ -130,6 +139,9 @@ type BoundsToCheck = Or<(
     Added<MudRenderState>,
 )>;
 
+/// Surfaces whose look changed.
+type LookChanged = Or<(Changed<MudStyle>, Changed<MudBaseMaterial>)>;
+
 /// What [`update_bounds`] reads of a surface.
 type BoundsInputs = (
     &'static mut MudRenderState,
@@ -145,10 +157,8 @@ fn update_bounds(mut commands: Commands, mut surfaces: Query<BoundsInputs, Bound
     for (mut state, surface, points, style) in &mut surfaces {
         // A new style may change the margins and the height: start the box again.
         let restyled = style.as_ref().is_some_and(|s| s.is_changed());
-        let look = uniform(
-            &style.as_deref().copied().unwrap_or_default(),
-            state.spacing,
-        );
+        let style = style.as_deref().copied().unwrap_or_default();
+        let look = uniform(&style, state.spacing, style.mud_color);
         let needed = bounds::drawn_rect(surface.lattice().bounds(), &points.positions, &look);
         let current = if restyled { None } else { state.bounds };
         let Some(rect) = bounds::grown(current, needed) else {
@@ -262,7 +272,30 @@ impl Default for MudStyle {
     }
 }
 
-/// The render state of a surface: its material, storage buffers, layer entities and the meshes
+/// The `StandardMaterial` a surface's mud layer is drawn with: its base colour and colour
+/// texture, roughness, normal map, reflectance, ... as on any mesh (UVs are the points' initial
+/// local coordinates (x, −y) in the surface's units: scale them with `uv_transform`). Optional:
+/// without it the mud is a matte material of [`MudStyle::mud_color`] and
+/// [`MudStyle::roughness`]. The style's variation and rim darkening apply on top, and the crack
+/// floor keeps [`MudStyle::floor_color`]. Changes apply on the next frame.
+#[derive(Component, Debug, Clone, Default)]
+pub struct MudBaseMaterial(pub StandardMaterial);
+
+/// The mud layer's `StandardMaterial` for a surface: its own [`MudBaseMaterial`], else a matte
+/// one from its style.
+fn base_material(style: &MudStyle, base: Option<&MudBaseMaterial>) -> StandardMaterial {
+    match base {
+        Some(base) => base.0.clone(),
+        None => StandardMaterial {
+            base_color: style.mud_color,
+            perceptual_roughness: style.roughness,
+            reflectance: 0.3,
+            ..StandardMaterial::default()
+        },
+    }
+}
+
+/// The render state of a surface: its materials, storage buffers, layer entities and the meshes
 /// of the layers that are drawn. Added by [`MudRenderPlugin`] and rebuilt by it when the
 /// surface's lattice changes (a new [`MudSurface`] inserted on the entity); removing it also
 /// rebuilds the layers.
@@ -273,7 +306,10 @@ impl Default for MudStyle {
 /// once.
 #[derive(Component, Debug, Clone)]
 pub struct MudRenderState {
+    /// The springs' and points' material.
     material: Handle<MudMaterial>,
+    /// The mud's material.
+    plates: Handle<MudPlatesMaterial>,
     /// Bound in the place of every buffer not in use (16 bytes).
     empty: Handle<ShaderBuffer>,
     /// The point positions (while any layer is drawn), else `empty`.
@@ -320,9 +356,14 @@ const LAYER_NAMES: [&str; 3] = ["mud", "springs", "points"];
 const EMPTY_BUFFER_BYTES: u64 = 16;
 
 impl MudRenderState {
-    /// The surface's material (shared by its three layers).
+    /// The material of the surface's springs and points layers.
     pub fn material(&self) -> &Handle<MudMaterial> {
         &self.material
+    }
+
+    /// The material of the surface's mud layer.
+    pub fn plates_material(&self) -> &Handle<MudPlatesMaterial> {
+        &self.plates
     }
 
     /// The child entities drawing the mud, springs and points layers.
@@ -473,10 +514,12 @@ impl BufferLimits {
     }
 }
 
-fn uniform(style: &MudStyle, spacing: f32) -> MudUniform {
+/// The look uniform of a surface with `style`, lattice spacing `spacing` and mud base colour
+/// `mud_color` (the deferred path tints the floor relative to it).
+fn uniform(style: &MudStyle, spacing: f32, mud_color: Color) -> MudUniform {
     let a = spacing;
     MudUniform {
-        mud_color: Vec4::from_array(LinearRgba::from(style.mud_color).to_f32_array()),
+        mud_color: Vec4::from_array(LinearRgba::from(mud_color).to_f32_array()),
         floor_color: Vec4::from_array(LinearRgba::from(style.floor_color).to_f32_array()),
         sizes: Vec4::new(
             style.thickness * a,
@@ -539,8 +582,16 @@ type NewSurface<'a> = (
     &'a MudSurface,
     Option<&'a MudLayers>,
     Option<&'a MudStyle>,
+    Option<&'a MudBaseMaterial>,
     Has<Visibility>,
 );
+
+/// The materials of the layers.
+#[derive(SystemParam)]
+struct LayerMaterials<'w> {
+    debug: ResMut<'w, Assets<MudMaterial>>,
+    plates: ResMut<'w, Assets<MudPlatesMaterial>>,
+}
 
 /// Gives each new surface its material and its three layer entities, with no mesh and no
 /// buffer yet: [`sync_layers`] builds those of the layers that are on.
@@ -548,38 +599,51 @@ fn attach_render_state(
     mut commands: Commands,
     new: Query<NewSurface, Without<MudRenderState>>,
     mut buffers: ResMut<Assets<ShaderBuffer>>,
-    mut materials: ResMut<Assets<MudMaterial>>,
+    mut materials: LayerMaterials,
 ) {
-    for (entity, surface, layers, style, has_visibility) in &new {
+    for (entity, surface, layers, style, base, has_visibility) in &new {
         let lattice = surface.lattice();
         let layers = layers.copied().unwrap_or_default();
         let style = style.copied().unwrap_or_default();
         let spacing = mesh::spacing(lattice);
         let empty = buffers.add(gpu_buffer(Vec::new()));
-        let material = materials.add(MudMaterial {
-            look: uniform(&style, spacing),
+        let base = base_material(&style, base);
+        let look = uniform(&style, spacing, base.base_color);
+        let material = materials.debug.add(MudMaterial {
+            look,
             positions: empty.clone(),
             springs: empty.clone(),
-            triangles: empty.clone(),
         });
-        let ids = [(); 3].map(|()| {
-            commands
-                .spawn((
-                    MeshMaterial3d(material.clone()),
-                    Transform::IDENTITY,
-                    Visibility::Hidden,
-                    // Vertex positions come from the storage buffer, not from the mesh: the box
-                    // is ours (`update_bounds`).
-                    NoAutoAabb,
-                    ChildOf(entity),
-                ))
-                .id()
+        let plates = materials.plates.add(MudPlatesMaterial {
+            base,
+            extension: MudPlates {
+                look,
+                positions: empty.clone(),
+                triangles: empty.clone(),
+            },
+        });
+        let ids = [0, 1, 2].map(|i| {
+            let mut layer = commands.spawn((
+                Transform::IDENTITY,
+                Visibility::Hidden,
+                // Vertex positions come from the storage buffer, not from the mesh: the box is
+                // ours (`update_bounds`).
+                NoAutoAabb,
+                ChildOf(entity),
+            ));
+            if i == 0 {
+                layer.insert(MeshMaterial3d(plates.clone()));
+            } else {
+                layer.insert(MeshMaterial3d(material.clone()));
+            }
+            layer.id()
         });
         // The surface may be despawned by a command queued before this one: never panic.
         let mut e = commands.entity(entity);
         e.try_insert((
             MudRenderState {
                 material,
+                plates,
                 positions: empty.clone(),
                 springs: empty.clone(),
                 triangles: empty.clone(),
@@ -624,7 +688,7 @@ type LayersToSync = Or<(Changed<MudLayers>, Added<MudRenderState>)>;
 struct LayerAssets<'w> {
     meshes: ResMut<'w, Assets<Mesh>>,
     buffers: ResMut<'w, Assets<ShaderBuffer>>,
-    materials: ResMut<'w, Assets<MudMaterial>>,
+    materials: LayerMaterials<'w>,
 }
 
 /// Applies [`MudLayers`] to new surfaces and after a change: builds the mesh and buffers of
@@ -712,22 +776,37 @@ fn sync_layers(
         sync(&mut state.triangles, drawn[0], &|| {
             filled_buffer(1u32, lattice.triangles().len())
         });
-        if changed && let Some(mut m) = materials.get_mut(&state.material) {
-            m.positions = state.positions.clone();
-            m.springs = state.springs.clone();
-            m.triangles = state.triangles.clone();
+        if changed {
+            if let Some(mut m) = materials.debug.get_mut(&state.material) {
+                m.positions = state.positions.clone();
+                m.springs = state.springs.clone();
+            }
+            if let Some(mut m) = materials.plates.get_mut(&state.plates) {
+                m.extension.positions = state.positions.clone();
+                m.extension.triangles = state.triangles.clone();
+            }
         }
     }
 }
 
-/// Writes a changed [`MudStyle`] into the surface's material.
-fn sync_style(
-    surfaces: Query<(&MudStyle, &MudRenderState), Changed<MudStyle>>,
-    mut materials: ResMut<Assets<MudMaterial>>,
-) {
-    for (style, state) in &surfaces {
-        if let Some(mut m) = materials.get_mut(&state.material) {
-            m.look = uniform(style, state.spacing);
+type LookQuery<'a> = (
+    Option<&'a MudStyle>,
+    Option<&'a MudBaseMaterial>,
+    &'a MudRenderState,
+);
+
+/// Writes a changed [`MudStyle`] or [`MudBaseMaterial`] into the surface's materials.
+fn sync_style(surfaces: Query<LookQuery, LookChanged>, mut materials: LayerMaterials) {
+    for (style, base, state) in &surfaces {
+        let style = style.copied().unwrap_or_default();
+        let base = base_material(&style, base);
+        let look = uniform(&style, state.spacing, base.base_color);
+        if let Some(mut m) = materials.debug.get_mut(&state.material) {
+            m.look = look;
+        }
+        if let Some(mut m) = materials.plates.get_mut(&state.plates) {
+            m.base = base;
+            m.extension.look = look;
         }
     }
 }
@@ -846,7 +925,8 @@ mod tests {
         app.add_plugins((MinimalPlugins, AssetPlugin::default()))
             .init_asset::<Mesh>()
             .init_asset::<ShaderBuffer>()
-            .init_asset::<MudMaterial>();
+            .init_asset::<MudMaterial>()
+            .init_asset::<MudPlatesMaterial>();
         add_main_world_systems(&mut app);
         app
     }
@@ -1018,7 +1098,23 @@ mod tests {
         let material = app.world().resource::<Assets<MudMaterial>>();
         let m = material.get(s.material()).unwrap();
         assert_eq!(m.springs, s.empty);
-        assert_ne!(m.triangles, s.empty);
+        assert_eq!(m.positions, s.positions);
+        let plates = app.world().resource::<Assets<MudPlatesMaterial>>();
+        let p = plates.get(s.plates_material()).unwrap();
+        assert_ne!(p.extension.triangles, s.empty);
+        assert_eq!(p.extension.triangles, s.triangles);
+        assert_eq!(p.extension.positions, s.positions);
+        // The mud layer draws with the PBR material, the others with the debugging one.
+        assert!(
+            app.world()
+                .get::<MeshMaterial3d<MudPlatesMaterial>>(mud)
+                .is_some()
+        );
+        assert!(
+            app.world()
+                .get::<MeshMaterial3d<MudMaterial>>(springs)
+                .is_some()
+        );
     }
 
     #[test]
@@ -1063,8 +1159,10 @@ mod tests {
         );
         let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
         app.world_mut().entity_mut(e).insert(surface);
-        app.update();
-        app.update();
+        // The old materials go a frame after their entities, their buffers a frame after them.
+        for _ in 0..3 {
+            app.update();
+        }
         let new = state(&app, e);
         let surface = app.world().get::<MudSurface>(e).unwrap();
         assert!(new.is_built_for(surface.lattice()));

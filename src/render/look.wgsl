@@ -1,0 +1,81 @@
+// bevy_mudcrack: what the layers' shaders share: the look uniform, the vertex attributes of the
+// layer meshes, and the noise that varies the mud's brightness.
+#define_import_path bevy_mudcrack::look
+
+struct MudUniform {
+    mud_color: vec4<f32>,
+    floor_color: vec4<f32>,
+    // x: mud thickness, y: spring line half width, z: point half size, w: colour variation
+    sizes: vec4<f32>,
+    // x: lattice spacing, y: crack-rim darkening, z: roughness, w: unused
+    extra: vec4<f32>,
+}
+
+// Vertex attribute `a` = (point, element, corner, kind) and `b` = kind-specific indices:
+//   kind 0, mud triangle:  element = triangle, b.xyz = triangles across the edge opposite each corner
+//   kind 1, spring quad:   element = spring, a.x / b.x = its two end points
+//   kind 2, point quad:    element = point
+//   kind 3, crack floor:   static, at the initial positions, always drawn, below the mud
+struct Vertex {
+    @builtin(instance_index) instance_index: u32,
+    @location(0) position: vec3<f32>,
+    @location(1) a: vec4<u32>,
+    @location(2) b: vec4<u32>,
+}
+
+const KIND_MUD: u32 = 0u;
+const KIND_FLOOR: u32 = 3u;
+const NONE: u32 = 0xffffffffu;
+
+// A position outside the clip volume: primitives made only of such vertices are culled.
+fn culled() -> vec4<f32> {
+    return vec4<f32>(0.0, 0.0, -2.0, 1.0);
+}
+
+fn hash21(p: vec2<f32>) -> f32 {
+    var q = fract(p * vec2<f32>(123.34, 456.21));
+    q += dot(q, q + 45.32);
+    return fract(q.x * q.y);
+}
+
+fn hash11(n: u32) -> f32 {
+    var x = n * 747796405u + 2891336453u;
+    x = ((x >> ((x >> 28u) + 4u)) ^ x) * 277803737u;
+    x = (x >> 22u) ^ x;
+    return f32(x) / 4294967295.0;
+}
+
+fn value_noise(p: vec2<f32>) -> f32 {
+    let i = floor(p);
+    let f = fract(p);
+    let u = f * f * (3.0 - 2.0 * f);
+    let a = hash21(i);
+    let b = hash21(i + vec2<f32>(1.0, 0.0));
+    let c = hash21(i + vec2<f32>(0.0, 1.0));
+    let d = hash21(i + vec2<f32>(1.0, 1.0));
+    return mix(mix(a, b, u.x), mix(c, d, u.x), u.y);
+}
+
+fn fbm(p: vec2<f32>) -> f32 {
+    return 0.55 * value_noise(p) + 0.3 * value_noise(p * 2.7 + 17.0) + 0.15 * value_noise(p * 7.3 - 5.0);
+}
+
+// Brightness of a mud or floor vertex at initial position `p`: large blotches of damper and
+// drier mud, a finer grain, and (mud only) a little per triangle, the same at its three corners.
+fn brightness(look: MudUniform, kind: u32, p: vec2<f32>, triangle: u32) -> f32 {
+    let spacing = look.extra.x;
+    let big = fbm(p / (spacing * 14.0));
+    let fine = value_noise(p / (spacing * 2.5));
+    if kind == KIND_FLOOR {
+        return 0.75 + 0.5 * big * look.sizes.w + 0.2 * (fine - 0.5);
+    }
+    let tri = hash11(triangle);
+    return 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
+}
+
+// Barycentric coordinate of corner `corner` (the mud and floor triangles).
+fn corner_bary(corner: u32) -> vec3<f32> {
+    if corner == 0u { return vec3<f32>(1.0, 0.0, 0.0); }
+    if corner == 1u { return vec3<f32>(0.0, 1.0, 0.0); }
+    return vec3<f32>(0.0, 0.0, 1.0);
+}
