@@ -18,7 +18,9 @@ use std::time::Instant;
 
 use bevy_mudcrack::Surface;
 use bevy_mudcrack::bake::write::write_maps;
-use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, MAX_BAKE_SIZE, bake};
+use bevy_mudcrack::bake::{
+    BakeInput, BakeSettings, BreakTimes, MAX_BAKE_SIZE, SimulationEnd, bake, simulate_to_end,
+};
 use bevy_mudcrack::model::Substeps;
 use bevy_mudcrack::model::lattice::ROW_HEIGHT_FACTOR;
 use bevy_mudcrack::model::periodic::MIN_PERIODIC_SIDE;
@@ -176,24 +178,13 @@ fn main() -> ExitCode {
 
     let start = Instant::now();
     let mut times = BreakTimes::new(surface.springs.len());
-    let mut settled = false;
-    while surface.steps < cli.max_steps {
-        surface.step();
-        times.record(&surface);
-        if surface.divergence().is_some() {
-            break;
+    let end = simulate_to_end(&mut surface, &mut times, &sleep, cli.max_steps, |s| {
+        if s.steps > bar.length().unwrap_or(0) {
+            bar.set_length(s.steps + sleep.check_every);
         }
-        if surface.steps % sleep.check_every == 0 {
-            if surface.steps > bar.length().unwrap_or(0) {
-                bar.set_length(surface.steps + sleep.check_every);
-            }
-            bar.set_position(surface.steps);
-            if sleep.is_settled(&surface.points, &surface.springs) {
-                settled = true;
-                break;
-            }
-        }
-    }
+        bar.set_position(s.steps);
+    });
+    let settled = end == SimulationEnd::Settled;
     let simulate_seconds = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
 

@@ -10,7 +10,9 @@ use bevy::mesh::Mesh;
 use bevy::pbr::decal::{ForwardDecal, ForwardDecalMaterial};
 use bevy::prelude::*;
 use bevy_mudcrack::Surface;
-use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, bake};
+use bevy_mudcrack::bake::{
+    BakeInput, BakeSettings, BreakTimes, SimulationEnd, bake, simulate_to_end,
+};
 use bevy_mudcrack::plugin::SleepSettings;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::{
@@ -146,17 +148,9 @@ pub fn bake_patch(
     let mut surface = Surface::new(lattice, params)?;
     let mut times = BreakTimes::new(surface.springs.len());
     let sleep = SleepSettings::default();
-    while surface.steps < MAX_STEPS {
-        surface.step();
-        times.record(&surface);
-        if surface.divergence().is_some() {
-            return Err("the baked patch's simulation diverged".into());
-        }
-        if surface.steps.is_multiple_of(sleep.check_every)
-            && sleep.is_settled(&surface.points, &surface.springs)
-        {
-            break;
-        }
+    let end = simulate_to_end(&mut surface, &mut times, &sleep, MAX_STEPS, |_| {});
+    if end == SimulationEnd::Diverged {
+        return Err("the baked patch's simulation diverged".into());
     }
     let simulated = start.elapsed();
     let input = BakeInput::from_surface(&surface).with_break_times(times.as_slice());

@@ -42,6 +42,7 @@ mod maps;
 mod raster;
 mod seam;
 mod settings;
+mod simulate;
 #[cfg(feature = "bake")]
 pub mod write;
 
@@ -52,6 +53,7 @@ pub use growth::CrackOpening;
 pub use input::{BakeInput, BreakTimes};
 pub use seam::SeamMetric;
 pub use settings::{BakeSettings, MAX_BAKE_SIZE};
+pub use simulate::{SimulationEnd, simulate_to_end};
 
 use error::filled;
 

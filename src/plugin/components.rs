@@ -458,6 +458,10 @@ pub struct SurfaceControl {
     /// Whether this tick's step used up a single-step request (to hand it back if the step
     /// waits for the next tick).
     took_single_step: bool,
+    /// Set by the render plugin on a surface that simulates only while seen, while no camera
+    /// or light sees it: it does not step (its clock stops, as if paused).
+    #[reflect(ignore)]
+    pub(crate) out_of_sight: bool,
 }
 
 impl SurfaceControl {
@@ -479,6 +483,12 @@ impl SurfaceControl {
     /// `true` while the surface is paused.
     pub fn is_paused(&self) -> bool {
         self.paused
+    }
+
+    /// `true` while the surface is held because nothing sees it (a surface marked to simulate
+    /// only while seen, with the render plugin's `SimulateWhileSeen`).
+    pub fn is_out_of_sight(&self) -> bool {
+        self.out_of_sight
     }
 
     /// Runs exactly one step on the next tick, even while paused (calls add up).
@@ -540,7 +550,9 @@ impl SurfaceControl {
     /// Decides whether the surface steps this tick, consuming a single-step request if paused.
     pub(crate) fn begin_tick(&mut self) -> bool {
         self.took_single_step = false;
-        self.stepping = if !self.paused {
+        self.stepping = if self.out_of_sight {
+            false
+        } else if !self.paused {
             true
         } else if self.pending_steps > 0 {
             self.pending_steps -= 1;
@@ -573,4 +585,24 @@ pub struct SurfaceBreaks {
     pub springs: Vec<u32>,
     /// Midpoint of each spring when it broke.
     pub midpoints: Vec<Vec2>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SurfaceControl;
+
+    #[test]
+    fn a_surface_out_of_sight_does_not_step_and_keeps_its_single_steps() {
+        let mut control = SurfaceControl::default();
+        assert!(control.begin_tick());
+        control.out_of_sight = true;
+        control.step_once();
+        assert!(!control.begin_tick());
+        assert!(!control.stepped_this_tick());
+        control.out_of_sight = false;
+        control.pause();
+        // The single step asked for while out of sight is taken once it is seen.
+        assert!(control.begin_tick());
+        assert!(!control.begin_tick());
+    }
 }

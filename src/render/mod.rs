@@ -46,11 +46,14 @@ mod bounds;
 mod growth;
 mod material;
 mod mesh;
+mod sight;
 mod stats;
 
 use bevy::app::{App, Plugin, PostUpdate};
 use bevy::asset::{Assets, Handle, RenderAssetUsages, embedded_asset};
-use bevy::camera::visibility::{NoAutoAabb, RenderLayers, Visibility};
+use bevy::camera::visibility::{
+    NoAutoAabb, RenderLayers, ViewVisibility, Visibility, VisibilitySystems,
+};
 use bevy::color::{Color, ColorToComponents, LinearRgba};
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::prelude::*;
@@ -75,6 +78,7 @@ pub use baked::{
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 use material::MudUniform;
 pub use material::{MudMaterial, MudPlates, MudPlatesMaterial};
+pub use sight::SimulateWhileSeen;
 #[allow(deprecated)]
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
 
@@ -99,6 +103,7 @@ impl Plugin for MudRenderPlugin {
         embedded_asset!(app, "growth.wgsl");
         app.register_type::<MudLayers>()
             .register_type::<MudStyle>()
+            .register_type::<SimulateWhileSeen>()
             .add_plugins((
                 MaterialPlugin::<MudMaterial>::default(),
                 MaterialPlugin::<MudPlatesMaterial>::default(),
@@ -115,21 +120,29 @@ impl Plugin for MudRenderPlugin {
 fn add_main_world_systems(app: &mut App) {
     // The bake's break-time record reads these; the simulation plugin adds them too.
     app.add_message::<crate::plugin::SpringBroken>();
-    app.add_observer(despawn_layers).add_systems(
-        PostUpdate,
-        (
-            rebuild_changed_surfaces,
-            attach_render_state,
-            sync_layers,
-            sync_style,
-            sync_render_layers,
-            update_bounds,
-            baked::record_break_times,
-            baked::bake_sleeping_surfaces,
-        )
-            .chain()
-            .in_set(MudRenderSystems),
-    );
+    app.add_observer(despawn_layers)
+        .add_observer(sight::release_on_remove)
+        .add_systems(
+            PostUpdate,
+            (
+                (
+                    rebuild_changed_surfaces,
+                    attach_render_state,
+                    sync_layers,
+                    sync_style,
+                    sync_render_layers,
+                    update_bounds,
+                    baked::record_break_times,
+                    baked::bake_sleeping_surfaces,
+                )
+                    .chain()
+                    .before(VisibilitySystems::CheckVisibility),
+                // Lights mark what they see too: the final word comes after this set.
+                sight::hold_unseen_surfaces
+                    .after(VisibilitySystems::MarkNewlyHiddenEntitiesInvisible),
+            )
+                .in_set(MudRenderSystems),
+        );
 }
 
 /// Surfaces whose points moved, whose style changed or whose layer entities were just made.
@@ -849,19 +862,24 @@ fn strain_ratio(springs: &SurfaceSprings, positions: &[Vec2], i: usize) -> f32 {
 
 /// Render world, during extraction: writes each drawn surface's positions, spring strain
 /// ratios and triangle flags into its GPU buffers, when they changed since the last frame (a
-/// sleeping or paused surface costs nothing) or were never written. Only the buffers of drawn
+/// sleeping or paused surface costs nothing) or were never written, and some camera or light
+/// sees one of its layers (a surface off screen costs no upload). Only the buffers of drawn
 /// layers are written; a surface whose arrays do not have the lengths its render state was
 /// built for (a new lattice not rebuilt yet) is skipped that frame. The scratch arrays are
 /// reused across frames.
 fn upload_surfaces(
     surfaces: Extract<Query<UploadQuery>>,
+    views: Extract<Query<&ViewVisibility>>,
     gpu: Res<RenderAssets<GpuShaderBuffer>>,
     queue: Res<RenderQueue>,
-    mut ratios: Local<Vec<f32>>,
-    mut alive: Local<Vec<u32>>,
-    mut uploaded: Local<EntityHashSet>,
-    mut still_uploaded: Local<EntityHashSet>,
+    mut scratch: Local<UploadScratch>,
 ) {
+    let UploadScratch {
+        ratios,
+        alive,
+        uploaded,
+        still_uploaded,
+    } = &mut *scratch;
     still_uploaded.clear();
     for (entity, surface, state, points, springs) in &surfaces {
         let drawn = state.drawn_flags();
@@ -869,6 +887,10 @@ fn upload_surfaces(
         // simulation stops such a surface) or a lattice not rebuilt yet: draw nothing new
         // rather than read out of bounds.
         if !drawn.contains(&true) || !fits_render_state(surface, &state, &points, &springs) {
+            continue;
+        }
+        // Nothing draws a surface no camera or light sees: it is written when it is seen again.
+        if !sight::any_layer_seen(&state, &views) {
             continue;
         }
         let changed = points.is_changed() || springs.is_changed() || state.is_changed();
@@ -891,7 +913,7 @@ fn upload_surfaces(
         if drawn[1] {
             ratios.clear();
             ratios.extend((0..springs.len()).map(|i| strain_ratio(&springs, &points.positions, i)));
-            written &= write(&state.springs, bytemuck::cast_slice(&ratios));
+            written &= write(&state.springs, bytemuck::cast_slice(ratios));
         }
         if drawn[0] {
             alive.clear();
@@ -902,13 +924,23 @@ fn upload_surfaces(
                     .iter()
                     .map(|s| s.iter().all(|&s| springs.alive[s as usize]) as u32),
             );
-            written &= write(&state.triangles, bytemuck::cast_slice(&alive));
+            written &= write(&state.triangles, bytemuck::cast_slice(alive));
         }
         if written {
             still_uploaded.insert(entity);
         }
     }
-    std::mem::swap(&mut *uploaded, &mut *still_uploaded);
+    std::mem::swap(uploaded, still_uploaded);
+}
+
+/// What [`upload_surfaces`] keeps from frame to frame: its scratch arrays and the surfaces whose
+/// buffers are up to date.
+#[derive(Default)]
+struct UploadScratch {
+    ratios: Vec<f32>,
+    alive: Vec<u32>,
+    uploaded: EntityHashSet,
+    still_uploaded: EntityHashSet,
 }
 
 #[cfg(test)]
@@ -918,6 +950,7 @@ mod tests {
 
     use super::*;
     use crate::model::{Lattice, SimParams};
+    use crate::plugin::SurfaceControl;
 
     /// The main-world part of the render plugin, without a renderer.
     fn render_app() -> App {
@@ -1051,6 +1084,40 @@ mod tests {
         springs: false,
         points: false,
     };
+
+    #[test]
+    fn a_surface_simulated_only_while_seen_is_held_until_a_layer_is_seen() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(6, 5), MudLayers::default());
+        let held = |app: &App| {
+            app.world()
+                .get::<SurfaceControl>(e)
+                .unwrap()
+                .is_out_of_sight()
+        };
+        // Without the component nothing is held, seen or not.
+        assert!(!held(&app));
+        app.world_mut().entity_mut(e).insert(SimulateWhileSeen);
+        app.update();
+        // No camera (nothing marks the layers visible): held.
+        assert!(held(&app));
+        let [mud, ..] = state(&app, e).layer_entities();
+        app.world_mut()
+            .entity_mut(mud)
+            .insert(ViewVisibility::VISIBLE);
+        app.update();
+        assert!(!held(&app));
+        app.world_mut()
+            .entity_mut(mud)
+            .insert(ViewVisibility::HIDDEN);
+        app.update();
+        assert!(held(&app));
+        // Holding is not a change to the control (which would wake a sleeping surface).
+        let control = app.world().entity(e).get_ref::<SurfaceControl>().unwrap();
+        assert!(!control.is_changed());
+        app.world_mut().entity_mut(e).remove::<SimulateWhileSeen>();
+        assert!(!held(&app));
+    }
 
     #[test]
     fn layers_that_are_off_allocate_no_mesh_and_no_buffer() {
