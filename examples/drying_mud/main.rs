@@ -15,12 +15,16 @@
 //! just before exiting (and the patches' screen-space corners to `PATH.json`, for the picture
 //! test in CI). With `--frames`, the game clock advances exactly `1/--sim-fps` seconds per frame
 //! (default 1/30 s), so the picture does not depend on the machine's speed. At exit the example
-//! prints its mean frame time.
+//! prints its mean frame time. `--passes prepass` adds depth, normal and motion-vector
+//! prepasses to the camera, `--passes deferred` renders through Bevy's deferred renderer.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use bevy::app::AppExit;
+use bevy::core_pipeline::prepass::{
+    DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass,
+};
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::light::CascadeShadowConfigBuilder;
 use bevy::prelude::*;
@@ -62,6 +66,22 @@ struct Args {
     /// The baked maps' width and height with --quad.
     #[arg(long, default_value_t = 2048)]
     quad_pixels: u32,
+    /// How the camera renders: `forward` (Bevy's default), `prepass` (forward with depth,
+    /// normal and motion-vector prepasses, as SSAO or TAA need) or `deferred` (every
+    /// StandardMaterial, the mud's included, through Bevy's deferred renderer; no MSAA).
+    #[arg(long, value_enum, default_value_t = Passes::Forward)]
+    passes: Passes,
+}
+
+/// The camera's render passes (`--passes`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Passes {
+    /// Forward rendering, no prepass.
+    Forward,
+    /// Forward rendering after depth, normal and motion-vector prepasses.
+    Prepass,
+    /// Deferred rendering.
+    Deferred,
 }
 
 /// One patch of the scene: a grid, its spacing, its seed and where its centre lies.
@@ -134,6 +154,9 @@ fn main() -> AppExit {
     .add_systems(Last, FrameTimes::measure);
     #[cfg(feature = "egui")]
     app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin);
+    if args.passes == Passes::Deferred {
+        app.insert_resource(bevy::pbr::DefaultOpaqueRendererMethod::deferred());
+    }
     if args.frames.is_some() {
         app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / args.sim_fps.max(1.0),
@@ -210,14 +233,24 @@ fn setup(
         distance: 10.0,
     };
     let msaa = match args.msaa {
+        _ if args.passes == Passes::Deferred => Msaa::Off,
         1 => Msaa::Off,
         2 => Msaa::Sample2,
         _ => Msaa::Sample4,
     };
     let mut camera = commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+    match args.passes {
+        Passes::Forward => {}
+        Passes::Prepass => {
+            camera.insert((DepthPrepass, NormalPrepass, MotionVectorPrepass));
+        }
+        Passes::Deferred => {
+            camera.insert((DepthPrepass, DeferredPrepass));
+        }
+    }
     if args.quad == Some(baked_patch::QuadKind::Decal) {
         // Forward decals read the scene's depth from the prepass.
-        camera.insert(bevy::core_pipeline::prepass::DepthPrepass);
+        camera.insert(DepthPrepass);
     }
 
     if args.quad.is_some() {
