@@ -808,9 +808,20 @@ type LookQuery<'a> = (
     &'a MudRenderState,
 );
 
-/// Writes a changed [`MudStyle`] or [`MudBaseMaterial`] into the surface's materials.
-fn sync_style(surfaces: Query<LookQuery, LookChanged>, mut materials: LayerMaterials) {
-    for (style, base, state) in &surfaces {
+/// Writes a changed, added or removed [`MudStyle`] or [`MudBaseMaterial`] into the surface's
+/// materials (a removed one falls back to the default style or the style's matte material).
+fn sync_style(
+    changed: Query<Entity, LookChanged>,
+    mut removed_base: RemovedComponents<MudBaseMaterial>,
+    mut removed_style: RemovedComponents<MudStyle>,
+    surfaces: Query<LookQuery>,
+    mut materials: LayerMaterials,
+) {
+    let removed = removed_base.read().chain(removed_style.read());
+    for entity in changed.iter().chain(removed) {
+        let Ok((style, base, state)) = surfaces.get(entity) else {
+            continue;
+        };
         let style = style.copied().unwrap_or_default();
         let base = base_material(&style, base);
         let look = uniform(&style, state.spacing, base.base_color);
@@ -1117,6 +1128,27 @@ mod tests {
         assert!(!control.is_changed());
         app.world_mut().entity_mut(e).remove::<SimulateWhileSeen>();
         assert!(!held(&app));
+    }
+
+    #[test]
+    fn a_base_material_reaches_the_mud_and_its_removal_restores_the_style() {
+        let mut app = render_app();
+        let e = spawn(&mut app, grid(6, 5), MudLayers::default());
+        let base_color = |app: &App| {
+            let plates = app.world().resource::<Assets<MudPlatesMaterial>>();
+            let handle = state(app, e).plates_material().clone();
+            plates.get(&handle).unwrap().base.base_color
+        };
+        assert_eq!(base_color(&app), MudStyle::default().mud_color);
+        let red = Color::srgb(0.8, 0.1, 0.1);
+        app.world_mut()
+            .entity_mut(e)
+            .insert(MudBaseMaterial(StandardMaterial::from_color(red)));
+        app.update();
+        assert_eq!(base_color(&app), red);
+        app.world_mut().entity_mut(e).remove::<MudBaseMaterial>();
+        app.update();
+        assert_eq!(base_color(&app), MudStyle::default().mud_color);
     }
 
     #[test]
