@@ -19,7 +19,7 @@ use bevy_mudcrack::render::{
     BakedColours, BakedCrackMaps, BakedImages, CrackGrowthMaterial, baked_decal, growth_material,
 };
 
-use super::{Args, PATCHES, PatchCorners};
+use super::{Args, PATCHES, PatchCorners, Surfaces};
 
 /// Startup: bakes the small patch's lattice and seed and spawns the baked patch beside it, or
 /// with `--quad` the single quad of the frame-time comparison.
@@ -32,6 +32,9 @@ pub fn spawn(
     mut images: ResMut<Assets<Image>>,
     args: Res<Args>,
 ) -> Result {
+    if args.quad.is_none() && args.surfaces != Surfaces::Patches {
+        return Ok(());
+    }
     let p = &PATCHES[2];
     let lattice = Lattice::grid(p.size.0, p.size.1)
         .spacing(p.spacing)

@@ -31,7 +31,7 @@ use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
 use bevy::time::TimeUpdateStrategy;
 use bevy_mudcrack::prelude::*;
-use bevy_mudcrack::render::{MudLayers, MudRenderPlugin};
+use bevy_mudcrack::render::{MudLayers, MudRenderPlugin, MudRenderState};
 use clap::Parser;
 
 mod baked_patch;
@@ -71,6 +71,25 @@ struct Args {
     /// StandardMaterial, the mud's included, through Bevy's deferred renderer; no MSAA).
     #[arg(long, value_enum, default_value_t = Passes::Forward)]
     passes: Passes,
+    /// The scene's surfaces: `patches` (three live patches and a baked one), `none` (the scene
+    /// alone, to measure what surfaces cost) or `one` (a single --one-size² surface, mud layer,
+    /// where the large patch lies).
+    #[arg(long, value_enum, default_value_t = Surfaces::Patches)]
+    surfaces: Surfaces,
+    /// Points per side of the surface with --surfaces one.
+    #[arg(long, default_value_t = 1000)]
+    one_size: usize,
+}
+
+/// The scene's surfaces (`--surfaces`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Surfaces {
+    /// Three live patches and a baked one.
+    Patches,
+    /// No surface.
+    None,
+    /// One large surface.
+    One,
 }
 
 /// The camera's render passes (`--passes`).
@@ -257,8 +276,22 @@ fn setup(
         // Only the baked quad (see baked_patch::spawn).
         return Ok(());
     }
+    let one = Patch {
+        name: "One large surface",
+        size: (args.one_size, args.one_size),
+        // About 4 m across, wherever its size.
+        spacing: 4.0 / args.one_size.max(2) as f32,
+        seed: 7,
+        centre: PATCHES[0].centre,
+        turn: 0.0,
+    };
+    let patches = match args.surfaces {
+        Surfaces::Patches => &PATCHES[..],
+        Surfaces::None => &[],
+        Surfaces::One => std::slice::from_ref(&one),
+    };
 
-    for p in &PATCHES {
+    for p in patches {
         let lattice = Lattice::grid(p.size.0, p.size.1)
             .spacing(p.spacing)
             .fixed(FixedPoints::Rim)
@@ -505,7 +538,7 @@ fn frame_limit(
     surfaces: Query<(
         &SurfaceClock,
         &SurfaceSprings,
-        &GlobalTransform,
+        Option<&MudRenderState>,
         &PatchCorners,
     )>,
     corners: Query<(&GlobalTransform, &PatchCorners)>,
@@ -532,7 +565,7 @@ fn frame_limit(
             stats.mean_ms(stats.total_sim_s),
             stats.frames
         );
-        for (i, (clock, springs, _, _)) in surfaces.iter().enumerate() {
+        for (i, (clock, springs, render, _)) in surfaces.iter().enumerate() {
             println!(
                 "  surface {}: simulated {:.2} s in {} steps, {} live and {} broken springs",
                 i + 1,
@@ -541,6 +574,16 @@ fn frame_limit(
                 springs.live(),
                 springs.broken
             );
+            if let Some(render) = render {
+                let per_spring = |bytes: u64| bytes as f64 / springs.len().max(1) as f64;
+                println!(
+                    "    GPU memory {} bytes ({:.1} per spring), {} bytes uploaded in a frame it changed ({:.1} per spring)",
+                    render.gpu_bytes(),
+                    per_spring(render.gpu_bytes()),
+                    render.upload_bytes(),
+                    per_spring(render.upload_bytes())
+                );
+            }
         }
     };
     if state.frame < frames {

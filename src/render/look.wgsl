@@ -11,21 +11,24 @@ struct MudUniform {
     extra: vec4<f32>,
 }
 
-// Vertex attribute `a` = (point, element, corner, kind) and `b` = kind-specific indices:
-//   kind 0, mud triangle:  element = triangle, b.xyz = triangles across the edge opposite each corner
-//   kind 1, spring quad:   element = spring, a.x / b.x = its two end points
-//   kind 2, point quad:    element = point
-//   kind 3, crack floor:   static, at the initial positions, always drawn, below the mud
+// Each vertex of a layer's mesh is one packed u32 (see src/render/mesh.rs, `MudVertex`):
+//   mud:     triangle << 2 | corner (0 to 2), or point << 2 | 3 for the crack floor
+//   springs: spring << 3 | corner (0 to 5)
+//   points:  point << 4 | fixed << 3 | corner (0 to 5)
+// Everything else comes from the storage buffers.
 struct Vertex {
     @builtin(instance_index) instance_index: u32,
-    @location(0) position: vec3<f32>,
-    @location(1) a: vec4<u32>,
-    @location(2) b: vec4<u32>,
+    @location(0) id: u32,
 }
 
 const KIND_MUD: u32 = 0u;
 const KIND_FLOOR: u32 = 3u;
 const NONE: u32 = 0xffffffffu;
+
+// Byte `i` of a storage array of u32 words holding one byte per element (the spring flags).
+fn byte_of(word: u32, i: u32) -> u32 {
+    return (word >> ((i & 3u) * 8u)) & 0xffu;
+}
 
 // A position outside the clip volume: primitives made only of such vertices are culled.
 fn culled() -> vec4<f32> {

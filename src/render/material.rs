@@ -3,7 +3,7 @@
 
 use bevy::asset::{Asset, Handle};
 use bevy::math::Vec4;
-use bevy::mesh::{Mesh, MeshVertexAttribute, MeshVertexBufferLayoutRef};
+use bevy::mesh::MeshVertexBufferLayoutRef;
 use bevy::pbr::{
     ExtendedMaterial, MaterialExtension, MaterialExtensionKey, MaterialExtensionPipeline,
     StandardMaterial,
@@ -11,21 +11,16 @@ use bevy::pbr::{
 use bevy::pbr::{Material, MaterialPipeline, MaterialPipelineKey};
 use bevy::reflect::TypePath;
 use bevy::render::render_resource::{
-    AsBindGroup, RenderPipelineDescriptor, ShaderType, SpecializedMeshPipelineError, VertexFormat,
+    AsBindGroup, RenderPipelineDescriptor, ShaderType, SpecializedMeshPipelineError,
 };
 use bevy::render::storage::ShaderBuffer;
 use bevy::shader::ShaderRef;
 
+use super::mesh::{ATTRIBUTE_MUD_VERTEX, ATTRIBUTE_POINT_VERTEX, ATTRIBUTE_SPRING_VERTEX};
+
 /// The shaders, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER: &str = "embedded://bevy_mudcrack/render/mud.wgsl";
 const PLATES_SHADER: &str = "embedded://bevy_mudcrack/render/plates.wgsl";
-
-/// Per vertex: (point, element, corner, kind); see `look.wgsl`.
-pub(crate) const ATTRIBUTE_MUD_A: MeshVertexAttribute =
-    MeshVertexAttribute::new("MudcrackA", 2_718_281_828, VertexFormat::Uint32x4);
-/// Per vertex: kind-specific indices (neighbour triangles, the spring's other end, fixed flag).
-pub(crate) const ATTRIBUTE_MUD_B: MeshVertexAttribute =
-    MeshVertexAttribute::new("MudcrackB", 3_141_592_653, VertexFormat::Uint32x4);
 
 /// Colours and sizes, as the shader reads them.
 #[derive(ShaderType, Debug, Clone, Copy)]
@@ -37,7 +32,8 @@ pub(crate) struct MudUniform {
 }
 
 /// The unlit material of a surface's springs and points layers: its look and the storage
-/// buffers the vertex shader reads (point positions, spring strain ratios). Made by
+/// buffers the vertex shader reads (point positions and spring flags, ends, rest lengths and
+/// breaking strains, from which it colours each spring by ε/ε_T). Made by
 /// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
 #[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
 pub struct MudMaterial {
@@ -46,7 +42,13 @@ pub struct MudMaterial {
     #[storage(1, read_only)]
     pub(crate) positions: Handle<ShaderBuffer>,
     #[storage(2, read_only)]
-    pub(crate) springs: Handle<ShaderBuffer>,
+    pub(crate) alive: Handle<ShaderBuffer>,
+    #[storage(3, read_only)]
+    pub(crate) ends: Handle<ShaderBuffer>,
+    #[storage(4, read_only)]
+    pub(crate) rest_lengths: Handle<ShaderBuffer>,
+    #[storage(5, read_only)]
+    pub(crate) breaking_strains: Handle<ShaderBuffer>,
 }
 
 /// The material of a surface's mud layer: a [`StandardMaterial`] (its base colour, colour
@@ -57,7 +59,7 @@ pub struct MudMaterial {
 pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
 
 /// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
-/// stage reads (point positions, triangle flags). Made by
+/// stage reads (point positions, spring flags, initial positions, the triangle table). Made by
 /// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
 #[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
 pub struct MudPlates {
@@ -66,24 +68,33 @@ pub struct MudPlates {
     #[storage(101, read_only)]
     pub(crate) positions: Handle<ShaderBuffer>,
     #[storage(102, read_only)]
+    pub(crate) alive: Handle<ShaderBuffer>,
+    #[storage(103, read_only)]
+    pub(crate) initial_positions: Handle<ShaderBuffer>,
+    #[storage(104, read_only)]
     pub(crate) triangles: Handle<ShaderBuffer>,
 }
 
-/// The layers' vertex buffer layout: the position and the two index attributes (see
-/// `look.wgsl`), whatever the pass would lay out from the mesh.
+/// The layers' vertex buffer layout, whatever the pass would lay out from the mesh: the one
+/// packed `u32` per vertex (see `mesh::MudVertex`) at location 0. Returns `true` for the points
+/// layer's mesh.
 fn layer_vertex_layout(
     descriptor: &mut RenderPipelineDescriptor,
     layout: &MeshVertexBufferLayoutRef,
-) -> Result<(), SpecializedMeshPipelineError> {
-    let vertex_layout = layout.0.get_layout(&[
-        Mesh::ATTRIBUTE_POSITION.at_shader_location(0),
-        ATTRIBUTE_MUD_A.at_shader_location(1),
-        ATTRIBUTE_MUD_B.at_shader_location(2),
-    ])?;
+) -> Result<bool, SpecializedMeshPipelineError> {
+    let attributes = [
+        ATTRIBUTE_MUD_VERTEX,
+        ATTRIBUTE_SPRING_VERTEX,
+        ATTRIBUTE_POINT_VERTEX,
+    ];
+    let attribute = (attributes.iter())
+        .find(|a| layout.0.contains(a.id))
+        .unwrap_or(&ATTRIBUTE_MUD_VERTEX);
+    let vertex_layout = layout.0.get_layout(&[attribute.at_shader_location(0)])?;
     descriptor.vertex.buffers = vec![vertex_layout];
     // Triangles and quads wind either way; the mud is seen from above.
     descriptor.primitive.cull_mode = None;
-    Ok(())
+    Ok(attribute.id == ATTRIBUTE_POINT_VERTEX.id)
 }
 
 impl MaterialExtension for MudPlates {
@@ -152,6 +163,9 @@ impl Material for MudMaterial {
         layout: &MeshVertexBufferLayoutRef,
         _key: MaterialPipelineKey<Self>,
     ) -> Result<(), SpecializedMeshPipelineError> {
-        layer_vertex_layout(descriptor, layout)
+        if layer_vertex_layout(descriptor, layout)? {
+            descriptor.vertex.shader_defs.push("POINTS_LAYER".into());
+        }
+        Ok(())
     }
 }

@@ -1,20 +1,71 @@
-//! The index-only meshes of the three layers, built once per surface.
+//! The layers' meshes and their static tables, built once per surface.
+//!
+//! Each vertex carries one `u32` naming what it draws (see [`MudVertex`]); everything else
+//! (positions, which springs live, the triangles' corners and neighbours) comes from storage
+//! buffers, so a vertex costs 4 bytes.
 
 use bevy::asset::RenderAssetUsages;
-use bevy::mesh::{Mesh, PrimitiveTopology};
+use bevy::mesh::{Mesh, MeshVertexAttribute, PrimitiveTopology};
+use bevy::render::render_resource::VertexFormat;
 
-use super::material::{ATTRIBUTE_MUD_A, ATTRIBUTE_MUD_B};
 use crate::model::Lattice;
 
-const NONE: u32 = u32::MAX;
-const KIND_MUD: u32 = 0;
-const KIND_SPRING: u32 = 1;
-const KIND_POINT: u32 = 2;
-const KIND_FLOOR: u32 = 3;
+/// No element (a boundary edge's missing neighbour).
+pub(crate) const NONE: u32 = u32::MAX;
+/// The corner code of a crack-floor vertex in the mud mesh.
+const FLOOR_CORNER: u32 = 3;
+/// `u32`s per triangle in [`triangle_table`].
+pub(crate) const TABLE_WORDS: u64 = 9;
 
-/// Bytes of one vertex of every layer's mesh: a position (3 × f32) and two `Uint32x4`
-/// attributes.
-pub(crate) const VERTEX_BYTES: u64 = 12 + 16 + 16;
+/// Bytes of one vertex of every layer's mesh: one `u32`.
+pub(crate) const VERTEX_BYTES: u64 = 4;
+
+/// Mud vertex: `triangle << 2 | corner` (corner 0 to 2), or `point << 2 | 3` for the crack
+/// floor. See `plates.wgsl`.
+pub(crate) const ATTRIBUTE_MUD_VERTEX: MeshVertexAttribute =
+    MeshVertexAttribute::new("MudcrackMudVertex", 2_718_281_828, VertexFormat::Uint32);
+/// Spring-quad vertex: `spring << 3 | corner` (corner 0 to 5). See `mud.wgsl`.
+pub(crate) const ATTRIBUTE_SPRING_VERTEX: MeshVertexAttribute =
+    MeshVertexAttribute::new("MudcrackSpringVertex", 3_141_592_653, VertexFormat::Uint32);
+/// Point-quad vertex: `point << 4 | fixed << 3 | corner` (corner 0 to 5). See `mud.wgsl`.
+pub(crate) const ATTRIBUTE_POINT_VERTEX: MeshVertexAttribute =
+    MeshVertexAttribute::new("MudcrackPointVertex", 1_414_213_562, VertexFormat::Uint32);
+
+/// What one vertex of a layer draws, packed into its `u32`.
+pub(crate) enum MudVertex {
+    /// Corner `corner` (0 to 2) of mud triangle `triangle`.
+    Mud { triangle: u32, corner: u32 },
+    /// A crack-floor vertex at point `point`'s initial position.
+    Floor { point: u32 },
+    /// Corner `corner` (0 to 5) of spring `spring`'s quad.
+    Spring { spring: u32, corner: u32 },
+    /// Corner `corner` (0 to 5) of point `point`'s quad.
+    Point {
+        point: u32,
+        fixed: bool,
+        corner: u32,
+    },
+}
+
+impl MudVertex {
+    /// The packed `u32`.
+    pub(crate) fn pack(self) -> u32 {
+        match self {
+            Self::Mud { triangle, corner } => triangle << 2 | corner,
+            Self::Floor { point } => point << 2 | FLOOR_CORNER,
+            Self::Spring { spring, corner } => spring << 3 | corner,
+            Self::Point {
+                point,
+                fixed,
+                corner,
+            } => point << 4 | (fixed as u32) << 3 | corner,
+        }
+    }
+}
+
+/// The largest element counts the packed vertices can name: triangles and points of the mud
+/// (30 bits), springs (29 bits), points of the points layer (28 bits).
+pub(crate) const MAX_ELEMENTS: [u64; 3] = [1 << 30, 1 << 29, 1 << 28];
 
 /// The lattice spacing: the mean initial length of (up to) the first 64 springs.
 pub(crate) fn spacing(lattice: &Lattice) -> f32 {
@@ -46,30 +97,21 @@ fn crosses_wrap(lattice: &Lattice, points: &[u32]) -> bool {
     })
 }
 
-fn build(positions: Vec<[f32; 3]>, a: Vec<[u32; 4]>, b: Vec<[u32; 4]>) -> Mesh {
+fn build(attribute: MeshVertexAttribute, vertices: Vec<u32>) -> Mesh {
     Mesh::new(
         PrimitiveTopology::TriangleList,
         RenderAssetUsages::RENDER_WORLD,
     )
-    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
-    .with_inserted_attribute(ATTRIBUTE_MUD_A, a)
-    .with_inserted_attribute(ATTRIBUTE_MUD_B, b)
+    .with_inserted_attribute(attribute, vertices)
 }
 
-/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then the
-/// crack floor (static, at the initial positions). Corner `i`'s `b[i]` is the triangle across
-/// the edge opposite corner `i`. The mud comes first so that the depth test rejects the floor
-/// under it before it is shaded (a software rasteriser pays per shaded pixel).
-///
-/// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
-/// exactly the union of its triangles), elsewhere a copy of every triangle: a software
-/// rasteriser pays per triangle, so the floor should not double the count.
-pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
-    let tris = lattice.triangles();
+/// Per triangle, nine `u32`s: its corners, the spring opposite each corner, and the triangle
+/// across the edge opposite each corner ([`NONE`] on the boundary). The mud's vertex stage
+/// reads it: a triangle is drawn while its three springs live, and an edge whose neighbour
+/// broke is a plate rim.
+pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
     let tri_springs = lattice.triangle_springs();
     let ends = lattice.springs();
-    let p = lattice.positions();
-
     // The (up to) two triangles on each spring.
     let mut sides = vec![[NONE; 2]; ends.len()];
     for (t, springs) in tri_springs.iter().enumerate() {
@@ -82,60 +124,63 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
             }
         }
     }
-    let n = mud_vertex_count(lattice);
-    let (mut pos, mut a, mut b) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for (t, (corners, springs)) in tris.iter().zip(tri_springs).enumerate() {
-        if crosses_wrap(lattice, corners) {
-            continue;
-        }
-        let mut across = [NONE; 3];
-        for (i, &corner) in corners.iter().enumerate() {
-            // The spring opposite corner i is the one not touching it.
-            if let Some(&s) = springs
+    let mut table = Vec::with_capacity(TABLE_WORDS as usize * tri_springs.len());
+    for (t, (corners, springs)) in lattice.triangles().iter().zip(tri_springs).enumerate() {
+        // The spring opposite corner i is the one not touching it.
+        let opposite = corners.map(|corner| {
+            springs
                 .iter()
-                .find(|&&s| !ends[s as usize].contains(&corner))
-            {
-                let [x, y] = sides[s as usize];
-                across[i] = if x == t as u32 { y } else { x };
+                .copied()
+                .find(|&s| !ends[s as usize].contains(&corner))
+                .unwrap_or(NONE)
+        });
+        let across = opposite.map(|s| {
+            if s == NONE {
+                return NONE;
             }
-        }
-        for (i, &corner) in corners.iter().enumerate() {
-            let q = p[corner as usize];
-            pos.push([q.x, q.y, 0.0]);
-            a.push([corner, t as u32, i as u32, KIND_MUD]);
-            b.push([across[0], across[1], across[2], 0]);
-        }
+            let [x, y] = sides[s as usize];
+            if x == t as u32 { y } else { x }
+        });
+        table.extend(corners.iter().chain(&opposite).chain(&across));
     }
+    table
+}
+
+/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then the
+/// crack floor (static, at the initial positions). The mud comes first so that the depth test
+/// rejects the floor under it before it is shaded (a software rasteriser pays per shaded pixel).
+///
+/// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
+/// exactly the union of its triangles), elsewhere a copy of every triangle: a software
+/// rasteriser pays per triangle, so the floor should not double the count.
+pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
+    let tris = lattice.triangles();
+    let mut vertices = Vec::with_capacity(mud_vertex_count(lattice));
+    let drawn =
+        || (tris.iter().enumerate()).filter(|(_, corners)| !crosses_wrap(lattice, &corners[..]));
+    for (t, _) in drawn() {
+        vertices.extend((0..3).map(|corner| {
+            MudVertex::Mud {
+                triangle: t as u32,
+                corner,
+            }
+            .pack()
+        }));
+    }
+    let floor = |point: u32| MudVertex::Floor { point }.pack();
     match grid_bands(lattice) {
         Some(bands) => {
             for quad in bands {
-                for (corner, i) in [0, 1, 2, 0, 2, 3].into_iter().enumerate() {
-                    let q = p[quad[i] as usize];
-                    pos.push([q.x, q.y, 0.0]);
-                    a.push([quad[i], NONE, corner as u32 % 3, KIND_FLOOR]);
-                    b.push([NONE; 4]);
-                }
+                vertices.extend([0, 1, 2, 0, 2, 3].map(|i| floor(quad[i])));
             }
         }
         None => {
-            for (t, corners) in tris.iter().enumerate() {
-                if crosses_wrap(lattice, corners) {
-                    continue;
-                }
-                for (i, &corner) in corners.iter().enumerate() {
-                    let q = p[corner as usize];
-                    pos.push([q.x, q.y, 0.0]);
-                    a.push([corner, t as u32, i as u32, KIND_FLOOR]);
-                    b.push([NONE; 4]);
-                }
+            for (_, corners) in drawn() {
+                vertices.extend(corners.map(floor));
             }
         }
     }
-    build(pos, a, b)
+    build(ATTRIBUTE_MUD_VERTEX, vertices)
 }
 
 /// Vertices of [`mud_mesh`]: three per triangle, and the floor's (six per band between rows on
@@ -175,47 +220,37 @@ fn grid_bands(lattice: &Lattice) -> Option<Vec<[u32; 4]>> {
     )
 }
 
-/// A quad (six vertices) per spring.
+/// A quad (six vertices) per spring; the ends come from the lattice's spring table.
 pub(crate) fn spring_mesh(lattice: &Lattice) -> Mesh {
-    let p = lattice.positions();
-    let n = lattice.springs().len() * 6;
-    let (mut pos, mut a, mut b) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for (s, &[e0, e1]) in lattice.springs().iter().enumerate() {
-        if crosses_wrap(lattice, &[e0, e1]) {
-            continue;
-        }
-        for corner in 0..6u32 {
-            let end = if matches!(corner, 1 | 2 | 4) { e1 } else { e0 };
-            let q = p[end as usize];
-            pos.push([q.x, q.y, 0.0]);
-            a.push([e0, s as u32, corner, KIND_SPRING]);
-            b.push([e1, 0, 0, 0]);
+    let mut vertices = Vec::with_capacity(lattice.springs().len() * 6);
+    for (s, ends) in lattice.springs().iter().enumerate() {
+        if !crosses_wrap(lattice, ends) {
+            vertices.extend((0..6).map(|corner| {
+                MudVertex::Spring {
+                    spring: s as u32,
+                    corner,
+                }
+                .pack()
+            }));
         }
     }
-    build(pos, a, b)
+    build(ATTRIBUTE_SPRING_VERTEX, vertices)
 }
 
-/// A quad (six vertices) per point; `b.x` is 1 for fixed points.
+/// A quad (six vertices) per point.
 pub(crate) fn point_mesh(lattice: &Lattice) -> Mesh {
-    let p = lattice.positions();
-    let n = p.len() * 6;
-    let (mut pos, mut a, mut b) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for (i, (q, &fixed)) in p.iter().zip(lattice.fixed()).enumerate() {
-        for corner in 0..6u32 {
-            pos.push([q.x, q.y, 0.0]);
-            a.push([i as u32, i as u32, corner, KIND_POINT]);
-            b.push([fixed as u32, 0, 0, 0]);
-        }
+    let mut vertices = Vec::with_capacity(lattice.point_count() * 6);
+    for (i, &fixed) in lattice.fixed().iter().enumerate() {
+        vertices.extend((0..6).map(|corner| {
+            MudVertex::Point {
+                point: i as u32,
+                fixed,
+                corner,
+            }
+            .pack()
+        }));
     }
-    build(pos, a, b)
+    build(ATTRIBUTE_POINT_VERTEX, vertices)
 }
 
 #[cfg(test)]
@@ -224,33 +259,35 @@ mod tests {
 
     use super::*;
 
-    fn attr(mesh: &Mesh, id: bevy::mesh::MeshVertexAttribute) -> Vec<[u32; 4]> {
+    fn ids(mesh: &Mesh, id: MeshVertexAttribute) -> Vec<u32> {
         match mesh.attribute(id) {
-            Some(VertexAttributeValues::Uint32x4(v)) => v.clone(),
+            Some(VertexAttributeValues::Uint32(v)) => v.clone(),
             _ => panic!("missing attribute"),
         }
     }
 
     #[test]
-    fn mud_mesh_links_each_edge_to_the_triangle_across_it() {
+    fn the_triangle_table_links_each_edge_to_its_spring_and_the_triangle_across_it() {
         let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
-        let mesh = mud_mesh(&lattice);
+        let table = triangle_table(&lattice);
         let tris = lattice.triangles();
-        // The floor: two triangles per band between rows.
-        let floor = 6 * 4;
-        assert_eq!(mesh.count_vertices(), floor + tris.len() * 3);
-        let (a, b) = (attr(&mesh, ATTRIBUTE_MUD_A), attr(&mesh, ATTRIBUTE_MUD_B));
+        let ends = lattice.springs();
+        assert_eq!(table.len(), 9 * tris.len());
         let mut interior_edges = 0;
-        for v in (0..a.len() - floor).step_by(3) {
-            let t = a[v][1] as usize;
-            assert_eq!(a[v][3], KIND_MUD);
+        for (t, row) in table.chunks(9).enumerate() {
+            assert_eq!(row[..3], tris[t]);
             for i in 0..3 {
-                let n = b[v][i];
+                // The spring opposite corner i joins the other two corners.
+                let [a, b] = ends[row[3 + i] as usize];
+                let others: Vec<u32> = (0..3).filter(|&j| j != i).map(|j| row[j]).collect();
+                assert!(others.contains(&a) && others.contains(&b) && a != b);
+                let n = row[6 + i];
                 if n == NONE {
                     continue;
                 }
                 interior_edges += 1;
-                // The neighbour shares exactly the two corners other than corner i.
+                // The neighbour shares exactly the two corners other than corner i, and the
+                // spring between them.
                 let shared: Vec<u32> = tris[t]
                     .iter()
                     .copied()
@@ -258,23 +295,34 @@ mod tests {
                     .collect();
                 assert_eq!(shared.len(), 2);
                 assert!(!shared.contains(&tris[t][i]));
+                assert!(table[9 * n as usize + 3..][..3].contains(&row[3 + i]));
             }
         }
         // Every interior spring is seen from both of its triangles.
-        let boundary = lattice
-            .springs()
-            .iter()
-            .enumerate()
-            .filter(|(s, _)| {
-                lattice
-                    .triangle_springs()
-                    .iter()
-                    .filter(|ts| ts.contains(&(*s as u32)))
-                    .count()
-                    == 1
+        let boundary = (0..ends.len())
+            .filter(|&s| {
+                let on = |ts: &&[u32; 3]| ts.contains(&(s as u32));
+                lattice.triangle_springs().iter().filter(on).count() == 1
             })
             .count();
         assert_eq!(interior_edges, 3 * tris.len() - boundary);
+    }
+
+    #[test]
+    fn mud_vertices_name_each_triangle_corner_then_the_floor() {
+        let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
+        let mesh = mud_mesh(&lattice);
+        let v = ids(&mesh, ATTRIBUTE_MUD_VERTEX);
+        let tris = lattice.triangles().len();
+        // The floor: two triangles per band between rows, at the band's corners.
+        assert_eq!(v.len(), 3 * tris + 6 * 4);
+        for (i, &id) in v[..3 * tris].iter().enumerate() {
+            assert_eq!(id >> 2, (i / 3) as u32);
+            assert_eq!(id & 3, (i % 3) as u32);
+        }
+        let floor: Vec<u32> = v[3 * tris..].iter().map(|id| id >> 2).collect();
+        assert!(v[3 * tris..].iter().all(|id| id & 3 == FLOOR_CORNER));
+        assert_eq!(floor[..6], [0, 5, 11, 0, 11, 6]);
     }
 
     #[test]
@@ -310,15 +358,19 @@ mod tests {
 
     #[test]
     fn spring_and_point_meshes_have_six_vertices_per_element() {
+        // The rim is fixed.
         let lattice = Lattice::grid(4, 4).build().unwrap();
-        assert_eq!(
-            spring_mesh(&lattice).count_vertices(),
-            lattice.spring_count() * 6
-        );
-        assert_eq!(
-            point_mesh(&lattice).count_vertices(),
-            lattice.point_count() * 6
-        );
+        let springs = ids(&spring_mesh(&lattice), ATTRIBUTE_SPRING_VERTEX);
+        assert_eq!(springs.len(), lattice.spring_count() * 6);
+        assert!((springs.iter().enumerate()).all(|(i, &id)| id == ((i / 6) << 3 | i % 6) as u32));
+        let points = ids(&point_mesh(&lattice), ATTRIBUTE_POINT_VERTEX);
+        assert_eq!(points.len(), lattice.point_count() * 6);
+        for (i, &id) in points.iter().enumerate() {
+            let p = i / 6;
+            assert_eq!((id >> 4) as usize, p);
+            assert_eq!(id & 7, (i % 6) as u32);
+            assert_eq!(id >> 3 & 1 == 1, lattice.fixed()[p]);
+        }
         assert!((spacing(&lattice) - 1.0).abs() < 1e-5);
     }
 
@@ -327,19 +379,18 @@ mod tests {
         let (w, h) = (6, 4);
         let lattice = Lattice::grid(w, h).periodic().build().unwrap();
         let period = lattice.period().unwrap();
+        let p = lattice.positions();
         // The open grid's triangles and springs are drawn, those across the wrap are not.
         let open_triangles = 2 * (w - 1) * (h - 1);
         assert_eq!(mud_vertex_count(&lattice), 2 * 3 * open_triangles);
-        let mud = mud_mesh(&lattice);
-        assert_eq!(mud.count_vertices(), mud_vertex_count(&lattice));
-        let Some(VertexAttributeValues::Float32x3(pos)) = mud.attribute(Mesh::ATTRIBUTE_POSITION)
-        else {
-            panic!("positions")
-        };
-        for t in pos.chunks(3) {
+        let mud = ids(&mud_mesh(&lattice), ATTRIBUTE_MUD_VERTEX);
+        assert_eq!(mud.len(), mud_vertex_count(&lattice));
+        let tris = lattice.triangles();
+        for id in mud.iter().filter(|id| *id & 3 != FLOOR_CORNER) {
+            let t = tris[(id >> 2) as usize].map(|c| p[c as usize]);
             for c in t {
-                assert!((c[0] - t[0][0]).abs() < 0.5 * period.x, "{t:?}");
-                assert!((c[1] - t[0][1]).abs() < 0.5 * period.y, "{t:?}");
+                assert!((c.x - t[0].x).abs() < 0.5 * period.x, "{t:?}");
+                assert!((c.y - t[0].y).abs() < 0.5 * period.y, "{t:?}");
             }
         }
         let open_springs = Lattice::grid_spring_count(w, h).unwrap();

@@ -3,11 +3,13 @@
 //! [`MudRenderPlugin`] gives every [`MudSurface`] entity three child entities, one per layer
 //! ([`MudLayers`]): the **mud** (the lattice's triangles, each drawn while its three springs
 //! live, over a dark crack floor), the **springs** (each live spring as a thin quad coloured by
-//! ε/ε_T) and the **points**. Each layer is one mesh and one draw; the meshes hold only indices,
-//! and the vertex shader reads the point positions, spring strain ratios and triangle flags from
-//! storage buffers that are written straight from the simulation's arrays once per frame, during
-//! extraction, into buffers that live on the GPU. No entity or transform per spring, and nothing
-//! is allocated per frame once the scratch arrays have grown to the largest surface. Only the
+//! ε/ε_T) and the **points**. Each layer is one mesh and one draw; a mesh vertex is one `u32`
+//! naming its element and corner, and the vertex shader reads the point positions and the
+//! springs' flags (and for the springs layer rest lengths and breaking strains) from storage
+//! buffers that are copied as they are from the simulation's arrays once per frame, during
+//! extraction, into buffers that live on the GPU; it derives which triangles are whole and each
+//! spring's strain itself. No entity or transform per spring, no work per spring on the CPU,
+//! and nothing is allocated per frame. Only the
 //! layers that are on have a mesh and buffers (see [`MudRenderState`]).
 //!
 //! The surface is drawn in its entity's **local XY plane** with +Z as the mud's upper side,
@@ -60,7 +62,7 @@ use bevy::ecs::prelude::*;
 use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::system::SystemParam;
 use bevy::log::warn;
-use bevy::math::{Rect, Vec2, Vec4};
+use bevy::math::{Rect, Vec4};
 use bevy::mesh::{Mesh, Mesh3d};
 use bevy::pbr::{MaterialPlugin, MeshMaterial3d, StandardMaterial};
 use bevy::reflect::Reflect;
@@ -323,14 +325,8 @@ pub struct MudRenderState {
     material: Handle<MudMaterial>,
     /// The mud's material.
     plates: Handle<MudPlatesMaterial>,
-    /// Bound in the place of every buffer not in use (16 bytes).
-    empty: Handle<ShaderBuffer>,
-    /// The point positions (while any layer is drawn), else `empty`.
-    positions: Handle<ShaderBuffer>,
-    /// The spring strain ratios (while the springs layer is drawn), else `empty`.
-    springs: Handle<ShaderBuffer>,
-    /// The triangle flags (while the mud layer is drawn), else `empty`.
-    triangles: Handle<ShaderBuffer>,
+    /// The storage buffers the drawn layers read.
+    buffers: LayerBuffers,
     layers: [Entity; 3],
     /// The mesh of each drawn layer, in [`LAYER_NAMES`] order.
     meshes: [Option<Handle<Mesh>>; 3],
@@ -402,6 +398,14 @@ impl MudRenderState {
         self.sizes.gpu_bytes(self.drawn_flags())
     }
 
+    /// Bytes [`MudRenderPlugin`] copies to the GPU in a frame in which the surface changed (and
+    /// some camera or light sees it): the positions and the spring flags of the drawn layers,
+    /// and the rest lengths and breaking strains while the springs layer is drawn. A sleeping,
+    /// paused or unseen surface uploads nothing.
+    pub fn upload_bytes(&self) -> u64 {
+        self.sizes.upload_bytes(self.drawn_flags())
+    }
+
     fn drawn_flags(&self) -> [bool; 3] {
         self.meshes.each_ref().map(Option::is_some)
     }
@@ -413,29 +417,148 @@ impl MudRenderState {
     }
 }
 
-/// Bytes of each layer's mesh and of each storage buffer for a lattice.
+/// The storage buffers of a surface's layers, in [`BUFFERS`] order. A buffer no drawn layer
+/// reads is `empty`.
+#[derive(Debug, Clone)]
+struct LayerBuffers {
+    /// Bound in the place of every buffer not in use (16 bytes).
+    empty: Handle<ShaderBuffer>,
+    /// One per [`BufferKind`].
+    slots: [Handle<ShaderBuffer>; BUFFERS.len()],
+}
+
+impl LayerBuffers {
+    fn new(empty: Handle<ShaderBuffer>) -> Self {
+        Self {
+            slots: std::array::from_fn(|_| empty.clone()),
+            empty,
+        }
+    }
+
+    fn get(&self, kind: BufferKind) -> &Handle<ShaderBuffer> {
+        &self.slots[kind as usize]
+    }
+
+    /// The springs' and points' material, reading these buffers.
+    fn debug_material(&self, look: MudUniform) -> MudMaterial {
+        MudMaterial {
+            look,
+            positions: self.get(BufferKind::Positions).clone(),
+            alive: self.get(BufferKind::Alive).clone(),
+            ends: self.get(BufferKind::Ends).clone(),
+            rest_lengths: self.get(BufferKind::RestLengths).clone(),
+            breaking_strains: self.get(BufferKind::BreakingStrains).clone(),
+        }
+    }
+
+    /// The mud's material extension, reading these buffers.
+    fn plates(&self, look: MudUniform) -> MudPlates {
+        MudPlates {
+            look,
+            positions: self.get(BufferKind::Positions).clone(),
+            alive: self.get(BufferKind::Alive).clone(),
+            initial_positions: self.get(BufferKind::InitialPositions).clone(),
+            triangles: self.get(BufferKind::Triangles).clone(),
+        }
+    }
+}
+
+/// The storage buffers the layers read. The first four are written every frame from the
+/// simulation's arrays as they are (no per-spring work on the CPU); the rest are built once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum BufferKind {
+    /// Point positions (every layer), 8 bytes a point.
+    Positions,
+    /// Spring flags, one byte a spring (mud and springs).
+    Alive,
+    /// Rest lengths (springs), 4 bytes a spring.
+    RestLengths,
+    /// Breaking strains (springs), 4 bytes a spring.
+    BreakingStrains,
+    /// Initial point positions (mud: the floor, UVs and the look), 8 bytes a point.
+    InitialPositions,
+    /// Corners, springs and neighbours of each triangle (mud), 36 bytes a triangle.
+    Triangles,
+    /// The two ends of each spring (springs), 8 bytes a spring.
+    Ends,
+}
+
+impl BufferKind {
+    /// Whether the buffer is written from the simulation's arrays every frame they change (else
+    /// it is built once from the lattice).
+    fn is_per_frame(self) -> bool {
+        matches!(
+            self,
+            Self::Positions | Self::Alive | Self::RestLengths | Self::BreakingStrains
+        )
+    }
+}
+
+/// Every [`BufferKind`], with the layers (mud, springs, points) that read it and its name in
+/// warnings.
+const BUFFERS: [(BufferKind, [bool; 3], &str); 7] = [
+    (BufferKind::Positions, [true; 3], "point position"),
+    (BufferKind::Alive, [true, true, false], "spring flag"),
+    (BufferKind::RestLengths, [false, true, false], "rest length"),
+    (
+        BufferKind::BreakingStrains,
+        [false, true, false],
+        "breaking strain",
+    ),
+    (
+        BufferKind::InitialPositions,
+        [true, false, false],
+        "initial position",
+    ),
+    (
+        BufferKind::Triangles,
+        [true, false, false],
+        "triangle table",
+    ),
+    (BufferKind::Ends, [false, true, false], "spring end"),
+];
+
+/// Whether a drawn layer reads buffer `i` of [`BUFFERS`].
+fn buffer_needed(i: usize, drawn: [bool; 3]) -> bool {
+    (0..3).any(|layer| drawn[layer] && BUFFERS[i].1[layer])
+}
+
+/// Bytes of each layer's mesh and of each storage buffer for a lattice, and the elements each
+/// layer's packed vertices name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct LayerSizes {
     /// Vertex data of the mud, springs and points meshes.
     vertex_bytes: [u64; 3],
-    positions: u64,
-    springs: u64,
-    triangles: u64,
+    /// One per [`BUFFERS`] entry.
+    buffers: [u64; BUFFERS.len()],
+    /// The largest count of elements each layer's vertices name.
+    elements: [u64; 3],
 }
 
 impl LayerSizes {
     fn of(lattice: &Lattice) -> Self {
         let counts = Counts::of(lattice);
+        let (points, springs, triangles) = (
+            counts.points as u64,
+            counts.springs as u64,
+            counts.triangles as u64,
+        );
         let v = mesh::VERTEX_BYTES;
+        let buffers = BUFFERS.map(|(kind, _, _)| match kind {
+            BufferKind::Positions | BufferKind::InitialPositions => 8 * points,
+            BufferKind::Alive => springs.next_multiple_of(4),
+            BufferKind::RestLengths | BufferKind::BreakingStrains => 4 * springs,
+            BufferKind::Triangles => 4 * mesh::TABLE_WORDS * triangles,
+            BufferKind::Ends => 8 * springs,
+        });
         Self {
             vertex_bytes: [
                 mesh::mud_vertex_count(lattice) as u64 * v,
-                6 * counts.springs as u64 * v,
-                6 * counts.points as u64 * v,
+                6 * springs * v,
+                6 * points * v,
             ],
-            positions: 8 * counts.points as u64,
-            springs: 4 * counts.springs as u64,
-            triangles: 4 * counts.triangles as u64,
+            buffers,
+            elements: [triangles.max(points), springs, points],
         }
     }
 
@@ -447,50 +570,55 @@ impl LayerSizes {
             .filter(|&i| drawn[i])
             .map(|i| self.vertex_bytes[i])
             .sum();
-        let buffer = |on: bool, bytes: u64| {
-            if on {
-                bytes.max(EMPTY_BUFFER_BYTES)
-            } else {
-                EMPTY_BUFFER_BYTES
-            }
-        };
-        meshes
-            + buffer(drawn.contains(&true), self.positions)
-            + buffer(drawn[1], self.springs)
-            + buffer(drawn[0], self.triangles)
-            + EMPTY_BUFFER_BYTES
+        let buffers: u64 = (0..BUFFERS.len())
+            .map(|i| {
+                if buffer_needed(i, drawn) {
+                    self.buffers[i].max(EMPTY_BUFFER_BYTES)
+                } else {
+                    EMPTY_BUFFER_BYTES
+                }
+            })
+            .sum();
+        meshes + buffers + EMPTY_BUFFER_BYTES
     }
 
-    /// Why layer `i` cannot be drawn within `limits`: the first of its buffers over a limit, as
-    /// (what, bytes, limit, the limit's name).
-    fn over_limit(
-        &self,
-        i: usize,
-        limits: BufferLimits,
-    ) -> Option<(&'static str, u64, u64, &'static str)> {
-        let mut buffers = vec![
-            ("mesh vertex buffer", self.vertex_bytes[i], false),
-            ("point position storage buffer", self.positions, true),
-        ];
-        match i {
-            0 => buffers.push(("triangle flag storage buffer", self.triangles, true)),
-            1 => buffers.push(("spring strain storage buffer", self.springs, true)),
-            _ => {}
+    /// Bytes written in a frame with the `drawn` layers: the per-frame buffers they read.
+    fn upload_bytes(&self, drawn: [bool; 3]) -> u64 {
+        (0..BUFFERS.len())
+            .filter(|&i| BUFFERS[i].0.is_per_frame() && buffer_needed(i, drawn))
+            .map(|i| self.buffers[i])
+            .sum()
+    }
+
+    /// Why layer `i` cannot be drawn within `limits`: the first of its buffers over a limit,
+    /// or more elements than its packed vertices can name.
+    fn over_limit(&self, i: usize, limits: BufferLimits) -> Option<String> {
+        let layer = LAYER_NAMES[i];
+        if self.elements[i] > mesh::MAX_ELEMENTS[i] {
+            return Some(format!(
+                "the {layer} layer names {} elements, more than its vertices can hold ({})",
+                self.elements[i],
+                mesh::MAX_ELEMENTS[i]
+            ));
         }
-        buffers.into_iter().find_map(|(what, bytes, storage)| {
-            if bytes > limits.buffer {
-                Some((what, bytes, limits.buffer, "max_buffer_size"))
-            } else if storage && bytes > limits.storage_binding {
-                Some((
-                    what,
-                    bytes,
-                    limits.storage_binding,
-                    "max_storage_buffer_binding_size",
+        let storage = (0..BUFFERS.len())
+            .filter(|&b| BUFFERS[b].1[i])
+            .map(|b| (BUFFERS[b].2, "storage buffer", self.buffers[b], true));
+        std::iter::once(("mesh", "vertex buffer", self.vertex_bytes[i], false))
+            .chain(storage)
+            .find_map(|(what, buffer, bytes, storage)| {
+                let (limit, name) = if bytes > limits.buffer {
+                    (limits.buffer, "max_buffer_size")
+                } else if storage && bytes > limits.storage_binding {
+                    (limits.storage_binding, "max_storage_buffer_binding_size")
+                } else {
+                    return None;
+                };
+                Some(format!(
+                    "its {what} {buffer} would take {bytes} bytes, over this GPU's {name} of \
+                     {limit} bytes"
                 ))
-            } else {
-                None
-            }
-        })
+            })
     }
 }
 
@@ -622,18 +750,11 @@ fn attach_render_state(
         let empty = buffers.add(gpu_buffer(Vec::new()));
         let base = base_material(&style, base);
         let look = uniform(&style, spacing, base.base_color);
-        let material = materials.debug.add(MudMaterial {
-            look,
-            positions: empty.clone(),
-            springs: empty.clone(),
-        });
+        let layer_buffers = LayerBuffers::new(empty);
+        let material = materials.debug.add(layer_buffers.debug_material(look));
         let plates = materials.plates.add(MudPlatesMaterial {
             base,
-            extension: MudPlates {
-                look,
-                positions: empty.clone(),
-                triangles: empty.clone(),
-            },
+            extension: layer_buffers.plates(look),
         });
         let ids = [0, 1, 2].map(|i| {
             let mut layer = commands.spawn((
@@ -657,10 +778,7 @@ fn attach_render_state(
             MudRenderState {
                 material,
                 plates,
-                positions: empty.clone(),
-                springs: empty.clone(),
-                triangles: empty.clone(),
-                empty,
+                buffers: layer_buffers,
                 layers: ids,
                 meshes: [None, None, None],
                 too_large: [false; 3],
@@ -734,12 +852,11 @@ fn sync_layers(
         for i in 0..3 {
             let layer = state.layers[i];
             if on[i] && state.meshes[i].is_none() {
-                if let Some((what, bytes, limit, name)) = state.sizes.over_limit(i, limits) {
+                if let Some(why) = state.sizes.over_limit(i, limits) {
                     if !state.too_large[i] {
                         state.too_large[i] = true;
                         warn!(
-                            "bevy_mudcrack: surface {entity}: the {} layer is not drawn: its {what} \
-                             would take {bytes} bytes, over this GPU's {name} of {limit} bytes \
+                            "bevy_mudcrack: surface {entity}: the {} layer is not drawn: {why} \
                              (use a smaller lattice or turn the layer off)",
                             LAYER_NAMES[i]
                         );
@@ -767,38 +884,45 @@ fn sync_layers(
         // The buffers the drawn layers read; the others are the empty one.
         let drawn = state.drawn_flags();
         let mut changed = false;
-        let mut sync =
-            |slot: &mut Handle<ShaderBuffer>, need: bool, make: &dyn Fn() -> ShaderBuffer| {
-                let has = *slot != state.empty;
-                if need && !has {
-                    *slot = buffers.add(make());
-                } else if !need && has {
-                    buffers.remove(&*slot);
-                    *slot = state.empty.clone();
-                } else {
-                    return;
-                }
-                changed = true;
-            };
-        sync(&mut state.positions, drawn.contains(&true), &|| {
-            gpu_buffer(bytemuck::cast_slice(lattice.positions()).to_vec())
-        });
-        sync(&mut state.springs, drawn[1], &|| {
-            filled_buffer(0.0f32, lattice.spring_count())
-        });
-        sync(&mut state.triangles, drawn[0], &|| {
-            filled_buffer(1u32, lattice.triangles().len())
-        });
+        let slots = &mut state.buffers;
+        for (i, &(kind, _, _)) in BUFFERS.iter().enumerate() {
+            let need = buffer_needed(i, drawn);
+            let has = slots.slots[i] != slots.empty;
+            if need && !has {
+                slots.slots[i] = buffers.add(initial_buffer(kind, lattice));
+            } else if !need && has {
+                buffers.remove(&slots.slots[i]);
+                slots.slots[i] = slots.empty.clone();
+            } else {
+                continue;
+            }
+            changed = true;
+        }
         if changed {
             if let Some(mut m) = materials.debug.get_mut(&state.material) {
-                m.positions = state.positions.clone();
-                m.springs = state.springs.clone();
+                *m = slots.debug_material(m.look);
             }
             if let Some(mut m) = materials.plates.get_mut(&state.plates) {
-                m.extension.positions = state.positions.clone();
-                m.extension.triangles = state.triangles.clone();
+                m.extension = slots.plates(m.extension.look);
             }
         }
+    }
+}
+
+/// Buffer `kind` of a layer as it starts: the lattice's positions and tables, every spring alive
+/// (the first upload writes the simulation's state).
+fn initial_buffer(kind: BufferKind, lattice: &Lattice) -> ShaderBuffer {
+    let springs = lattice.spring_count();
+    match kind {
+        BufferKind::Positions | BufferKind::InitialPositions => {
+            gpu_buffer(bytemuck::cast_slice(lattice.positions()).to_vec())
+        }
+        BufferKind::Alive => gpu_buffer(vec![1; springs.next_multiple_of(4)]),
+        BufferKind::RestLengths | BufferKind::BreakingStrains => filled_buffer(1.0f32, springs),
+        BufferKind::Triangles => {
+            gpu_buffer(bytemuck::cast_slice(&mesh::triangle_table(lattice)).to_vec())
+        }
+        BufferKind::Ends => gpu_buffer(bytemuck::cast_slice(lattice.springs()).to_vec()),
     }
 }
 
@@ -857,27 +981,13 @@ fn fits_render_state(
         && check_shapes(lattice, points, springs).is_ok()
 }
 
-/// Strain ratio ε/ε_T of spring `i` for the shader (−1 when dead; 0 where its ends are not
-/// points, which a valid state never has).
-fn strain_ratio(springs: &SurfaceSprings, positions: &[Vec2], i: usize) -> f32 {
-    if !springs.alive[i] {
-        return -1.0;
-    }
-    let [a, b] = springs.ends[i];
-    let (Some(p), Some(q)) = (positions.get(a as usize), positions.get(b as usize)) else {
-        return 0.0;
-    };
-    let rest = springs.rest_lengths[i];
-    (((p.distance(*q) - rest) / rest) / springs.breaking_strain[i]).max(0.0)
-}
-
-/// Render world, during extraction: writes each drawn surface's positions, spring strain
-/// ratios and triangle flags into its GPU buffers, when they changed since the last frame (a
-/// sleeping or paused surface costs nothing) or were never written, and some camera or light
-/// sees one of its layers (a surface off screen costs no upload). Only the buffers of drawn
-/// layers are written; a surface whose arrays do not have the lengths its render state was
-/// built for (a new lattice not rebuilt yet) is skipped that frame. The scratch arrays are
-/// reused across frames.
+/// Render world, during extraction: copies each drawn surface's positions and spring flags (and,
+/// for the springs layer, rest lengths and breaking strains) into its GPU buffers as they are,
+/// with no work per spring on the CPU (the shaders derive triangle flags and strain ratios),
+/// when they changed since the last frame (a sleeping or paused surface costs nothing) or were
+/// never written, and some camera or light sees one of its layers (a surface off screen costs no
+/// upload). Only the buffers of drawn layers are written; a surface whose arrays do not have the
+/// lengths its render state was built for (a new lattice not rebuilt yet) is skipped that frame.
 fn upload_surfaces(
     surfaces: Extract<Query<UploadQuery>>,
     views: Extract<Query<&ViewVisibility>>,
@@ -886,8 +996,6 @@ fn upload_surfaces(
     mut scratch: Local<UploadScratch>,
 ) {
     let UploadScratch {
-        ratios,
-        alive,
         uploaded,
         still_uploaded,
     } = &mut *scratch;
@@ -909,33 +1017,23 @@ fn upload_surfaces(
             still_uploaded.insert(entity);
             continue;
         }
-        let write = |handle: &Handle<ShaderBuffer>, bytes: &[u8]| {
-            if let Some(buffer) = gpu.get(handle)
-                && buffer.buffer.size() >= bytes.len() as u64
-                && !bytes.is_empty()
-            {
-                queue.write_buffer(&buffer.buffer, 0, bytes);
-                return true;
-            }
-            bytes.is_empty()
-        };
         // Until every buffer in use exists on the GPU, a surface is written again every frame.
-        let mut written = write(&state.positions, bytemuck::cast_slice(&points.positions));
-        if drawn[1] {
-            ratios.clear();
-            ratios.extend((0..springs.len()).map(|i| strain_ratio(&springs, &points.positions, i)));
-            written &= write(&state.springs, bytemuck::cast_slice(ratios));
-        }
-        if drawn[0] {
-            alive.clear();
-            alive.extend(
-                surface
-                    .lattice()
-                    .triangle_springs()
-                    .iter()
-                    .map(|s| s.iter().all(|&s| springs.alive[s as usize]) as u32),
-            );
-            written &= write(&state.triangles, bytemuck::cast_slice(alive));
+        let mut written = true;
+        for (i, &(kind, _, _)) in BUFFERS.iter().enumerate() {
+            if !kind.is_per_frame() || !buffer_needed(i, drawn) {
+                continue;
+            }
+            let bytes: &[u8] = match kind {
+                BufferKind::Positions => bytemuck::cast_slice(&points.positions),
+                BufferKind::Alive => bytemuck::cast_slice(&springs.alive),
+                BufferKind::RestLengths => bytemuck::cast_slice(&springs.rest_lengths),
+                BufferKind::BreakingStrains => bytemuck::cast_slice(&springs.breaking_strain),
+                BufferKind::InitialPositions | BufferKind::Triangles | BufferKind::Ends => continue,
+            };
+            written &= match gpu.get(state.buffers.get(kind)) {
+                Some(buffer) => write_padded(&queue, &buffer.buffer, bytes),
+                None => bytes.is_empty(),
+            };
         }
         if written {
             still_uploaded.insert(entity);
@@ -944,12 +1042,31 @@ fn upload_surfaces(
     std::mem::swap(uploaded, still_uploaded);
 }
 
-/// What [`upload_surfaces`] keeps from frame to frame: its scratch arrays and the surfaces whose
-/// buffers are up to date.
+/// Writes `bytes` at the start of `buffer`, the last partial word (a byte array's tail) padded
+/// with zeros: the GPU copies whole 4-byte words. `false` if the buffer is too small.
+fn write_padded(
+    queue: &RenderQueue,
+    buffer: &bevy::render::render_resource::Buffer,
+    bytes: &[u8],
+) -> bool {
+    let whole = bytes.len() & !3;
+    if buffer.size() < bytes.len().next_multiple_of(4) as u64 {
+        return false;
+    }
+    if whole > 0 {
+        queue.write_buffer(buffer, 0, &bytes[..whole]);
+    }
+    if whole < bytes.len() {
+        let mut tail = [0u8; 4];
+        tail[..bytes.len() - whole].copy_from_slice(&bytes[whole..]);
+        queue.write_buffer(buffer, whole as u64, &tail);
+    }
+    true
+}
+
+/// What [`upload_surfaces`] keeps from frame to frame: the surfaces whose buffers are up to date.
 #[derive(Default)]
 struct UploadScratch {
-    ratios: Vec<f32>,
-    alive: Vec<u32>,
     uploaded: EntityHashSet,
     still_uploaded: EntityHashSet,
 }
@@ -958,6 +1075,7 @@ struct UploadScratch {
 mod tests {
     use bevy::MinimalPlugins;
     use bevy::asset::{AssetApp, AssetPlugin};
+    use bevy::math::Vec2;
 
     use super::*;
     use crate::model::{Lattice, SimParams};
@@ -1161,7 +1279,10 @@ mod tests {
         assert!(meshes.is_empty(), "{meshes:?}");
         // Only the 16-byte buffer bound in the place of the others.
         assert_eq!(buffers, vec![EMPTY_BUFFER_BYTES]);
-        assert_eq!(s.gpu_bytes(), 4 * EMPTY_BUFFER_BYTES);
+        assert_eq!(
+            s.gpu_bytes(),
+            (BUFFERS.len() as u64 + 1) * EMPTY_BUFFER_BYTES
+        );
         for layer in s.layer_entities() {
             assert!(app.world().get::<Mesh3d>(layer).is_none());
             assert_eq!(
@@ -1175,8 +1296,9 @@ mod tests {
     fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
         let mut app = render_app();
         let lattice = grid(12, 10);
-        let (points, tris) = (
+        let (points, springs, tris) = (
             lattice.point_count() as u64,
+            lattice.spring_count() as u64,
             lattice.triangles().len() as u64,
         );
         let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
@@ -1185,24 +1307,30 @@ mod tests {
         assert_eq!(s.drawn(), MudLayers::default());
         let (meshes, buffers) = asset_bytes(&app);
         assert_eq!(meshes, vec![mud_bytes]);
-        // Empty, triangle flags, positions; the springs' strain buffer is the empty one.
-        assert_eq!(buffers, vec![EMPTY_BUFFER_BYTES, 4 * tris, 8 * points]);
+        // Empty, spring flags (a byte each), positions and initial positions, the triangle
+        // table; the springs layer's rest lengths, breaking strains and ends are the empty one.
+        let flags = springs.next_multiple_of(4);
+        let mut want = vec![EMPTY_BUFFER_BYTES, flags, 8 * points, 8 * points, 36 * tris];
+        want.sort_unstable();
+        assert_eq!(buffers, want);
         assert_eq!(
             s.gpu_bytes(),
-            mud_bytes + 8 * points + 4 * tris + 2 * EMPTY_BUFFER_BYTES
+            mud_bytes + flags + 16 * points + 36 * tris + 4 * EMPTY_BUFFER_BYTES
         );
         let [mud, springs, _] = s.layer_entities();
         assert!(app.world().get::<Mesh3d>(mud).is_some());
         assert!(app.world().get::<Mesh3d>(springs).is_none());
         let material = app.world().resource::<Assets<MudMaterial>>();
         let m = material.get(s.material()).unwrap();
-        assert_eq!(m.springs, s.empty);
-        assert_eq!(m.positions, s.positions);
+        let b = &s.buffers;
+        assert_eq!(m.ends, b.empty);
+        assert_eq!(m.positions, *b.get(BufferKind::Positions));
         let plates = app.world().resource::<Assets<MudPlatesMaterial>>();
         let p = plates.get(s.plates_material()).unwrap();
-        assert_ne!(p.extension.triangles, s.empty);
-        assert_eq!(p.extension.triangles, s.triangles);
-        assert_eq!(p.extension.positions, s.positions);
+        assert_ne!(p.extension.triangles, b.empty);
+        assert_eq!(p.extension.triangles, *b.get(BufferKind::Triangles));
+        assert_eq!(p.extension.alive, *b.get(BufferKind::Alive));
+        assert_eq!(p.extension.positions, m.positions);
         // The mud layer draws with the PBR material, the others with the debugging one.
         assert!(
             app.world()
@@ -1234,7 +1362,9 @@ mod tests {
         let (meshes, buffers) = asset_bytes(&app);
         assert_eq!(meshes.len(), 2);
         assert!(meshes.contains(&(6 * springs * mesh::VERTEX_BYTES)));
-        assert!(buffers.contains(&(4 * springs)));
+        // Rest lengths and breaking strains (4 bytes a spring), ends (8).
+        assert_eq!(buffers.iter().filter(|&&b| b == 4 * springs).count(), 2);
+        assert!(buffers.contains(&(8 * springs)));
         assert!(state(&app, e).drawn().springs);
         set_layers(&mut app, e, MudLayers::default());
         assert_eq!(asset_bytes(&app), before);
@@ -1252,8 +1382,9 @@ mod tests {
         let old_layers = state(&app, e).layer_entities();
         let lattice = grid(11, 9);
         let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
-        let (points, tris) = (
+        let (points, flags, tris) = (
             lattice.point_count() as u64,
+            (lattice.spring_count() as u64).next_multiple_of(4),
             lattice.triangles().len() as u64,
         );
         let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
@@ -1278,13 +1409,9 @@ mod tests {
             );
         }
         // Only the new lattice's mesh and buffers are left.
-        assert_eq!(
-            asset_bytes(&app),
-            (
-                vec![mud_bytes],
-                vec![EMPTY_BUFFER_BYTES, 4 * tris, 8 * points]
-            )
-        );
+        let mut want = vec![EMPTY_BUFFER_BYTES, flags, 8 * points, 8 * points, 36 * tris];
+        want.sort_unstable();
+        assert_eq!(asset_bytes(&app), (vec![mud_bytes], want));
         // New parameters on the same lattice rebuild nothing.
         let mut surface = app.world_mut().get_mut::<MudSurface>(e).unwrap();
         let params = SimParams {
@@ -1300,11 +1427,14 @@ mod tests {
     fn a_layer_over_the_gpu_limits_is_not_drawn() {
         let mut app = render_app();
         let lattice = grid(10, 10);
-        let springs = lattice.spring_count() as u64;
-        // The spring strain buffer is one byte over the storage binding limit; the mud and
+        let (springs, tris) = (
+            lattice.spring_count() as u64,
+            lattice.triangles().len() as u64,
+        );
+        // The mud's triangle table is one byte over the storage binding limit; the springs and
         // points layers fit.
         app.insert_resource(BufferLimits {
-            storage_binding: 4 * springs - 1,
+            storage_binding: 36 * tris - 1,
             buffer: u64::MAX,
         });
         let all = MudLayers {
@@ -1314,31 +1444,46 @@ mod tests {
         };
         let e = spawn(&mut app, lattice, all);
         let s = state(&app, e);
+        assert_eq!(s.drawn(), MudLayers { mud: false, ..all });
+        assert_eq!(s.too_large, [true, false, false]);
+        let (meshes, buffers) = asset_bytes(&app);
+        assert_eq!(meshes.len(), 2);
+        assert!(!buffers.contains(&(36 * tris)));
+        assert!(app.world().get::<Mesh3d>(s.layer_entities()[0]).is_none());
+        let why = s.sizes.over_limit(
+            0,
+            BufferLimits::get(
+                None,
+                Some(&BufferLimits {
+                    storage_binding: 36 * tris - 1,
+                    buffer: u64::MAX,
+                }),
+            ),
+        );
         assert_eq!(
-            s.drawn(),
+            why.as_deref(),
+            Some(&*format!(
+                "its triangle table storage buffer would take {} bytes, over this GPU's \
+                 max_storage_buffer_binding_size of {} bytes",
+                36 * tris,
+                36 * tris - 1
+            ))
+        );
+
+        // The spring mesh over max_buffer_size: the springs layer is not drawn, the others are.
+        let mut app2 = render_app();
+        app2.insert_resource(BufferLimits {
+            storage_binding: u64::MAX,
+            buffer: 6 * springs * mesh::VERTEX_BYTES - 1,
+        });
+        let e = spawn(&mut app2, grid(10, 10), all);
+        assert_eq!(
+            state(&app2, e).drawn(),
             MudLayers {
                 springs: false,
                 ..all
             }
         );
-        assert_eq!(s.too_large, [false, true, false]);
-        let (meshes, buffers) = asset_bytes(&app);
-        assert_eq!(meshes.len(), 2);
-        assert!(!buffers.contains(&(4 * springs)));
-        let springs_layer = s.layer_entities()[1];
-        assert!(app.world().get::<Mesh3d>(springs_layer).is_none());
-
-        // A mesh over max_buffer_size: nothing of the points layer either.
-        let mut app2 = render_app();
-        let lattice = grid(10, 10);
-        let point_mesh = 6 * lattice.point_count() as u64 * mesh::VERTEX_BYTES;
-        app2.insert_resource(BufferLimits {
-            storage_binding: u64::MAX,
-            buffer: point_mesh - 1,
-        });
-        let e = spawn(&mut app2, lattice, all);
-        assert!(!state(&app2, e).drawn().points);
-        assert!(state(&app2, e).drawn().mud);
 
         // Positions over the limit: no layer at all.
         let mut app3 = render_app();
@@ -1352,22 +1497,49 @@ mod tests {
     }
 
     #[test]
-    fn with_only_the_mud_on_a_million_points_take_a_fifth_of_the_gpu_memory() {
+    fn a_layer_naming_more_elements_than_its_vertices_hold_is_not_drawn() {
+        let mut sizes = LayerSizes::of(&grid(4, 4));
+        assert_eq!(sizes.over_limit(2, BufferLimits::NONE), None);
+        sizes.elements[2] = (1 << 28) + 1;
+        let why = sizes.over_limit(2, BufferLimits::NONE).unwrap();
+        assert!(why.contains("more than its vertices can hold"), "{why}");
+    }
+
+    #[test]
+    fn a_million_points_take_38_bytes_per_spring_with_the_mud_and_44_with_the_springs() {
         let lattice = grid(1000, 1000);
         let springs = lattice.spring_count() as u64;
         assert_eq!(springs, 2_996_001);
         let sizes = LayerSizes::of(&lattice);
-        // Mud mesh (5 994 000 vertices of 44 bytes), positions, triangle flags, and the empty
-        // buffer twice (for the springs' strain ratios and as itself).
+        // Mud: its mesh (5 994 000 vertices of 4 bytes), positions and initial positions, a byte
+        // per spring, the triangle table (36 bytes for each of 1 996 002 triangles), and the
+        // empty buffer four times (for the springs layer's three and as itself).
         let mud_only = sizes.gpu_bytes([true, false, false]);
-        assert_eq!(mud_only, 263_736_000 + 8_000_000 + 7_984_008 + 2 * 16);
-        // Every layer, as every surface had before layers were built on demand (then without
-        // the empty buffer): the spring mesh alone is 264 bytes per spring.
+        assert_eq!(
+            mud_only,
+            23_976_000 + 2 * 8_000_000 + 2_996_004 + 71_856_072 + 4 * 16
+        );
+        assert_eq!(mud_only / springs, 38);
+        // The springs layer alone: its mesh (6 vertices a spring), positions, flags, rest
+        // lengths, breaking strains, ends.
+        let springs_only = sizes.gpu_bytes([false, true, false]);
+        assert_eq!(
+            springs_only,
+            24 * springs + 8_000_000 + 2_996_004 + 16 * springs + 3 * 16
+        );
+        assert_eq!(springs_only / springs, 43);
+        // Uploaded in a frame: positions and flags (3.7 bytes per spring), and with the springs
+        // layer rest lengths and breaking strains too.
+        let mud_uploads = sizes.upload_bytes([true, false, false]);
+        assert_eq!(mud_uploads, 8_000_000 + 2_996_004);
+        assert_eq!(
+            sizes.upload_bytes([true, true, false]),
+            mud_uploads + 8 * springs
+        );
+        // Every layer (before this layout, 449 bytes per spring).
         let every = sizes.gpu_bytes([true; 3]);
-        assert_eq!(sizes.vertex_bytes[1], 264 * springs);
-        assert_eq!(every - 16, 1_346_648_276);
-        // About 93 bytes per spring instead of 449.
-        assert_eq!((mud_only / springs, (every - 16) / springs), (93, 449));
+        assert_eq!(every - 16, 258_668_116);
+        assert_eq!((every - 16) / springs, 86);
     }
 
     #[test]
@@ -1386,15 +1558,5 @@ mod tests {
         assert!(!fits_render_state(surface, s, &short_points, &springs));
         let short_springs = SurfaceSprings::default();
         assert!(!fits_render_state(surface, s, &points, &short_springs));
-        // A spring whose end is not a point reads as unstrained instead of panicking.
-        let mut bad = (*springs).clone();
-        bad.ends[0] = [0, u32::MAX];
-        let bad_springs = SurfaceSprings::new(bad.clone());
-        assert_eq!(strain_ratio(&bad_springs, &points.positions, 0), 0.0);
-        bad.alive[0] = false;
-        assert_eq!(
-            strain_ratio(&SurfaceSprings::new(bad), &points.positions, 0),
-            -1.0
-        );
     }
 }

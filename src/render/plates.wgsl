@@ -15,7 +15,7 @@
     pbr_functions::alpha_discard,
 }
 #import bevy_mudcrack::look::{
-    MudUniform, Vertex, KIND_MUD, KIND_FLOOR, NONE, culled, brightness, corner_bary,
+    MudUniform, Vertex, KIND_MUD, KIND_FLOOR, NONE, byte_of, culled, brightness, corner_bary,
 }
 
 #ifdef PREPASS_PIPELINE
@@ -29,7 +29,45 @@
 
 @group(#{MATERIAL_BIND_GROUP}) @binding(100) var<uniform> look: MudUniform;
 @group(#{MATERIAL_BIND_GROUP}) @binding(101) var<storage, read> positions: array<vec2<f32>>;
-@group(#{MATERIAL_BIND_GROUP}) @binding(102) var<storage, read> triangles: array<u32>;
+// One byte per spring, 1 while it lives (the simulation's flags as they are).
+@group(#{MATERIAL_BIND_GROUP}) @binding(102) var<storage, read> alive: array<u32>;
+@group(#{MATERIAL_BIND_GROUP}) @binding(103) var<storage, read> initial_positions: array<vec2<f32>>;
+// Nine words per triangle: its corners, the spring opposite each corner, the triangle across
+// the edge opposite each corner (NONE on the boundary).
+@group(#{MATERIAL_BIND_GROUP}) @binding(104) var<storage, read> triangles: array<u32>;
+
+fn spring_alive(s: u32) -> bool {
+    return byte_of(alive[s >> 2u], s) != 0u;
+}
+
+// A triangle is drawn while its three springs live.
+fn triangle_alive(t: u32) -> bool {
+    let at = 9u * t + 3u;
+    return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
+}
+
+// What a mud-mesh vertex names: its point, its triangle (NONE on the floor), its corner and kind.
+struct Corner {
+    point: u32,
+    triangle: u32,
+    corner: u32,
+    kind: u32,
+}
+
+fn corner_of(id: u32) -> Corner {
+    var c: Corner;
+    c.corner = id & 3u;
+    if c.corner == 3u {
+        c.kind = KIND_FLOOR;
+        c.point = id >> 2u;
+        c.triangle = NONE;
+    } else {
+        c.kind = KIND_MUD;
+        c.triangle = id >> 2u;
+        c.point = triangles[9u * c.triangle + c.corner];
+    }
+    return c;
+}
 
 // The main pass's vertex output: Bevy's forward one, and what the look needs.
 struct PlateOutput {
@@ -60,6 +98,9 @@ struct PlateOutput {
 
 // Where a vertex is, in the surface's local space, and whether its triangle is drawn.
 struct Placed {
+    corner: Corner,
+    // The point's initial position (the floor's place, the UVs, the look's noise).
+    initial: vec2<f32>,
     local: vec3<f32>,
     alive: bool,
     open: vec3<f32>,
@@ -67,19 +108,22 @@ struct Placed {
 
 fn place(v: Vertex) -> Placed {
     var out: Placed;
+    out.corner = corner_of(v.id);
+    out.initial = initial_positions[out.corner.point];
     out.open = vec3<f32>(0.0);
     out.alive = true;
-    if v.a.w == KIND_MUD {
-        out.alive = triangles[v.a.y] != 0u;
-        out.local = vec3<f32>(positions[v.a.x], look.sizes.x);
+    if out.corner.kind == KIND_MUD {
+        let t = out.corner.triangle;
+        out.alive = triangle_alive(t);
+        out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
         for (var i = 0u; i < 3u; i++) {
-            let n = v.b[i];
-            if n != NONE && triangles[n] == 0u {
+            let n = triangles[9u * t + 6u + i];
+            if n != NONE && !triangle_alive(n) {
                 out.open[i] = 1.0;
             }
         }
     } else {
-        out.local = vec3<f32>(v.position.xy, 0.0);
+        out.local = vec3<f32>(out.initial, 0.0);
     }
     return out;
 }
@@ -109,7 +153,7 @@ fn vertex(v: Vertex) -> VertexOutput {
         out.position = culled();
     }
 #ifdef VERTEX_UVS_A
-    out.uv = vec2<f32>(v.position.x, -v.position.y);
+    out.uv = vec2<f32>(placed.initial.x, -placed.initial.y);
 #endif
 #ifdef NORMAL_PREPASS_OR_DEFERRED_PREPASS
     out.world_normal = mesh_functions::mesh_normal_local_to_world(vec3<f32>(0.0, 0.0, 1.0), v.instance_index);
@@ -118,7 +162,7 @@ fn vertex(v: Vertex) -> VertexOutput {
 #endif
 #endif
 #ifdef VERTEX_COLORS
-    out.color = vertex_tint(v.a.w, brightness(look, v.a.w, v.position.xy, v.a.y));
+    out.color = vertex_tint(placed.corner.kind, brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle));
 #endif
 #ifdef MOTION_VECTOR_PREPASS
     let previous = mesh_functions::get_previous_world_from_local(v.instance_index);
@@ -145,7 +189,7 @@ fn vertex(v: Vertex) -> PlateOutput {
     }
     out.world_normal = mesh_functions::mesh_normal_local_to_world(vec3<f32>(0.0, 0.0, 1.0), v.instance_index);
 #ifdef VERTEX_UVS_A
-    out.uv = vec2<f32>(v.position.x, -v.position.y);
+    out.uv = vec2<f32>(placed.initial.x, -placed.initial.y);
 #endif
 #ifdef VERTEX_TANGENTS
     out.world_tangent = mesh_functions::mesh_tangent_local_to_world(world_from_local, vec4<f32>(1.0, 0.0, 0.0, 1.0), v.instance_index);
@@ -159,10 +203,10 @@ fn vertex(v: Vertex) -> PlateOutput {
 #ifdef VISIBILITY_RANGE_DITHER
     out.visibility_range_dither = mesh_functions::get_visibility_range_dither_level(v.instance_index, world_from_local[3]);
 #endif
-    out.bary = corner_bary(v.a.z);
+    out.bary = corner_bary(placed.corner.corner);
     out.open = placed.open;
-    out.kind = v.a.w;
-    out.value = brightness(look, v.a.w, v.position.xy, v.a.y);
+    out.kind = placed.corner.kind;
+    out.value = brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle);
     return out;
 }
 
