@@ -3,6 +3,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
+use bevy_mudcrack::model::Shrink;
 use bevy_mudcrack::plugin::{SleepSettings, Sleeping};
 use bevy_mudcrack::prelude::*;
 
@@ -134,6 +135,71 @@ fn a_drying_surface_sleeps_only_once_it_has_settled() {
         .unwrap()
         .kinetic_energy();
     assert!(energy <= 1e-12 * 400.0, "kinetic energy {energy}");
+}
+
+#[derive(Resource, Default)]
+struct Settled(Vec<(Entity, u64)>);
+
+fn log_settled(
+    mut settled: MessageReader<SurfaceSettled>,
+    clocks: Query<&SurfaceClock>,
+    mut log: ResMut<Settled>,
+) {
+    for m in settled.read() {
+        let steps = clocks.get(m.surface).map_or(0, |c| c.steps);
+        log.0.push((m.surface, steps));
+    }
+}
+
+/// With the default parameters the f32 shrink stalls about 1.5e-5·L0 short of αL0, outside the
+/// default tolerance of 1e-5: such a surface used to stay awake for ever. It falls asleep once
+/// its rest lengths reach that fixed point.
+#[test]
+fn a_default_surface_falls_asleep_at_the_f32_fixed_point_of_its_shrink() {
+    let mut app = headless_app(MudcrackPlugin::default());
+    app.init_resource::<Settled>()
+        .add_systems(FixedUpdate, log_settled.after(MudcrackSystems::Writeback));
+    let lattice = Lattice::grid(16, 16).build().unwrap();
+    let params = SimParams::default();
+    let e = app
+        .world_mut()
+        .spawn(MudSurface::new(lattice, params.clone()).unwrap())
+        .id();
+    const LIMIT: u64 = 8000;
+    let mut fell_asleep_at = None;
+    for _ in 0..LIMIT / 32 {
+        run_fixed_steps(&mut app, 32);
+        if asleep(&app, e) {
+            fell_asleep_at = Some(steps(&app, e));
+            break;
+        }
+    }
+    let Some(at) = fell_asleep_at else {
+        panic!("the surface did not fall asleep within {LIMIT} ticks");
+    };
+    // L − αL0 decays by (1 − Δt·s) = 0.998 a step: from 0.1·L0 to 2e-5·L0 takes > 4200 steps.
+    assert!(at > 4200, "fell asleep at step {at}");
+    assert_eq!(app.world().resource::<Settled>().0, [(e, at)]);
+    let springs = app.world().get::<SurfaceSprings>(e).unwrap();
+    let shrink = Shrink::of(&params, 1);
+    let mut outside_tolerance = 0;
+    for ((&l, &t), &l0) in springs
+        .rest_lengths
+        .iter()
+        .zip(&springs.target_lengths)
+        .zip(&springs.initial_lengths)
+    {
+        assert!((l - t).abs() <= 3e-5 * l0, "L {l}, αL0 {t}");
+        assert_eq!(shrink.apply(l, t), l, "one more step would still shrink it");
+        outside_tolerance += usize::from((l - t).abs() > 1e-5 * l0);
+    }
+    assert!(
+        outside_tolerance > 0,
+        "some rest lengths stalled outside 1e-5·L0"
+    );
+    run_fixed_steps(&mut app, 64);
+    assert_eq!(steps(&app, e), at, "asleep, its clock stopped");
+    println!("default 16×16 surface fell asleep at step {at}");
 }
 
 #[test]

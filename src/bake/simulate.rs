@@ -7,7 +7,7 @@ use crate::plugin::SleepSettings;
 /// How [`simulate_to_end`] stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SimulationEnd {
-    /// The surface dried and came to rest ([`SleepSettings::is_settled`]).
+    /// The surface dried and came to rest ([`SleepSettings::is_settled_with`]).
     Settled,
     /// The step limit came first.
     StepLimit,
@@ -35,7 +35,7 @@ pub fn simulate_to_end(
         }
         if surface.steps.is_multiple_of(every) {
             on_check(surface);
-            if sleep.is_settled(&surface.points, &surface.springs) {
+            if sleep.is_settled_with(&surface.points, &surface.springs, surface.shrink()) {
                 return SimulationEnd::Settled;
             }
         }
@@ -50,8 +50,7 @@ mod tests {
 
     /// A grid with every point fixed: its springs break as their rest lengths shrink under
     /// them, and it settles as soon as the rest lengths reach their targets. (The shrink rate
-    /// is ten times the default: with Δt·s = 0.002, f32 rounding stalls the rest lengths about
-    /// 1.5e-5·L0 short of their targets, outside the default tolerance of 1e-5.)
+    /// is ten times the default, so it settles in a tenth of the steps.)
     fn surface() -> Surface {
         let lattice = Lattice::grid(12, 12)
             .fixed(FixedPoints::Mask(vec![true; 144]))
@@ -72,7 +71,7 @@ mod tests {
         let mut checks = 0;
         let end = simulate_to_end(&mut s, &mut times, &sleep, 1_000_000, |_| checks += 1);
         assert_eq!(end, SimulationEnd::Settled);
-        assert!(sleep.is_settled(&s.points, &s.springs));
+        assert!(sleep.is_settled_with(&s.points, &s.springs, s.shrink()));
         assert_eq!(checks as u64, s.steps / sleep.check_every);
         assert!(s.springs.alive.iter().any(|a| !a), "some springs broke");
         // Every broken spring has a time, every live one none.

@@ -44,7 +44,7 @@ pub use params::{
 };
 #[doc(hidden)]
 pub use schemes::{SchemeWorkspace, seed_step_checked};
-pub use schemes::{StepInfo, advance};
+pub use schemes::{Shrink, StepInfo, advance};
 pub use shapes::{AlphaMask, Polygon};
 pub use stability::{StableStep, stable_step};
 #[cfg(feature = "serialize")]

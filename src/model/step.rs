@@ -66,9 +66,15 @@ fn forces_on(
     }
 }
 
+/// `dt·s`: the fraction of `αL0 − L` that one explicit shrink over `dt` takes (the rate of
+/// [`shrink_rest_lengths`], and of the fast kernel's shrink).
+pub fn shrink_fraction(dt: f32, shrink_rate: f32) -> f32 {
+    dt * shrink_rate
+}
+
 /// Pass 2: every rest length moves towards α·L0 by the explicit update L ← L + Δt·s·(αL0 − L).
 pub fn shrink_rest_lengths(springs: &mut SpringArrays, params: &SimParams) {
-    let rate = params.dt * params.shrink_rate;
+    let rate = shrink_fraction(params.dt, params.shrink_rate);
     for (l, &target) in springs.rest_lengths.iter_mut().zip(&springs.target_lengths) {
         *l += rate * (target - *l);
     }

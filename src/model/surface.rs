@@ -125,6 +125,15 @@ impl Surface {
         &self.params
     }
 
+    /// How one substep of the surface's next step shrinks its rest lengths (for
+    /// [`SleepSettings::is_settled_with`](crate::plugin::SleepSettings::is_settled_with)):
+    /// its scheme's update, with as many substeps as the next step takes as far as is known
+    /// now (automatic substeps: those of the cached stable step, else 1).
+    pub fn shrink(&self) -> super::schemes::Shrink {
+        self.workspace
+            .shrink(&self.points, &self.springs, &self.params)
+    }
+
     /// Returns to the initial state, redrawing the springs from `seed` (or the current seed).
     ///
     /// # Panics

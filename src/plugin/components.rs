@@ -436,10 +436,12 @@ pub struct SurfaceClock {
 /// iterated) and its clock stops, until something wakes it (a parameter change, a reset, a
 /// pause or single step, or [`SurfaceControl::wake`]).
 ///
-/// A surface falls asleep when, at one of the plugin's periodic checks, every rest length is
-/// within [`SleepSettings::rest_tolerance`](super::SleepSettings::rest_tolerance) of its final length αL0 and the kinetic energy per
-/// point is below [`SleepSettings::kinetic_energy_per_point`](super::SleepSettings::kinetic_energy_per_point); see
-/// [`SleepSettings`](super::SleepSettings).
+/// A surface falls asleep when, at one of the plugin's periodic checks, every rest length has
+/// dried (within [`SleepSettings::rest_tolerance`](super::SleepSettings::rest_tolerance) of its
+/// final length αL0, or where one more step of its scheme no longer changes it) and the kinetic
+/// energy per point is below
+/// [`SleepSettings::kinetic_energy_per_point`](super::SleepSettings::kinetic_energy_per_point);
+/// see [`SleepSettings::is_settled_with`](super::SleepSettings::is_settled_with).
 #[derive(Component, Reflect, Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[reflect(Component, Default, Debug, PartialEq)]
 pub struct Sleeping;

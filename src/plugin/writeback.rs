@@ -130,7 +130,11 @@ impl Writeback<'_, '_> {
             if settings.enabled
                 && !workspace.step_unfinished
                 && clock.steps % every == 0
-                && settings.is_settled(points, springs)
+                && settings.is_settled_with(
+                    points,
+                    springs,
+                    workspace.scheme.shrink(points, springs, &surface.params),
+                )
             {
                 // The entity may be despawned by a command queued before this one.
                 commands.entity(entity).try_insert(Sleeping);

@@ -50,6 +50,7 @@ use points::Lanes;
 use super::lattice::GridLayout;
 use super::params::SimParams;
 use super::state::{PointArrays, SpringArrays};
+use super::step::shrink_fraction;
 
 /// Velocity components below this magnitude are flushed to zero by the fast step.
 pub const VELOCITY_FLUSH: f32 = 1e-30;
@@ -286,7 +287,7 @@ impl FastGrid {
         executor: &impl BandExecutor,
     ) {
         self.uniform_rest = uniform_rest(self.uniform_rest, springs);
-        let rate = params.dt * params.shrink_rate;
+        let rate = shrink_fraction(params.dt, params.shrink_rate);
         let rest = match self.uniform_rest {
             Some((r, target)) => RestMode::Uniform(r, r + rate * (target - r)),
             None => RestMode::PerSpring(rate),

@@ -18,6 +18,13 @@ pub fn shrink_exact(springs: &mut SpringArrays, factor: f32) {
     }
 }
 
+/// `e^(−s·h)` for one of `n` substeps (0 counts as 1) of length h = Δt/n: the `factor` of
+/// [`shrink_exact`] in [`steps`].
+pub fn shrink_factor(params: &SimParams, n: u32) -> f32 {
+    let h = params.dt / n.max(1) as f32;
+    (-params.shrink_rate * h).exp()
+}
+
 /// `n` substeps of Δt/n of the exact scheme with damping rate `gamma` per second.
 pub fn steps(
     points: &mut PointArrays,
@@ -33,7 +40,7 @@ pub fn steps(
         damping: (-gamma * h).exp(),
         ..params.clone()
     };
-    let factor = (-params.shrink_rate * h).exp();
+    let factor = shrink_factor(params, n);
     for _ in 0..n.max(1) {
         step::accumulate_forces(points, springs, broken);
         tether_forces(points, &params.substrate, springs.period);

@@ -79,6 +79,56 @@ pub struct StepInfo {
     pub complete: bool,
 }
 
+/// How one substep moves every rest length towards its target αL0, with the scheme's own
+/// arithmetic: the sleep check asks it whether one more step would still change a rest length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shrink {
+    /// The seed scheme's explicit update `L ← L + rate·(αL0 − L)`.
+    Explicit {
+        /// `s·h` for a substep of length h: the fraction of `αL0 − L` a substep takes.
+        rate: f32,
+    },
+    /// The exact update of the exact and quasistatic schemes, `L ← αL0 + (L − αL0)·factor`.
+    Exact {
+        /// `e^(−s·h)` for a substep of length h: the fraction of `L − αL0` a substep leaves.
+        factor: f32,
+    },
+}
+
+impl Shrink {
+    /// The shrink of one of `substeps` substeps (0 counts as 1) of a step under
+    /// `params.scheme`, computed as that scheme's step computes it.
+    pub fn of(params: &SimParams, substeps: u32) -> Self {
+        let n = substeps.max(1);
+        match params.scheme {
+            Scheme::Original => Self::Explicit {
+                rate: step::shrink_fraction(params.dt / n as f32, params.shrink_rate),
+            },
+            Scheme::Exact { .. } => Self::Exact {
+                factor: exact::shrink_factor(params, n),
+            },
+            Scheme::Quasistatic { .. } => Self::Exact {
+                factor: quasistatic::shrink_factor(params, n),
+            },
+        }
+    }
+
+    /// The rest length `rest` (target `target`) after one substep, bit for bit as
+    /// [`step::shrink_rest_lengths`] or [`exact::shrink_exact`] leaves it.
+    pub fn apply(self, rest: f32, target: f32) -> f32 {
+        match self {
+            Self::Explicit { rate } => rest + rate * (target - rest),
+            Self::Exact { factor } => target + (rest - target) * factor,
+        }
+    }
+
+    /// `true` when one more substep leaves `rest` unchanged in f32: it has dried as far as the
+    /// scheme can take it in f32, which may stop short of its target by about `ulp(L)/(2·s·h)`.
+    pub fn is_fixed_point(self, rest: f32, target: f32) -> bool {
+        self.apply(rest, target) == rest
+    }
+}
+
 /// Scratch state reused between steps: the saved last good state, cached stability figures and
 /// the quasistatic solver's vectors. After their first step with a given lattice no step
 /// allocates.
@@ -173,6 +223,30 @@ impl SchemeWorkspace {
                 s
             }
         }
+    }
+
+    /// Substeps the next step of `params` takes: as fixed, or (automatic) as the cached stable
+    /// step of this state asks for, 1 while none is cached.
+    pub(crate) fn substeps(
+        &self,
+        points: &PointArrays,
+        springs: &SpringArrays,
+        params: &SimParams,
+    ) -> u32 {
+        let key = StableKey::of(points, springs, params);
+        let stable = (self.stable.as_ref()).filter(|(k, _)| *k == key);
+        substeps_of(params, stable.map(|(_, s)| s))
+    }
+
+    /// The [`Shrink`] of one substep of the next step of `params` (see
+    /// [`SchemeWorkspace::substeps`]).
+    pub(crate) fn shrink(
+        &self,
+        points: &PointArrays,
+        springs: &SpringArrays,
+        params: &SimParams,
+    ) -> Shrink {
+        Shrink::of(params, self.substeps(points, springs, params))
     }
 
     fn energy_bound(&mut self, springs: &SpringArrays) -> f64 {
@@ -317,5 +391,83 @@ pub fn seed_step_checked(
             ..params.clone()
         };
         advance(points, springs, &seed, workspace, broken)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::params::{Kernel, Substeps, ValueRange};
+    use crate::model::{Lattice, Surface};
+
+    /// Every scheme's step (the fast kernel's too) moves each rest length exactly as `n`
+    /// substeps of its [`Shrink`] do, bit for bit, and the surface reports that shrink.
+    #[test]
+    fn a_shrink_is_the_schemes_own_bit_for_bit() {
+        let exact = Scheme::Exact {
+            damping_per_second: 0.5,
+        };
+        let quasistatic = Scheme::Quasistatic { tolerance: 1e-6 };
+        for (scheme, n, kernel) in [
+            (Scheme::Original, 1, Kernel::Fast),
+            (Scheme::Original, 1, Kernel::Plain),
+            (Scheme::Original, 3, Kernel::Fast),
+            (exact, 1, Kernel::Fast),
+            (exact, 4, Kernel::Fast),
+            (quasistatic, 1, Kernel::Fast),
+            (quasistatic, 2, Kernel::Fast),
+        ] {
+            let params = SimParams {
+                scheme,
+                substeps: Substeps::Fixed(n),
+                kernel,
+                shrink_rate: 0.05,
+                ..SimParams::default()
+            };
+            let lattice = Lattice::grid(8, 8).build().unwrap();
+            let mut s = Surface::new(lattice, params.clone()).unwrap();
+            let shrink = Shrink::of(&params, n);
+            for step in 1..=5 {
+                assert_eq!(s.shrink(), shrink, "{scheme:?} ×{n}");
+                let before = s.springs.rest_lengths.clone();
+                s.step();
+                assert_eq!(s.steps, step, "{scheme:?} ×{n}: the step completed");
+                let springs = &s.springs;
+                for ((&l, &t), &after) in before
+                    .iter()
+                    .zip(&springs.target_lengths)
+                    .zip(&springs.rest_lengths)
+                {
+                    let expected = (0..n).fold(l, |l, _| shrink.apply(l, t));
+                    assert_eq!(
+                        expected.to_bits(),
+                        after.to_bits(),
+                        "{scheme:?} ×{n} {kernel:?}"
+                    );
+                }
+            }
+        }
+        assert_eq!(
+            Shrink::of(&SimParams::default(), 0),
+            Shrink::of(&SimParams::default(), 1)
+        );
+    }
+
+    /// With automatic substeps a surface reports the shrink of as many substeps as its cached
+    /// stable step asks for.
+    #[test]
+    fn an_automatic_surface_reports_the_shrink_of_its_substeps() {
+        let params = SimParams {
+            stiffness: ValueRange::constant(400.0),
+            dt: 0.5,
+            substeps: Substeps::Auto,
+            ..SimParams::default()
+        };
+        let lattice = Lattice::grid(8, 8).build().unwrap();
+        let mut s = Surface::new(lattice, params.clone()).unwrap();
+        let info = s.try_step().unwrap();
+        assert!(info.substeps > 1, "{info:?}");
+        assert_eq!(s.shrink(), Shrink::of(&params, info.substeps));
+        assert_ne!(s.shrink(), Shrink::of(&params, 1));
     }
 }

@@ -420,6 +420,12 @@ pub struct Pending {
     pub in_avalanche: bool,
 }
 
+/// `e^(−s·Δt/n)` for one of `n` substeps (0 counts as 1): the `factor` of
+/// [`shrink_exact`] in [`steps`].
+pub fn shrink_factor(params: &SimParams, n: u32) -> f32 {
+    (-params.shrink_rate * params.dt / n.max(1) as f32).exp()
+}
+
 /// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`, running at
 /// most `budget` relaxations (at least one).
 ///
@@ -442,7 +448,7 @@ pub fn steps(
     pending: &mut Option<Pending>,
 ) -> bool {
     let n = n.max(1);
-    let factor = (-params.shrink_rate * params.dt / n as f32).exp();
+    let factor = shrink_factor(params, n);
     relax.load(points);
     let tolerance = tolerance as f64;
     let mut worst = 0.0f64;
