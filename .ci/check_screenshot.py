@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Picture test for the drying_mud example: does the screenshot show dried mud AND open cracks?
+"""Picture test for the drying_mud examples (3D and 2D): does the screenshot show dried mud AND open cracks?
 
 Usage: check_screenshot.py SHOT.png [--light] [--exclude X0,Y0,X1,Y1]...
 

@@ -40,7 +40,7 @@ pub mod prelude {
         SurfaceSettled, SurfaceSprings, SurfaceWoke,
     };
     #[cfg(feature = "render")]
-    pub use crate::render::{MudBaseMaterial, MudLayers, MudRenderPlugin, MudStyle};
+    pub use crate::render::{MudBaseMaterial, MudDraw2d, MudLayers, MudRenderPlugin, MudStyle};
     #[cfg(feature = "serialize")]
     pub use crate::snapshot::{
         MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SnapshotQuery, SurfaceSnapshot,

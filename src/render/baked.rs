@@ -375,18 +375,7 @@ mod tests {
 
     #[test]
     fn render_a_sleeping_surface_is_baked_once() {
-        use bevy::MinimalPlugins;
-        use bevy::app::App;
-        use bevy::asset::{AssetApp, AssetPlugin};
-
-        let mut app = App::new();
-        app.add_plugins((MinimalPlugins, AssetPlugin::default()))
-            .init_asset::<bevy::mesh::Mesh>()
-            .init_asset::<bevy::render::storage::ShaderBuffer>()
-            .init_asset::<super::super::MudMaterial>()
-            .init_asset::<super::super::MudPlatesMaterial>()
-            .init_asset::<Image>();
-        super::super::add_main_world_systems(&mut app);
+        let mut app = super::super::main_world_app();
         let surface = MudSurface::new(
             Lattice::grid(10, 10).build().unwrap(),
             crate::SimParams::default(),

@@ -1,5 +1,5 @@
-// bevy_mudcrack: what the layers' shaders share: the look uniform, the vertex attributes of the
-// layer meshes, and the noise that varies the mud's brightness.
+// bevy_mudcrack: what the layers' shaders share: the look uniform, the vertex attribute of the
+// layer meshes, the noise that varies the mud's brightness and the layers' colours.
 #define_import_path bevy_mudcrack::look
 
 struct MudUniform {
@@ -16,9 +16,18 @@ struct MudUniform {
 //   springs: spring << 3 | corner (0 to 5)
 //   points:  point << 4 | fixed << 3 | corner (0 to 5)
 // Everything else comes from the storage buffers.
+// (Each layer's id is at a location of its own, see `layer_vertex_layout`.)
 struct Vertex {
     @builtin(instance_index) instance_index: u32,
+#ifdef POINTS_LAYER
+    @location(2) id: u32,
+#else
+#ifdef SPRINGS_LAYER
+    @location(1) id: u32,
+#else
     @location(0) id: u32,
+#endif
+#endif
 }
 
 const KIND_MUD: u32 = 0u;
@@ -81,4 +90,27 @@ fn corner_bary(corner: u32) -> vec3<f32> {
     if corner == 0u { return vec3<f32>(1.0, 0.0, 0.0); }
     if corner == 1u { return vec3<f32>(0.0, 1.0, 0.0); }
     return vec3<f32>(0.0, 0.0, 1.0);
+}
+
+// How much a plate's colour is kept near its rims (1 inside, down to 1 - darkening at an edge
+// whose neighbour broke): `bary` is the fragment's barycentric coordinates, `open` the open
+// edges (opposite each corner).
+fn rim_shade(bary: vec3<f32>, open: vec3<f32>, darkening: f32) -> f32 {
+    let rim_dist = 1.0 - smoothstep(vec3<f32>(0.0), vec3<f32>(0.45), bary);
+    let rim = max(max(rim_dist.x * open.x, rim_dist.y * open.y), rim_dist.z * open.z);
+    return 1.0 - darkening * rim;
+}
+
+// A spring's colour by its strain ratio: blue (slack) -> green -> yellow -> red (about to break).
+fn strain_color(r: f32) -> vec3<f32> {
+    let t = clamp(r, 0.0, 1.0);
+    if t < 0.5 {
+        return mix(vec3<f32>(0.05, 0.2, 1.0), vec3<f32>(0.1, 0.9, 0.2), t * 2.0);
+    }
+    return mix(vec3<f32>(1.0, 0.9, 0.1), vec3<f32>(1.0, 0.05, 0.02), (t - 0.5) * 2.0);
+}
+
+// A point's colour: white free, black fixed (`fixed` 1).
+fn point_color(fixed: f32) -> vec4<f32> {
+    return select(vec4<f32>(0.95, 0.95, 0.95, 1.0), vec4<f32>(0.1, 0.1, 0.1, 1.0), fixed > 0.5);
 }

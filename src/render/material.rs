@@ -31,25 +31,44 @@ pub(crate) struct MudUniform {
     pub extra: Vec4,
 }
 
-/// The unlit material of a surface's springs and points layers: its look and the storage
-/// buffers the vertex shader reads (point positions and spring flags, ends, rest lengths and
-/// breaking strains, from which it colours each spring by ε/ε_T). Made by
-/// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
-#[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
-pub struct MudMaterial {
-    #[uniform(0)]
-    pub(crate) look: MudUniform,
-    #[storage(1, read_only)]
-    pub(crate) positions: Handle<ShaderBuffer>,
-    #[storage(2, read_only)]
-    pub(crate) alive: Handle<ShaderBuffer>,
-    #[storage(3, read_only)]
-    pub(crate) ends: Handle<ShaderBuffer>,
-    #[storage(4, read_only)]
-    pub(crate) rest_lengths: Handle<ShaderBuffer>,
-    #[storage(5, read_only)]
-    pub(crate) breaking_strains: Handle<ShaderBuffer>,
+/// Defines a layer material: the look uniform and the storage buffers at the numbers every
+/// layer shader binds them (`lattice.wgsl`); a buffer no drawn layer reads is a 16-byte empty
+/// one.
+macro_rules! layer_material_struct {
+    ($(#[$meta:meta])* $name:ident) => {
+        $(#[$meta])*
+        #[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
+        pub struct $name {
+            #[uniform(100)]
+            pub(crate) look: MudUniform,
+            #[storage(101, read_only)]
+            pub(crate) positions: Handle<ShaderBuffer>,
+            #[storage(102, read_only)]
+            pub(crate) alive: Handle<ShaderBuffer>,
+            #[storage(103, read_only)]
+            pub(crate) initial_positions: Handle<ShaderBuffer>,
+            #[storage(104, read_only)]
+            pub(crate) triangles: Handle<ShaderBuffer>,
+            #[storage(105, read_only)]
+            pub(crate) ends: Handle<ShaderBuffer>,
+            #[storage(106, read_only)]
+            pub(crate) rest_lengths: Handle<ShaderBuffer>,
+            #[storage(107, read_only)]
+            pub(crate) breaking_strains: Handle<ShaderBuffer>,
+        }
+    };
 }
+#[cfg(feature = "render2d")]
+pub(crate) use layer_material_struct;
+
+layer_material_struct!(
+    /// The unlit material of a surface's springs and points layers: its look and the storage
+    /// buffers the vertex shader reads (point positions and spring flags, ends, rest lengths and
+    /// breaking strains, from which it colours each spring by ε/ε_T). Every layer material binds
+    /// the same buffers at the same numbers (see `lattice.wgsl`); a buffer no drawn layer reads is
+    /// a 16-byte empty one. Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
+    MudMaterial
+);
 
 /// The material of a surface's mud layer: a [`StandardMaterial`] (its base colour, colour
 /// texture, roughness, normal map, ... as a game sets them, see
@@ -58,43 +77,52 @@ pub struct MudMaterial {
 /// from the simulation and varies the look.
 pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
 
-/// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
-/// stage reads (point positions, spring flags, initial positions, the triangle table). Made by
-/// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
-#[derive(Asset, TypePath, AsBindGroup, Debug, Clone)]
-pub struct MudPlates {
-    #[uniform(100)]
-    pub(crate) look: MudUniform,
-    #[storage(101, read_only)]
-    pub(crate) positions: Handle<ShaderBuffer>,
-    #[storage(102, read_only)]
-    pub(crate) alive: Handle<ShaderBuffer>,
-    #[storage(103, read_only)]
-    pub(crate) initial_positions: Handle<ShaderBuffer>,
-    #[storage(104, read_only)]
-    pub(crate) triangles: Handle<ShaderBuffer>,
+layer_material_struct!(
+    /// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
+    /// stage reads (point positions, spring flags, initial positions, the triangle table). Made by
+    /// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
+    MudPlates
+);
+
+/// Which layer a mesh draws, told by its vertex attribute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layer {
+    Mud,
+    Springs,
+    Points,
 }
 
 /// The layers' vertex buffer layout, whatever the pass would lay out from the mesh: the one
-/// packed `u32` per vertex (see `mesh::MudVertex`) at location 0. Returns `true` for the points
-/// layer's mesh.
-fn layer_vertex_layout(
+/// packed `u32` per vertex (see `mesh::MudVertex`) at the layer's location, and the layer's
+/// shader definition (`MUD_LAYER`, `SPRINGS_LAYER`, `POINTS_LAYER`).
+pub(crate) fn layer_vertex_layout(
     descriptor: &mut RenderPipelineDescriptor,
     layout: &MeshVertexBufferLayoutRef,
-) -> Result<bool, SpecializedMeshPipelineError> {
+) -> Result<(), SpecializedMeshPipelineError> {
     let attributes = [
-        ATTRIBUTE_MUD_VERTEX,
-        ATTRIBUTE_SPRING_VERTEX,
-        ATTRIBUTE_POINT_VERTEX,
+        (ATTRIBUTE_MUD_VERTEX, Layer::Mud),
+        (ATTRIBUTE_SPRING_VERTEX, Layer::Springs),
+        (ATTRIBUTE_POINT_VERTEX, Layer::Points),
     ];
-    let attribute = (attributes.iter())
-        .find(|a| layout.0.contains(a.id))
-        .unwrap_or(&ATTRIBUTE_MUD_VERTEX);
-    let vertex_layout = layout.0.get_layout(&[attribute.at_shader_location(0)])?;
+    let (attribute, layer) = (attributes.iter())
+        .find(|(a, _)| layout.0.contains(a.id))
+        .unwrap_or(&attributes[0]);
+    // Each layer at a location of its own: Bevy caches a specialized pipeline by the vertex
+    // layout, and the layers' layouts would otherwise be the same (one `u32`) though their
+    // shader definitions differ.
+    let (location, def) = match layer {
+        Layer::Mud => (0, "MUD_LAYER"),
+        Layer::Springs => (1, "SPRINGS_LAYER"),
+        Layer::Points => (2, "POINTS_LAYER"),
+    };
+    let vertex_layout = layout
+        .0
+        .get_layout(&[attribute.at_shader_location(location)])?;
+    descriptor.vertex.shader_defs.push(def.into());
     descriptor.vertex.buffers = vec![vertex_layout];
     // Triangles and quads wind either way; the mud is seen from above.
     descriptor.primitive.cull_mode = None;
-    Ok(attribute.id == ATTRIBUTE_POINT_VERTEX.id)
+    Ok(())
 }
 
 impl MaterialExtension for MudPlates {
@@ -163,9 +191,6 @@ impl Material for MudMaterial {
         layout: &MeshVertexBufferLayoutRef,
         _key: MaterialPipelineKey<Self>,
     ) -> Result<(), SpecializedMeshPipelineError> {
-        if layer_vertex_layout(descriptor, layout)? {
-            descriptor.vertex.shader_defs.push("POINTS_LAYER".into());
-        }
-        Ok(())
+        layer_vertex_layout(descriptor, layout)
     }
 }

@@ -51,14 +51,14 @@ impl MudVertex {
     /// The packed `u32`.
     pub(crate) fn pack(self) -> u32 {
         match self {
-            Self::Mud { triangle, corner } => triangle << 2 | corner,
-            Self::Floor { point } => point << 2 | FLOOR_CORNER,
-            Self::Spring { spring, corner } => spring << 3 | corner,
+            Self::Mud { triangle, corner } => (triangle << 2) | corner,
+            Self::Floor { point } => (point << 2) | FLOOR_CORNER,
+            Self::Spring { spring, corner } => (spring << 3) | corner,
             Self::Point {
                 point,
                 fixed,
                 corner,
-            } => point << 4 | (fixed as u32) << 3 | corner,
+            } => (point << 4) | ((fixed as u32) << 3) | corner,
         }
     }
 }
@@ -362,14 +362,16 @@ mod tests {
         let lattice = Lattice::grid(4, 4).build().unwrap();
         let springs = ids(&spring_mesh(&lattice), ATTRIBUTE_SPRING_VERTEX);
         assert_eq!(springs.len(), lattice.spring_count() * 6);
-        assert!((springs.iter().enumerate()).all(|(i, &id)| id == ((i / 6) << 3 | i % 6) as u32));
+        assert!(
+            (springs.iter().enumerate()).all(|(i, &id)| id == (((i / 6) << 3) | (i % 6)) as u32)
+        );
         let points = ids(&point_mesh(&lattice), ATTRIBUTE_POINT_VERTEX);
         assert_eq!(points.len(), lattice.point_count() * 6);
         for (i, &id) in points.iter().enumerate() {
             let p = i / 6;
             assert_eq!((id >> 4) as usize, p);
             assert_eq!(id & 7, (i % 6) as u32);
-            assert_eq!(id >> 3 & 1 == 1, lattice.fixed()[p]);
+            assert_eq!((id >> 3) & 1 == 1, lattice.fixed()[p]);
         }
         assert!((spacing(&lattice) - 1.0).abs() < 1e-5);
     }

@@ -37,16 +37,20 @@
 //! in the prepass (SSAO, TAA, depth of field) and deferred rendering like any `StandardMaterial`
 //! mesh. [`MudBaseMaterial`] gives it a `StandardMaterial` of the game's own (a colour texture,
 //! a normal map, roughness); without one it is made from [`MudStyle`]. The springs and points
-//! layers are unlit debugging views ([`MudMaterial`]). The materials are 3D materials, so the
-//! layers show in any `Camera3d` (perspective or orthographic, which also gives a flat top-down
-//! view); `Camera2d` is not supported.
+//! layers are unlit debugging views ([`MudMaterial`]). These layers show in any `Camera3d`
+//! (perspective or orthographic, which also gives a flat top-down view). For a `Camera2d`, put
+//! [`MudDraw2d`] on the surface (feature `render2d`): the same layers are then `Mesh2d`s drawn
+//! unlit through Bevy's 2D pipeline (`MudMaterial2d`).
 
 use std::sync::{Arc, Weak};
 
 mod baked;
 mod bounds;
+mod draw2d;
 mod growth;
 mod material;
+#[cfg(feature = "render2d")]
+mod material2d;
 mod mesh;
 mod sight;
 mod stats;
@@ -63,7 +67,7 @@ use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::system::SystemParam;
 use bevy::log::warn;
 use bevy::math::{Rect, Vec4};
-use bevy::mesh::{Mesh, Mesh3d};
+use bevy::mesh::{Mesh, Mesh2d, Mesh3d};
 use bevy::pbr::{MaterialPlugin, MeshMaterial3d, StandardMaterial};
 use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
@@ -77,9 +81,12 @@ pub use baked::{
     BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION,
     SpringBreakTimes, baked_decal, baked_material,
 };
+pub use draw2d::MudDraw2d;
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 use material::MudUniform;
 pub use material::{MudMaterial, MudPlates, MudPlatesMaterial};
+#[cfg(feature = "render2d")]
+pub use material2d::MudMaterial2d;
 pub use sight::SimulateWhileSeen;
 #[allow(deprecated)]
 pub use stats::{MudFrameStats, MudStatsPlugin, SurfaceStats};
@@ -100,17 +107,24 @@ pub struct MudRenderPlugin;
 impl Plugin for MudRenderPlugin {
     fn build(&self, app: &mut App) {
         bevy::shader::load_shader_library!(app, "look.wgsl");
+        bevy::shader::load_shader_library!(app, "lattice.wgsl");
         embedded_asset!(app, "mud.wgsl");
         embedded_asset!(app, "plates.wgsl");
         embedded_asset!(app, "growth.wgsl");
         app.register_type::<MudLayers>()
             .register_type::<MudStyle>()
             .register_type::<SimulateWhileSeen>()
+            .register_type::<MudDraw2d>()
             .add_plugins((
                 MaterialPlugin::<MudMaterial>::default(),
                 MaterialPlugin::<MudPlatesMaterial>::default(),
                 MaterialPlugin::<CrackGrowthMaterial>::default(),
             ));
+        #[cfg(feature = "render2d")]
+        {
+            embedded_asset!(app, "mud2d.wgsl");
+            app.add_plugins(bevy::sprite_render::Material2dPlugin::<MudMaterial2d>::default());
+        }
         add_main_world_systems(app);
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app.add_systems(ExtractSchedule, upload_surfaces);
@@ -145,6 +159,23 @@ fn add_main_world_systems(app: &mut App) {
             )
                 .in_set(MudRenderSystems),
         );
+    #[cfg(feature = "render2d")]
+    app.add_systems(
+        PostUpdate,
+        (
+            material2d::detach_2d_materials.before(rebuild_changed_surfaces),
+            (
+                material2d::attach_2d_materials,
+                material2d::sync_2d_materials,
+            )
+                .chain()
+                .after(sync_style)
+                .before(VisibilitySystems::CheckVisibility),
+        )
+            .in_set(MudRenderSystems),
+    );
+    #[cfg(not(feature = "render2d"))]
+    app.add_systems(PostUpdate, draw2d::warn_without_2d.in_set(MudRenderSystems));
 }
 
 /// Surfaces whose points moved, whose style changed or whose layer entities were just made.
@@ -417,6 +448,24 @@ impl MudRenderState {
     }
 }
 
+/// A layer material (they bind the same buffers, see `lattice.wgsl`) with `look` and the
+/// buffers of a [`LayerBuffers`].
+macro_rules! layer_material {
+    ($material:ident, $look:expr, $buffers:expr) => {{
+        let get = |kind| $buffers.get(kind).clone();
+        $material {
+            look: $look,
+            positions: get(BufferKind::Positions),
+            alive: get(BufferKind::Alive),
+            initial_positions: get(BufferKind::InitialPositions),
+            triangles: get(BufferKind::Triangles),
+            ends: get(BufferKind::Ends),
+            rest_lengths: get(BufferKind::RestLengths),
+            breaking_strains: get(BufferKind::BreakingStrains),
+        }
+    }};
+}
+
 /// The storage buffers of a surface's layers, in [`BUFFERS`] order. A buffer no drawn layer
 /// reads is `empty`.
 #[derive(Debug, Clone)]
@@ -441,25 +490,12 @@ impl LayerBuffers {
 
     /// The springs' and points' material, reading these buffers.
     fn debug_material(&self, look: MudUniform) -> MudMaterial {
-        MudMaterial {
-            look,
-            positions: self.get(BufferKind::Positions).clone(),
-            alive: self.get(BufferKind::Alive).clone(),
-            ends: self.get(BufferKind::Ends).clone(),
-            rest_lengths: self.get(BufferKind::RestLengths).clone(),
-            breaking_strains: self.get(BufferKind::BreakingStrains).clone(),
-        }
+        layer_material!(MudMaterial, look, self)
     }
 
     /// The mud's material extension, reading these buffers.
     fn plates(&self, look: MudUniform) -> MudPlates {
-        MudPlates {
-            look,
-            positions: self.get(BufferKind::Positions).clone(),
-            alive: self.get(BufferKind::Alive).clone(),
-            initial_positions: self.get(BufferKind::InitialPositions).clone(),
-            triangles: self.get(BufferKind::Triangles).clone(),
-        }
+        layer_material!(MudPlates, look, self)
     }
 }
 
@@ -689,15 +725,25 @@ fn filled_buffer<T: bytemuck::Pod>(value: T, len: usize) -> ShaderBuffer {
 }
 
 /// Rebuilds the render state of surfaces whose lattice changed (a new [`MudSurface`] inserted
-/// on the entity): the state is removed (its layer entities go with it, see
+/// on the entity) or that begin or stop being drawn in 2D ([`MudDraw2d`]): the state is removed (its layer entities go with it, see
 /// [`despawn_layers`]) and [`attach_render_state`] makes a new one.
 fn rebuild_changed_surfaces(
     mut commands: Commands,
     changed: Query<(Entity, &MudSurface, &MudRenderState), Changed<MudSurface>>,
+    drawn_2d: Query<Entity, (Added<MudDraw2d>, With<MudRenderState>)>,
+    mut not_2d: RemovedComponents<MudDraw2d>,
 ) {
     for (entity, surface, state) in &changed {
         if !state.is_built_for(surface.lattice()) {
             commands.entity(entity).try_remove::<MudRenderState>();
+        }
+    }
+    // Drawn in 2D from now on, or no longer: the layers are made again with the other meshes.
+    if cfg!(feature = "render2d") {
+        for entity in drawn_2d.iter().chain(not_2d.read()) {
+            if let Ok(mut e) = commands.get_entity(entity) {
+                e.try_remove::<MudRenderState>();
+            }
         }
     }
 }
@@ -809,6 +855,7 @@ type LayerQuery<'a> = (
     &'a MudSurface,
     &'a MudLayers,
     &'a mut MudRenderState,
+    Has<MudDraw2d>,
 );
 
 /// Surfaces whose layers were switched, or whose render state is new.
@@ -839,7 +886,7 @@ fn sync_layers(
         mut materials,
     } = assets;
     let mut read_limits = None;
-    for (entity, surface, layers, mut state) in &mut surfaces {
+    for (entity, surface, layers, mut state, is_2d) in &mut surfaces {
         let lattice = surface.lattice();
         if !state.is_built_for(lattice) {
             // Rebuilt next frame (see `rebuild_changed_surfaces`).
@@ -868,13 +915,17 @@ fn sync_layers(
                         _ => mesh::point_mesh(lattice),
                     };
                     let handle = meshes.add(mesh);
-                    commands.entity(layer).try_insert(Mesh3d(handle.clone()));
+                    if is_2d && cfg!(feature = "render2d") {
+                        commands.entity(layer).try_insert(Mesh2d(handle.clone()));
+                    } else {
+                        commands.entity(layer).try_insert(Mesh3d(handle.clone()));
+                    }
                     state.meshes[i] = Some(handle);
                 }
             } else if !on[i]
                 && let Some(handle) = state.meshes[i].take()
             {
-                commands.entity(layer).try_remove::<Mesh3d>();
+                commands.entity(layer).try_remove::<(Mesh3d, Mesh2d)>();
                 meshes.remove(&handle);
             }
             if let Ok(mut v) = vis.get_mut(layer) {
@@ -1071,26 +1122,33 @@ struct UploadScratch {
     still_uploaded: EntityHashSet,
 }
 
+/// The main-world part of the render plugin, without a renderer (for tests).
+#[cfg(test)]
+pub(crate) fn main_world_app() -> App {
+    use bevy::asset::{AssetApp, AssetPlugin};
+    let mut app = App::new();
+    app.add_plugins((bevy::MinimalPlugins, AssetPlugin::default()))
+        .init_asset::<Mesh>()
+        .init_asset::<ShaderBuffer>()
+        .init_asset::<MudMaterial>()
+        .init_asset::<MudPlatesMaterial>()
+        .init_asset::<bevy::image::Image>();
+    #[cfg(feature = "render2d")]
+    app.init_asset::<MudMaterial2d>();
+    add_main_world_systems(&mut app);
+    app
+}
+
 #[cfg(test)]
 mod tests {
-    use bevy::MinimalPlugins;
-    use bevy::asset::{AssetApp, AssetPlugin};
     use bevy::math::Vec2;
 
     use super::*;
     use crate::model::{Lattice, SimParams};
     use crate::plugin::SurfaceControl;
 
-    /// The main-world part of the render plugin, without a renderer.
     fn render_app() -> App {
-        let mut app = App::new();
-        app.add_plugins((MinimalPlugins, AssetPlugin::default()))
-            .init_asset::<Mesh>()
-            .init_asset::<ShaderBuffer>()
-            .init_asset::<MudMaterial>()
-            .init_asset::<MudPlatesMaterial>();
-        add_main_world_systems(&mut app);
-        app
+        main_world_app()
     }
 
     fn grid(w: usize, h: usize) -> Lattice {
@@ -1246,6 +1304,75 @@ mod tests {
         assert!(!control.is_changed());
         app.world_mut().entity_mut(e).remove::<SimulateWhileSeen>();
         assert!(!held(&app));
+    }
+
+    #[cfg(feature = "render2d")]
+    #[test]
+    fn a_surface_drawn_in_2d_has_2d_meshes_and_material_and_goes_back_to_3d() {
+        use bevy::sprite_render::MeshMaterial2d;
+        let mut app = render_app();
+        let lattice = grid(6, 5);
+        let springs_layer = MudLayers {
+            springs: true,
+            ..Default::default()
+        };
+        let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
+        let e = app
+            .world_mut()
+            .spawn((surface, springs_layer, MudDraw2d))
+            .id();
+        for _ in 0..3 {
+            app.update();
+        }
+        let layers = state(&app, e).layer_entities();
+        let world = app.world();
+        for layer in &layers[..2] {
+            assert!(world.get::<Mesh2d>(*layer).is_some());
+            assert!(world.get::<Mesh3d>(*layer).is_none());
+        }
+        for layer in layers {
+            assert!(world.get::<MeshMaterial2d<MudMaterial2d>>(layer).is_some());
+            assert!(world.get::<MeshMaterial3d<MudMaterial>>(layer).is_none());
+            assert!(
+                world
+                    .get::<MeshMaterial3d<MudPlatesMaterial>>(layer)
+                    .is_none()
+            );
+        }
+        // The 2D material binds the buffers the layers' 3D material holds.
+        let debug = world.resource::<Assets<MudMaterial>>();
+        let m = debug.get(state(&app, e).material()).unwrap();
+        let handle = &world
+            .get::<MeshMaterial2d<MudMaterial2d>>(layers[0])
+            .unwrap()
+            .0;
+        let two_d = world
+            .resource::<Assets<MudMaterial2d>>()
+            .get(handle)
+            .unwrap();
+        assert_eq!(two_d.triangles, m.triangles);
+        assert_eq!(two_d.ends, m.ends);
+        assert_ne!(m.triangles, m.ends);
+        // No longer 2D: new layer entities, drawn in 3D.
+        app.world_mut().entity_mut(e).remove::<MudDraw2d>();
+        for _ in 0..3 {
+            app.update();
+        }
+        let again = state(&app, e).layer_entities();
+        assert_ne!(again, layers);
+        let world = app.world();
+        assert!(world.get::<Mesh3d>(again[0]).is_some());
+        assert!(
+            world
+                .get::<MeshMaterial3d<MudPlatesMaterial>>(again[0])
+                .is_some()
+        );
+        assert!(
+            world
+                .get::<MeshMaterial2d<MudMaterial2d>>(again[0])
+                .is_none()
+        );
+        assert!(world.get_entity(layers[0]).is_err());
     }
 
     #[test]

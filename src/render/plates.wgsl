@@ -14,9 +14,8 @@
     pbr_fragment::pbr_input_from_standard_material,
     pbr_functions::alpha_discard,
 }
-#import bevy_mudcrack::look::{
-    MudUniform, Vertex, KIND_MUD, KIND_FLOOR, NONE, byte_of, culled, brightness, corner_bary,
-}
+#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, corner_bary, rim_shade}
+#import bevy_mudcrack::lattice::{look, place_mud}
 
 #ifdef PREPASS_PIPELINE
 #import bevy_pbr::prepass_io::VertexOutput
@@ -26,48 +25,6 @@
     pbr_functions::{apply_pbr_lighting, main_pass_post_lighting_processing},
 }
 #endif
-
-@group(#{MATERIAL_BIND_GROUP}) @binding(100) var<uniform> look: MudUniform;
-@group(#{MATERIAL_BIND_GROUP}) @binding(101) var<storage, read> positions: array<vec2<f32>>;
-// One byte per spring, 1 while it lives (the simulation's flags as they are).
-@group(#{MATERIAL_BIND_GROUP}) @binding(102) var<storage, read> alive: array<u32>;
-@group(#{MATERIAL_BIND_GROUP}) @binding(103) var<storage, read> initial_positions: array<vec2<f32>>;
-// Nine words per triangle: its corners, the spring opposite each corner, the triangle across
-// the edge opposite each corner (NONE on the boundary).
-@group(#{MATERIAL_BIND_GROUP}) @binding(104) var<storage, read> triangles: array<u32>;
-
-fn spring_alive(s: u32) -> bool {
-    return byte_of(alive[s >> 2u], s) != 0u;
-}
-
-// A triangle is drawn while its three springs live.
-fn triangle_alive(t: u32) -> bool {
-    let at = 9u * t + 3u;
-    return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
-}
-
-// What a mud-mesh vertex names: its point, its triangle (NONE on the floor), its corner and kind.
-struct Corner {
-    point: u32,
-    triangle: u32,
-    corner: u32,
-    kind: u32,
-}
-
-fn corner_of(id: u32) -> Corner {
-    var c: Corner;
-    c.corner = id & 3u;
-    if c.corner == 3u {
-        c.kind = KIND_FLOOR;
-        c.point = id >> 2u;
-        c.triangle = NONE;
-    } else {
-        c.kind = KIND_MUD;
-        c.triangle = id >> 2u;
-        c.point = triangles[9u * c.triangle + c.corner];
-    }
-    return c;
-}
 
 // The main pass's vertex output: Bevy's forward one, and what the look needs.
 struct PlateOutput {
@@ -96,38 +53,6 @@ struct PlateOutput {
     @location(13) value: f32,
 }
 
-// Where a vertex is, in the surface's local space, and whether its triangle is drawn.
-struct Placed {
-    corner: Corner,
-    // The point's initial position (the floor's place, the UVs, the look's noise).
-    initial: vec2<f32>,
-    local: vec3<f32>,
-    alive: bool,
-    open: vec3<f32>,
-}
-
-fn place(v: Vertex) -> Placed {
-    var out: Placed;
-    out.corner = corner_of(v.id);
-    out.initial = initial_positions[out.corner.point];
-    out.open = vec3<f32>(0.0);
-    out.alive = true;
-    if out.corner.kind == KIND_MUD {
-        let t = out.corner.triangle;
-        out.alive = triangle_alive(t);
-        out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
-        for (var i = 0u; i < 3u; i++) {
-            let n = triangles[9u * t + 6u + i];
-            if n != NONE && !triangle_alive(n) {
-                out.open[i] = 1.0;
-            }
-        }
-    } else {
-        out.local = vec3<f32>(out.initial, 0.0);
-    }
-    return out;
-}
-
 // The deferred and prepass fragment stages are the StandardMaterial's: they see the look
 // through the vertex colour (base colour times brightness; the floor's colour over the base's).
 fn vertex_tint(kind: u32, value: f32) -> vec4<f32> {
@@ -141,7 +66,7 @@ fn vertex_tint(kind: u32, value: f32) -> vec4<f32> {
 @vertex
 fn vertex(v: Vertex) -> VertexOutput {
     var out: VertexOutput;
-    let placed = place(v);
+    let placed = place_mud(v.id);
     let world_from_local = mesh_functions::get_world_from_local(v.instance_index);
     out.world_position = mesh_functions::mesh_position_local_to_world(world_from_local, vec4<f32>(placed.local, 1.0));
     out.position = position_world_to_clip(out.world_position.xyz);
@@ -180,7 +105,7 @@ fn vertex(v: Vertex) -> VertexOutput {
 @vertex
 fn vertex(v: Vertex) -> PlateOutput {
     var out: PlateOutput;
-    let placed = place(v);
+    let placed = place_mud(v.id);
     let world_from_local = mesh_functions::get_world_from_local(v.instance_index);
     out.world_position = mesh_functions::mesh_position_local_to_world(world_from_local, vec4<f32>(placed.local, 1.0));
     out.position = position_world_to_clip(out.world_position.xyz);
@@ -240,9 +165,7 @@ fn fragment(in: PlateOutput, @builtin(front_facing) is_front: bool) -> FragmentO
         pbr_input.N = normalize(pbr_input.world_normal);
     } else {
         // Darken the rims of plates next to an open crack (the edge curls and shades itself).
-        let rim_dist = 1.0 - smoothstep(vec3<f32>(0.0), vec3<f32>(0.45), in.bary);
-        let rim = max(max(rim_dist.x * in.open.x, rim_dist.y * in.open.y), rim_dist.z * in.open.z);
-        let shade = in.value * (1.0 - look.extra.y * rim);
+        let shade = in.value * rim_shade(in.bary, in.open, look.extra.y);
         pbr_input.material.base_color = vec4<f32>(base.rgb * shade, base.a);
     }
     pbr_input.material.base_color = alpha_discard(pbr_input.material, pbr_input.material.base_color);
