@@ -17,6 +17,9 @@
 //! (default 1/30 s), so the picture does not depend on the machine's speed. At exit the example
 //! prints its mean frame time. `--passes prepass` adds depth, normal and motion-vector
 //! prepasses to the camera, `--passes deferred` renders through Bevy's deferred renderer.
+//! `--surfaces one` replaces the patches by one `--one-size`² surface (1000² by default) and
+//! `--surfaces none` leaves them out, to measure what a surface costs; the exit report gives each
+//! surface's GPU memory and the bytes it uploads in a frame.
 
 use std::path::PathBuf;
 use std::time::Duration;
