@@ -30,6 +30,19 @@ fn steps(app: &App, e: Entity) -> u64 {
     app.world().get::<SurfaceClock>(e).unwrap().steps
 }
 
+/// Runs fixed ticks in runs of 32 (the default check interval) until the surface falls asleep,
+/// at most `limit` ticks (bounded by ticks, not by the surface's clock, which may stop): the
+/// step it fell asleep at, or `None`.
+fn run_until_asleep(app: &mut App, e: Entity, limit: u64) -> Option<u64> {
+    for _ in 0..limit / 32 {
+        run_fixed_steps(app, 32);
+        if asleep(app, e) {
+            return Some(steps(app, e));
+        }
+    }
+    None
+}
+
 #[test]
 fn a_settled_surface_sleeps_and_stops_its_clock() {
     let mut app = headless_app(MudcrackPlugin::default());
@@ -101,18 +114,9 @@ fn a_drying_surface_sleeps_only_once_it_has_settled() {
         ..SimParams::default()
     };
     let e = spawn(&mut app, params);
-    // Bounded by ticks, not by the surface's clock (which may stop): a surface that never
-    // falls asleep fails the test after `LIMIT` ticks.
+    // A surface that never falls asleep fails the test after `LIMIT` ticks.
     const LIMIT: u64 = 9600;
-    let mut fell_asleep_at = None;
-    for _ in 0..LIMIT / 32 {
-        run_fixed_steps(&mut app, 32);
-        if asleep(&app, e) {
-            fell_asleep_at = Some(steps(&app, e));
-            break;
-        }
-    }
-    let Some(at) = fell_asleep_at else {
+    let Some(at) = run_until_asleep(&mut app, e, LIMIT) else {
         panic!(
             "the surface did not fall asleep within {LIMIT} ticks (its clock at step {})",
             steps(&app, e)
@@ -166,15 +170,7 @@ fn a_default_surface_falls_asleep_at_the_f32_fixed_point_of_its_shrink() {
         .spawn(MudSurface::new(lattice, params.clone()).unwrap())
         .id();
     const LIMIT: u64 = 8000;
-    let mut fell_asleep_at = None;
-    for _ in 0..LIMIT / 32 {
-        run_fixed_steps(&mut app, 32);
-        if asleep(&app, e) {
-            fell_asleep_at = Some(steps(&app, e));
-            break;
-        }
-    }
-    let Some(at) = fell_asleep_at else {
+    let Some(at) = run_until_asleep(&mut app, e, LIMIT) else {
         panic!("the surface did not fall asleep within {LIMIT} ticks");
     };
     // L − αL0 decays by (1 − Δt·s) = 0.998 a step: from 0.1·L0 to 2e-5·L0 takes > 4200 steps.

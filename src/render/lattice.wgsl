@@ -129,3 +129,17 @@ fn place_point(id: u32) -> Marker {
     out.value = f32((id >> 3u) & 1u);
     return out;
 }
+
+// The vertex of the springs or the points layer (`POINTS_LAYER` tells which) and the layer's
+// kind (1 springs, 2 points), for the unlit shaders that draw both.
+#ifdef POINTS_LAYER
+const MARKER_KIND: u32 = 2u;
+fn place_marker(id: u32) -> Marker {
+    return place_point(id);
+}
+#else
+const MARKER_KIND: u32 = 1u;
+fn place_marker(id: u32) -> Marker {
+    return place_spring(id);
+}
+#endif

@@ -1026,10 +1026,9 @@ fn fits_render_state(
     points: &SurfacePoints,
     springs: &SurfaceSprings,
 ) -> bool {
+    // `is_built_for` compares the lattice's counts too.
     let lattice = surface.lattice();
-    state.is_built_for(lattice)
-        && state.counts == Counts::of(lattice)
-        && check_shapes(lattice, points, springs).is_ok()
+    state.is_built_for(lattice) && check_shapes(lattice, points, springs).is_ok()
 }
 
 /// Render world, during extraction: copies each drawn surface's positions and spring flags (and,

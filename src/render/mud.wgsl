@@ -9,7 +9,7 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_mudcrack::look::{Vertex, culled, strain_color, point_color}
-#import bevy_mudcrack::lattice::{place_point, place_spring}
+#import bevy_mudcrack::lattice::{MARKER_KIND, place_marker}
 
 struct VertexOutput {
     @builtin(position) clip_position: vec4<f32>,
@@ -21,13 +21,8 @@ struct VertexOutput {
 @vertex
 fn vertex(v: Vertex) -> VertexOutput {
     var out: VertexOutput;
-#ifdef POINTS_LAYER
-    let marker = place_point(v.id);
-    out.kind = 2u;
-#else
-    let marker = place_spring(v.id);
-    out.kind = 1u;
-#endif
+    let marker = place_marker(v.id);
+    out.kind = MARKER_KIND;
     let world_from_local = mesh_functions::get_world_from_local(v.instance_index);
     let world_position = mesh_functions::mesh_position_local_to_world(world_from_local, vec4<f32>(marker.local, 1.0));
     out.clip_position = position_world_to_clip(world_position.xyz);

@@ -4,7 +4,7 @@
 
 #import bevy_sprite::mesh2d_functions
 #import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, corner_bary, rim_shade, strain_color, point_color}
-#import bevy_mudcrack::lattice::{look, place_mud, place_spring, place_point}
+#import bevy_mudcrack::lattice::{look, place_mud, place_marker, MARKER_KIND}
 
 struct VertexOutput {
     @builtin(position) clip_position: vec4<f32>,
@@ -31,13 +31,8 @@ fn vertex(v: Vertex) -> VertexOutput {
     out.bary = corner_bary(placed.corner.corner);
     out.open = placed.open;
 #else
-#ifdef POINTS_LAYER
-    let marker = place_point(v.id);
-    out.kind = 2u;
-#else
-    let marker = place_spring(v.id);
-    out.kind = 1u;
-#endif
+    let marker = place_marker(v.id);
+    out.kind = MARKER_KIND;
     local = marker.local;
     alive = marker.alive;
     out.value = marker.value;
