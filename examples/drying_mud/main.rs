@@ -19,7 +19,8 @@
 //! prepasses to the camera, `--passes deferred` renders through Bevy's deferred renderer.
 //! `--surfaces one` replaces the patches by one `--one-size`² surface (1000² by default) and
 //! `--surfaces none` leaves them out, to measure what a surface costs; the exit report gives each
-//! surface's GPU memory and the bytes it uploads in a frame.
+//! surface's GPU memory and the bytes it uploads in a frame. `--curl C` sets how far the
+//! plates' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat plates).
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -82,6 +83,9 @@ struct Args {
     /// Points per side of the surface with --surfaces one.
     #[arg(long, default_value_t = 1000)]
     one_size: usize,
+    /// How far the plates' rims curl up, in lattice spacings (`MudStyle::curl`; 0: flat).
+    #[arg(long, default_value_t = MudStyle::default().curl)]
+    curl: f32,
 }
 
 /// The scene's surfaces (`--surfaces`).
@@ -318,6 +322,10 @@ fn setup(
                 mud: args.layers.iter().any(|l| l == "mud"),
                 springs: args.layers.iter().any(|l| l == "springs"),
                 points: args.layers.iter().any(|l| l == "points"),
+            },
+            MudStyle {
+                curl: args.curl,
+                ..default()
             },
             PatchCorners(ext),
         ));

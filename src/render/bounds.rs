@@ -38,7 +38,7 @@ pub(crate) fn grown(current: Option<Rect>, needed: Rect) -> Option<Rect> {
 /// The box of `rect` from the crack floor (z = 0) to the highest layer (the points, drawn
 /// above the mud; see `mud.wgsl`).
 pub(crate) fn aabb(rect: Rect, look: &MudUniform) -> Aabb {
-    let top = look.sizes.x * 1.5 + look.extra.x * 0.05;
+    let top = (look.sizes.x + look.extra.w).max(look.sizes.x * 1.5 + look.extra.x * 0.05);
     Aabb::from_min_max(rect.min.extend(0.0), rect.max.extend(top.max(0.0)))
 }
 

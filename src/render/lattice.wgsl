@@ -16,6 +16,8 @@
 @group(#{MATERIAL_BIND_GROUP}) @binding(105) var<storage, read> ends: array<vec2<u32>>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(106) var<storage, read> rest_lengths: array<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(107) var<storage, read> breaking_strains: array<f32>;
+// Points + 1 offsets, then the springs at each point (see `mesh::point_springs`).
+@group(#{MATERIAL_BIND_GROUP}) @binding(108) var<storage, read> point_springs: array<u32>;
 
 fn spring_alive(s: u32) -> bool {
     return byte_of(alive[s >> 2u], s) != 0u;
@@ -25,6 +27,23 @@ fn spring_alive(s: u32) -> bool {
 fn triangle_alive(t: u32) -> bool {
     let at = 9u * t + 3u;
     return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
+}
+
+// 1 if a spring at point `p` broke (the point is on a plate's rim), else 0.
+fn on_rim(p: u32) -> f32 {
+    let end = point_springs[p + 1u];
+    for (var i = point_springs[p]; i < end; i++) {
+        if !spring_alive(point_springs[i]) {
+            return 1.0;
+        }
+    }
+    return 0.0;
+}
+
+// A mud point's place: its current position, one thickness above the floor, raised by the
+// curl on a rim.
+fn mud_point(p: u32) -> vec3<f32> {
+    return vec3<f32>(positions[p], look.sizes.x + look.extra.w * on_rim(p));
 }
 
 // What a mud-mesh vertex names: its point, its triangle (NONE on the floor), its corner and kind.
@@ -59,6 +78,8 @@ struct Placed {
     alive: bool,
     // 1 for each edge (opposite corner i) whose neighbour broke: a plate rim.
     open: vec3<f32>,
+    // The triangle's normal in local space (+Z for the floor and flat plates).
+    normal: vec3<f32>,
 }
 
 // A mud triangle's corner one thickness above the floor at the point's current position, or a
@@ -69,10 +90,26 @@ fn place_mud(id: u32) -> Placed {
     out.initial = initial_positions[out.corner.point];
     out.open = vec3<f32>(0.0);
     out.alive = true;
+    out.normal = vec3<f32>(0.0, 0.0, 1.0);
     if out.corner.kind == KIND_MUD {
         let t = out.corner.triangle;
         out.alive = triangle_alive(t);
         out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
+        if !out.alive {
+            // Collapsed by the caller: nothing else is needed.
+            return out;
+        }
+        if look.extra.w != 0.0 {
+            // Curled rims tilt the triangle: its three corners (this vertex's among them) and
+            // its normal from them, facing up.
+            let a = mud_point(triangles[9u * t]);
+            let b = mud_point(triangles[9u * t + 1u]);
+            let c = mud_point(triangles[9u * t + 2u]);
+            let k = out.corner.corner;
+            out.local = select(select(c, b, k == 1u), a, k == 0u);
+            let n = cross(b - a, c - a);
+            out.normal = normalize(select(n, -n, n.z < 0.0));
+        }
         for (var i = 0u; i < 3u; i++) {
             let n = triangles[9u * t + 6u + i];
             if n != NONE && !triangle_alive(n) {

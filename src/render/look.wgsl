@@ -7,7 +7,7 @@ struct MudUniform {
     floor_color: vec4<f32>,
     // x: mud thickness, y: spring line half width, z: point half size, w: colour variation
     sizes: vec4<f32>,
-    // x: lattice spacing, y: crack-rim darkening, z: roughness, w: unused
+    // x: lattice spacing, y: crack-rim darkening, z: roughness, w: rim curl height
     extra: vec4<f32>,
 }
 

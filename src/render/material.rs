@@ -23,7 +23,7 @@ const SHADER: &str = "embedded://bevy_mudcrack/render/mud.wgsl";
 const PLATES_SHADER: &str = "embedded://bevy_mudcrack/render/plates.wgsl";
 
 /// Colours and sizes, as the shader reads them.
-#[derive(ShaderType, Debug, Clone, Copy)]
+#[derive(ShaderType, Debug, Clone, Copy, PartialEq)]
 pub(crate) struct MudUniform {
     pub mud_color: Vec4,
     pub floor_color: Vec4,
@@ -55,6 +55,8 @@ macro_rules! layer_material_struct {
             pub(crate) rest_lengths: Handle<ShaderBuffer>,
             #[storage(107, read_only)]
             pub(crate) breaking_strains: Handle<ShaderBuffer>,
+            #[storage(108, read_only)]
+            pub(crate) point_springs: Handle<ShaderBuffer>,
         }
     };
 }

@@ -39,6 +39,7 @@ impl From<&MudMaterial> for MudMaterial2d {
             ends: m.ends.clone(),
             rest_lengths: m.rest_lengths.clone(),
             breaking_strains: m.breaking_strains.clone(),
+            point_springs: m.point_springs.clone(),
         }
     }
 }

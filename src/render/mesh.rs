@@ -146,6 +146,33 @@ pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
     table
 }
 
+/// The springs at each point, as one array: `points + 1` offsets into it (point `p`'s springs
+/// are the words `offsets[p]..offsets[p + 1]`), then the spring indices. The mud's vertex stage
+/// reads it to tell whether a point is on a plate rim (one of its springs broke).
+pub(crate) fn point_springs(lattice: &Lattice) -> Vec<u32> {
+    let n = lattice.point_count();
+    let mut counts = vec![0u32; n + 1];
+    for &[a, b] in lattice.springs() {
+        counts[a as usize] += 1;
+        counts[b as usize] += 1;
+    }
+    let mut table = Vec::with_capacity(n + 1 + 2 * lattice.spring_count());
+    let mut at = (n + 1) as u32;
+    for &c in &counts {
+        table.push(at);
+        at += c;
+    }
+    table.resize(at as usize, 0);
+    let mut next: Vec<u32> = table[..n].to_vec();
+    for (s, &[a, b]) in lattice.springs().iter().enumerate() {
+        for end in [a, b] {
+            table[next[end as usize] as usize] = s as u32;
+            next[end as usize] += 1;
+        }
+    }
+    table
+}
+
 /// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then the
 /// crack floor (static, at the initial positions). The mud comes first so that the depth test
 /// rejects the floor under it before it is shaded (a software rasteriser pays per shaded pixel).
@@ -306,6 +333,25 @@ mod tests {
             })
             .count();
         assert_eq!(interior_edges, 3 * tris.len() - boundary);
+    }
+
+    #[test]
+    fn the_point_springs_table_lists_exactly_the_springs_at_each_point() {
+        let lattice = Lattice::grid(7, 6).spacing(0.5).build().unwrap();
+        let table = point_springs(&lattice);
+        let (n, ends) = (lattice.point_count(), lattice.springs());
+        assert_eq!(table.len(), n + 1 + 2 * ends.len());
+        assert_eq!(table[0] as usize, n + 1);
+        assert_eq!(table[n] as usize, table.len());
+        for p in 0..n {
+            let listed = &table[table[p] as usize..table[p + 1] as usize];
+            let want: Vec<u32> = (0..ends.len() as u32)
+                .filter(|&s| ends[s as usize].contains(&(p as u32)))
+                .collect();
+            assert_eq!(listed, want, "point {p}");
+            // A grid point has two to six springs.
+            assert!((2..=6).contains(&listed.len()), "point {p}");
+        }
     }
 
     #[test]

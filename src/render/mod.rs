@@ -145,7 +145,7 @@ fn add_main_world_systems(app: &mut App) {
                     rebuild_changed_surfaces,
                     attach_render_state,
                     sync_layers,
-                    sync_style,
+                    (sync_style, warn_about_non_finite_styles),
                     sync_render_layers,
                     update_bounds,
                     baked::record_break_times,
@@ -301,6 +301,10 @@ pub struct MudStyle {
     pub point_size: f32,
     /// Perceptual roughness of the mud, 0 to 1.
     pub roughness: f32,
+    /// How far plate rims curl up as they dry, in lattice spacings above the plate (0: flat
+    /// plates). A point of the mud rises by it once one of its springs broke; the mud's
+    /// normals follow the tilted triangles, so a low sun draws the rims.
+    pub curl: f32,
 }
 
 impl Default for MudStyle {
@@ -314,6 +318,63 @@ impl Default for MudStyle {
             line_width: 0.12,
             point_size: 0.22,
             roughness: 0.92,
+            curl: 0.35,
+        }
+    }
+}
+
+impl MudStyle {
+    /// Its numbers that are not finite (NaN or infinite), by field name. They are drawn with
+    /// their default values instead, and the render plugin warns once per change of the style.
+    pub fn non_finite_fields(&self) -> Vec<&'static str> {
+        self.numbers()
+            .into_iter()
+            .filter(|(_, value)| !value.is_finite())
+            .map(|(name, _)| name)
+            .collect()
+    }
+
+    /// This style with every number that is not finite replaced by its default, as drawn.
+    pub fn finite(&self) -> Self {
+        let default = Self::default();
+        let pick = |value: f32, fallback: f32| if value.is_finite() { value } else { fallback };
+        Self {
+            variation: pick(self.variation, default.variation),
+            rim_darkening: pick(self.rim_darkening, default.rim_darkening),
+            thickness: pick(self.thickness, default.thickness),
+            line_width: pick(self.line_width, default.line_width),
+            point_size: pick(self.point_size, default.point_size),
+            roughness: pick(self.roughness, default.roughness),
+            curl: pick(self.curl, default.curl),
+            ..*self
+        }
+    }
+
+    fn numbers(&self) -> [(&'static str, f32); 7] {
+        [
+            ("variation", self.variation),
+            ("rim_darkening", self.rim_darkening),
+            ("thickness", self.thickness),
+            ("line_width", self.line_width),
+            ("point_size", self.point_size),
+            ("roughness", self.roughness),
+            ("curl", self.curl),
+        ]
+    }
+}
+
+/// Warns about a style whose numbers are not all finite when it is added or changed (it is
+/// drawn with their defaults: see [`MudStyle::finite`]), so a NaN in a game's style reads as
+/// one line in its log instead of mud that vanishes.
+fn warn_about_non_finite_styles(styles: Query<(Entity, &MudStyle), Changed<MudStyle>>) {
+    for (entity, style) in &styles {
+        let bad = style.non_finite_fields();
+        if !bad.is_empty() {
+            warn!(
+                "bevy_mudcrack: surface {entity}: MudStyle {} not finite, drawn with the \
+                 default instead",
+                bad.join(", ")
+            );
         }
     }
 }
@@ -334,7 +395,7 @@ fn base_material(style: &MudStyle, base: Option<&MudBaseMaterial>) -> StandardMa
         Some(base) => base.0.clone(),
         None => StandardMaterial {
             base_color: style.mud_color,
-            perceptual_roughness: style.roughness,
+            perceptual_roughness: style.finite().roughness,
             reflectance: 0.3,
             ..StandardMaterial::default()
         },
@@ -462,6 +523,7 @@ macro_rules! layer_material {
             ends: get(BufferKind::Ends),
             rest_lengths: get(BufferKind::RestLengths),
             breaking_strains: get(BufferKind::BreakingStrains),
+            point_springs: get(BufferKind::PointSprings),
         }
     }};
 }
@@ -517,6 +579,9 @@ enum BufferKind {
     Triangles,
     /// The two ends of each spring (springs), 8 bytes a spring.
     Ends,
+    /// The springs at each point (mud: which points are on a rim), 4 bytes a point and 8 a
+    /// spring.
+    PointSprings,
 }
 
 impl BufferKind {
@@ -532,7 +597,7 @@ impl BufferKind {
 
 /// Every [`BufferKind`], with the layers (mud, springs, points) that read it and its name in
 /// warnings.
-const BUFFERS: [(BufferKind, [bool; 3], &str); 7] = [
+const BUFFERS: [(BufferKind, [bool; 3], &str); 8] = [
     (BufferKind::Positions, [true; 3], "point position"),
     (BufferKind::Alive, [true, true, false], "spring flag"),
     (BufferKind::RestLengths, [false, true, false], "rest length"),
@@ -552,6 +617,11 @@ const BUFFERS: [(BufferKind, [bool; 3], &str); 7] = [
         "triangle table",
     ),
     (BufferKind::Ends, [false, true, false], "spring end"),
+    (
+        BufferKind::PointSprings,
+        [true, false, false],
+        "point spring",
+    ),
 ];
 
 /// Whether a drawn layer reads buffer `i` of [`BUFFERS`].
@@ -586,6 +656,7 @@ impl LayerSizes {
             BufferKind::RestLengths | BufferKind::BreakingStrains => 4 * springs,
             BufferKind::Triangles => 4 * mesh::TABLE_WORDS * triangles,
             BufferKind::Ends => 8 * springs,
+            BufferKind::PointSprings => 4 * (points + 1) + 8 * springs,
         });
         Self {
             vertex_bytes: [
@@ -694,6 +765,7 @@ impl BufferLimits {
 /// The look uniform of a surface with `style`, lattice spacing `spacing` and mud base colour
 /// `mud_color` (the deferred path tints the floor relative to it).
 fn uniform(style: &MudStyle, spacing: f32, mud_color: Color) -> MudUniform {
+    let style = style.finite();
     let a = spacing;
     MudUniform {
         mud_color: Vec4::from_array(LinearRgba::from(mud_color).to_f32_array()),
@@ -704,7 +776,7 @@ fn uniform(style: &MudStyle, spacing: f32, mud_color: Color) -> MudUniform {
             0.5 * style.point_size * a,
             style.variation,
         ),
-        extra: Vec4::new(a, style.rim_darkening, style.roughness, 0.0),
+        extra: Vec4::new(a, style.rim_darkening, style.roughness, style.curl * a),
     }
 }
 
@@ -974,6 +1046,9 @@ fn initial_buffer(kind: BufferKind, lattice: &Lattice) -> ShaderBuffer {
             gpu_buffer(bytemuck::cast_slice(&mesh::triangle_table(lattice)).to_vec())
         }
         BufferKind::Ends => gpu_buffer(bytemuck::cast_slice(lattice.springs()).to_vec()),
+        BufferKind::PointSprings => {
+            gpu_buffer(bytemuck::cast_slice(&mesh::point_springs(lattice)).to_vec())
+        }
     }
 }
 
@@ -1078,7 +1153,10 @@ fn upload_surfaces(
                 BufferKind::Alive => bytemuck::cast_slice(&springs.alive),
                 BufferKind::RestLengths => bytemuck::cast_slice(&springs.rest_lengths),
                 BufferKind::BreakingStrains => bytemuck::cast_slice(&springs.breaking_strain),
-                BufferKind::InitialPositions | BufferKind::Triangles | BufferKind::Ends => continue,
+                BufferKind::InitialPositions
+                | BufferKind::Triangles
+                | BufferKind::Ends
+                | BufferKind::PointSprings => continue,
             };
             written &= match gpu.get(state.buffers.get(kind)) {
                 Some(buffer) => write_padded(&queue, &buffer.buffer, bytes),
@@ -1418,30 +1496,44 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
-        let mut app = render_app();
-        let lattice = grid(12, 10);
+    /// The sizes of the buffers a surface of `lattice` with only the mud layer holds, sorted:
+    /// the empty one, spring flags (a byte each), positions and initial positions, the triangle
+    /// table and the springs at each point.
+    fn mud_layer_buffer_bytes(lattice: &Lattice) -> Vec<u64> {
         let (points, springs, tris) = (
             lattice.point_count() as u64,
             lattice.spring_count() as u64,
             lattice.triangles().len() as u64,
         );
+        let mut bytes = vec![
+            EMPTY_BUFFER_BYTES,
+            springs.next_multiple_of(4),
+            8 * points,
+            8 * points,
+            36 * tris,
+            4 * (points + 1) + 8 * springs,
+        ];
+        bytes.sort_unstable();
+        bytes
+    }
+
+    #[test]
+    fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
+        let mut app = render_app();
+        let lattice = grid(12, 10);
         let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
+        let want = mud_layer_buffer_bytes(&lattice);
         let e = spawn(&mut app, lattice, MudLayers::default());
         let s = state(&app, e);
         assert_eq!(s.drawn(), MudLayers::default());
         let (meshes, buffers) = asset_bytes(&app);
         assert_eq!(meshes, vec![mud_bytes]);
-        // Empty, spring flags (a byte each), positions and initial positions, the triangle
-        // table; the springs layer's rest lengths, breaking strains and ends are the empty one.
-        let flags = springs.next_multiple_of(4);
-        let mut want = vec![EMPTY_BUFFER_BYTES, flags, 8 * points, 8 * points, 36 * tris];
-        want.sort_unstable();
         assert_eq!(buffers, want);
+        // The springs layer's rest lengths, breaking strains and ends are the empty one, counted
+        // once for each.
         assert_eq!(
             s.gpu_bytes(),
-            mud_bytes + flags + 16 * points + 36 * tris + 4 * EMPTY_BUFFER_BYTES
+            mud_bytes + want.iter().sum::<u64>() + 3 * EMPTY_BUFFER_BYTES
         );
         let [mud, springs, _] = s.layer_entities();
         assert!(app.world().get::<Mesh3d>(mud).is_some());
@@ -1508,11 +1600,7 @@ mod tests {
         let old_layers = state(&app, e).layer_entities();
         let lattice = grid(11, 9);
         let mud_bytes = mesh::mud_vertex_count(&lattice) as u64 * mesh::VERTEX_BYTES;
-        let (points, flags, tris) = (
-            lattice.point_count() as u64,
-            (lattice.spring_count() as u64).next_multiple_of(4),
-            lattice.triangles().len() as u64,
-        );
+        let want = mud_layer_buffer_bytes(&lattice);
         let surface = MudSurface::new(lattice, SimParams::default()).unwrap();
         app.world_mut().entity_mut(e).insert(surface);
         // The old materials go a frame after their entities, their buffers a frame after them.
@@ -1535,8 +1623,6 @@ mod tests {
             );
         }
         // Only the new lattice's mesh and buffers are left.
-        let mut want = vec![EMPTY_BUFFER_BYTES, flags, 8 * points, 8 * points, 36 * tris];
-        want.sort_unstable();
         assert_eq!(asset_bytes(&app), (vec![mud_bytes], want));
         // New parameters on the same lattice rebuild nothing.
         let mut surface = app.world_mut().get_mut::<MudSurface>(e).unwrap();
@@ -1632,26 +1718,29 @@ mod tests {
     }
 
     #[test]
-    fn a_million_points_take_38_bytes_per_spring_with_the_mud_and_44_with_the_springs() {
+    fn a_million_points_take_47_bytes_per_spring_with_the_mud_and_44_with_the_springs() {
         let lattice = grid(1000, 1000);
         let springs = lattice.spring_count() as u64;
         assert_eq!(springs, 2_996_001);
         let sizes = LayerSizes::of(&lattice);
         // Mud: its mesh (5 994 000 vertices of 4 bytes), positions and initial positions, a byte
-        // per spring, the triangle table (36 bytes for each of 1 996 002 triangles), and the
+        // per spring, the triangle table (36 bytes for each of 1 996 002 triangles), the springs
+        // at each point (1 000 001 offsets and two ends a spring, for the curled rims), and the
         // empty buffer four times (for the springs layer's three and as itself).
         let mud_only = sizes.gpu_bytes([true, false, false]);
+        let at_points = 4 * 1_000_001 + 8 * springs;
         assert_eq!(
             mud_only,
-            23_976_000 + 2 * 8_000_000 + 2_996_004 + 71_856_072 + 4 * 16
+            23_976_000 + 2 * 8_000_000 + 2_996_004 + 71_856_072 + at_points + 4 * 16
         );
-        assert_eq!(mud_only / springs, 38);
+        assert_eq!(mud_only, 142_796_152);
+        assert_eq!(mud_only / springs, 47);
         // The springs layer alone: its mesh (6 vertices a spring), positions, flags, rest
         // lengths, breaking strains, ends.
         let springs_only = sizes.gpu_bytes([false, true, false]);
         assert_eq!(
             springs_only,
-            24 * springs + 8_000_000 + 2_996_004 + 16 * springs + 3 * 16
+            24 * springs + 8_000_000 + 2_996_004 + 16 * springs + 4 * 16
         );
         assert_eq!(springs_only / springs, 43);
         // Uploaded in a frame: positions and flags (3.7 bytes per spring), and with the springs
@@ -1664,8 +1753,23 @@ mod tests {
         );
         // Every layer (before this layout, 449 bytes per spring).
         let every = sizes.gpu_bytes([true; 3]);
-        assert_eq!(every - 16, 258_668_116);
-        assert_eq!((every - 16) / springs, 86);
+        assert_eq!(every - 16, 258_668_116 + at_points);
+        assert_eq!((every - 16) / springs, 95);
+    }
+
+    #[test]
+    fn a_style_with_a_nan_is_drawn_with_that_field_s_default() {
+        let style = MudStyle {
+            curl: f32::NAN,
+            thickness: f32::INFINITY,
+            ..MudStyle::default()
+        };
+        assert_eq!(style.non_finite_fields(), ["thickness", "curl"]);
+        assert_eq!(style.finite(), MudStyle::default());
+        assert!(MudStyle::default().non_finite_fields().is_empty());
+        let look = uniform(&style, 1.0, style.mud_color);
+        assert_eq!(look, uniform(&MudStyle::default(), 1.0, style.mud_color));
+        assert!(look.extra.is_finite() && look.sizes.is_finite());
     }
 
     #[test]

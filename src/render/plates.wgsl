@@ -81,7 +81,7 @@ fn vertex(v: Vertex) -> VertexOutput {
     out.uv = vec2<f32>(placed.initial.x, -placed.initial.y);
 #endif
 #ifdef NORMAL_PREPASS_OR_DEFERRED_PREPASS
-    out.world_normal = mesh_functions::mesh_normal_local_to_world(vec3<f32>(0.0, 0.0, 1.0), v.instance_index);
+    out.world_normal = mesh_functions::mesh_normal_local_to_world(placed.normal, v.instance_index);
 #ifdef VERTEX_TANGENTS
     out.world_tangent = mesh_functions::mesh_tangent_local_to_world(world_from_local, vec4<f32>(1.0, 0.0, 0.0, 1.0), v.instance_index);
 #endif
@@ -112,7 +112,7 @@ fn vertex(v: Vertex) -> PlateOutput {
     if !placed.alive {
         out.position = culled();
     }
-    out.world_normal = mesh_functions::mesh_normal_local_to_world(vec3<f32>(0.0, 0.0, 1.0), v.instance_index);
+    out.world_normal = mesh_functions::mesh_normal_local_to_world(placed.normal, v.instance_index);
 #ifdef VERTEX_UVS_A
     out.uv = vec2<f32>(placed.initial.x, -placed.initial.y);
 #endif
