@@ -81,8 +81,9 @@ pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
 
 layer_material_struct!(
     /// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
-    /// stage reads (point positions, spring flags, initial positions, the triangle table). Made by
-    /// [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
+    /// stage reads (point positions, spring flags, initial positions, the triangle table, the
+    /// springs at each point). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
+    /// surface.
     MudPlates
 );
 

@@ -1,5 +1,5 @@
-//! The 2D material (feature `render2d`): [`MudMaterial2d`] is a copy of the surface's
-//! [`MudMaterial`] (its look and buffers) for Bevy's 2D pipeline, kept up to date when that
+//! The 2D material (feature `render2d`): [`MudMaterial2d`] binds the surface's layer buffers
+//! with the look of its [`MudMaterial`], for Bevy's 2D pipeline, kept up to date when that
 //! changes.
 
 use bevy::asset::{Asset, AssetEvent, Assets, Handle};
@@ -27,22 +27,6 @@ layer_material_struct!(
     /// springs by ε/ε_T. Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
     MudMaterial2d
 );
-
-impl From<&MudMaterial> for MudMaterial2d {
-    fn from(m: &MudMaterial) -> Self {
-        Self {
-            look: m.look,
-            positions: m.positions.clone(),
-            alive: m.alive.clone(),
-            initial_positions: m.initial_positions.clone(),
-            triangles: m.triangles.clone(),
-            ends: m.ends.clone(),
-            rest_lengths: m.rest_lengths.clone(),
-            breaking_strains: m.breaking_strains.clone(),
-            point_springs: m.point_springs.clone(),
-        }
-    }
-}
 
 impl Material2d for MudMaterial2d {
     fn vertex_shader() -> ShaderRef {
@@ -86,7 +70,7 @@ pub(crate) fn attach_2d_materials(
         let Some(m) = debug.get(state.material()) else {
             continue;
         };
-        let material = two_d.add(MudMaterial2d::from(m));
+        let material = two_d.add(state.buffers.material_2d(m.look));
         for layer in layers {
             commands
                 .entity(layer)
@@ -133,7 +117,7 @@ pub(crate) fn sync_2d_materials(
             debug.get(state.material()),
             two_d.get_mut(&surface.material),
         ) {
-            *target = MudMaterial2d::from(m);
+            *target = state.buffers.material_2d(m.look);
         }
     }
 }

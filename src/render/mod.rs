@@ -327,7 +327,9 @@ impl MudStyle {
     /// Its numbers that are not finite (NaN or infinite), by field name. They are drawn with
     /// their default values instead, and the render plugin warns once per change of the style.
     pub fn non_finite_fields(&self) -> Vec<&'static str> {
-        self.numbers()
+        let mut style = *self;
+        style
+            .numbers_mut()
             .into_iter()
             .filter(|(_, value)| !value.is_finite())
             .map(|(name, _)| name)
@@ -336,29 +338,27 @@ impl MudStyle {
 
     /// This style with every number that is not finite replaced by its default, as drawn.
     pub fn finite(&self) -> Self {
-        let default = Self::default();
-        let pick = |value: f32, fallback: f32| if value.is_finite() { value } else { fallback };
-        Self {
-            variation: pick(self.variation, default.variation),
-            rim_darkening: pick(self.rim_darkening, default.rim_darkening),
-            thickness: pick(self.thickness, default.thickness),
-            line_width: pick(self.line_width, default.line_width),
-            point_size: pick(self.point_size, default.point_size),
-            roughness: pick(self.roughness, default.roughness),
-            curl: pick(self.curl, default.curl),
-            ..*self
+        let (mut style, mut default) = (*self, Self::default());
+        for ((_, value), (_, fallback)) in
+            style.numbers_mut().into_iter().zip(default.numbers_mut())
+        {
+            if !value.is_finite() {
+                *value = *fallback;
+            }
         }
+        style
     }
 
-    fn numbers(&self) -> [(&'static str, f32); 7] {
+    /// Every number of the style with its field name (the colours are not among them).
+    fn numbers_mut(&mut self) -> [(&'static str, &mut f32); 7] {
         [
-            ("variation", self.variation),
-            ("rim_darkening", self.rim_darkening),
-            ("thickness", self.thickness),
-            ("line_width", self.line_width),
-            ("point_size", self.point_size),
-            ("roughness", self.roughness),
-            ("curl", self.curl),
+            ("variation", &mut self.variation),
+            ("rim_darkening", &mut self.rim_darkening),
+            ("thickness", &mut self.thickness),
+            ("line_width", &mut self.line_width),
+            ("point_size", &mut self.point_size),
+            ("roughness", &mut self.roughness),
+            ("curl", &mut self.curl),
         ]
     }
 }
@@ -558,6 +558,12 @@ impl LayerBuffers {
     /// The mud's material extension, reading these buffers.
     fn plates(&self, look: MudUniform) -> MudPlates {
         layer_material!(MudPlates, look, self)
+    }
+
+    /// The layers' 2D material, reading these buffers.
+    #[cfg(feature = "render2d")]
+    fn material_2d(&self, look: MudUniform) -> MudMaterial2d {
+        layer_material!(MudMaterial2d, look, self)
     }
 }
 
