@@ -17,11 +17,14 @@ use std::time::Duration;
 
 use bevy::app::AppExit;
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
 use bevy::time::TimeUpdateStrategy;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::MudDraw2d;
 use clap::Parser;
+
+#[path = "common/picture.rs"]
+mod picture;
 
 #[derive(Parser, Debug, Resource, Clone)]
 #[command(about = "Drying mud in a 2D scene: the mud and its springs side by side")]
@@ -66,6 +69,7 @@ fn main() -> AppExit {
     .add_plugins((MudcrackPlugin::default(), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.19)))
     .insert_resource(args.clone())
+    .init_resource::<ExitState>()
     .add_systems(Startup, setup)
     .add_systems(Update, (keys, frame_limit));
     if args.frames.is_some() {
@@ -134,16 +138,18 @@ fn keys(input: Res<ButtonInput<KeyCode>>, mut controls: Query<&mut SurfaceContro
     }
 }
 
-#[derive(Default)]
+#[derive(Resource, Default)]
 struct ExitState {
     frame: u64,
     requested_at: Option<u64>,
+    /// The screenshot was captured (a file already at the path may be an older one).
+    saved: bool,
 }
 
 fn frame_limit(
     mut commands: Commands,
     args: Res<Args>,
-    mut state: Local<ExitState>,
+    mut state: ResMut<ExitState>,
     surfaces: Query<(&SurfaceClock, &SurfaceSprings)>,
     extents: Query<(&GlobalTransform, &Extent)>,
     camera: Query<(&Camera, &GlobalTransform)>,
@@ -179,11 +185,15 @@ fn frame_limit(
             write_corners(path, &extents, &camera);
             commands
                 .spawn(Screenshot::primary_window())
-                .observe(save_to_disk(path.clone()));
+                .observe(save_to_disk(path.clone()))
+                .observe(|_: On<ScreenshotCaptured>, mut state: ResMut<ExitState>| {
+                    state.saved = true;
+                });
         }
         Some(at) => {
             // The file is written by the observer once the frame has been read back.
-            if std::fs::metadata(path).is_ok_and(|m| m.len() > 0) {
+            let on_disk = std::fs::metadata(path).is_ok_and(|m| m.len() > 0);
+            if state.saved && on_disk {
                 report();
                 println!("drying_mud_2d: screenshot saved to {}", path.display());
                 exit.write(AppExit::Success);
@@ -208,27 +218,9 @@ fn write_corners(
     let patches: Vec<String> = extents
         .iter()
         .map(|(tf, extent)| {
-            let e = extent.0;
-            let corners: Vec<String> = [Vec2::ZERO, Vec2::new(e.x, 0.0), e, Vec2::new(0.0, e.y)]
-                .iter()
-                .filter_map(|c| {
-                    let at = tf.transform_point(c.extend(0.0));
-                    camera.world_to_viewport(cam_tf, at).ok()
-                })
-                .map(|p| format!("[{:.1}, {:.1}]", p.x, p.y))
-                .collect();
-            format!("[{}]", corners.join(", "))
+            picture::viewport_json(camera, cam_tf, picture::rect_corners(tf, extent.0))
         })
         .collect();
-    let mut side = path.as_os_str().to_owned();
-    side.push(".json");
-    if let Err(e) = std::fs::write(
-        &side,
-        format!("{{\"patches\": [{}]}}\n", patches.join(", ")),
-    ) {
-        eprintln!(
-            "drying_mud_2d: cannot write {}: {e}",
-            PathBuf::from(side).display()
-        );
-    }
+    let json = format!("{{\"patches\": [{}]}}\n", patches.join(", "));
+    picture::write_sidecar("drying_mud_2d", path, &json);
 }

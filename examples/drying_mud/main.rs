@@ -39,6 +39,8 @@ use bevy_mudcrack::render::{MudLayers, MudRenderPlugin, MudRenderState};
 use clap::Parser;
 
 mod baked_patch;
+#[path = "../common/picture.rs"]
+mod picture;
 
 #[derive(Parser, Debug, Resource, Clone)]
 #[command(about = "Patches of drying mud cracking in a 3D scene")]
@@ -641,32 +643,22 @@ fn write_corners(
     let Ok((camera, cam_tf)) = camera.single() else {
         return;
     };
-    let mut patches = Vec::new();
-    for (tf, corners) in patches_corners {
-        let e = corners.0;
-        let pts: Vec<String> = [Vec2::ZERO, Vec2::new(e.x, 0.0), e, Vec2::new(0.0, e.y)]
-            .iter()
-            .filter_map(|c| {
-                camera
-                    .world_to_viewport(cam_tf, tf.transform_point(c.extend(0.0)))
-                    .ok()
-            })
-            .map(|p| format!("[{:.1}, {:.1}]", p.x, p.y))
-            .collect();
-        patches.push(format!("[{}]", pts.join(", ")));
-    }
+    let patches: Vec<String> = patches_corners
+        .iter()
+        .map(|(tf, corners)| {
+            picture::viewport_json(camera, cam_tf, picture::rect_corners(tf, corners.0))
+        })
+        .collect();
     let probes: Vec<String> = PROBES
         .iter()
         .map(|p| {
-            let pts: Vec<String> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
-                .iter()
-                .filter_map(|&(x, z)| {
-                    let at = p.centre + Vec3::new(x * p.half, 0.01, z * p.half);
-                    camera.world_to_viewport(cam_tf, at).ok()
-                })
-                .map(|q| format!("[{:.1}, {:.1}]", q.x, q.y))
-                .collect();
-            format!("\"{}\": [{}]", p.name, pts.join(", "))
+            let square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .map(|(x, z)| p.centre + Vec3::new(x * p.half, 0.01, z * p.half));
+            format!(
+                "\"{}\": {}",
+                p.name,
+                picture::viewport_json(camera, cam_tf, square)
+            )
         })
         .collect();
     let json = format!(
@@ -674,12 +666,5 @@ fn write_corners(
         patches.join(", "),
         probes.join(", ")
     );
-    let mut side = path.as_os_str().to_owned();
-    side.push(".json");
-    if let Err(e) = std::fs::write(&side, json) {
-        eprintln!(
-            "drying_mud: cannot write {}: {e}",
-            PathBuf::from(side).display()
-        );
-    }
+    picture::write_sidecar("drying_mud", path, &json);
 }
