@@ -5,7 +5,8 @@ Usage: check_screenshot.py SHOT.png [--light] [--exclude X0,Y0,X1,Y1]...
 
 The example writes SHOT.png.json beside the screenshot with the four window-pixel corners of each
 mud patch. Inside each patch (its quad shrunk by 10% towards its centre, so the fixed rim and the
-ground around it stay out, and leaving out any --exclude rectangle, e.g. the egui panel) every
+ground around it stay out, and leaving out any --exclude rectangle, e.g. the egui panel, and any
+rectangle in the sidecar's "exclude" list, e.g. the example's grazing view) every
 pixel is classified by its sRGB colour:
 
   mud:   brownish (R > B + 20, R >= G) and luma >= MUD_LUMA: lit, dried mud;
@@ -180,6 +181,8 @@ def main(argv):
     with open(path + ".json") as f:
         sidecar = json.load(f)
     patches = sidecar["patches"]
+    # Rectangles the example draws something else over (its grazing view).
+    excludes += sidecar.get("exclude", [])
     probes = {k: [tuple(p) for p in v] for k, v in sidecar.get("probes", {}).items() if len(v) == 4}
     ok = True
     print(f"{path}: {width}x{height}")

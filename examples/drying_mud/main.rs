@@ -20,7 +20,9 @@
 //! `--surfaces one` replaces the patches by one `--one-size`² surface (1000² by default) and
 //! `--surfaces none` leaves them out, to measure what a surface costs; the exit report gives each
 //! surface's GPU memory and the bytes it uploads in a frame. `--curl C` sets how far the
-//! plates' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat plates).
+//! plates' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat plates). A second
+//! view in the lower right corner shows the large patch at a grazing angle, where the plates'
+//! side walls and curled rims catch the low sun; `--inset none` leaves it out.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -88,7 +90,24 @@ struct Args {
     /// How far the plates' rims curl up, in lattice spacings (`MudStyle::curl`; 0: flat).
     #[arg(long, default_value_t = MudStyle::default().curl)]
     curl: f32,
+    /// A second view in the window's lower right corner: `grazing` (the large patch seen from
+    /// just above the ground, where the plates' relief shows) or `none`.
+    #[arg(long, value_enum, default_value_t = Inset::Grazing)]
+    inset: Inset,
 }
+
+/// The second view (`--inset`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Inset {
+    /// The large patch at a grazing angle.
+    Grazing,
+    /// No second view.
+    None,
+}
+
+/// The grazing view's place in the window (pixels, from the top left): its corner and size.
+const INSET_AT: UVec2 = UVec2::new(890, 560);
+const INSET_SIZE: UVec2 = UVec2::new(380, 150);
 
 /// The scene's surfaces (`--surfaces`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -181,7 +200,12 @@ fn main() -> AppExit {
     )
     .add_systems(Last, FrameTimes::measure);
     #[cfg(feature = "egui")]
-    app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin);
+    app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin)
+        // The panel goes on the main camera (see `setup`), not on the grazing view.
+        .insert_resource(bevy_egui::EguiGlobalSettings {
+            auto_create_primary_context: false,
+            ..default()
+        });
     if args.passes == Passes::Deferred {
         app.insert_resource(bevy::pbr::DefaultOpaqueRendererMethod::deferred());
     }
@@ -267,6 +291,8 @@ fn setup(
         _ => Msaa::Sample4,
     };
     let mut camera = commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
+    #[cfg(feature = "egui")]
+    camera.insert(bevy_egui::PrimaryEguiContext);
     match args.passes {
         Passes::Forward => {}
         Passes::Prepass => {
@@ -279,6 +305,9 @@ fn setup(
     if args.quad == Some(baked_patch::QuadKind::Decal) {
         // Forward decals read the scene's depth from the prepass.
         camera.insert(DepthPrepass);
+    }
+    if args.inset == Inset::Grazing {
+        spawn_grazing_view(&mut commands, msaa);
     }
 
     if args.quad.is_some() {
@@ -422,6 +451,31 @@ fn spawn_rock_and_lantern(
     ));
 }
 
+/// A camera just above the ground at the large patch's near edge, looking across it (about 8°
+/// down), drawn over the lower right corner of the window: the plates' side walls, curled rims
+/// and shadows.
+fn spawn_grazing_view(commands: &mut Commands, msaa: Msaa) {
+    commands.spawn((
+        Camera3d::default(),
+        Camera {
+            // After the main view, over it.
+            order: 1,
+            viewport: Some(bevy::camera::Viewport {
+                physical_position: INSET_AT,
+                physical_size: INSET_SIZE,
+                ..default()
+            }),
+            ..default()
+        },
+        Projection::Perspective(PerspectiveProjection {
+            fov: 0.5,
+            ..default()
+        }),
+        msaa,
+        Transform::from_xyz(-1.6, 0.32, 3.5).looking_at(Vec3::new(-1.2, 0.0, 1.2), Vec3::Y),
+    ));
+}
+
 /// The local extent of a patch, for the screenshot's sidecar file.
 #[derive(Component)]
 struct PatchCorners(Vec2);
@@ -555,7 +609,7 @@ fn frame_limit(
         &PatchCorners,
     )>,
     corners: Query<(&GlobalTransform, &PatchCorners)>,
-    camera: Query<(&Camera, &GlobalTransform)>,
+    camera: Query<(&Camera, &GlobalTransform), With<Orbit>>,
     mut exit: MessageWriter<AppExit>,
 ) {
     state.frame += 1;
@@ -610,7 +664,7 @@ fn frame_limit(
     match state.requested_at {
         None => {
             state.requested_at = Some(state.frame);
-            write_corners(path, &corners, &camera);
+            write_corners(path, &corners, &camera, args.inset);
             commands
                 .spawn(Screenshot::primary_window())
                 .observe(save_to_disk(path.clone()))
@@ -638,7 +692,8 @@ fn frame_limit(
 fn write_corners(
     path: &std::path::Path,
     patches_corners: &Query<(&GlobalTransform, &PatchCorners)>,
-    camera: &Query<(&Camera, &GlobalTransform)>,
+    camera: &Query<(&Camera, &GlobalTransform), With<Orbit>>,
+    inset: Inset,
 ) {
     let Ok((camera, cam_tf)) = camera.single() else {
         return;
@@ -661,10 +716,19 @@ fn write_corners(
             )
         })
         .collect();
+    // The grazing view covers part of the main one: the check leaves it out.
+    let exclude = match inset {
+        Inset::Grazing => {
+            let (a, b) = (INSET_AT, INSET_AT + INSET_SIZE);
+            format!("[[{}, {}, {}, {}]]", a.x, a.y, b.x, b.y)
+        }
+        Inset::None => "[]".to_string(),
+    };
     let json = format!(
-        "{{\"patches\": [{}], \"probes\": {{{}}}}}\n",
+        "{{\"patches\": [{}], \"probes\": {{{}}}, \"exclude\": {}}}\n",
         patches.join(", "),
-        probes.join(", ")
+        probes.join(", "),
+        exclude
     );
     picture::write_sidecar("drying_mud", path, &json);
 }

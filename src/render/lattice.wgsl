@@ -3,21 +3,20 @@
 // surface's local space.
 #define_import_path bevy_mudcrack::lattice
 
-#import bevy_mudcrack::look::{MudUniform, KIND_MUD, KIND_FLOOR, NONE, byte_of}
+#import bevy_mudcrack::look::{MudUniform, KIND_MUD, KIND_FLOOR, KIND_WALL, NONE, MARK_RIM, MARK_CRACK, byte_of}
 
 @group(#{MATERIAL_BIND_GROUP}) @binding(100) var<uniform> look: MudUniform;
 @group(#{MATERIAL_BIND_GROUP}) @binding(101) var<storage, read> positions: array<vec2<f32>>;
 // One byte per spring, 1 while it lives (the simulation's flags as they are).
 @group(#{MATERIAL_BIND_GROUP}) @binding(102) var<storage, read> alive: array<u32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(103) var<storage, read> initial_positions: array<vec2<f32>>;
-// Nine words per triangle: its corners, the spring opposite each corner, the triangle across
-// the edge opposite each corner (NONE on the boundary).
+// Six words per triangle: its corners, then the spring opposite each corner.
 @group(#{MATERIAL_BIND_GROUP}) @binding(104) var<storage, read> triangles: array<u32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(105) var<storage, read> ends: array<vec2<u32>>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(106) var<storage, read> rest_lengths: array<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(107) var<storage, read> breaking_strains: array<f32>;
-// Points + 1 offsets, then the springs at each point (see `mesh::point_springs`).
-@group(#{MATERIAL_BIND_GROUP}) @binding(108) var<storage, read> point_springs: array<u32>;
+// One byte per point: MARK_RIM and MARK_CRACK, written by rims.wgsl when the flags change.
+@group(#{MATERIAL_BIND_GROUP}) @binding(108) var<storage, read> marks: array<u32>;
 
 fn spring_alive(s: u32) -> bool {
     return byte_of(alive[s >> 2u], s) != 0u;
@@ -25,19 +24,17 @@ fn spring_alive(s: u32) -> bool {
 
 // A triangle is drawn while its three springs live.
 fn triangle_alive(t: u32) -> bool {
-    let at = 9u * t + 3u;
+    let at = 6u * t + 3u;
     return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
+}
+
+fn has_mark(p: u32, mark: u32) -> bool {
+    return (byte_of(marks[p >> 2u], p) & mark) != 0u;
 }
 
 // 1 if a spring at point `p` broke (the point is on a plate's rim), else 0.
 fn on_rim(p: u32) -> f32 {
-    let end = point_springs[p + 1u];
-    for (var i = point_springs[p]; i < end; i++) {
-        if !spring_alive(point_springs[i]) {
-            return 1.0;
-        }
-    }
-    return 0.0;
+    return select(0.0, 1.0, has_mark(p, MARK_RIM));
 }
 
 // A mud point's place: its current position, one thickness above the floor, raised by the
@@ -46,7 +43,8 @@ fn mud_point(p: u32) -> vec3<f32> {
     return vec3<f32>(positions[p], look.sizes.x + look.extra.w * on_rim(p));
 }
 
-// What a mud-mesh vertex names: its point, its triangle (NONE on the floor), its corner and kind.
+// What a mud-mesh vertex names: its point (the floor's and the plates'), its triangle (NONE on
+// the floor), its corner (0 to 2 of a triangle, 0 to 5 of a wall) and kind.
 struct Corner {
     point: u32,
     triangle: u32,
@@ -56,15 +54,22 @@ struct Corner {
 
 fn corner_of(id: u32) -> Corner {
     var c: Corner;
-    c.corner = id & 3u;
-    if c.corner == 3u {
+    let code = id & 15u;
+    if code == 3u {
         c.kind = KIND_FLOOR;
-        c.point = id >> 2u;
+        c.corner = 0u;
+        c.point = id >> 4u;
         c.triangle = NONE;
+    } else if code >= 4u {
+        c.kind = KIND_WALL;
+        c.corner = code - 4u;
+        c.triangle = id >> 4u;
+        c.point = triangles[6u * c.triangle];
     } else {
         c.kind = KIND_MUD;
-        c.triangle = id >> 2u;
-        c.point = triangles[9u * c.triangle + c.corner];
+        c.corner = code;
+        c.triangle = id >> 4u;
+        c.point = triangles[6u * c.triangle + c.corner];
     }
     return c;
 }
@@ -82,7 +87,28 @@ struct Placed {
     normal: vec3<f32>,
 }
 
-// A mud triangle's corner one thickness above the floor at the point's current position, or a
+// The open edges of triangle `t` (1 opposite corner i where the edge borders a crack: both its
+// ends are corners of a broken triangle).
+fn open_edges(t: u32) -> vec3<f32> {
+    let crack = vec3<bool>(
+        has_mark(triangles[6u * t], MARK_CRACK),
+        has_mark(triangles[6u * t + 1u], MARK_CRACK),
+        has_mark(triangles[6u * t + 2u], MARK_CRACK),
+    );
+    return select(vec3<f32>(0.0), vec3<f32>(1.0), crack.yzx & crack.zxy);
+}
+
+// Corner `k` (0 to 5: two triangles) of the quad under the plate edge from `a` to `b`, whose
+// ends are on top and drop to the floor: (a top, b top, b floor), (a top, b floor, a floor).
+fn wall_corner(a: vec3<f32>, b: vec3<f32>, k: u32) -> vec3<f32> {
+    let at_b = k == 1u || k == 2u || k == 4u;
+    let down = k == 2u || k == 4u || k == 5u;
+    let p = select(a, b, at_b);
+    return select(p, vec3<f32>(p.xy, 0.0), down);
+}
+
+// A mud triangle's corner one thickness above the floor at the point's current position (raised
+// by the curl on a rim), a corner of the side wall under the triangle's first open edge, or a
 // floor vertex at its initial position.
 fn place_mud(id: u32) -> Placed {
     var out: Placed;
@@ -91,34 +117,54 @@ fn place_mud(id: u32) -> Placed {
     out.open = vec3<f32>(0.0);
     out.alive = true;
     out.normal = vec3<f32>(0.0, 0.0, 1.0);
-    if out.corner.kind == KIND_MUD {
-        let t = out.corner.triangle;
-        out.alive = triangle_alive(t);
-        out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
-        if !out.alive {
-            // Collapsed by the caller: nothing else is needed.
-            return out;
-        }
-        if look.extra.w != 0.0 {
-            // Curled rims tilt the triangle: its three corners (this vertex's among them) and
-            // its normal from them, facing up.
-            let a = mud_point(triangles[9u * t]);
-            let b = mud_point(triangles[9u * t + 1u]);
-            let c = mud_point(triangles[9u * t + 2u]);
-            let k = out.corner.corner;
-            out.local = select(select(c, b, k == 1u), a, k == 0u);
-            let n = cross(b - a, c - a);
-            out.normal = normalize(select(n, -n, n.z < 0.0));
-        }
-        for (var i = 0u; i < 3u; i++) {
-            let n = triangles[9u * t + 6u + i];
-            if n != NONE && !triangle_alive(n) {
-                out.open[i] = 1.0;
+    if out.corner.kind == KIND_FLOOR {
+        out.local = vec3<f32>(out.initial, 0.0);
+        return out;
+    }
+    let t = out.corner.triangle;
+    out.alive = triangle_alive(t);
+    out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
+    if !out.alive {
+        // Collapsed by the caller: nothing else is needed.
+        return out;
+    }
+    let a = mud_point(triangles[6u * t]);
+    let b = mud_point(triangles[6u * t + 1u]);
+    let c = mud_point(triangles[6u * t + 2u]);
+    out.open = open_edges(t);
+    if out.corner.kind == KIND_WALL {
+        // The first open edge (opposite corner i), from its corner p to q, facing away from i.
+        var i = 3u;
+        for (var e = 0u; e < 3u; e++) {
+            if i == 3u && out.open[e] != 0.0 {
+                i = e;
             }
         }
-    } else {
-        out.local = vec3<f32>(out.initial, 0.0);
+        if i == 3u {
+            out.alive = false;
+            return out;
+        }
+        let corners = array<vec3<f32>, 3>(a, b, c);
+        let k = out.corner.corner;
+        let at_q = k == 1u || k == 2u || k == 4u;
+        let p = corners[(i + 1u) % 3u];
+        let q = corners[(i + 2u) % 3u];
+        let edge = q.xy - p.xy;
+        var n = vec3<f32>(edge.y, -edge.x, 0.0) / max(length(edge), 1e-12);
+        if dot(n.xy, corners[i].xy - p.xy) > 0.0 {
+            n = -n;
+        }
+        out.local = wall_corner(p, q, k);
+        out.normal = n;
+        out.corner.point = triangles[6u * t + select(i + 1u, i + 2u, at_q) % 3u];
+        out.initial = initial_positions[out.corner.point];
+        return out;
     }
+    // Curled rims tilt the triangle: its normal from its three placed corners, facing up.
+    let k = out.corner.corner;
+    out.local = select(select(c, b, k == 1u), a, k == 0u);
+    let n = cross(b - a, c - a);
+    out.normal = normalize(select(n, -n, n.z < 0.0));
     return out;
 }
 

@@ -12,7 +12,8 @@ struct MudUniform {
 }
 
 // Each vertex of a layer's mesh is one packed u32 (see src/render/mesh.rs, `MudVertex`):
-//   mud:     triangle << 2 | corner (0 to 2), or point << 2 | 3 for the crack floor
+//   mud:     triangle << 4 | corner (0 to 2), point << 4 | 3 for the crack floor, or
+//            triangle << 4 | 4 + corner (0 to 5) for the side wall under a plate's rim
 //   springs: spring << 3 | corner (0 to 5)
 //   points:  point << 4 | fixed << 3 | corner (0 to 5)
 // Everything else comes from the storage buffers.
@@ -32,6 +33,12 @@ struct Vertex {
 
 const KIND_MUD: u32 = 0u;
 const KIND_FLOOR: u32 = 3u;
+const KIND_WALL: u32 = 4u;
+
+// A point's marks (one byte per point, see rims.wgsl): one of its springs broke, and it is a
+// corner of a broken triangle.
+const MARK_RIM: u32 = 1u;
+const MARK_CRACK: u32 = 2u;
 const NONE: u32 = 0xffffffffu;
 
 // Byte `i` of a storage array of u32 words holding one byte per element (the spring flags).
@@ -82,7 +89,9 @@ fn brightness(look: MudUniform, kind: u32, p: vec2<f32>, triangle: u32) -> f32 {
         return 0.75 + 0.5 * big * look.sizes.w + 0.2 * (fine - 0.5);
     }
     let tri = hash11(triangle);
-    return 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
+    let plate = 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
+    // A side wall is the plate's broken face: a little darker than its top.
+    return select(plate, 0.8 * plate, kind == KIND_WALL);
 }
 
 // Barycentric coordinate of corner `corner` (the mud and floor triangles).

@@ -56,7 +56,7 @@ macro_rules! layer_material_struct {
             #[storage(107, read_only)]
             pub(crate) breaking_strains: Handle<ShaderBuffer>,
             #[storage(108, read_only)]
-            pub(crate) point_springs: Handle<ShaderBuffer>,
+            pub(crate) marks: Handle<ShaderBuffer>,
         }
     };
 }
@@ -82,7 +82,7 @@ pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
 layer_material_struct!(
     /// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
     /// stage reads (point positions, spring flags, initial positions, the triangle table, the
-    /// springs at each point). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
+    /// rim marks). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
     /// surface.
     MudPlates
 );

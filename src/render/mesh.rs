@@ -1,8 +1,8 @@
 //! The layers' meshes and their static tables, built once per surface.
 //!
 //! Each vertex carries one `u32` naming what it draws (see [`MudVertex`]); everything else
-//! (positions, which springs live, the triangles' corners and neighbours) comes from storage
-//! buffers, so a vertex costs 4 bytes.
+//! (positions, which springs live, the triangles' corners and springs, which points border a
+//! crack) comes from storage buffers, so a vertex costs 4 bytes.
 
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Mesh, MeshVertexAttribute, PrimitiveTopology};
@@ -10,18 +10,21 @@ use bevy::render::render_resource::VertexFormat;
 
 use crate::model::Lattice;
 
-/// No element (a boundary edge's missing neighbour).
+/// No element (a triangle side without a spring, which a lattice should not have).
 pub(crate) const NONE: u32 = u32::MAX;
 /// The corner code of a crack-floor vertex in the mud mesh.
 const FLOOR_CORNER: u32 = 3;
+/// The corner code of a plate side wall's first vertex in the mud mesh (six codes follow).
+const WALL_CORNER: u32 = 4;
 /// `u32`s per triangle in [`triangle_table`].
-pub(crate) const TABLE_WORDS: u64 = 9;
+pub(crate) const TABLE_WORDS: u64 = 6;
 
 /// Bytes of one vertex of every layer's mesh: one `u32`.
 pub(crate) const VERTEX_BYTES: u64 = 4;
 
-/// Mud vertex: `triangle << 2 | corner` (corner 0 to 2), or `point << 2 | 3` for the crack
-/// floor. See `plates.wgsl`.
+/// Mud vertex: `triangle << 4 | corner` (corner 0 to 2), `point << 4 | 3` for the crack floor,
+/// or `triangle << 4 | 4 + corner` (corner 0 to 5) for the side wall under a plate's rim. See
+/// `lattice.wgsl`.
 pub(crate) const ATTRIBUTE_MUD_VERTEX: MeshVertexAttribute =
     MeshVertexAttribute::new("MudcrackMudVertex", 2_718_281_828, VertexFormat::Uint32);
 /// Spring-quad vertex: `spring << 3 | corner` (corner 0 to 5). See `mud.wgsl`.
@@ -37,6 +40,9 @@ pub(crate) enum MudVertex {
     Mud { triangle: u32, corner: u32 },
     /// A crack-floor vertex at point `point`'s initial position.
     Floor { point: u32 },
+    /// Corner `corner` (0 to 5) of the side wall under triangle `triangle`'s open edge (a quad
+    /// from the plate's top down to the floor).
+    Wall { triangle: u32, corner: u32 },
     /// Corner `corner` (0 to 5) of spring `spring`'s quad.
     Spring { spring: u32, corner: u32 },
     /// Corner `corner` (0 to 5) of point `point`'s quad.
@@ -51,8 +57,9 @@ impl MudVertex {
     /// The packed `u32`.
     pub(crate) fn pack(self) -> u32 {
         match self {
-            Self::Mud { triangle, corner } => (triangle << 2) | corner,
-            Self::Floor { point } => (point << 2) | FLOOR_CORNER,
+            Self::Mud { triangle, corner } => (triangle << 4) | corner,
+            Self::Floor { point } => (point << 4) | FLOOR_CORNER,
+            Self::Wall { triangle, corner } => (triangle << 4) | (WALL_CORNER + corner),
             Self::Spring { spring, corner } => (spring << 3) | corner,
             Self::Point {
                 point,
@@ -64,8 +71,8 @@ impl MudVertex {
 }
 
 /// The largest element counts the packed vertices can name: triangles and points of the mud
-/// (30 bits), springs (29 bits), points of the points layer (28 bits).
-pub(crate) const MAX_ELEMENTS: [u64; 3] = [1 << 30, 1 << 29, 1 << 28];
+/// (28 bits), springs (29 bits), points of the points layer (28 bits).
+pub(crate) const MAX_ELEMENTS: [u64; 3] = [1 << 28, 1 << 29, 1 << 28];
 
 /// The lattice spacing: the mean initial length of (up to) the first 64 springs.
 pub(crate) fn spacing(lattice: &Lattice) -> f32 {
@@ -105,27 +112,13 @@ fn build(attribute: MeshVertexAttribute, vertices: Vec<u32>) -> Mesh {
     .with_inserted_attribute(attribute, vertices)
 }
 
-/// Per triangle, nine `u32`s: its corners, the spring opposite each corner, and the triangle
-/// across the edge opposite each corner ([`NONE`] on the boundary). The mud's vertex stage
-/// reads it: a triangle is drawn while its three springs live, and an edge whose neighbour
-/// broke is a plate rim.
+/// Per triangle, six `u32`s: its corners and the spring opposite each corner. The mud's vertex
+/// stage reads it (a triangle is drawn while its three springs live), and so does the pass that
+/// marks the points on a crack's rim (see `rims.wgsl`).
 pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
-    let tri_springs = lattice.triangle_springs();
     let ends = lattice.springs();
-    // The (up to) two triangles on each spring.
-    let mut sides = vec![[NONE; 2]; ends.len()];
-    for (t, springs) in tri_springs.iter().enumerate() {
-        for &s in springs {
-            let slot = &mut sides[s as usize];
-            if slot[0] == NONE {
-                slot[0] = t as u32;
-            } else {
-                slot[1] = t as u32;
-            }
-        }
-    }
-    let mut table = Vec::with_capacity(TABLE_WORDS as usize * tri_springs.len());
-    for (t, (corners, springs)) in lattice.triangles().iter().zip(tri_springs).enumerate() {
+    let mut table = Vec::with_capacity(TABLE_WORDS as usize * lattice.triangles().len());
+    for (corners, springs) in lattice.triangles().iter().zip(lattice.triangle_springs()) {
         // The spring opposite corner i is the one not touching it.
         let opposite = corners.map(|corner| {
             springs
@@ -134,48 +127,16 @@ pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
                 .find(|&s| !ends[s as usize].contains(&corner))
                 .unwrap_or(NONE)
         });
-        let across = opposite.map(|s| {
-            if s == NONE {
-                return NONE;
-            }
-            let [x, y] = sides[s as usize];
-            if x == t as u32 { y } else { x }
-        });
-        table.extend(corners.iter().chain(&opposite).chain(&across));
+        table.extend(corners.iter().chain(&opposite));
     }
     table
 }
 
-/// The springs at each point, as one array: `points + 1` offsets into it (point `p`'s springs
-/// are the words `offsets[p]..offsets[p + 1]`), then the spring indices. The mud's vertex stage
-/// reads it to tell whether a point is on a plate rim (one of its springs broke).
-pub(crate) fn point_springs(lattice: &Lattice) -> Vec<u32> {
-    let n = lattice.point_count();
-    let mut counts = vec![0u32; n + 1];
-    for &[a, b] in lattice.springs() {
-        counts[a as usize] += 1;
-        counts[b as usize] += 1;
-    }
-    let mut table = Vec::with_capacity(n + 1 + 2 * lattice.spring_count());
-    let mut at = (n + 1) as u32;
-    for &c in &counts {
-        table.push(at);
-        at += c;
-    }
-    table.resize(at as usize, 0);
-    let mut next: Vec<u32> = table[..n].to_vec();
-    for (s, &[a, b]) in lattice.springs().iter().enumerate() {
-        for end in [a, b] {
-            table[next[end as usize] as usize] = s as u32;
-            next[end as usize] += 1;
-        }
-    }
-    table
-}
-
-/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then the
-/// crack floor (static, at the initial positions). The mud comes first so that the depth test
-/// rejects the floor under it before it is shaded (a software rasteriser pays per shaded pixel).
+/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then a side
+/// wall per triangle (drawn under the first of its edges that borders a crack, from the plate's
+/// top down to the floor), then the crack floor (static, at the initial positions). The mud comes
+/// first so that the depth test rejects the floor under it before it is shaded (a software
+/// rasteriser pays per shaded pixel).
 ///
 /// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
 /// exactly the union of its triangles), elsewhere a copy of every triangle: a software
@@ -188,6 +149,15 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     for (t, _) in drawn() {
         vertices.extend((0..3).map(|corner| {
             MudVertex::Mud {
+                triangle: t as u32,
+                corner,
+            }
+            .pack()
+        }));
+    }
+    for (t, _) in drawn() {
+        vertices.extend((0..6).map(|corner| {
+            MudVertex::Wall {
                 triangle: t as u32,
                 corner,
             }
@@ -210,14 +180,14 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     build(ATTRIBUTE_MUD_VERTEX, vertices)
 }
 
-/// Vertices of [`mud_mesh`]: three per triangle, and the floor's (six per band between rows on
-/// a grid, else three per triangle).
+/// Vertices of [`mud_mesh`]: three per triangle, six per triangle's wall, and the floor's (six per
+/// band between rows on a grid, else three per triangle).
 pub(crate) fn mud_vertex_count(lattice: &Lattice) -> usize {
     let tris = (lattice.triangles().iter())
         .filter(|t| !crosses_wrap(lattice, &t[..]))
         .count();
     let floor = banded_grid(lattice).map_or(3 * tris, |(_, h)| 6 * (h - 1));
-    3 * tris + floor
+    9 * tris + floor
 }
 
 /// `(width, height)` of a grid lattice laid out row by row (point `r·w + c`, every row at one
@@ -294,80 +264,41 @@ mod tests {
     }
 
     #[test]
-    fn the_triangle_table_links_each_edge_to_its_spring_and_the_triangle_across_it() {
+    fn the_triangle_table_names_each_corner_and_the_spring_opposite_it() {
         let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
         let table = triangle_table(&lattice);
         let tris = lattice.triangles();
         let ends = lattice.springs();
-        assert_eq!(table.len(), 9 * tris.len());
-        let mut interior_edges = 0;
-        for (t, row) in table.chunks(9).enumerate() {
+        assert_eq!(table.len(), 6 * tris.len());
+        for (t, row) in table.chunks(6).enumerate() {
             assert_eq!(row[..3], tris[t]);
             for i in 0..3 {
                 // The spring opposite corner i joins the other two corners.
                 let [a, b] = ends[row[3 + i] as usize];
                 let others: Vec<u32> = (0..3).filter(|&j| j != i).map(|j| row[j]).collect();
                 assert!(others.contains(&a) && others.contains(&b) && a != b);
-                let n = row[6 + i];
-                if n == NONE {
-                    continue;
-                }
-                interior_edges += 1;
-                // The neighbour shares exactly the two corners other than corner i, and the
-                // spring between them.
-                let shared: Vec<u32> = tris[t]
-                    .iter()
-                    .copied()
-                    .filter(|c| tris[n as usize].contains(c))
-                    .collect();
-                assert_eq!(shared.len(), 2);
-                assert!(!shared.contains(&tris[t][i]));
-                assert!(table[9 * n as usize + 3..][..3].contains(&row[3 + i]));
             }
         }
-        // Every interior spring is seen from both of its triangles.
-        let boundary = (0..ends.len())
-            .filter(|&s| {
-                let on = |ts: &&[u32; 3]| ts.contains(&(s as u32));
-                lattice.triangle_springs().iter().filter(on).count() == 1
-            })
-            .count();
-        assert_eq!(interior_edges, 3 * tris.len() - boundary);
     }
 
     #[test]
-    fn the_point_springs_table_lists_exactly_the_springs_at_each_point() {
-        let lattice = Lattice::grid(7, 6).spacing(0.5).build().unwrap();
-        let table = point_springs(&lattice);
-        let (n, ends) = (lattice.point_count(), lattice.springs());
-        assert_eq!(table.len(), n + 1 + 2 * ends.len());
-        assert_eq!(table[0] as usize, n + 1);
-        assert_eq!(table[n] as usize, table.len());
-        for p in 0..n {
-            let listed = &table[table[p] as usize..table[p + 1] as usize];
-            let want: Vec<u32> = (0..ends.len() as u32)
-                .filter(|&s| ends[s as usize].contains(&(p as u32)))
-                .collect();
-            assert_eq!(listed, want, "point {p}");
-            // A grid point has two to six springs.
-            assert!((2..=6).contains(&listed.len()), "point {p}");
-        }
-    }
-
-    #[test]
-    fn mud_vertices_name_each_triangle_corner_then_the_floor() {
+    fn mud_vertices_name_each_triangle_corner_then_the_walls_then_the_floor() {
         let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
         let mesh = mud_mesh(&lattice);
         let v = ids(&mesh, ATTRIBUTE_MUD_VERTEX);
         let tris = lattice.triangles().len();
         // The floor: two triangles per band between rows, at the band's corners.
-        assert_eq!(v.len(), 3 * tris + 6 * 4);
+        assert_eq!(v.len(), 9 * tris + 6 * 4);
         for (i, &id) in v[..3 * tris].iter().enumerate() {
-            assert_eq!(id >> 2, (i / 3) as u32);
-            assert_eq!(id & 3, (i % 3) as u32);
+            assert_eq!(id >> 4, (i / 3) as u32);
+            assert_eq!(id & 15, (i % 3) as u32);
         }
-        let floor: Vec<u32> = v[3 * tris..].iter().map(|id| id >> 2).collect();
-        assert!(v[3 * tris..].iter().all(|id| id & 3 == FLOOR_CORNER));
+        for (i, &id) in v[3 * tris..9 * tris].iter().enumerate() {
+            assert_eq!(id >> 4, (i / 6) as u32);
+            assert_eq!(id & 15, WALL_CORNER + (i % 6) as u32);
+        }
+        let floor: Vec<u32> = v[9 * tris..].iter().map(|id| id >> 4).collect();
+        assert!(v[9 * tris..].iter().all(|id| id & 15 == FLOOR_CORNER));
         assert_eq!(floor[..6], [0, 5, 11, 0, 11, 6]);
     }
 
@@ -396,10 +327,10 @@ mod tests {
                 );
             }
         }
-        // Custom: the floor copies the triangle.
-        assert_eq!(mud_vertex_count(&custom), 6);
+        // Custom: a wall under the triangle, and the floor copies the triangle.
+        assert_eq!(mud_vertex_count(&custom), 12);
         // Grid: the floor is six vertices per band between rows.
-        assert_eq!(mud_vertex_count(&grid), 3 * 2 * 6 * 4 + 6 * 4);
+        assert_eq!(mud_vertex_count(&grid), 9 * 2 * 6 * 4 + 6 * 4);
     }
 
     #[test]
@@ -430,12 +361,12 @@ mod tests {
         let p = lattice.positions();
         // The open grid's triangles and springs are drawn, those across the wrap are not.
         let open_triangles = 2 * (w - 1) * (h - 1);
-        assert_eq!(mud_vertex_count(&lattice), 2 * 3 * open_triangles);
+        assert_eq!(mud_vertex_count(&lattice), 12 * open_triangles);
         let mud = ids(&mud_mesh(&lattice), ATTRIBUTE_MUD_VERTEX);
         assert_eq!(mud.len(), mud_vertex_count(&lattice));
         let tris = lattice.triangles();
-        for id in mud.iter().filter(|id| *id & 3 != FLOOR_CORNER) {
-            let t = tris[(id >> 2) as usize].map(|c| p[c as usize]);
+        for id in mud.iter().filter(|id| *id & 15 != FLOOR_CORNER) {
+            let t = tris[(id >> 4) as usize].map(|c| p[c as usize]);
             for c in t {
                 assert!((c.x - t[0].x).abs() < 0.5 * period.x, "{t:?}");
                 assert!((c.y - t[0].y).abs() < 0.5 * period.y, "{t:?}");

@@ -52,6 +52,7 @@ mod material;
 #[cfg(feature = "render2d")]
 mod material2d;
 mod mesh;
+mod rims;
 mod sight;
 mod stats;
 
@@ -111,6 +112,7 @@ impl Plugin for MudRenderPlugin {
         embedded_asset!(app, "mud.wgsl");
         embedded_asset!(app, "plates.wgsl");
         embedded_asset!(app, "growth.wgsl");
+        embedded_asset!(app, "rims.wgsl");
         app.register_type::<MudLayers>()
             .register_type::<MudStyle>()
             .register_type::<SimulateWhileSeen>()
@@ -129,6 +131,7 @@ impl Plugin for MudRenderPlugin {
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app.add_systems(ExtractSchedule, upload_surfaces);
         }
+        rims::add_to(app);
     }
 }
 
@@ -523,7 +526,7 @@ macro_rules! layer_material {
             ends: get(BufferKind::Ends),
             rest_lengths: get(BufferKind::RestLengths),
             breaking_strains: get(BufferKind::BreakingStrains),
-            point_springs: get(BufferKind::PointSprings),
+            marks: get(BufferKind::RimMarks),
         }
     }};
 }
@@ -581,13 +584,13 @@ enum BufferKind {
     BreakingStrains,
     /// Initial point positions (mud: the floor, UVs and the look), 8 bytes a point.
     InitialPositions,
-    /// Corners, springs and neighbours of each triangle (mud), 36 bytes a triangle.
+    /// Corners and springs of each triangle (mud), 24 bytes a triangle.
     Triangles,
     /// The two ends of each spring (springs), 8 bytes a spring.
     Ends,
-    /// The springs at each point (mud: which points are on a rim), 4 bytes a point and 8 a
-    /// spring.
-    PointSprings,
+    /// Which points are on a crack's rim (mud), one byte a point, written on the GPU by the
+    /// rim pass ([`rims`]) whenever the spring flags are uploaded.
+    RimMarks,
 }
 
 impl BufferKind {
@@ -623,11 +626,7 @@ const BUFFERS: [(BufferKind, [bool; 3], &str); 8] = [
         "triangle table",
     ),
     (BufferKind::Ends, [false, true, false], "spring end"),
-    (
-        BufferKind::PointSprings,
-        [true, false, false],
-        "point spring",
-    ),
+    (BufferKind::RimMarks, [true, false, false], "rim mark"),
 ];
 
 /// Whether a drawn layer reads buffer `i` of [`BUFFERS`].
@@ -662,7 +661,7 @@ impl LayerSizes {
             BufferKind::RestLengths | BufferKind::BreakingStrains => 4 * springs,
             BufferKind::Triangles => 4 * mesh::TABLE_WORDS * triangles,
             BufferKind::Ends => 8 * springs,
-            BufferKind::PointSprings => 4 * (points + 1) + 8 * springs,
+            BufferKind::RimMarks => points.next_multiple_of(4),
         });
         Self {
             vertex_bytes: [
@@ -1052,9 +1051,7 @@ fn initial_buffer(kind: BufferKind, lattice: &Lattice) -> ShaderBuffer {
             gpu_buffer(bytemuck::cast_slice(&mesh::triangle_table(lattice)).to_vec())
         }
         BufferKind::Ends => gpu_buffer(bytemuck::cast_slice(lattice.springs()).to_vec()),
-        BufferKind::PointSprings => {
-            gpu_buffer(bytemuck::cast_slice(&mesh::point_springs(lattice)).to_vec())
-        }
+        BufferKind::RimMarks => gpu_buffer(vec![0; lattice.point_count().next_multiple_of(4)]),
     }
 }
 
@@ -1114,7 +1111,8 @@ fn fits_render_state(
 
 /// Render world, during extraction: copies each drawn surface's positions and spring flags (and,
 /// for the springs layer, rest lengths and breaking strains) into its GPU buffers as they are,
-/// with no work per spring on the CPU (the shaders derive triangle flags and strain ratios),
+/// with no work per spring on the CPU (the shaders derive triangle flags and strain ratios, the
+/// rim pass the points on a crack's rim),
 /// when they changed since the last frame (a sleeping or paused surface costs nothing) or were
 /// never written, and some camera or light sees one of its layers (a surface off screen costs no
 /// upload). Only the buffers of drawn layers are written; a surface whose arrays do not have the
@@ -1124,6 +1122,7 @@ fn upload_surfaces(
     views: Extract<Query<&ViewVisibility>>,
     gpu: Res<RenderAssets<GpuShaderBuffer>>,
     queue: Res<RenderQueue>,
+    mut rim_jobs: ResMut<rims::RimJobs>,
     mut scratch: Local<UploadScratch>,
 ) {
     let UploadScratch {
@@ -1162,7 +1161,7 @@ fn upload_surfaces(
                 BufferKind::InitialPositions
                 | BufferKind::Triangles
                 | BufferKind::Ends
-                | BufferKind::PointSprings => continue,
+                | BufferKind::RimMarks => continue,
             };
             written &= match gpu.get(state.buffers.get(kind)) {
                 Some(buffer) => write_padded(&queue, &buffer.buffer, bytes),
@@ -1171,6 +1170,23 @@ fn upload_surfaces(
         }
         if written {
             still_uploaded.insert(entity);
+        }
+        // New spring flags under the mud: its rim marks are rewritten before it is drawn.
+        if drawn[0] {
+            let get = |kind| gpu.get(state.buffers.get(kind)).map(|b| b.buffer.clone());
+            let buffers = [
+                BufferKind::Triangles,
+                BufferKind::Alive,
+                BufferKind::RimMarks,
+            ];
+            if let [Some(triangles), Some(alive), Some(marks)] = buffers.map(get) {
+                rim_jobs.push(rims::RimJob {
+                    triangles,
+                    alive,
+                    marks,
+                    triangle_count: state.counts.triangles as u32,
+                });
+            }
         }
     }
     std::mem::swap(uploaded, still_uploaded);
@@ -1504,7 +1520,7 @@ mod tests {
 
     /// The sizes of the buffers a surface of `lattice` with only the mud layer holds, sorted:
     /// the empty one, spring flags (a byte each), positions and initial positions, the triangle
-    /// table and the springs at each point.
+    /// table and the rim marks (a byte a point).
     fn mud_layer_buffer_bytes(lattice: &Lattice) -> Vec<u64> {
         let (points, springs, tris) = (
             lattice.point_count() as u64,
@@ -1516,8 +1532,8 @@ mod tests {
             springs.next_multiple_of(4),
             8 * points,
             8 * points,
-            36 * tris,
-            4 * (points + 1) + 8 * springs,
+            24 * tris,
+            points.next_multiple_of(4),
         ];
         bytes.sort_unstable();
         bytes
@@ -1652,7 +1668,7 @@ mod tests {
         // The mud's triangle table is one byte over the storage binding limit; the springs and
         // points layers fit.
         app.insert_resource(BufferLimits {
-            storage_binding: 36 * tris - 1,
+            storage_binding: 24 * tris - 1,
             buffer: u64::MAX,
         });
         let all = MudLayers {
@@ -1666,14 +1682,14 @@ mod tests {
         assert_eq!(s.too_large, [true, false, false]);
         let (meshes, buffers) = asset_bytes(&app);
         assert_eq!(meshes.len(), 2);
-        assert!(!buffers.contains(&(36 * tris)));
+        assert!(!buffers.contains(&(24 * tris)));
         assert!(app.world().get::<Mesh3d>(s.layer_entities()[0]).is_none());
         let why = s.sizes.over_limit(
             0,
             BufferLimits::get(
                 None,
                 Some(&BufferLimits {
-                    storage_binding: 36 * tris - 1,
+                    storage_binding: 24 * tris - 1,
                     buffer: u64::MAX,
                 }),
             ),
@@ -1683,8 +1699,8 @@ mod tests {
             Some(&*format!(
                 "its triangle table storage buffer would take {} bytes, over this GPU's \
                  max_storage_buffer_binding_size of {} bytes",
-                36 * tris,
-                36 * tris - 1
+                24 * tris,
+                24 * tris - 1
             ))
         );
 
@@ -1729,18 +1745,20 @@ mod tests {
         let springs = lattice.spring_count() as u64;
         assert_eq!(springs, 2_996_001);
         let sizes = LayerSizes::of(&lattice);
-        // Mud: its mesh (5 994 000 vertices of 4 bytes), positions and initial positions, a byte
-        // per spring, the triangle table (36 bytes for each of 1 996 002 triangles), the springs
-        // at each point (1 000 001 offsets and two ends a spring, for the curled rims), and the
-        // empty buffer four times (for the springs layer's three and as itself).
+        // Mud: its mesh (17 970 012 vertices of 4 bytes: three a triangle, six for its side
+        // wall, 5 994 for the floor), positions and initial positions, a byte per spring, the
+        // triangle table (24 bytes for each of 1 996 002 triangles), a byte per point of rim
+        // marks, and the empty buffer four times (for the springs layer's three and as itself).
         let mud_only = sizes.gpu_bytes([true, false, false]);
-        let at_points = 4 * 1_000_001 + 8 * springs;
+        let mud_mesh = 4 * (9 * 1_996_002 + 5_994);
         assert_eq!(
             mud_only,
-            23_976_000 + 2 * 8_000_000 + 2_996_004 + 71_856_072 + at_points + 4 * 16
+            mud_mesh + 2 * 8_000_000 + 2_996_004 + 47_904_048 + 1_000_000 + 4 * 16
         );
-        assert_eq!(mud_only, 142_796_152);
-        assert_eq!(mud_only / springs, 47);
+        assert_eq!(mud_only, 139_780_164);
+        // 46.7 bytes per spring (47.7 with the springs at each point and no walls; 93 before the
+        // triangle table; 264 of spring mesh alone at first).
+        assert_eq!(mud_only / springs, 46);
         // The springs layer alone: its mesh (6 vertices a spring), positions, flags, rest
         // lengths, breaking strains, ends.
         let springs_only = sizes.gpu_bytes([false, true, false]);
@@ -1759,8 +1777,8 @@ mod tests {
         );
         // Every layer (before this layout, 449 bytes per spring).
         let every = sizes.gpu_bytes([true; 3]);
-        assert_eq!(every - 16, 258_668_116 + at_points);
-        assert_eq!((every - 16) / springs, 95);
+        assert_eq!(every - 16, 283_620_140);
+        assert_eq!((every - 16) / springs, 94);
     }
 
     #[test]

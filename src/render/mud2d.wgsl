@@ -3,7 +3,7 @@
 // (lattice.wgsl); the layer is told by a shader definition from the mesh's attribute.
 
 #import bevy_sprite::mesh2d_functions
-#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, corner_bary, rim_shade, strain_color, point_color}
+#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, KIND_WALL, culled, brightness, corner_bary, rim_shade, strain_color, point_color}
 #import bevy_mudcrack::lattice::{look, place_mud, place_marker, MARKER_KIND}
 
 struct VertexOutput {
@@ -25,7 +25,8 @@ fn vertex(v: Vertex) -> VertexOutput {
 #ifdef MUD_LAYER
     let placed = place_mud(v.id);
     local = placed.local;
-    alive = placed.alive;
+    // Seen from above, a plate's side wall covers nothing.
+    alive = placed.alive && placed.corner.kind != KIND_WALL;
     out.kind = placed.corner.kind;
     out.value = brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle);
     out.bary = corner_bary(placed.corner.corner);

@@ -1,9 +1,9 @@
 // bevy_mudcrack: the mud layer through Bevy's PBR (an extension of StandardMaterial).
 //
 // The vertex stage places the mud's triangles from the point positions in a storage buffer
-// (culling those of broken triangles) and the crack floor at the initial positions, for every
-// pass: the main pass, the prepass (depth, normals, motion vectors, deferred) and the shadow
-// maps. The main pass's fragment stage takes the StandardMaterial's inputs (base colour and
+// (culling those of broken triangles), the side walls under the plates' open edges and the
+// crack floor at the initial positions, for every pass: the main pass, the prepass (depth,
+// normals, motion vectors, deferred) and the shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base colour and
 // texture, roughness, normal map, ...) and varies them the way mud varies before Bevy lights
 // it. UVs are the initial local coordinates (x, -y) in the surface's units (scale them with
 // `StandardMaterial::uv_transform`); the tangent is local +X.
@@ -14,7 +14,7 @@
     pbr_fragment::pbr_input_from_standard_material,
     pbr_functions::alpha_discard,
 }
-#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, corner_bary, rim_shade}
+#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, KIND_WALL, culled, brightness, corner_bary, rim_shade}
 #import bevy_mudcrack::lattice::{look, place_mud}
 
 #ifdef PREPASS_PIPELINE
@@ -164,8 +164,10 @@ fn fragment(in: PlateOutput, @builtin(front_facing) is_front: bool) -> FragmentO
         pbr_input.material.perceptual_roughness = 1.0;
         pbr_input.N = normalize(pbr_input.world_normal);
     } else {
-        // Darken the rims of plates next to an open crack (the edge curls and shades itself).
-        let shade = in.value * rim_shade(in.bary, in.open, look.extra.y);
+        // Darken the rims of plates next to an open crack (the edge curls and shades itself);
+        // a side wall is shaded by its own normal.
+        let rim = select(rim_shade(in.bary, in.open, look.extra.y), 1.0, in.kind == KIND_WALL);
+        let shade = in.value * rim;
         pbr_input.material.base_color = vec4<f32>(base.rgb * shade, base.a);
     }
     pbr_input.material.base_color = alpha_discard(pbr_input.material, pbr_input.material.base_color);
