@@ -28,19 +28,16 @@ fn triangle_alive(t: u32) -> bool {
     return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
 }
 
-fn has_mark(p: u32, mark: u32) -> bool {
-    return (byte_of(marks[p >> 2u], p) & mark) != 0u;
+// Point `p`'s byte of marks (MARK_RIM, MARK_CRACK).
+fn marks_of(p: u32) -> u32 {
+    return byte_of(marks[p >> 2u], p);
 }
 
-// 1 if a spring at point `p` broke (the point is on a plate's rim), else 0.
-fn on_rim(p: u32) -> f32 {
-    return select(0.0, 1.0, has_mark(p, MARK_RIM));
-}
-
-// A mud point's place: its current position, one thickness above the floor, raised by the
-// curl on a rim.
-fn mud_point(p: u32) -> vec3<f32> {
-    return vec3<f32>(positions[p], look.sizes.x + look.extra.w * on_rim(p));
+// A mud point's place given its marks: its current position, one thickness above the floor,
+// raised by the curl on a rim.
+fn mud_point(p: u32, mark: u32) -> vec3<f32> {
+    let rim = select(0.0, 1.0, (mark & MARK_RIM) != 0u);
+    return vec3<f32>(positions[p], look.sizes.x + look.extra.w * rim);
 }
 
 // What a mud-mesh vertex names: its point (the floor's and the plates'), its triangle (NONE on
@@ -64,7 +61,8 @@ fn corner_of(id: u32) -> Corner {
         c.kind = KIND_WALL;
         c.corner = code - 4u;
         c.triangle = id >> 4u;
-        c.point = triangles[6u * c.triangle];
+        // Set by `place_mud` once it knows the wall's edge.
+        c.point = NONE;
     } else {
         c.kind = KIND_MUD;
         c.corner = code;
@@ -87,14 +85,10 @@ struct Placed {
     normal: vec3<f32>,
 }
 
-// The open edges of triangle `t` (1 opposite corner i where the edge borders a crack: both its
-// ends are corners of a broken triangle).
-fn open_edges(t: u32) -> vec3<f32> {
-    let crack = vec3<bool>(
-        has_mark(triangles[6u * t], MARK_CRACK),
-        has_mark(triangles[6u * t + 1u], MARK_CRACK),
-        has_mark(triangles[6u * t + 2u], MARK_CRACK),
-    );
+// The open edges of a triangle whose corners have marks `m` (1 opposite corner i where the
+// edge borders a crack: both its ends are corners of a broken triangle).
+fn open_edges(m: vec3<u32>) -> vec3<f32> {
+    let crack = (m & vec3<u32>(MARK_CRACK)) != vec3<u32>(0u);
     return select(vec3<f32>(0.0), vec3<f32>(1.0), crack.yzx & crack.zxy);
 }
 
@@ -113,37 +107,32 @@ fn wall_corner(a: vec3<f32>, b: vec3<f32>, k: u32) -> vec3<f32> {
 fn place_mud(id: u32) -> Placed {
     var out: Placed;
     out.corner = corner_of(id);
-    out.initial = initial_positions[out.corner.point];
     out.open = vec3<f32>(0.0);
     out.alive = true;
     out.normal = vec3<f32>(0.0, 0.0, 1.0);
+    out.local = vec3<f32>(0.0);
     if out.corner.kind == KIND_FLOOR {
+        out.initial = initial_positions[out.corner.point];
         out.local = vec3<f32>(out.initial, 0.0);
         return out;
     }
     let t = out.corner.triangle;
-    out.alive = triangle_alive(t);
-    out.local = vec3<f32>(positions[out.corner.point], look.sizes.x);
+    let ids = vec3<u32>(triangles[6u * t], triangles[6u * t + 1u], triangles[6u * t + 2u]);
+    let m = vec3<u32>(marks_of(ids.x), marks_of(ids.y), marks_of(ids.z));
+    out.open = open_edges(m);
+    // Most triangles have no open edge: their walls are collapsed after these reads.
+    out.alive = triangle_alive(t) && (out.corner.kind != KIND_WALL || any(out.open != vec3<f32>(0.0)));
     if !out.alive {
         // Collapsed by the caller: nothing else is needed.
+        out.initial = vec2<f32>(0.0);
         return out;
     }
-    let a = mud_point(triangles[6u * t]);
-    let b = mud_point(triangles[6u * t + 1u]);
-    let c = mud_point(triangles[6u * t + 2u]);
-    out.open = open_edges(t);
+    let a = mud_point(ids.x, m.x);
+    let b = mud_point(ids.y, m.y);
+    let c = mud_point(ids.z, m.z);
     if out.corner.kind == KIND_WALL {
         // The first open edge (opposite corner i), from its corner p to q, facing away from i.
-        var i = 3u;
-        for (var e = 0u; e < 3u; e++) {
-            if i == 3u && out.open[e] != 0.0 {
-                i = e;
-            }
-        }
-        if i == 3u {
-            out.alive = false;
-            return out;
-        }
+        let i = select(select(2u, 1u, out.open.y != 0.0), 0u, out.open.x != 0.0);
         let corners = array<vec3<f32>, 3>(a, b, c);
         let k = out.corner.corner;
         let at_q = k == 1u || k == 2u || k == 4u;
@@ -156,11 +145,12 @@ fn place_mud(id: u32) -> Placed {
         }
         out.local = wall_corner(p, q, k);
         out.normal = n;
-        out.corner.point = triangles[6u * t + select(i + 1u, i + 2u, at_q) % 3u];
+        out.corner.point = ids[select(i + 1u, i + 2u, at_q) % 3u];
         out.initial = initial_positions[out.corner.point];
         return out;
     }
     // Curled rims tilt the triangle: its normal from its three placed corners, facing up.
+    out.initial = initial_positions[out.corner.point];
     let k = out.corner.corner;
     out.local = select(select(c, b, k == 1u), a, k == 0u);
     let n = cross(b - a, c - a);
