@@ -293,21 +293,10 @@ fn setup(
     let mut camera = commands.spawn((Camera3d::default(), msaa, orbit.transform(), orbit));
     #[cfg(feature = "egui")]
     camera.insert(bevy_egui::PrimaryEguiContext);
-    match args.passes {
-        Passes::Forward => {}
-        Passes::Prepass => {
-            camera.insert((DepthPrepass, NormalPrepass, MotionVectorPrepass));
-        }
-        Passes::Deferred => {
-            camera.insert((DepthPrepass, DeferredPrepass));
-        }
-    }
-    if args.quad == Some(baked_patch::QuadKind::Decal) {
-        // Forward decals read the scene's depth from the prepass.
-        camera.insert(DepthPrepass);
-    }
+    insert_passes(&mut camera, &args);
     if args.inset == Inset::Grazing {
-        spawn_grazing_view(&mut commands, msaa);
+        let mut inset = spawn_grazing_view(&mut commands, msaa);
+        insert_passes(&mut inset, &args);
     }
 
     if args.quad.is_some() {
@@ -451,10 +440,27 @@ fn spawn_rock_and_lantern(
     ));
 }
 
+/// The prepasses a camera needs for `--passes` (and for `--quad decal`).
+fn insert_passes(camera: &mut EntityCommands, args: &Args) {
+    match args.passes {
+        Passes::Forward => {}
+        Passes::Prepass => {
+            camera.insert((DepthPrepass, NormalPrepass, MotionVectorPrepass));
+        }
+        Passes::Deferred => {
+            camera.insert((DepthPrepass, DeferredPrepass));
+        }
+    }
+    if args.quad == Some(baked_patch::QuadKind::Decal) {
+        // Forward decals read the scene's depth from the prepass.
+        camera.insert(DepthPrepass);
+    }
+}
+
 /// A camera just above the ground at the large patch's near edge, looking across it (about 8°
 /// down), drawn over the lower right corner of the window: the plates' side walls, curled rims
 /// and shadows.
-fn spawn_grazing_view(commands: &mut Commands, msaa: Msaa) {
+fn spawn_grazing_view<'a>(commands: &'a mut Commands, msaa: Msaa) -> EntityCommands<'a> {
     commands.spawn((
         Camera3d::default(),
         Camera {
@@ -473,7 +479,7 @@ fn spawn_grazing_view(commands: &mut Commands, msaa: Msaa) {
         }),
         msaa,
         Transform::from_xyz(-1.6, 0.32, 3.5).looking_at(Vec3::new(-1.2, 0.0, 1.2), Vec3::Y),
-    ));
+    ))
 }
 
 /// The local extent of a patch, for the screenshot's sidecar file.
