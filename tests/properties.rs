@@ -12,7 +12,7 @@ use bevy_mudcrack::{LatticeError, ValueRange};
 use proptest::prelude::*;
 
 /// Every name [`SimParams::validate`] may blame.
-const FIELDS: [&str; 14] = [
+const FIELDS: [&str; 17] = [
     "alpha",
     "damping",
     "shrink_rate",
@@ -27,6 +27,9 @@ const FIELDS: [&str; 14] = [
     "substeps",
     "relaxation_budget",
     "seed",
+    "substrate.stiffness",
+    "substrate.slip_force",
+    "substrate.detach_distance",
 ];
 
 /// Any f32 a game might pass: ordinary values, edge values and garbage.
