@@ -79,7 +79,7 @@ struct Placed {
     initial: vec2<f32>,
     local: vec3<f32>,
     alive: bool,
-    // 1 for each edge (opposite corner i) whose neighbour broke: a plate rim.
+    // 1 for each edge (opposite corner i) that borders a crack (see `open_edges`): a plate rim.
     open: vec3<f32>,
     // The triangle's normal in local space (+Z for the floor and flat plates).
     normal: vec3<f32>,

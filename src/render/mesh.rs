@@ -146,23 +146,13 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     let mut vertices = Vec::with_capacity(mud_vertex_count(lattice));
     let drawn =
         || (tris.iter().enumerate()).filter(|(_, corners)| !crosses_wrap(lattice, &corners[..]));
-    for (t, _) in drawn() {
-        vertices.extend((0..3).map(|corner| {
-            MudVertex::Mud {
-                triangle: t as u32,
-                corner,
-            }
-            .pack()
-        }));
-    }
-    for (t, _) in drawn() {
-        vertices.extend((0..6).map(|corner| {
-            MudVertex::Wall {
-                triangle: t as u32,
-                corner,
-            }
-            .pack()
-        }));
+    // Every drawn triangle's plate corners, then every drawn triangle's wall corners.
+    let plate: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Mud { triangle, corner };
+    let wall: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Wall { triangle, corner };
+    for (corners, vertex) in [(3, plate), (6, wall)] {
+        for (t, _) in drawn() {
+            vertices.extend((0..corners).map(|corner| vertex(t as u32, corner).pack()));
+        }
     }
     let floor = |point: u32| MudVertex::Floor { point }.pack();
     match grid_bands(lattice) {
