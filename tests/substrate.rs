@@ -12,9 +12,11 @@ use common::{one_spring, quick};
 /// One free point at x = 1 tied to a fixed point at the origin by a spring of stiffness `k`
 /// whose rest length is held at `rest`, and to the ground under x = 1 by `substrate`; run
 /// until it is still, overdamped (μ = 0.5 per step of 0.1 s), so that it never overshoots and
-/// a slipping anchor slides one way only. Returns the surface.
-fn settle_one_point(k: f32, rest: f32, substrate: Substrate) -> Surface {
+/// a slipping anchor slides one way only; or with the quasistatic scheme, whose every step
+/// relaxes to equilibrium. Returns the surface.
+fn settle_one_point(k: f32, rest: f32, substrate: Substrate, scheme: Scheme) -> Surface {
     let params = SimParams {
+        scheme,
         stiffness: ValueRange::constant(k),
         breaking_strain: ValueRange::constant(10.0),
         shrink_rate: 0.0,
@@ -34,6 +36,10 @@ fn settle_one_point(k: f32, rest: f32, substrate: Substrate) -> Surface {
     surface
 }
 
+/// The schemes the exact single-point answers are checked on: the model's explicit steps run
+/// until still, and the quasistatic scheme's relaxations.
+const SCHEMES: [Scheme; 2] = [Scheme::Original, Scheme::Quasistatic { tolerance: 1e-7 }];
+
 fn tether(stiffness: f32) -> Substrate {
     Substrate {
         stiffness,
@@ -45,17 +51,19 @@ fn tether(stiffness: f32) -> Substrate {
 fn an_elastic_tether_balances_the_spring_exactly() {
     // k(x − L) + k_s(x − 1) = 0: x* = (kL + k_s)/(k + k_s).
     let (k, ks, rest) = (1.0f32, 0.25f32, 0.6f32);
-    let surface = settle_one_point(k, rest, tether(ks));
-    let x = surface.points.positions[1];
-    let expected = (k * rest + ks) / (k + ks);
-    assert!(
-        (x.x - expected).abs() < 1e-5,
-        "x = {x}, expected {expected}"
-    );
-    assert!(x.y.abs() < 1e-7);
-    // The anchor stays where the point started; the tether holds.
-    assert_eq!(surface.points.anchors[1], Vec2::new(1.0, 0.0));
-    assert_eq!(surface.points.tethered, vec![false, true]);
+    for scheme in SCHEMES {
+        let surface = settle_one_point(k, rest, tether(ks), scheme);
+        let x = surface.points.positions[1];
+        let expected = (k * rest + ks) / (k + ks);
+        assert!(
+            (x.x - expected).abs() < 1e-5,
+            "{scheme:?}: x = {x}, expected {expected}"
+        );
+        assert!(x.y.abs() < 1e-7);
+        // The anchor stays where the point started; the tether holds.
+        assert_eq!(surface.points.anchors[1], Vec2::new(1.0, 0.0));
+        assert_eq!(surface.points.tethered, vec![false, true]);
+    }
 }
 
 #[test]
@@ -64,20 +72,29 @@ fn a_tether_past_its_friction_threshold_slides_and_holds_the_threshold() {
     // until the spring's pull equals it: k(x − L) = f_s, x = L + f_s/k, and the anchor sits the
     // slip length f_s/k_s behind the point.
     let (k, ks, rest, slip) = (1.0f32, 0.25f32, 0.6f32, 0.05f32);
-    let surface = settle_one_point(
-        k,
-        rest,
-        Substrate {
-            stiffness: ks,
-            slip_force: slip,
-            detach_distance: f32::INFINITY,
-        },
-    );
-    let x = surface.points.positions[1].x;
-    let expected = rest + slip / k;
-    assert!((x - expected).abs() < 1e-5, "x = {x}, expected {expected}");
-    let anchor = surface.points.anchors[1].x;
-    assert!((anchor - (x + slip / ks)).abs() < 1e-5, "anchor {anchor}");
+    for scheme in SCHEMES {
+        let surface = settle_one_point(
+            k,
+            rest,
+            Substrate {
+                stiffness: ks,
+                slip_force: slip,
+                detach_distance: f32::INFINITY,
+            },
+            scheme,
+        );
+        let x = surface.points.positions[1].x;
+        let expected = rest + slip / k;
+        assert!(
+            (x - expected).abs() < 1e-5,
+            "{scheme:?}: x = {x}, expected {expected}"
+        );
+        let anchor = surface.points.anchors[1].x;
+        assert!(
+            (anchor - (x + slip / ks)).abs() < 1e-5,
+            "{scheme:?}: anchor {anchor}"
+        );
+    }
 }
 
 #[test]
@@ -85,18 +102,21 @@ fn a_tether_stretched_to_its_detach_distance_lets_go() {
     // Elastic equilibrium would be 0.32 from the anchor; the tether breaks at 0.2 and the
     // spring alone sets the point at its rest length.
     let (k, ks, rest) = (1.0f32, 0.25f32, 0.6f32);
-    let surface = settle_one_point(
-        k,
-        rest,
-        Substrate {
-            stiffness: ks,
-            slip_force: f32::INFINITY,
-            detach_distance: 0.2,
-        },
-    );
-    assert_eq!(surface.points.tethered, vec![false, false]);
-    let x = surface.points.positions[1].x;
-    assert!((x - rest).abs() < 1e-5, "x = {x}");
+    for scheme in SCHEMES {
+        let surface = settle_one_point(
+            k,
+            rest,
+            Substrate {
+                stiffness: ks,
+                slip_force: f32::INFINITY,
+                detach_distance: 0.2,
+            },
+            scheme,
+        );
+        assert_eq!(surface.points.tethered, vec![false, false], "{scheme:?}");
+        let x = surface.points.positions[1].x;
+        assert!((x - rest).abs() < 1e-5, "{scheme:?}: x = {x}");
+    }
 }
 
 #[test]
@@ -153,14 +173,15 @@ fn bad_substrates_are_refused_by_name() {
         assert_eq!(e.field, field, "{substrate:?}");
         assert!(Surface::new(one_spring(), params).is_err());
     }
-    let e = SimParams {
-        substrate: tether(0.1),
-        scheme: Scheme::Quasistatic { tolerance: 1e-4 },
-        ..SimParams::default()
+    // Every scheme models the substrate.
+    for scheme in SCHEMES {
+        let params = SimParams {
+            substrate: tether(0.1),
+            scheme,
+            ..SimParams::default()
+        };
+        assert_eq!(params.validate(), Ok(()), "{scheme:?}");
     }
-    .validate()
-    .unwrap_err();
-    assert!(e.to_string().contains("quasistatic"), "{e}");
 }
 
 #[test]

@@ -223,7 +223,7 @@ pub struct SimParams {
     pub relaxation_budget: u32,
     /// The ground the layer lies on (default [`Substrate::NONE`]: no tethers, the model as
     /// specified). With a substrate the plain passes run (not the fast kernel); the quasistatic
-    /// scheme does not model it yet.
+    /// scheme adds the tethers to the energy it minimises.
     pub substrate: Substrate,
 }
 
@@ -359,13 +359,6 @@ impl SimParams {
             ">= 1",
         )?;
         self.substrate.validate()?;
-        if self.substrate.is_active() && matches!(self.scheme, Scheme::Quasistatic { .. }) {
-            return Err(ParamError {
-                field: "substrate.stiffness",
-                value: self.substrate.stiffness,
-                allowed: "0 with the quasistatic scheme (it does not model the substrate yet)",
-            });
-        }
         Ok(())
     }
 }

@@ -17,6 +17,14 @@
 //! on the energy. The solve is warm-started from the last step's f64 positions (points moved
 //! from outside are reloaded).
 //!
+//! # The substrate
+//! With a [`Substrate`](super::super::params::Substrate), each tethered free point adds
+//! ½k_s|x − anchor|² to the energy (k_s on the tangent's diagonal), its anchor held still during
+//! a relaxation. Slips and detachments are events between relaxations, like breaks: after each
+//! relaxation every tether stretched to the detach distance breaks and every anchor held past the
+//! friction threshold (by more than [`SLIP_SLACK`]) slides to the slip length behind its point;
+//! if any did, the network relaxes again before the next spring may break.
+//!
 //! The stopping test is the relative force residual
 //! `‖F on free points‖ / (k̄ · L̄0 · ε̄ · √N_free) ≤ tolerance` with k̄ the mean stiffness of the
 //! live springs, L̄0 the mean initial length, and ε̄ the strain scale
@@ -25,9 +33,10 @@
 
 use bevy::math::{DVec2, Vec2};
 
-use super::super::params::SimParams;
+use super::super::params::{SimParams, Substrate};
 use super::super::periodic::min_image_f64;
 use super::super::state::{PointArrays, SpringArrays};
+use super::super::substrate::ensure_tethers;
 use super::StepInfo;
 use super::exact::shrink_exact;
 
@@ -35,6 +44,35 @@ use super::exact::shrink_exact;
 pub const MAX_NEWTON: u32 = 200;
 /// Most halvings of one line search.
 const MAX_HALVINGS: u32 = 30;
+
+/// How far past the slip length (relative) a tether may be held before its anchor slides: without
+/// this slack each slide would let the next relaxation pull the point a rounding error further and
+/// call for another.
+pub const SLIP_SLACK: f64 = 1e-5;
+
+/// The tethers a relaxation sees: stiffness, anchors (held still) and which points are tied.
+#[derive(Clone, Copy)]
+struct Tethers<'a> {
+    stiffness: f64,
+    anchors: &'a [Vec2],
+    tethered: &'a [bool],
+    period: Option<DVec2>,
+}
+
+impl Tethers<'_> {
+    /// Point i's displacement from its anchor at `x` (minimum image when periodic), if tied.
+    #[inline]
+    fn stretch(&self, i: usize, x: DVec2) -> Option<DVec2> {
+        if !self.tethered[i] {
+            return None;
+        }
+        let d = x - self.anchors[i].as_dvec2();
+        Some(match self.period {
+            Some(p) => min_image_f64(d, p),
+            None => d,
+        })
+    }
+}
 
 /// The quasistatic solver's vectors (f64), kept between steps.
 #[derive(Clone, Debug, Default)]
@@ -95,7 +133,13 @@ fn wrapped(d: DVec2, springs: &SpringArrays) -> DVec2 {
 }
 
 /// Energy and gradient (−force) at `x`, the gradient zero on fixed points.
-fn energy_gradient(x: &[DVec2], springs: &SpringArrays, fixed: &[bool], g: &mut [DVec2]) -> f64 {
+fn energy_gradient(
+    x: &[DVec2],
+    springs: &SpringArrays,
+    fixed: &[bool],
+    tethers: Option<Tethers>,
+    g: &mut [DVec2],
+) -> f64 {
     g.fill(DVec2::ZERO);
     let mut energy = 0.0;
     for i in 0..springs.len() {
@@ -113,6 +157,14 @@ fn energy_gradient(x: &[DVec2], springs: &SpringArrays, fixed: &[bool], g: &mut 
             let f = d * (k * stretch / l);
             g[b] += f;
             g[a] -= f;
+        }
+    }
+    if let Some(t) = tethers {
+        for (i, gi) in g.iter_mut().enumerate() {
+            if let Some(d) = t.stretch(i, x[i]) {
+                energy += 0.5 * t.stiffness * d.length_squared();
+                *gi += d * t.stiffness;
+            }
         }
     }
     for (gi, &f) in g.iter_mut().zip(fixed) {
@@ -205,12 +257,25 @@ impl Relaxer {
     }
 
     /// Tangent stiffness (clamped) at `x`, with Jacobi diagonal; `shift` on the diagonal.
-    fn tangent(&mut self, springs: &SpringArrays, fixed: &[bool], shift: f64) {
+    fn tangent(
+        &mut self,
+        springs: &SpringArrays,
+        fixed: &[bool],
+        tethers: Option<Tethers>,
+        shift: f64,
+    ) {
         let s = springs.len();
         self.dir.resize(s, DVec2::ZERO);
         self.k_along.resize(s, 0.0);
         self.k_perp.resize(s, 0.0);
         self.diag.fill(DVec2::splat(shift));
+        if let Some(t) = tethers {
+            for (d, &tied) in self.diag.iter_mut().zip(t.tethered) {
+                if tied {
+                    *d += DVec2::splat(t.stiffness);
+                }
+            }
+        }
         for i in 0..s {
             self.k_along[i] = 0.0;
             self.k_perp[i] = 0.0;
@@ -245,10 +310,23 @@ impl Relaxer {
     }
 
     /// q = H p (free points only).
-    fn hessian_times(&mut self, springs: &SpringArrays, fixed: &[bool], shift: f64) {
+    fn hessian_times(
+        &mut self,
+        springs: &SpringArrays,
+        fixed: &[bool],
+        tethers: Option<Tethers>,
+        shift: f64,
+    ) {
         let (p, q) = (&self.p, &mut self.q);
         for i in 0..q.len() {
             q[i] = p[i] * shift;
+        }
+        if let Some(t) = tethers {
+            for i in 0..q.len() {
+                if t.tethered[i] {
+                    q[i] += p[i] * t.stiffness;
+                }
+            }
         }
         for i in 0..springs.len() {
             let k = self.k_along[i];
@@ -276,6 +354,7 @@ impl Relaxer {
         &mut self,
         springs: &SpringArrays,
         fixed: &[bool],
+        tethers: Option<Tethers>,
         shift: f64,
         eta: f64,
         max: u32,
@@ -292,7 +371,7 @@ impl Relaxer {
         let mut it = 0;
         while it < max {
             it += 1;
-            self.hessian_times(springs, fixed, shift);
+            self.hessian_times(springs, fixed, tethers, shift);
             let pq = dot(&self.p, &self.q);
             if pq <= 0.0 || !pq.is_finite() {
                 break;
@@ -329,6 +408,7 @@ impl Relaxer {
         &mut self,
         springs: &SpringArrays,
         fixed: &[bool],
+        tethers: Option<Tethers>,
         scale: f64,
         shift: f64,
         tolerance: f64,
@@ -337,7 +417,7 @@ impl Relaxer {
         let free = fixed.iter().filter(|&&f| !f).count() as u32;
         let max_cg = 200 + 4 * free;
         let mut info = RelaxInfo::default();
-        let mut energy = energy_gradient(&self.x, springs, fixed, &mut self.g);
+        let mut energy = energy_gradient(&self.x, springs, fixed, tethers, &mut self.g);
         let mut g_norm = dot(&self.g, &self.g).sqrt();
         loop {
             info.residual = g_norm / scale;
@@ -349,9 +429,9 @@ impl Relaxer {
                 return info;
             }
             info.iterations += 1;
-            self.tangent(springs, fixed, shift);
+            self.tangent(springs, fixed, tethers, shift);
             let eta = (0.3 * tolerance / info.residual).clamp(1e-6, 0.1);
-            info.linear_iterations += self.solve(springs, fixed, shift, eta, max_cg);
+            info.linear_iterations += self.solve(springs, fixed, tethers, shift, eta, max_cg);
             let slope = dot(&self.s, &self.g);
             let mut step = 1.0;
             let mut accepted = false;
@@ -359,7 +439,8 @@ impl Relaxer {
                 for i in 0..n {
                     self.trial[i] = self.x[i] + self.s[i] * step;
                 }
-                let e_trial = energy_gradient(&self.trial, springs, fixed, &mut self.g_trial);
+                let e_trial =
+                    energy_gradient(&self.trial, springs, fixed, tethers, &mut self.g_trial);
                 let g_trial = dot(&self.g_trial, &self.g_trial).sqrt();
                 let armijo = e_trial <= energy + 1e-4 * step * slope;
                 // Near the minimum the energy change drowns in rounding: then accept any step
@@ -379,6 +460,40 @@ impl Relaxer {
                 return info;
             }
         }
+    }
+
+    /// The substrate's events at `self.x`: breaks every tether stretched to the detach distance
+    /// and slides every anchor held more than [`SLIP_SLACK`] past the slip length to that length
+    /// behind its point. Returns whether any tether changed.
+    fn settle_tethers(
+        &self,
+        points: &mut PointArrays,
+        substrate: &Substrate,
+        period: Option<DVec2>,
+    ) -> bool {
+        let ks = substrate.stiffness as f64;
+        let slip_length = substrate.slip_force as f64 / ks;
+        let detach = substrate.detach_distance as f64;
+        let mut changed = false;
+        for i in 0..points.len() {
+            if !points.tethered[i] || points.fixed[i] {
+                continue;
+            }
+            let d = self.x[i] - points.anchors[i].as_dvec2();
+            let d = match period {
+                Some(p) => min_image_f64(d, p),
+                None => d,
+            };
+            let l = d.length();
+            if l >= detach {
+                points.tethered[i] = false;
+                changed = true;
+            } else if l > slip_length * (1.0 + SLIP_SLACK) {
+                points.anchors[i] = (self.x[i] - d * (slip_length / l)).as_vec2();
+                changed = true;
+            }
+        }
+        changed
     }
 
     /// The live spring most over its limit at `self.x` (largest ε/ε_T among those with
@@ -449,6 +564,11 @@ pub fn steps(
 ) -> bool {
     let n = n.max(1);
     let factor = shrink_factor(params, n);
+    let substrate = params.substrate.is_active().then_some(&params.substrate);
+    if substrate.is_some() {
+        ensure_tethers(points);
+    }
+    let period = springs.period.map(|p| p.as_dvec2());
     relax.load(points);
     let tolerance = tolerance as f64;
     let mut worst = 0.0f64;
@@ -472,12 +592,23 @@ pub fn steps(
             left -= 1;
             let scale = residual_scale(points, springs, params);
             let shift = 1e-9 * mean_live_stiffness(springs);
-            let r = relax.relax(springs, &points.fixed, scale, shift, tolerance);
+            let tethers = substrate.map(|sub| Tethers {
+                stiffness: sub.stiffness as f64,
+                anchors: &points.anchors,
+                tethered: &points.tethered,
+                period,
+            });
+            let r = relax.relax(springs, &points.fixed, tethers, scale, shift, tolerance);
             info.relaxations += 1;
             info.iterations += r.iterations;
             info.linear_iterations += r.linear_iterations;
             info.converged &= r.converged;
             worst = worst.max(r.residual);
+            if let Some(sub) = substrate
+                && relax.settle_tethers(points, sub, period)
+            {
+                continue;
+            }
             match relax.most_overstrained(springs) {
                 Some(i) => {
                     springs.alive[i] = false;
