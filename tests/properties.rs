@@ -124,9 +124,7 @@ fn within_documented_ranges(p: &SimParams) -> bool {
         Substeps::Fixed(n) => (1..=1024).contains(&n),
     };
     let ks = p.substrate.stiffness;
-    let substrate = ks.is_finite()
-        && ks >= 0.0
-        && (ks == 0.0 || !matches!(p.scheme, Scheme::Quasistatic { .. }));
+    let substrate = ks.is_finite() && ks >= 0.0;
     finite
         && p.alpha > 0.0
         && p.alpha <= 1.0
