@@ -5,7 +5,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use bevy_mudcrack::model::{Kernel, MAX_SUBSTEPS, Scheme, Substeps};
+use bevy_mudcrack::model::{Kernel, MAX_SUBSTEPS, Scheme, Substeps, Substrate};
 use bevy_mudcrack::plugin::{SleepSettings, Sleeping, SurfaceDiverged};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{StopReason, Surface};
@@ -424,9 +424,23 @@ fn substeps_are_capped_and_an_auto_step_past_the_cap_is_refused() {
     assert_eq!(surface.steps, 0);
 }
 
-/// A quasistatic avalanche split across calls ends in the same state as one run whole.
+/// A quasistatic avalanche split across calls ends in the same state as one run whole, with or
+/// without a substrate whose tethers slip and detach between the relaxations.
 #[test]
 fn the_relaxation_budget_does_not_change_the_result() {
+    for substrate in [
+        Substrate::NONE,
+        Substrate {
+            stiffness: 0.05,
+            slip_force: 0.004,
+            detach_distance: 0.15,
+        },
+    ] {
+        budget_does_not_change_the_result(substrate);
+    }
+}
+
+fn budget_does_not_change_the_result(substrate: Substrate) {
     let run = |budget: u32| {
         let params = SimParams {
             scheme: Scheme::Quasistatic { tolerance: 1e-6 },
@@ -434,6 +448,7 @@ fn the_relaxation_budget_does_not_change_the_result() {
             shrink_rate: 0.5,
             dt: 0.5,
             relaxation_budget: budget,
+            substrate,
             ..SimParams::default()
         };
         let mut surface = Surface::new(Lattice::grid(12, 12).build().unwrap(), params).unwrap();
@@ -462,7 +477,24 @@ fn the_relaxation_budget_does_not_change_the_result() {
             split.points.positions, whole.points.positions,
             "budget {budget}"
         );
+        assert_eq!(
+            split.points.anchors, whole.points.anchors,
+            "budget {budget}"
+        );
+        assert_eq!(
+            split.points.tethered, whole.points.tethered,
+            "budget {budget}"
+        );
         assert_eq!(split.time, whole.time);
+    }
+    if substrate.is_active() {
+        let held = whole.points.tethered.iter().filter(|&&t| t).count();
+        let free = whole.points.fixed.iter().filter(|&&f| !f).count();
+        assert!(held < free, "some tethers detached");
+        let slid = (0..whole.points.len())
+            .filter(|&i| whole.points.tethered[i])
+            .any(|i| whole.points.anchors[i] != whole.lattice().positions()[i]);
+        assert!(slid, "some anchors slid");
     }
 }
 
