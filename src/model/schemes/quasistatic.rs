@@ -18,7 +18,7 @@
 //! from outside are reloaded).
 //!
 //! # The substrate
-//! With a [`Substrate`](super::super::params::Substrate), each tethered free point adds
+//! With a [`Substrate`], each tethered free point adds
 //! ½k_s|x − anchor|² to the energy (k_s on the tangent's diagonal), its anchor held still during
 //! a relaxation. Slips and detachments are events between relaxations, like breaks: after each
 //! relaxation every tether stretched to the detach distance breaks and every anchor held past the
