@@ -10,19 +10,27 @@
 //! 10° of direction) and `patterns.png` (the crack mask of seed 1 of each preset), and
 //! `cell_size.png` (mean cell area against k/k_s, log–log, with the fitted power law).
 //!
-//! Presets, each on a rim-fixed `size`² grid run `steps` steps, seeds 1..=`seeds`:
-//! - **seed**: the model as specified (`SimParams::default()`, a regular grid);
+//! Presets, seeds 1..=`seeds` each:
+//! - **seed**: the model as specified (`SimParams::default()`, a regular rim-fixed `size`²
+//!   grid, `steps` steps);
 //! - **adhesion**: the points jittered by 0.3 spacings and tied to the ground (k_s = 0.01),
-//!   the other parameters the defaults.
+//!   the other parameters the defaults (rim-fixed `size`² grid, `steps` steps);
+//! - **mud**: the realistic preset, `SimParams::MUD`: the quasistatic scheme (one break at a
+//!   time) on a periodic `mud-size`² grid jittered by 0.1, every spring of stiffness 1 with ε_T
+//!   in [0.05, 0.055], tied to the ground with k_s = 0.001, Δt ten times the default for a tenth
+//!   of the steps (the same total shrink).
 //!
 //! The cell-size relation: the adhesion preset on a `sweep-size`² grid for k_s from 0.001 to
 //! 0.05 (k/k_s from 1000 to 20 with the mean k of 1), two seeds each.
 //!
-//! Wet/dry cycles: each preset on a `sweep-size`² grid, two seeds, dried `steps` steps, then
-//! 10 cycles of `steps/3` wet and `steps/3` dry steps (cracks healing to half their strength):
-//! the T share and the junctions after the first drying and after the cycles.
+//! Wet/dry cycles: each preset on a `sweep-size`² grid (the mud preset on a `mud-cycle-size`²
+//! one), two seeds, dried, then 10 cycles of a third of the drying's steps wet and as many dry
+//! (cracks healing to half their strength): the T share and the junctions after the first
+//! drying and after the cycles.
 //!
-//! `--quick` runs a small version (for CI: 48², 2 seeds, 800 steps).
+//! Runs go on `--jobs` threads (default: the machine's cores), each run on one.
+//!
+//! `--quick` runs a small version (for CI: 48², 2 seeds, 800 steps; mud 32²).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -30,7 +38,7 @@ use std::time::Instant;
 
 use bevy_mudcrack::bake::{BakeInput, BakeSettings, bake};
 use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
-use bevy_mudcrack::model::{Kernel, Substrate};
+use bevy_mudcrack::model::{FixedPoints, Kernel, Substrate};
 use bevy_mudcrack::{Lattice, SimParams, Surface};
 use clap::Parser;
 use plotters::prelude::*;
@@ -39,7 +47,9 @@ static FONT: &[u8] = include_bytes!("assets/DejaVuSans.ttf");
 
 /// Command-line flags.
 #[derive(Parser, Debug)]
-#[command(about = "Crack statistics of the seed model and the adhesion preset over seeds")]
+#[command(
+    about = "Crack statistics of the seed model, the adhesion and the mud presets over seeds"
+)]
 struct Cli {
     /// Directory to write the report into.
     #[arg(long, default_value = "docs/report")]
@@ -53,6 +63,15 @@ struct Cli {
     /// Steps per run.
     #[arg(long, default_value_t = 3000)]
     steps: u64,
+    /// Points per side of the mud preset's surfaces.
+    #[arg(long, default_value_t = 128)]
+    mud_size: usize,
+    /// Points per side of the mud preset's wet/dry cycle surfaces.
+    #[arg(long, default_value_t = 64)]
+    mud_cycle_size: usize,
+    /// Threads running the runs (0: the machine's cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
     /// Points per side of the cell-size sweep's surfaces.
     #[arg(long, default_value_t = 128)]
     sweep_size: usize,
@@ -67,20 +86,75 @@ struct Preset {
     name: &'static str,
     jitter: f32,
     substrate_stiffness: f32,
+    /// The mud preset: [`mud_params`] on a periodic grid, a tenth of the steps.
+    mud: bool,
 }
 
-const PRESETS: [Preset; 2] = [
+const PRESETS: [Preset; 3] = [
     Preset {
         name: "seed",
         jitter: 0.0,
         substrate_stiffness: 0.0,
+        mud: false,
     },
     Preset {
         name: "adhesion",
         jitter: 0.3,
         substrate_stiffness: 0.01,
+        mud: false,
+    },
+    Preset {
+        name: "mud",
+        jitter: 0.1,
+        substrate_stiffness: 0.001,
+        mud: true,
     },
 ];
+
+/// How many times the default Δt the mud preset steps with (and how many fewer steps it runs).
+const MUD_DT_FACTOR: u64 = (SimParams::MUD.dt / SimParams::DEFAULT.dt + 0.5) as u64;
+
+/// The mud preset's parameters: [`SimParams::MUD`] with `seed`, and no relaxation budget (a run
+/// of n steps completes n steps; the budget does not change the result).
+fn mud_params(seed: u64) -> SimParams {
+    SimParams {
+        seed,
+        relaxation_budget: u32::MAX,
+        ..SimParams::MUD
+    }
+}
+
+impl Preset {
+    /// Steps this preset runs for `steps` of the default Δt.
+    fn steps(&self, steps: u64) -> u64 {
+        if self.mud {
+            steps / MUD_DT_FACTOR
+        } else {
+            steps
+        }
+    }
+
+    /// Points per side of this preset's main runs.
+    fn size(&self, cli: &Cli) -> usize {
+        if self.mud { cli.mud_size } else { cli.size }
+    }
+
+    /// Points per side of this preset's cycle runs.
+    fn cycle_size(&self, cli: &Cli) -> usize {
+        if self.mud {
+            cli.mud_cycle_size
+        } else {
+            cli.sweep_size
+        }
+    }
+
+    /// The grid, as the table's header names it.
+    fn grid(&self, cli: &Cli) -> String {
+        let n = self.size(cli);
+        let kind = if self.mud { "periodic" } else { "rim-fixed" };
+        format!("{n}² {kind}, {} steps", self.steps(cli.steps))
+    }
+}
 
 /// k_s values of the cell-size sweep.
 const SWEEP: [f32; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
@@ -92,23 +166,35 @@ struct Run {
     seconds: f64,
 }
 
+/// Runs `preset` on a `size`² grid for `steps` of the default Δt (see [`Preset::steps`]).
 fn run(preset: Preset, size: usize, seed: u64, steps: u64) -> Run {
-    let lattice = Lattice::grid(size, size)
-        .jitter(preset.jitter, seed)
-        .build()
-        .expect("a valid grid");
-    let params = SimParams {
-        seed,
-        kernel: Kernel::Fast,
-        substrate: Substrate {
-            stiffness: preset.substrate_stiffness,
-            ..Substrate::NONE
-        },
-        ..SimParams::default()
+    let mut grid = Lattice::grid(size, size).jitter(preset.jitter, seed);
+    if preset.mud {
+        grid = grid.periodic().fixed(FixedPoints::None);
+    }
+    let lattice = grid.build().expect("a valid grid");
+    let params = if preset.mud {
+        SimParams {
+            substrate: Substrate {
+                stiffness: preset.substrate_stiffness,
+                ..Substrate::NONE
+            },
+            ..mud_params(seed)
+        }
+    } else {
+        SimParams {
+            seed,
+            kernel: Kernel::Fast,
+            substrate: Substrate {
+                stiffness: preset.substrate_stiffness,
+                ..Substrate::NONE
+            },
+            ..SimParams::default()
+        }
     };
     let mut surface = Surface::new(lattice, params).expect("valid parameters");
     let start = Instant::now();
-    surface.run(steps);
+    surface.run(preset.steps(steps));
     let seconds = start.elapsed().as_secs_f64();
     let stats = CrackStats::measure(surface.lattice(), &surface.springs.alive)
         .expect("a grid has triangles");
@@ -147,49 +233,100 @@ fn fit(points: &[(f64, f64)]) -> (f64, f64) {
     (slope, my - slope * mx)
 }
 
+/// `f` over `items` on `jobs` threads, results in the items' order.
+fn par_map<T: Sync, R: Send>(jobs: usize, items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..jobs.clamp(1, items.len().max(1)))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(item) = items.get(i) else { break done };
+                        done.push((i, f(item)));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("a run panicked"))
+            .collect()
+    });
+    out.sort_by_key(|&(i, _)| i);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cli = Cli::parse();
     if cli.quick {
         (cli.size, cli.seeds, cli.steps, cli.sweep_size) = (48, 2, 800, 48);
+        (cli.mud_size, cli.mud_cycle_size) = (32, 32);
+    }
+    if cli.jobs == 0 {
+        cli.jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
     }
     std::fs::create_dir_all(&cli.out)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| "the embedded font could not be read")?;
 
-    let mut results: Vec<Vec<Run>> = Vec::new();
-    for preset in PRESETS {
-        let runs: Vec<Run> = (1..=cli.seeds)
-            .map(|seed| {
-                let r = run(preset, cli.size, seed, cli.steps);
-                eprintln!("{} seed {seed}: {:.1} s", preset.name, r.seconds);
-                r
-            })
-            .collect();
-        results.push(runs);
-    }
-    let mut sweep = Vec::new();
-    for &ks in &SWEEP {
+    let jobs: Vec<(usize, u64)> = (0..PRESETS.len())
+        .flat_map(|p| (1..=cli.seeds).map(move |seed| (p, seed)))
+        .collect();
+    let mut all = par_map(cli.jobs, &jobs, |&(p, seed)| {
+        let preset = PRESETS[p];
+        let r = run(preset, preset.size(&cli), seed, cli.steps);
+        eprintln!("{} seed {seed}: {:.1} s", preset.name, r.seconds);
+        r
+    })
+    .into_iter();
+    let results: Vec<Vec<Run>> = PRESETS
+        .iter()
+        .map(|_| all.by_ref().take(cli.seeds as usize).collect())
+        .collect();
+    let sweep_jobs: Vec<(f32, u64)> = SWEEP
+        .iter()
+        .flat_map(|&ks| (1..=2).map(move |seed| (ks, seed)))
+        .collect();
+    let sweep_areas = par_map(cli.jobs, &sweep_jobs, |&(ks, seed)| {
         let preset = Preset {
             substrate_stiffness: ks,
             ..PRESETS[1]
         };
-        let areas: Vec<f32> = (1..=2)
-            .filter_map(|seed| {
-                run(preset, cli.sweep_size, seed, cli.steps)
-                    .stats
-                    .mean_cell_area
-            })
-            .collect();
+        run(preset, cli.sweep_size, seed, cli.steps)
+            .stats
+            .mean_cell_area
+    });
+    let mut sweep = Vec::new();
+    for (&ks, areas) in SWEEP.iter().zip(sweep_areas.chunks(2)) {
+        let areas: Vec<f32> = areas.iter().flatten().copied().collect();
         if !areas.is_empty() {
             let mean = areas.iter().sum::<f32>() / areas.len() as f32;
             eprintln!("k_s {ks}: mean cell area {mean:.2}");
             sweep.push((1.0 / ks as f64, mean as f64));
         }
     }
+    let cycle_jobs: Vec<(usize, u64)> = (0..PRESETS.len())
+        .flat_map(|p| (1..=2).map(move |seed| (p, seed)))
+        .collect();
+    let cycle_counts = par_map(cli.jobs, &cycle_jobs, |&(p, seed)| {
+        let preset = PRESETS[p];
+        cycle_run(preset, preset.cycle_size(&cli), seed, cli.steps)
+    });
     let cycles: Vec<[CycleResult; 2]> = PRESETS
         .iter()
-        .map(|&preset| {
-            let r = cycle_run(preset, cli.sweep_size, cli.steps);
+        .zip(cycle_counts.chunks(2))
+        .map(|(preset, seeds)| {
+            let r = [0, 1].map(|i| {
+                let (junctions, t) = seeds
+                    .iter()
+                    .fold((0, 0), |(j, t), c| (j + c[i].0, t + c[i].1));
+                CycleResult {
+                    t_share: (junctions > 0).then(|| t as f32 / junctions as f32),
+                    junctions,
+                }
+            });
             eprintln!(
                 "{} cycles: T share {:?} → {:?}",
                 preset.name, r[0].t_share, r[1].t_share
@@ -222,21 +359,27 @@ fn write_table(
     cycles: &[[CycleResult; 2]],
 ) -> std::io::Result<()> {
     let mut s = String::new();
-    let (size, seeds, steps) = (cli.size, cli.seeds, cli.steps);
+    let seeds = cli.seeds;
+    let grids: Vec<String> = PRESETS
+        .iter()
+        .map(|p| format!("{}: {}", p.name, p.grid(cli)))
+        .collect();
     writeln!(
         s,
-        "# Crack report\n\n{size}×{size} rim-fixed grids, {steps} steps, seeds 1 to {seeds}: mean ± \
-         standard deviation over the seeds (a statistic a run cannot measure, such as the \
-         corners of a pattern with no junction, is left out of its mean).\n"
+        "# Crack report\n\nSeeds 1 to {seeds} per preset ({}): mean ± standard deviation over \
+         the seeds (a statistic a run cannot measure, such as the corners of a pattern with no \
+         junction, is left out of its mean).\n",
+        grids.join("; ")
     )
     .unwrap();
+    let names: Vec<&str> = PRESETS.iter().map(|p| p.name).collect();
     writeln!(
         s,
-        "| statistic | real mud (first drying) | target | {} | {} |",
-        PRESETS[0].name, PRESETS[1].name
+        "| statistic | real mud (first drying) | target | {} |",
+        names.join(" | ")
     )
     .unwrap();
-    writeln!(s, "|---|---|---|---|---|").unwrap();
+    writeln!(s, "|---|---|---|{}", "---|".repeat(PRESETS.len())).unwrap();
     type Stat = fn(&CrackStats) -> Option<f32>;
     let rows: [(&str, &str, &str, Stat); 8] = [
         (
@@ -275,43 +418,47 @@ fn write_table(
             .iter()
             .map(|runs| cell(mean_sd(runs.iter().map(|r| stat(&r.stats)))))
             .collect();
-        writeln!(
-            s,
-            "| {name} | {real} | {target} | {} | {} |",
-            values[0], values[1]
-        )
-        .unwrap();
+        writeln!(s, "| {name} | {real} | {target} | {} |", values.join(" | ")).unwrap();
     }
-    let junctions: Vec<usize> = results
+    let junctions: Vec<String> = results
         .iter()
-        .map(|runs| runs.iter().map(|r| r.stats.junctions.len()).sum())
+        .map(|runs| {
+            let n: usize = runs.iter().map(|r| r.stats.junctions.len()).sum();
+            n.to_string()
+        })
         .collect();
-    let seconds: Vec<f64> = results
+    let seconds: Vec<String> = results
         .iter()
-        .map(|runs| runs.iter().map(|r| r.seconds).sum::<f64>() / runs.len() as f64)
+        .map(|runs| {
+            let mean = runs.iter().map(|r| r.seconds).sum::<f64>() / runs.len() as f64;
+            format!("{mean:.1}")
+        })
         .collect();
     writeln!(
         s,
-        "| junctions, all seeds | | | {} | {} |",
-        junctions[0], junctions[1]
+        "| junctions, all seeds | | | {} |",
+        junctions.join(" | ")
     )
     .unwrap();
     writeln!(
         s,
-        "| seconds per run (one thread) | | | {:.1} | {:.1} |",
-        seconds[0], seconds[1]
+        "| seconds per run (one thread, {} at once) | | | {} |",
+        cli.jobs,
+        seconds.join(" | ")
     )
     .unwrap();
     writeln!(
         s,
-        "\n## Wet/dry cycles\n\n{0}×{0} grids, seeds 1 and 2 together: dried {1} steps, then \
+        "\n## Wet/dry cycles\n\n{0}×{0} grids ({3}×{3} periodic for the mud preset, Δt ten times \
+         longer for a tenth of the steps), seeds 1 and 2 together: dried {1} steps, then \
          {CYCLES} cycles of {2} wet and {2} dry steps, cracks healing to half their strength \
          (target: the Y share at least 0.2 higher after the cycles than after the first \
          drying).\n\n| preset | T share, first drying | T share, after {CYCLES} cycles | \
          Y share change | junctions (first, after) |\n|---|---|---|---|---|",
         cli.sweep_size,
         cli.steps,
-        cli.steps / 3
+        cli.steps / 3,
+        cli.mud_cycle_size
     )
     .unwrap();
     for (preset, [first, after]) in PRESETS.iter().zip(cycles) {
@@ -366,36 +513,35 @@ struct CycleResult {
     junctions: usize,
 }
 
-/// The preset on a `size`² grid, seeds 1 and 2: after the first drying (`steps`) and after
-/// [`CYCLES`] wet/dry cycles of `steps / 3` steps each way, healing to half strength.
-fn cycle_run(preset: Preset, size: usize, steps: u64) -> [CycleResult; 2] {
-    let mut counts = [(0usize, 0usize); 2];
-    for seed in 1..=2 {
-        let mut r = run(preset, size, seed, steps);
-        let mut tally = |i: usize, stats: &CrackStats| {
-            counts[i].0 += stats.junctions.len();
-            counts[i].1 += (stats.junctions.iter())
-                .filter(|j| j.kind == JunctionKind::T)
-                .count();
-        };
-        tally(0, &r.stats);
-        for _ in 0..CYCLES {
-            r.surface.rewet(0.5);
-            r.surface.run(steps / 3);
-            r.surface.dry();
-            r.surface.run(steps / 3);
-        }
-        let stats = CrackStats::measure(r.surface.lattice(), &r.surface.springs.alive)
-            .expect("a grid has triangles");
-        tally(1, &stats);
+/// The preset on a `size`² grid with `seed`: (junctions, T-junctions) after the first drying
+/// (`steps`) and after [`CYCLES`] wet/dry cycles of a third of its steps each way, healing to
+/// half strength.
+fn cycle_run(preset: Preset, size: usize, seed: u64, steps: u64) -> [(usize, usize); 2] {
+    let count = |stats: &CrackStats| {
+        let t = (stats.junctions.iter())
+            .filter(|j| j.kind == JunctionKind::T)
+            .count();
+        (stats.junctions.len(), t)
+    };
+    let mut r = run(preset, size, seed, steps);
+    let first = count(&r.stats);
+    let half = preset.steps(steps) / 3;
+    for _ in 0..CYCLES {
+        r.surface.rewet(0.5);
+        r.surface.run(half);
+        r.surface.dry();
+        r.surface.run(half);
     }
-    counts.map(|(junctions, t)| CycleResult {
-        t_share: (junctions > 0).then(|| t as f32 / junctions as f32),
-        junctions,
-    })
+    let stats = CrackStats::measure(r.surface.lattice(), &r.surface.springs.alive)
+        .expect("a grid has triangles");
+    [first, count(&stats)]
 }
 
-const COLOURS: [RGBColor; 2] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+];
 
 /// Draws one histogram per preset (bars side by side) of `values` in `bins` bins over
 /// `[lo, hi)`, as shares of each preset's count.
@@ -433,12 +579,13 @@ fn histogram(
         .y_desc("share")
         .label_style(("sans-serif", 14))
         .draw()?;
+    let bar = 0.9 / shares.len().max(1) as f64;
     for (p, (h, colour)) in shares.iter().zip(COLOURS).enumerate() {
-        let offset = width * 0.45 * p as f64;
+        let offset = width * bar * p as f64;
         chart
             .draw_series(h.iter().enumerate().map(|(b, &y)| {
                 let x0 = lo + b as f64 * width + 0.05 * width + offset;
-                Rectangle::new([(x0, 0.0), (x0 + 0.45 * width, y)], colour.filled())
+                Rectangle::new([(x0, 0.0), (x0 + bar * width, y)], colour.filled())
             }))?
             .label(PRESETS[p].name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], colour.filled()));
@@ -472,14 +619,16 @@ fn plot_junctions(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std::e
                 .count()
         })
         .collect();
+    let counts: Vec<String> = t
+        .iter()
+        .zip(&values)
+        .map(|(t, v)| format!("{t} T of {}", v.len()))
+        .collect();
     histogram(
         &dir.join("junction_angles.png"),
         &format!(
-            "Largest angle at each junction (T: ≥ 160°; {} T of {}, {} T of {})",
-            t[0],
-            values[0].len(),
-            t[1],
-            values[1].len()
+            "Largest angle at each junction (T: ≥ 160°; {})",
+            counts.join(", ")
         ),
         "largest angle (degrees)",
         (120.0, 300.0, 18),
@@ -534,7 +683,9 @@ fn plot_orientation(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std:
 fn plot_patterns(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std::error::Error>> {
     let side = 400u32;
     let path = dir.join("patterns.png");
-    let root = BitMapBackend::new(&path, (2 * side + 30, side + 40)).into_drawing_area();
+    let panels = results.len() as u32;
+    let root =
+        BitMapBackend::new(&path, (panels * (side + 10) + 10, side + 40)).into_drawing_area();
     root.fill(&WHITE)?;
     for (p, runs) in results.iter().enumerate() {
         let Some(first) = runs.first() else { continue };

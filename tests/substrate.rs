@@ -5,7 +5,9 @@
 mod common;
 
 use bevy::math::Vec2;
-use bevy_mudcrack::model::{CrackStats, Kernel, Scheme, Substrate, ValueRange, stable_step};
+use bevy_mudcrack::model::{
+    CrackStats, FixedPoints, Kernel, Scheme, Substrate, ValueRange, stable_step,
+};
 use bevy_mudcrack::{Lattice, SimParams, Surface};
 use common::{one_spring, quick};
 
@@ -301,4 +303,42 @@ fn a_snapshot_keeps_the_tethers() {
     restored.run(100);
     assert_eq!(restored.points, surface.points);
     assert_eq!(restored.springs.alive, surface.springs.alive);
+}
+
+#[test]
+fn the_mud_preset_draws_clean_cracks() {
+    // The seed model's pattern on the same jittered torus is a third crack, a tenth of it in
+    // specks; the mud preset's is thin lines around a few large cells, with no specks.
+    let grid = || {
+        Lattice::grid(32, 32)
+            .jitter(0.1, 1)
+            .periodic()
+            .fixed(FixedPoints::None)
+            .build()
+            .unwrap()
+    };
+    assert_eq!(SimParams::MUD.validate(), Ok(()));
+    let stats = |params: SimParams, steps: u64| {
+        let mut surface = Surface::new(grid(), params).unwrap();
+        surface.run(steps);
+        CrackStats::measure(surface.lattice(), &surface.springs.alive).unwrap()
+    };
+    let mud = stats(
+        SimParams {
+            relaxation_budget: u32::MAX,
+            ..SimParams::MUD
+        },
+        80,
+    );
+    let seed = stats(SimParams::default(), 800);
+    assert!(mud.crack_area > 0.0, "the mud preset cracks");
+    assert_eq!(mud.speck_share, Some(0.0), "{mud:?}");
+    assert!(seed.speck_share.unwrap() > 0.05, "{seed:?}");
+    assert!(
+        mud.crack_area_fraction < 0.5 * seed.crack_area_fraction,
+        "mud {} seed {}",
+        mud.crack_area_fraction,
+        seed.crack_area_fraction
+    );
+    assert!(mud.mean_cell_area.unwrap() > 10.0 * seed.mean_cell_area.unwrap());
 }

@@ -253,6 +253,32 @@ impl SimParams {
     };
 }
 
+impl SimParams {
+    /// The realistic preset: cracks like drying mud (clean lines, cells tens of spacings
+    /// across, few specks; measured in `docs/report/crack_report.md`, the "mud" column).
+    ///
+    /// The quasistatic scheme (one break at a time, then equilibrium) with Δt = 4 (ten times
+    /// the default: the scheme has no stability limit), weak adhesion to the ground (k_s = 0.001,
+    /// k/k_s = 1000, which sets the cell size), no stiffness disorder (it turns into strain
+    /// disorder and isolated breaks) and a narrow strength range ε_T in [0.05, 0.055], so that a
+    /// crack, once started, runs. Meant for a lattice jittered by about 0.1 spacings
+    /// ([`LatticeBuilder::jitter`](super::LatticeBuilder::jitter)), periodic or with a free
+    /// rim. Each break costs a relaxation of the whole surface: a 128² surface takes about
+    /// 100 s of one core to dry, so bake with it, or let the relaxation budget spread it over
+    /// frames.
+    pub const MUD: Self = Self {
+        dt: 4.0,
+        stiffness: ValueRange::constant(1.0),
+        breaking_strain: ValueRange::new(0.05, 0.055),
+        scheme: Scheme::Quasistatic { tolerance: 1e-3 },
+        substrate: Substrate {
+            stiffness: 0.001,
+            ..Substrate::NONE
+        },
+        ..Self::DEFAULT
+    };
+}
+
 impl Default for SimParams {
     fn default() -> Self {
         Self::DEFAULT
