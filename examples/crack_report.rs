@@ -20,8 +20,9 @@
 //!   in [0.05, 0.055], tied to the ground with k_s = 0.001, Δt ten times the default for a tenth
 //!   of the steps (the same total shrink).
 //!
-//! The cell-size relation: the adhesion preset on a `sweep-size`² grid for k_s from 0.001 to
-//! 0.05 (k/k_s from 1000 to 20 with the mean k of 1), two seeds each.
+//! The cell-size relation: the adhesion preset on a `sweep-size`² grid and the mud preset on a
+//! `mud-cycle-size`² one for k_s from 0.001 to 0.05 (k/k_s from 1000 to 20 with the mean k of
+//! 1), two seeds each.
 //!
 //! Wet/dry cycles: each preset on a `sweep-size`² grid (the mud preset on a `mud-cycle-size`²
 //! one), two seeds, dried, then 10 cycles of a third of the drying's steps wet and as many dry
@@ -156,6 +157,16 @@ impl Preset {
     }
 }
 
+/// One preset's mean cell area against k/k_s, with the fitted power law.
+struct Sweep {
+    preset: Preset,
+    size: usize,
+    /// (k/k_s, mean cell area) for each k_s of [`SWEEP`] with cells.
+    points: Vec<(f64, f64)>,
+    exponent: f64,
+    intercept: f64,
+}
+
 /// k_s values of the cell-size sweep.
 const SWEEP: [f32; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
 
@@ -285,28 +296,53 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(|_| all.by_ref().take(cli.seeds as usize).collect())
         .collect();
-    let sweep_jobs: Vec<(f32, u64)> = SWEEP
+    // The sweep: the adhesion preset on sweep-size² grids, the mud preset on its cycle grids.
+    let swept = [1usize, 2];
+    let sweep_jobs: Vec<(usize, f32, u64)> = swept
         .iter()
-        .flat_map(|&ks| (1..=2).map(move |seed| (ks, seed)))
+        .flat_map(|&p| {
+            SWEEP
+                .iter()
+                .flat_map(move |&ks| (1..=2).map(move |seed| (p, ks, seed)))
+        })
         .collect();
-    let sweep_areas = par_map(cli.jobs, &sweep_jobs, |&(ks, seed)| {
+    let sweep_areas = par_map(cli.jobs, &sweep_jobs, |&(p, ks, seed)| {
         let preset = Preset {
             substrate_stiffness: ks,
-            ..PRESETS[1]
+            ..PRESETS[p]
         };
-        run(preset, cli.sweep_size, seed, cli.steps)
+        run(preset, preset.cycle_size(&cli), seed, cli.steps)
             .stats
             .mean_cell_area
     });
-    let mut sweep = Vec::new();
-    for (&ks, areas) in SWEEP.iter().zip(sweep_areas.chunks(2)) {
-        let areas: Vec<f32> = areas.iter().flatten().copied().collect();
-        if !areas.is_empty() {
-            let mean = areas.iter().sum::<f32>() / areas.len() as f32;
-            eprintln!("k_s {ks}: mean cell area {mean:.2}");
-            sweep.push((1.0 / ks as f64, mean as f64));
-        }
-    }
+    let sweeps: Vec<Sweep> = swept
+        .iter()
+        .zip(sweep_areas.chunks(2 * SWEEP.len()))
+        .map(|(&p, areas)| {
+            let mut points = Vec::new();
+            for (&ks, areas) in SWEEP.iter().zip(areas.chunks(2)) {
+                let areas: Vec<f32> = areas.iter().flatten().copied().collect();
+                if !areas.is_empty() {
+                    let mean = areas.iter().sum::<f32>() / areas.len() as f32;
+                    eprintln!("{} k_s {ks}: mean cell area {mean:.2}", PRESETS[p].name);
+                    points.push((1.0 / ks as f64, mean as f64));
+                }
+            }
+            let logs: Vec<(f64, f64)> = points.iter().map(|&(x, y)| (x.ln(), y.ln())).collect();
+            let (exponent, intercept) = if logs.len() >= 2 {
+                fit(&logs)
+            } else {
+                (f64::NAN, f64::NAN)
+            };
+            Sweep {
+                preset: PRESETS[p],
+                size: PRESETS[p].cycle_size(&cli),
+                points,
+                exponent,
+                intercept,
+            }
+        })
+        .collect();
     let cycle_jobs: Vec<(usize, u64)> = (0..PRESETS.len())
         .flat_map(|p| (1..=2).map(move |seed| (p, seed)))
         .collect();
@@ -334,19 +370,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r
         })
         .collect();
-    let logs: Vec<(f64, f64)> = sweep.iter().map(|&(x, y)| (x.ln(), y.ln())).collect();
-    let (exponent, intercept) = if logs.len() >= 2 {
-        fit(&logs)
-    } else {
-        (f64::NAN, f64::NAN)
-    };
-
-    write_table(&cli, &results, &sweep, exponent, &cycles)?;
+    write_table(&cli, &results, &sweeps, &cycles)?;
     plot_junctions(&cli.out, &results)?;
     plot_cells(&cli.out, &results)?;
     plot_orientation(&cli.out, &results)?;
     plot_patterns(&cli.out, &results)?;
-    plot_cell_size(&cli.out, &sweep, exponent, intercept)?;
+    plot_cell_size(&cli.out, &sweeps)?;
     println!("wrote {}", cli.out.join("crack_report.md").display());
     Ok(())
 }
@@ -354,8 +383,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 fn write_table(
     cli: &Cli,
     results: &[Vec<Run>],
-    sweep: &[(f64, f64)],
-    exponent: f64,
+    sweeps: &[Sweep],
     cycles: &[[CycleResult; 2]],
 ) -> std::io::Result<()> {
     let mut s = String::new();
@@ -478,20 +506,32 @@ fn write_table(
     }
     writeln!(
         s,
-        "\n## Cell size against adhesion\n\nThe adhesion preset on \
-         {0}×{0} grids, two seeds each, mean cell area against k/k_s (mean k = 1):\n",
-        cli.sweep_size
+        "\n## Cell size against adhesion\n\nMean cell area (lattice units²) against k/k_s \
+         (mean k = 1), two seeds each, each preset with its other parameters unchanged:\n"
     )
     .unwrap();
-    writeln!(s, "| k/k_s | mean cell area |\n|---|---|").unwrap();
-    for (x, y) in sweep {
-        writeln!(s, "| {x:.0} | {y:.2} |").unwrap();
+    for sweep in sweeps {
+        let kind = if sweep.preset.mud {
+            "periodic"
+        } else {
+            "rim-fixed"
+        };
+        writeln!(
+            s,
+            "**{}** ({1}×{1} {kind} grids):\n\n| k/k_s | mean cell area |\n|---|---|",
+            sweep.preset.name, sweep.size
+        )
+        .unwrap();
+        for (x, y) in &sweep.points {
+            writeln!(s, "| {x:.0} | {y:.2} |").unwrap();
+        }
+        writeln!(
+            s,
+            "\nFitted power law: mean cell area ∝ (k/k_s)^{:.3} (least squares on the logs).\n",
+            sweep.exponent
+        )
+        .unwrap();
     }
-    writeln!(
-        s,
-        "\nFitted power law: mean cell area ∝ (k/k_s)^{exponent:.3} (least squares on the logs).\n"
-    )
-    .unwrap();
     writeln!(
         s,
         "Pictures: `junction_angles.png`, `cell_areas.png`, `orientation.png`, `patterns.png`, \
@@ -721,28 +761,31 @@ fn plot_patterns(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std::er
     Ok(())
 }
 
-fn plot_cell_size(
-    dir: &Path,
-    sweep: &[(f64, f64)],
-    exponent: f64,
-    intercept: f64,
-) -> Result<(), Box<dyn std::error::Error>> {
+fn plot_cell_size(dir: &Path, sweeps: &[Sweep]) -> Result<(), Box<dyn std::error::Error>> {
     let path = dir.join("cell_size.png");
     let root = BitMapBackend::new(&path, (700, 500)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (x_lo, x_hi) = sweep.iter().fold((f64::MAX, 0.0f64), |(lo, hi), &(x, _)| {
-        (lo.min(x), hi.max(x))
-    });
-    let (y_lo, y_hi) = sweep.iter().fold((f64::MAX, 0.0f64), |(lo, hi), &(_, y)| {
-        (lo.min(y), hi.max(y))
-    });
-    if sweep.is_empty() {
+    let all = || sweeps.iter().flat_map(|s| s.points.iter().copied());
+    if all().next().is_none() {
         return Ok(());
     }
+    let (x_lo, x_hi) = all().fold((f64::MAX, 0.0f64), |(lo, hi), (x, _)| {
+        (lo.min(x), hi.max(x))
+    });
+    let (y_lo, y_hi) = all().fold((f64::MAX, 0.0f64), |(lo, hi), (_, y)| {
+        (lo.min(y), hi.max(y))
+    });
+    let exponents: Vec<String> = sweeps
+        .iter()
+        .map(|s| format!("{} {:.2}", s.preset.name, s.exponent))
+        .collect();
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            format!("Mean cell area against k/k_s: exponent {exponent:.2}"),
-            ("sans-serif", 22),
+            format!(
+                "Mean cell area against k/k_s: exponent {}",
+                exponents.join(", ")
+            ),
+            ("sans-serif", 20),
         )
         .margin(15)
         .x_label_area_size(45)
@@ -757,15 +800,38 @@ fn plot_cell_size(
         .y_desc("mean cell area (lattice units²)")
         .label_style(("sans-serif", 14))
         .draw()?;
-    chart.draw_series(
-        sweep
+    for sweep in sweeps {
+        let colour = COLOURS[PRESETS
             .iter()
-            .map(|&p| Circle::new(p, 5, COLOURS[1].filled())),
-    )?;
-    if exponent.is_finite() {
-        let line = [x_lo, x_hi].map(|x| (x, (intercept + exponent * x.ln()).exp()));
-        chart.draw_series(LineSeries::new(line, COLOURS[0].stroke_width(2)))?;
+            .position(|p| p.name == sweep.preset.name)
+            .unwrap_or(0)];
+        chart
+            .draw_series(
+                sweep
+                    .points
+                    .iter()
+                    .map(|&p| Circle::new(p, 5, colour.filled())),
+            )?
+            .label(format!("{} ({}²)", sweep.preset.name, sweep.size))
+            .legend(move |(x, y)| Circle::new((x + 7, y), 5, colour.filled()));
+        if sweep.exponent.is_finite() {
+            let (lo, hi) = sweep
+                .points
+                .iter()
+                .fold((f64::MAX, 0.0f64), |(lo, hi), &(x, _)| {
+                    (lo.min(x), hi.max(x))
+                });
+            let line = [lo, hi].map(|x| (x, (sweep.intercept + sweep.exponent * x.ln()).exp()));
+            chart.draw_series(LineSeries::new(line, colour.stroke_width(2)))?;
+        }
     }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }

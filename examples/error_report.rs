@@ -28,6 +28,12 @@
 //! scheme (γ = 0.5/s, about critical damping of the patch's slowest mode) at Δt ∈ {0.4, 0.2,
 //! 0.1, 0.05} and at Δt = 2 with auto substeps and with 4 substeps; the quasistatic scheme at
 //! Δt = 1 for tolerances 1e-2 … 1e-5, and at Δt = 0.25 for tolerance 1e-4.
+//!
+//! The realistic preset (`SimParams::MUD`: its stiffness, strengths ε_T ∈ [0.05, 0.055],
+//! α = 0.9, s = 0.005/s and substrate k_s = 0.001, on the same patch) has a block of its own
+//! against its own reference (the same physics, quasistatic at tolerance 1e-9 and Δt = 0.25):
+//! the preset as it is (quasistatic, Δt = 4, tolerance 1e-3) and the seed scheme (μ = 0.9,
+//! Δt = 0.4) on the same physics. Its (a) strain error is over ε̄_T = 0.0525.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -61,9 +67,17 @@ const MEAN_EPS_T: f32 = 0.075;
 const TIMES: [f64; 3] = [20.0, 40.0, 100.0];
 const HORIZON: f64 = 250.0;
 
+/// What a case simulates: the patch of the main block or the realistic preset's physics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Physics {
+    Patch,
+    Mud,
+}
+
 /// One row of the report: a scheme with its settings.
 #[derive(Clone, Debug)]
 struct Case {
+    physics: Physics,
     family: &'static str,
     label: String,
     dt: f32,
@@ -74,6 +88,22 @@ struct Case {
 
 impl Case {
     fn params(&self, seed: u64, fracture: bool) -> SimParams {
+        if self.physics == Physics::Mud {
+            return SimParams {
+                damping: self.damping,
+                dt: self.dt,
+                breaking_strain: if fracture {
+                    SimParams::MUD.breaking_strain
+                } else {
+                    ValueRange::constant(1000.0)
+                },
+                seed,
+                scheme: self.scheme,
+                substeps: self.substeps,
+                relaxation_budget: u32::MAX,
+                ..SimParams::MUD
+            };
+        }
         SimParams {
             alpha: ALPHA,
             damping: self.damping,
@@ -93,16 +123,26 @@ impl Case {
         }
     }
 
+    /// The mean breaking strain of the fracture runs, the scale of the strain error.
+    fn mean_eps_t(&self) -> f64 {
+        match self.physics {
+            Physics::Patch => MEAN_EPS_T as f64,
+            Physics::Mud => SimParams::MUD.breaking_strain.lerp(0.5) as f64,
+        }
+    }
+
     fn steps_to(&self, t: f64) -> u64 {
         (t / self.dt as f64).round() as u64
     }
 }
 
-fn cases() -> (Case, Vec<Case>) {
+/// The blocks of the report: each reference with the rows measured against it.
+fn cases() -> Vec<(Case, Vec<Case>)> {
     let mut rows = Vec::new();
     for mu in [0.9f32, 0.99] {
         for dt in [0.4f32, 0.2, 0.1, 0.05] {
             rows.push(Case {
+                physics: Physics::Patch,
                 family: if mu == 0.9 {
                     "seed μ=0.9"
                 } else {
@@ -121,6 +161,7 @@ fn cases() -> (Case, Vec<Case>) {
     };
     for dt in [0.4f32, 0.2, 0.1, 0.05] {
         rows.push(Case {
+            physics: Physics::Patch,
             family: "exact γ=0.5",
             label: format!("exact Δt={dt}"),
             dt,
@@ -131,6 +172,7 @@ fn cases() -> (Case, Vec<Case>) {
     }
     for (substeps, name) in [(Substeps::Auto, "auto"), (Substeps::Fixed(4), "4")] {
         rows.push(Case {
+            physics: Physics::Patch,
             family: "exact, substeps",
             label: format!("exact Δt=2 substeps {name}"),
             dt: 2.0,
@@ -141,6 +183,7 @@ fn cases() -> (Case, Vec<Case>) {
     }
     for tolerance in [1e-2f32, 1e-3, 1e-4, 1e-5] {
         rows.push(Case {
+            physics: Physics::Patch,
             family: "quasistatic Δt=1",
             label: format!("quasistatic Δt=1 tol={tolerance:e}"),
             dt: 1.0,
@@ -150,6 +193,7 @@ fn cases() -> (Case, Vec<Case>) {
         });
     }
     rows.push(Case {
+        physics: Physics::Patch,
         family: "quasistatic Δt=0.25",
         label: "quasistatic Δt=0.25 tol=1e-4".into(),
         dt: 0.25,
@@ -158,6 +202,7 @@ fn cases() -> (Case, Vec<Case>) {
         substeps: Substeps::Fixed(1),
     });
     let reference = Case {
+        physics: Physics::Patch,
         family: "reference",
         label: "reference: quasistatic Δt=0.25 tol=1e-9".into(),
         dt: 0.25,
@@ -165,7 +210,32 @@ fn cases() -> (Case, Vec<Case>) {
         scheme: Scheme::Quasistatic { tolerance: 1e-9 },
         substeps: Substeps::Fixed(1),
     };
-    (reference, rows)
+    let mud_reference = Case {
+        physics: Physics::Mud,
+        label: "mud reference: quasistatic Δt=0.25 tol=1e-9".into(),
+        ..reference.clone()
+    };
+    let mud_rows = vec![
+        Case {
+            physics: Physics::Mud,
+            family: "mud preset",
+            label: "mud preset: quasistatic Δt=4 tol=1e-3".into(),
+            dt: SimParams::MUD.dt,
+            damping: 0.9,
+            scheme: SimParams::MUD.scheme,
+            substeps: Substeps::Fixed(1),
+        },
+        Case {
+            physics: Physics::Mud,
+            family: "mud physics, seed scheme",
+            label: "mud physics: seed μ=0.9 Δt=0.4".into(),
+            dt: 0.4,
+            damping: 0.9,
+            scheme: Scheme::Original,
+            substeps: Substeps::Fixed(1),
+        },
+    ];
+    vec![(reference, rows), (mud_reference, mud_rows)]
 }
 
 /// Strains of every spring at each of `TIMES` (before fracture).
@@ -278,66 +348,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     std::fs::create_dir_all(&cli.out)?;
     let lattice = Lattice::grid(SIZE, SIZE).build()?;
-    let (reference, rows) = cases();
+    let blocks = cases();
     let seeds: Vec<u64> = (1..=cli.seeds).collect();
-    let runs = (rows.len() as u64 + 1) * (1 + seeds.len() as u64);
+    let cases_count: usize = blocks.iter().map(|(_, rows)| rows.len() + 1).sum();
+    let runs = cases_count as u64 * (1 + seeds.len() as u64);
     let bar = ProgressBar::new(runs);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {msg}")
             .expect("valid template"),
     );
-
-    bar.set_message(reference.label.clone());
-    let ref_strains = strain_run(&reference, &lattice);
-    bar.inc(1);
-    let ref_fracture: Vec<Fracture> = seeds
-        .iter()
-        .map(|&s| {
-            let f = fracture_run(&reference, &lattice, s);
-            bar.inc(1);
-            f
-        })
-        .collect();
-
-    let evaluate = |case: &Case, strains: &[Vec<f32>], fracture: &[Fracture]| -> Row {
-        let strain_error = strains
-            .iter()
-            .zip(&ref_strains)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64))
-            .fold(0.0, f64::max)
-            / MEAN_EPS_T as f64;
-        let first_break_error = fracture
-            .iter()
-            .zip(&ref_fracture)
-            .map(|(f, r)| (f.first_break - r.first_break).abs() / r.first_break)
-            .sum::<f64>()
-            / fracture.len() as f64;
-        let broken = mean_sd(
-            &fracture
-                .iter()
-                .map(|f| f.broken_fraction)
-                .collect::<Vec<_>>(),
-        );
-        let frags = mean_sd(&fracture.iter().map(|f| f.fragments).collect::<Vec<_>>());
-        let ref_broken = mean_sd(
-            &ref_fracture
-                .iter()
-                .map(|f| f.broken_fraction)
-                .collect::<Vec<_>>(),
-        );
-        Row {
-            case: case.clone(),
-            wall_per_sim: median(fracture.iter().map(|f| f.wall_per_sim).collect()),
-            strain_error,
-            first_break_error,
-            broken,
-            fragments: frags,
-            broken_error: (broken.0 - ref_broken.0).abs() / ref_broken.0,
-        }
-    };
-
-    let mut results = vec![evaluate(&reference, &ref_strains, &ref_fracture)];
-    for case in &rows {
+    let measure = |case: &Case| {
         bar.set_message(case.label.clone());
         let strains = strain_run(case, &lattice);
         bar.inc(1);
@@ -349,7 +369,45 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 f
             })
             .collect();
-        results.push(evaluate(case, &strains, &fracture));
+        (strains, fracture)
+    };
+
+    let mut results = Vec::new();
+    for (reference, rows) in &blocks {
+        let (ref_strains, ref_fracture) = measure(reference);
+        let evaluate = |case: &Case, strains: &[Vec<f32>], fracture: &[Fracture]| -> Row {
+            let strain_error = strains
+                .iter()
+                .zip(&ref_strains)
+                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64))
+                .fold(0.0, f64::max)
+                / case.mean_eps_t();
+            let first_break_error = fracture
+                .iter()
+                .zip(&ref_fracture)
+                .map(|(f, r)| (f.first_break - r.first_break).abs() / r.first_break)
+                .sum::<f64>()
+                / fracture.len() as f64;
+            let broken_fractions =
+                |f: &[Fracture]| -> Vec<f64> { f.iter().map(|f| f.broken_fraction).collect() };
+            let broken = mean_sd(&broken_fractions(fracture));
+            let frags = mean_sd(&fracture.iter().map(|f| f.fragments).collect::<Vec<_>>());
+            let ref_broken = mean_sd(&broken_fractions(&ref_fracture));
+            Row {
+                case: case.clone(),
+                wall_per_sim: median(fracture.iter().map(|f| f.wall_per_sim).collect()),
+                strain_error,
+                first_break_error,
+                broken,
+                fragments: frags,
+                broken_error: (broken.0 - ref_broken.0).abs() / ref_broken.0,
+            }
+        };
+        results.push(evaluate(reference, &ref_strains, &ref_fracture));
+        for case in rows {
+            let (strains, fracture) = measure(case);
+            results.push(evaluate(case, &strains, &fracture));
+        }
     }
     bar.finish_with_message("done");
 
@@ -419,10 +477,11 @@ fn write_markdown(dir: &std::path::Path, rows: &[Row], seeds: usize) -> std::io:
     writeln!(s, "|---|---|---|---|---|---|---|---|---|---|").expect("write");
     for r in rows {
         let (scheme, setting, substeps) = settings(&r.case);
-        let scheme = if r.case.family == "reference" {
-            format!("**reference** ({scheme})")
-        } else {
-            scheme
+        let scheme = match (r.case.family, r.case.physics) {
+            ("reference", Physics::Patch) => format!("**reference** ({scheme})"),
+            ("reference", Physics::Mud) => format!("**mud reference** ({scheme})"),
+            (_, Physics::Mud) => format!("{} ({scheme})", r.case.family),
+            _ => scheme,
         };
         writeln!(
             s,
@@ -444,7 +503,7 @@ fn write_markdown(dir: &std::path::Path, rows: &[Row], seeds: usize) -> std::io:
     }
     writeln!(
         s,
-        "\n{SIZE}×{SIZE} rim-fixed patch, α = {ALPHA}, s = 0.01/s, k ∈ [0.5, 1.5], m = 1. (a): ε_T out of reach, max |ε − ε*|/ε̄_T at t = 20, 40, 100 s (ε̄_T = {MEAN_EPS_T}). (b), (c): ε_T ∈ [0.05, 0.1], {seeds} seeds, t = {HORIZON} s. Reference (*): quasistatic, tolerance 1e-9, Δt = 0.25. Run time: median over the {seeds} fracture runs, one thread. Generated by `cargo run --release --no-default-features --example error_report -- --out docs`."
+        "\n{SIZE}×{SIZE} rim-fixed patch, α = {ALPHA}, s = 0.01/s, k ∈ [0.5, 1.5], m = 1. (a): ε_T out of reach, max |ε − ε*|/ε̄_T at t = 20, 40, 100 s (ε̄_T = {MEAN_EPS_T}). (b), (c): ε_T ∈ [0.05, 0.1], {seeds} seeds, t = {HORIZON} s. Reference (*): quasistatic, tolerance 1e-9, Δt = 0.25. The last three rows: the realistic preset's physics (`SimParams::MUD`: k = 1, ε_T ∈ [0.05, 0.055], α = 0.9, s = 0.005/s, substrate k_s = 0.001) on the same patch, against the mud reference (the same physics, quasistatic, tolerance 1e-9, Δt = 0.25; (a) over ε̄_T = 0.0525). Run time: median over the {seeds} fracture runs, one thread. Generated by `cargo run --release --no-default-features --example error_report -- --out docs`."
     )
     .expect("write");
     std::fs::write(dir.join("error_vs_runtime.md"), s)
@@ -463,8 +522,12 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         ("sans-serif", 24),
     ))?;
     let panels = body.split_evenly((1, 3));
+    let plotted: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.case.family != "reference")
+        .collect();
     let families: Vec<&str> = {
-        let mut f: Vec<&str> = rows[1..].iter().map(|r| r.case.family).collect();
+        let mut f: Vec<&str> = plotted.iter().map(|r| r.case.family).collect();
         f.dedup();
         f
     };
@@ -475,6 +538,8 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         RGBColor(23, 190, 207),
         RGBColor(44, 160, 44),
         RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
     ];
     type Metric = fn(&Row) -> f64;
     let metrics: [(&str, Metric); 3] = [
@@ -487,12 +552,12 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         ("(c) broken fraction, relative error", |r| r.broken_error),
     ];
     let floor = 1e-6;
-    let (x_lo, x_hi) = rows[1..]
+    let (x_lo, x_hi) = plotted
         .iter()
         .map(|r| r.wall_per_sim)
         .fold((f64::MAX, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
     for (panel, (name, metric)) in panels.iter().zip(metrics) {
-        let values: Vec<f64> = rows[1..].iter().map(|r| metric(r).max(floor)).collect();
+        let values: Vec<f64> = plotted.iter().map(|r| metric(r).max(floor)).collect();
         let (y_lo, y_hi) = values
             .iter()
             .fold((f64::MAX, 0.0f64), |(lo, hi), &y| (lo.min(y), hi.max(y)));
@@ -514,7 +579,7 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()?;
         for (family, colour) in families.iter().zip(colours) {
-            let points: Vec<(f64, f64)> = rows[1..]
+            let points: Vec<(f64, f64)> = plotted
                 .iter()
                 .zip(&values)
                 .filter(|(r, _)| r.case.family == *family)
