@@ -938,6 +938,9 @@ fn parameters_round_trip_through_ron() {
     assert_eq!(clay.alpha, 0.85);
     assert_eq!(clay.stiffness, ValueRange::new(1.0, 2.0));
     assert_eq!(clay.seed, SimParams::default().seed);
+    // The mud preset's file is SimParams::MUD.
+    let preset = include_str!("../assets/presets/mud.mudparams.ron");
+    assert_eq!(SimParams::from_ron(preset).unwrap(), SimParams::MUD);
 }
 
 #[test]
