@@ -149,11 +149,15 @@ impl Preset {
         }
     }
 
+    /// The kind of grid this preset runs on.
+    fn grid_kind(&self) -> &'static str {
+        if self.mud { "periodic" } else { "rim-fixed" }
+    }
+
     /// The grid, as the table's header names it.
     fn grid(&self, cli: &Cli) -> String {
         let n = self.size(cli);
-        let kind = if self.mud { "periodic" } else { "rim-fixed" };
-        format!("{n}² {kind}, {} steps", self.steps(cli.steps))
+        format!("{n}² {}, {} steps", self.grid_kind(), self.steps(cli.steps))
     }
 }
 
@@ -184,24 +188,21 @@ fn run(preset: Preset, size: usize, seed: u64, steps: u64) -> Run {
         grid = grid.periodic().fixed(FixedPoints::None);
     }
     let lattice = grid.build().expect("a valid grid");
-    let params = if preset.mud {
-        SimParams {
-            substrate: Substrate {
-                stiffness: preset.substrate_stiffness,
-                ..Substrate::NONE
-            },
-            ..mud_params(seed)
-        }
+    let base = if preset.mud {
+        mud_params(seed)
     } else {
         SimParams {
             seed,
             kernel: Kernel::Fast,
-            substrate: Substrate {
-                stiffness: preset.substrate_stiffness,
-                ..Substrate::NONE
-            },
             ..SimParams::default()
         }
+    };
+    let params = SimParams {
+        substrate: Substrate {
+            stiffness: preset.substrate_stiffness,
+            ..Substrate::NONE
+        },
+        ..base
     };
     let mut surface = Surface::new(lattice, params).expect("valid parameters");
     let start = Instant::now();
@@ -511,11 +512,7 @@ fn write_table(
     )
     .unwrap();
     for sweep in sweeps {
-        let kind = if sweep.preset.mud {
-            "periodic"
-        } else {
-            "rim-fixed"
-        };
+        let kind = sweep.preset.grid_kind();
         writeln!(
             s,
             "**{}** ({1}×{1} {kind} grids):\n\n| k/k_s | mean cell area |\n|---|---|",

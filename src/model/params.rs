@@ -251,9 +251,7 @@ impl SimParams {
         relaxation_budget: DEFAULT_RELAXATION_BUDGET,
         substrate: Substrate::NONE,
     };
-}
 
-impl SimParams {
     /// The realistic preset: cracks like drying mud (clean lines, cells tens of spacings
     /// across, few specks; measured in `docs/report/crack_report.md`, the "mud" column).
     ///

@@ -66,11 +66,7 @@ impl Tethers<'_> {
         if !self.tethered[i] {
             return None;
         }
-        let d = x - self.anchors[i].as_dvec2();
-        Some(match self.period {
-            Some(p) => min_image_f64(d, p),
-            None => d,
-        })
+        Some(min_image_in(x - self.anchors[i].as_dvec2(), self.period))
     }
 }
 
@@ -123,13 +119,19 @@ pub fn residual_scale(points: &PointArrays, springs: &SpringArrays, params: &Sim
     k * l0 * e * free.sqrt()
 }
 
+/// `d` reduced to its minimum image when the plane repeats every `period`.
+#[inline]
+fn min_image_in(d: DVec2, period: Option<DVec2>) -> DVec2 {
+    match period {
+        Some(p) => min_image_f64(d, p),
+        None => d,
+    }
+}
+
 /// A spring's vector `d = x_b − x_a`, reduced to its minimum image on a periodic lattice.
 #[inline]
 fn wrapped(d: DVec2, springs: &SpringArrays) -> DVec2 {
-    match springs.period {
-        Some(p) => min_image_f64(d, p.as_dvec2()),
-        None => d,
-    }
+    min_image_in(d, springs.period.map(|p| p.as_dvec2()))
 }
 
 /// Energy and gradient (−force) at `x`, the gradient zero on fixed points.
@@ -479,11 +481,7 @@ impl Relaxer {
             if !points.tethered[i] || points.fixed[i] {
                 continue;
             }
-            let d = self.x[i] - points.anchors[i].as_dvec2();
-            let d = match period {
-                Some(p) => min_image_f64(d, p),
-                None => d,
-            };
+            let d = min_image_in(self.x[i] - points.anchors[i].as_dvec2(), period);
             let l = d.length();
             if l >= detach {
                 points.tethered[i] = false;
