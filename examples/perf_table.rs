@@ -461,7 +461,7 @@ fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &
 
 /// Shaped and jittered lattices against the plain 200² grid, the model alone on one thread, per
 /// live spring: a jittered grid (fast kernel, rest lengths spring by spring) and a disc cut from
-/// the grid (a lattice of its own points, plain kernel).
+/// the grid (its rows as runs of columns), on the fast kernel and on the plain one.
 fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
     let n = 200;
     let params = || SimParams {
@@ -488,6 +488,14 @@ fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str
     )
     .unwrap();
     let mut jittered = Surface::new(jittered, params()).unwrap();
+    let mut disc_plain = Surface::new(
+        disc.clone(),
+        SimParams {
+            kernel: Kernel::Plain,
+            ..params()
+        },
+    )
+    .unwrap();
     let mut disc = Surface::new(disc, params()).unwrap();
     let time = |surface: &mut Surface| {
         let start = Instant::now();
@@ -501,6 +509,7 @@ fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str
             &mut || time(&mut jittered),
             &mut || time(&mut plain),
             &mut || time(&mut disc),
+            &mut || time(&mut disc_plain),
         ],
     );
     row(
@@ -509,13 +518,13 @@ fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str
         "≤ 1.3",
     );
     row(
-        format!("{n}²: disc cut from the grid ÷ full grid, time per live spring"),
+        format!("{n}²: disc cut from the grid ÷ full grid, fast kernel, time per live spring"),
         (t[3] / springs_disc) / (t[0] / springs_full),
         "≤ 1.3",
     );
     row(
         format!("{n}²: disc ÷ full grid on the plain kernel, time per live spring"),
-        (t[3] / springs_disc) / (t[2] / springs_full),
+        (t[4] / springs_disc) / (t[2] / springs_full),
         "",
     );
 }

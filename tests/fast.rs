@@ -8,6 +8,8 @@ use std::time::Duration;
 
 mod common;
 
+use common::{ScopedThreads, position_bits};
+
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::fast::{BandExecutor, BandJob, BandPool, FastGrid};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
@@ -22,14 +24,6 @@ fn params(kernel: Kernel, seed: u64) -> SimParams {
 
 fn surface(w: usize, h: usize, fixed: FixedPoints, p: SimParams) -> Surface {
     Surface::new(Lattice::grid(w, h).fixed(fixed).build().unwrap(), p).unwrap()
-}
-
-fn bits(s: &Surface) -> Vec<[u32; 2]> {
-    s.points
-        .positions
-        .iter()
-        .map(|p| p.to_array().map(f32::to_bits))
-        .collect()
 }
 
 #[test]
@@ -73,20 +67,6 @@ fn fast_and_plain_agree_before_anything_breaks() {
     }
 }
 
-/// Runs each job on its own scoped thread.
-struct Threads(AtomicUsize);
-
-impl BandExecutor for Threads {
-    fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {
-        std::thread::scope(|s| {
-            for job in jobs {
-                self.0.fetch_add(1, Ordering::Relaxed);
-                s.spawn(move || job.run());
-            }
-        });
-    }
-}
-
 /// A `w`×`h` grid, fast drying parameters, and the surface after 300 single-threaded steps.
 fn cracked_reference(w: usize, h: usize) -> (Lattice, SimParams, Surface) {
     let lattice = Lattice::grid(w, h).build().unwrap();
@@ -117,7 +97,7 @@ fn bands_do_not_change_a_bit(w: usize, h: usize) {
     for bands in [2usize, 3, 7, 37, 100] {
         let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
         let mut fast = FastGrid::new(lattice.grid_layout().unwrap(), bands);
-        let threads = Threads(AtomicUsize::new(0));
+        let threads = ScopedThreads(AtomicUsize::new(0));
         let mut breaks = Vec::new();
         let mut all_breaks = Vec::new();
         for _ in 0..300 {
@@ -126,7 +106,11 @@ fn bands_do_not_change_a_bit(w: usize, h: usize) {
             all_breaks.extend_from_slice(&breaks);
         }
         assert!(threads.0.load(Ordering::Relaxed) >= 300 * bands.min(37));
-        assert_eq!(bits(&s), bits(&reference), "{w}×{h}, {bands} bands");
+        assert_eq!(
+            position_bits(&s),
+            position_bits(&reference),
+            "{w}×{h}, {bands} bands"
+        );
         assert_eq!(s.springs.alive, reference.springs.alive);
         assert_eq!(s.springs.broken, reference.springs.broken);
         assert_eq!(all_breaks.len(), s.springs.broken);
@@ -232,7 +216,11 @@ fn dedicated_threads_do_not_change_a_bit() {
             }
             s
         });
-        assert_eq!(bits(&s), bits(&reference), "{threads} dedicated threads");
+        assert_eq!(
+            position_bits(&s),
+            position_bits(&reference),
+            "{threads} dedicated threads"
+        );
         assert_eq!(s.springs.alive, reference.springs.alive);
     }
 }

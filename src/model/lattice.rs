@@ -2,9 +2,12 @@
 
 use std::collections::HashSet;
 use std::fmt;
+use std::sync::Arc;
 
 use bevy::math::{Rect, Vec2};
 
+pub use super::grid_rows::GridLayout;
+use super::grid_rows::GridRows;
 use super::periodic::{self, CellSprings, MIN_PERIODIC_SIDE};
 
 /// Height of one lattice row relative to the spacing: √3/2, so every triangle is equilateral.
@@ -285,6 +288,9 @@ pub struct Lattice {
     triangles: Vec<[u32; 3]>,
     triangle_springs: Vec<[u32; 3]>,
     grid: Option<(usize, usize)>,
+    /// The rows of a grid, or of a shape cut from one, as the fast kernel streams them; `None`
+    /// for other lattices and for periodic ones.
+    rows: Option<Arc<GridRows>>,
     /// A grid's spacing and jitter (amplitude in spacings, seed); `None` for other lattices.
     grid_spec: Option<(f32, f32, u64)>,
     /// A periodic grid's size and period; `None` for other lattices.
@@ -553,6 +559,7 @@ impl Lattice {
             triangles,
             triangle_springs,
             grid: None,
+            rows: None,
             grid_spec: None,
             torus: None,
         })
@@ -655,6 +662,19 @@ impl Lattice {
             .map(|(width, height)| GridLayout { width, height })
     }
 
+    /// The rows of a grid, or of a shape cut from one, as runs of consecutive columns (what the
+    /// fast kernel streams); `None` for other lattices and for periodic grids.
+    pub fn grid_rows(&self) -> Option<&Arc<GridRows>> {
+        self.rows.as_ref()
+    }
+
+    /// The lattice, cut from the `layout` grid: `grid_points[i]` is the grid index of point
+    /// `i`. Leaves the lattice as it is when its springs are not the grid's in its order.
+    pub(crate) fn cut_from(mut self, layout: GridLayout, grid_points: &[u32]) -> Self {
+        self.rows = GridRows::cut(layout, grid_points, &self.springs).map(Arc::new);
+        self
+    }
+
     /// For each triangle, the indices of its three springs.
     pub fn triangle_springs(&self) -> &[[u32; 3]] {
         &self.triangle_springs
@@ -681,7 +701,9 @@ impl Lattice {
             self.point_count(),
             self.spring_count(),
             self.triangles.len(),
-            self.grid,
+            self.rows
+                .as_ref()
+                .map(|rows| (rows.layout().width, rows.layout().height)),
         )
         .unwrap_or(u64::MAX)
     }
@@ -707,48 +729,6 @@ fn check_coincident(positions: &[Vec2]) -> Result<(), LatticeError> {
         }
     }
     Ok(())
-}
-
-/// Where each spring of a grid lattice sits in the spring arrays.
-///
-/// Springs are stored row by row. Row `r` holds, in order, `w − 1` horizontal springs
-/// (`(c, r)`–`(c+1, r)`), then, unless it is the last row, `w` springs up to the next row
-/// (`(c, r)`–`(c, r+1)`) and `w − 1` diagonals (`(c+1, r)`–`(c, r+1)` on even rows,
-/// `(c, r)`–`(c+1, r+1)` on odd rows). Each run is contiguous, which lets the fast step stream
-/// through them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct GridLayout {
-    /// Points per row.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
-}
-
-impl GridLayout {
-    /// Springs per full row: `3w − 2`.
-    pub fn springs_per_row(&self) -> usize {
-        3 * self.width - 2
-    }
-
-    /// Index of the first spring of row `r`.
-    pub fn row_start(&self, r: usize) -> usize {
-        r * self.springs_per_row()
-    }
-
-    /// Index of horizontal spring `(c, r)`–`(c+1, r)`.
-    pub fn horizontal(&self, r: usize, c: usize) -> usize {
-        self.row_start(r) + c
-    }
-
-    /// Index of the spring `(c, r)`–`(c, r+1)`.
-    pub fn vertical(&self, r: usize, c: usize) -> usize {
-        self.row_start(r) + self.width - 1 + c
-    }
-
-    /// Index of diagonal number `c` from row `r` to row `r + 1`.
-    pub fn diagonal(&self, r: usize, c: usize) -> usize {
-        self.row_start(r) + 2 * self.width - 1 + c
-    }
 }
 
 /// Builder for a triangular grid lattice; see [`Lattice::grid`].
@@ -987,6 +967,12 @@ impl LatticeBuilder {
             triangles,
             triangle_springs,
             grid: (!self.periodic).then_some((w, h)),
+            rows: (!self.periodic).then(|| {
+                Arc::new(GridRows::full(GridLayout {
+                    width: w,
+                    height: h,
+                }))
+            }),
             grid_spec: Some((self.spacing, self.jitter, self.jitter_seed)),
             torus: period.map(|p| ((w, h), p)),
         })

@@ -6,7 +6,7 @@
 //! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
 //!
 //! Layers, each using only those above it in this list: `periodic` (the minimum image);
-//! `lattice` and `params`; `shapes`
+//! `grid_rows` (a grid's rows as runs of columns, for the fast kernel); `lattice` and `params`; `shapes`
 //! (masked lattices); `state` (the
 //! arrays); `step` (the passes as written) and `stability` (stable steps); `divergence` (why a
 //! surface stops) and `health` (state checks); `fast` and `schemes` (the kernels); `surface`
@@ -14,6 +14,7 @@
 
 pub mod analysis;
 pub mod divergence;
+pub mod grid_rows;
 // The fast kernel's internals (its workspace, band executors and threads): public for the
 // crate's tests and benchmarks, not part of the API.
 #[doc(hidden)]
@@ -33,6 +34,7 @@ pub(crate) mod union_find;
 
 pub use analysis::{AnalysisError, CrackStats, Junction, JunctionKind};
 pub use divergence::{Divergence, DivergenceCause};
+pub use grid_rows::{GridRows, Run};
 pub use health::{StateError, StopReason, check_shapes, check_state};
 pub use lattice::{
     FixedPoints, GridLayout, Lattice, LatticeBuilder, LatticeError, MAX_JITTER,

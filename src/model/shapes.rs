@@ -3,7 +3,8 @@
 //!
 //! The points outside the mask are removed, with their springs and triangles: nothing of them is
 //! stepped or drawn. The result is a lattice of its own points ([`Lattice::grid_layout`] is
-//! `None`), stepped by the plain kernel.
+//! `None`) that keeps the grid's rows as runs of columns ([`Lattice::grid_rows`]), so the fast
+//! kernel steps it.
 
 use bevy::math::{Rect, Vec2};
 
@@ -177,10 +178,12 @@ impl LatticeBuilder {
             .filter(|t| t.iter().all(|&p| keep[p as usize]))
             .map(|t| t.map(|p| index[p as usize]))
             .collect();
+        let grid_points: Vec<u32> = (0..n as u32).filter(|&i| degree[i as usize] > 0).collect();
         let lattice = Lattice::from_parts_with_limit(positions, fixed, springs, triangles, limit)?;
-        Ok(match full.torus() {
-            Some(torus) => lattice.on_torus(torus)?,
-            None => lattice,
+        Ok(match (full.torus(), full.grid_layout()) {
+            (Some(torus), _) => lattice.on_torus(torus)?,
+            (None, Some(layout)) => lattice.cut_from(layout, &grid_points),
+            (None, None) => lattice,
         })
     }
 

@@ -10,7 +10,8 @@ use super::step;
 use super::substrate;
 
 /// The fast kernel's workspace for this surface, made on first use, when the parameters ask
-/// for the fast kernel and it applies (a grid lattice, the seed scheme, one substep); else
+/// for the fast kernel and it applies (a grid lattice or a shape cut from one, the seed
+/// scheme, one substep); else
 /// `None`, and the plain passes run.
 pub(crate) fn fast_grid<'a>(
     slot: &'a mut Option<FastGrid>,
@@ -18,17 +19,18 @@ pub(crate) fn fast_grid<'a>(
     params: &SimParams,
     bands: usize,
 ) -> Option<&'a mut FastGrid> {
-    let layout = lattice.grid_layout().filter(|_| fast_applies(params))?;
+    let grid = lattice.grid_rows().filter(|_| fast_applies(params))?;
+    let same_grid = |f: &FastGrid| Arc::ptr_eq(f.grid_rows(), grid) || **f.grid_rows() == **grid;
     if slot
         .as_ref()
-        .is_none_or(|f| f.layout() != layout || f.requested_bands() != bands)
+        .is_none_or(|f| !same_grid(f) || f.requested_bands() != bands)
     {
         // Another band split of the same grid keeps counting its steps, so the kinetic energy
         // is measured on the same steps whatever the threads.
         let steps = (slot.as_ref())
-            .filter(|f| f.layout() == layout)
+            .filter(|f| same_grid(f))
             .map_or(0, FastGrid::steps);
-        *slot = Some(FastGrid::new(layout, bands).with_steps(steps));
+        *slot = Some(FastGrid::for_rows(grid.clone(), bands).with_steps(steps));
     }
     slot.as_mut()
 }

@@ -20,7 +20,7 @@ pub(crate) fn uses_advance(params: &SimParams) -> bool {
 
 /// `true` when the surface's seed step runs the fast kernel (asked for, and on a grid).
 pub(crate) fn runs_fast(surface: &MudSurface) -> bool {
-    fast_applies(&surface.params) && surface.lattice.grid_layout().is_some()
+    fast_applies(&surface.params) && surface.lattice.grid_rows().is_some()
 }
 
 /// The fast kernel's workspace of a surface that runs it (its state is that kernel's).

@@ -19,8 +19,8 @@ use crate::model::schemes::quasistatic::Pending;
 use crate::model::spring_draws;
 use crate::model::stability::StableStep;
 use crate::model::{
-    FixedPoints, Kernel, Lattice, PointArrays, Scheme, SimParams, SpringArrays, StateError,
-    Substeps, Substrate, ValueRange,
+    FixedPoints, GridLayout, Kernel, Lattice, PointArrays, Scheme, SimParams, SpringArrays,
+    StateError, Substeps, Substrate, ValueRange,
 };
 
 /// The first 8 bytes of every snapshot.
@@ -209,6 +209,16 @@ enum LatticeWire {
         size: [u64; 2],
         period: [f32; 2],
     },
+    /// A shape cut from an open grid (added after `PeriodicMesh`): its parts, with the grid's
+    /// size and each point's index in the grid, so that it keeps its rows (and its kernel).
+    CutGrid {
+        positions: Vec<[f32; 2]>,
+        fixed: Bits,
+        springs: Vec<[u32; 2]>,
+        triangles: Vec<[u32; 3]>,
+        size: [u64; 2],
+        grid_points: Vec<u32>,
+    },
 }
 
 /// One value per entry, or one value for all of them.
@@ -393,6 +403,17 @@ impl LatticeWire {
                 fixed,
             };
         }
+        if let Some(rows) = lattice.grid_rows().filter(|rows| !rows.is_full()) {
+            let layout = rows.layout();
+            return Self::CutGrid {
+                positions: lattice.positions().iter().map(|p| p.to_array()).collect(),
+                fixed,
+                springs: lattice.springs().to_vec(),
+                triangles: lattice.triangles().to_vec(),
+                size: [layout.width as u64, layout.height as u64],
+                grid_points: rows.grid_points().collect(),
+            };
+        }
         match lattice.grid_size().zip(lattice.grid_spec()) {
             Some(((width, height), (spacing, jitter, seed))) if jitter > 0.0 => {
                 Self::JitteredGrid {
@@ -497,6 +518,32 @@ impl LatticeWire {
                 let positions = positions.into_iter().map(vec2).collect();
                 Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
                     .and_then(|l| l.on_torus(((size[0], size[1]), period)))
+            }
+            Self::CutGrid {
+                positions,
+                fixed,
+                springs,
+                triangles,
+                size,
+                grid_points,
+            } => {
+                let [width, height] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+                let layout = GridLayout { width, height };
+                let n = positions.len();
+                if grid_points.len() != n {
+                    return Err(wrong_length("lattice.grid_points", grid_points.len(), n));
+                }
+                let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+                let positions = positions.into_iter().map(vec2).collect();
+                let lattice =
+                    Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
+                        .map(|l| l.cut_from(layout, &grid_points));
+                if lattice.as_ref().is_ok_and(|l| l.grid_rows().is_none()) {
+                    return Err(inconsistent(
+                        "lattice: the points and springs are not the grid's, in its order",
+                    ));
+                }
+                lattice
             }
         };
         lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))

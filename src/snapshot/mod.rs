@@ -223,11 +223,11 @@ impl SurfaceSnapshot {
         self.check()?;
         let mut scheme = SchemeWorkspace::default();
         scheme.restore_carried(self.carried, &self.points, &self.springs, &self.params);
-        let layout = self.lattice.grid_layout();
+        let grid = self.lattice.grid_rows().cloned();
         let fast = self
             .fast_steps
-            .zip(layout)
-            .map(|(steps, layout)| FastGrid::new(layout, 1).with_steps(steps));
+            .zip(grid)
+            .map(|(steps, grid)| FastGrid::for_rows(grid, 1).with_steps(steps));
         Ok(Restored {
             lattice: self.lattice,
             params: self.params,

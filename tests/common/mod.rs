@@ -59,3 +59,29 @@ pub fn within<T: Send + 'static>(
         }
     }
 }
+
+/// The bits of every position of `surface`, to compare two runs exactly.
+#[allow(dead_code)]
+pub fn position_bits(surface: &bevy_mudcrack::Surface) -> Vec<[u32; 2]> {
+    surface
+        .points
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect()
+}
+
+/// A band executor that runs each job on its own scoped thread, counting the jobs.
+#[allow(dead_code)]
+pub struct ScopedThreads(pub std::sync::atomic::AtomicUsize);
+
+impl bevy_mudcrack::model::fast::BandExecutor for ScopedThreads {
+    fn run_all<J: bevy_mudcrack::model::fast::BandJob>(&self, jobs: impl Iterator<Item = J>) {
+        std::thread::scope(|s| {
+            for job in jobs {
+                self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                s.spawn(move || job.run());
+            }
+        });
+    }
+}

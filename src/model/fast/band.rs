@@ -18,7 +18,7 @@ use bevy::math::Vec2;
 use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
 use super::springs::{CHUNK, Ends, Rest, RunState, run_springs};
-use crate::model::lattice::GridLayout;
+use crate::model::grid_rows::{GridRows, Run};
 
 /// The per-spring state of a range of springs, each slice starting at spring `first`.
 pub(super) struct SpringSlices<'a> {
@@ -156,15 +156,90 @@ fn fill_streaming(values: &mut [f32], value: f32) {
     values.fill(value);
 }
 
+/// Splits the points of row `r` into x and y lanes (column `c` at lane index `c + 1`, the ghost
+/// columns and the columns between runs left as they are).
+#[inline(always)]
+pub(super) fn split_row(
+    grid: &GridRows,
+    r: usize,
+    positions: &[Vec2],
+    xs: &mut [f32],
+    ys: &mut [f32],
+) {
+    for run in grid.points(r) {
+        let (points, at) = (&positions[run.first..run.first + run.len], run.column + 1);
+        split_lanes(points, &mut xs[at..], &mut ys[at..]);
+    }
+}
+
+/// Runs each of the spring `runs` with `run_one`, which writes the tensions of a run at
+/// column `c` from `tension[offset + c]` (and, for a padded run, past its end), and zeroes
+/// every other value of `span`. Each gap is zeroed after the run before it, so whatever a
+/// padded run wrote past its end is zeroed or written over by the next run.
+#[inline(always)]
+fn springs_into(
+    tension: &mut [f32],
+    span: Range<usize>,
+    runs: &[Run],
+    offset: usize,
+    mut run_one: impl FnMut(Run, &mut [f32]),
+) {
+    let mut gap = span.start;
+    for &run in runs {
+        let at = offset + run.column;
+        tension[gap.min(at)..at].fill(0.0);
+        run_one(run, &mut tension[at..]);
+        gap = at + run.len;
+    }
+    if gap < span.end {
+        tension[gap..span.end].fill(0.0);
+    }
+}
+
+/// The columns either of two rows' points span (empty ranges ignored).
+fn union(a: Range<usize>, b: Range<usize>) -> Range<usize> {
+    match (a.is_empty(), b.is_empty()) {
+        (true, _) => b,
+        (_, true) => a,
+        _ => a.start.min(b.start)..a.end.max(b.end),
+    }
+}
+
+/// The springs of row `r`'s horizontal `runs` into `tension` (spring `c` at `c + 1`, zeros
+/// around every run over the row's columns), from the row's lanes.
+#[inline(always)]
+fn horizontal_springs(
+    grid: &GridRows,
+    r: usize,
+    row: Lanes<'_>,
+    springs: &mut SpringSlices<'_>,
+    rest: RestMode,
+    tension: &mut [f32],
+    breaks: &mut Vec<u32>,
+) {
+    let columns = grid.columns(r);
+    if columns.is_empty() {
+        return;
+    }
+    let span = columns.start..columns.end + 1;
+    springs_into(tension, span, grid.horizontal(r), 1, |run, t| {
+        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
+        let (len, c) = (state.tension.len(), run.column + 1);
+        let ends = Ends::of(row.range(c..c + len), row.range(c + 1..c + 1 + len));
+        run_springs(ends, state, rest_of, run.first, run.len, breaks);
+    });
+}
+
 /// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
-/// included), into `tension` (`2w + 1` values: the `w` verticals, then the diagonals with a
-/// zero at each end, diagonal `j` at `w + 1 + j`). Even rows' diagonals lean left.
+/// included), into `tension` (`2w + 1` values: the `w` verticals, vertical `c` at `c`, then the
+/// diagonals, diagonal `j` at `w + 1 + j`; zeros around every run over both rows' columns).
+/// Even rows' diagonals lean left.
 ///
 /// Runs shorter than [`CHUNK`] are padded (see [`run_springs`]), so the lanes and `tension`
 /// need `CHUNK` values of room past their ends ([`PADDING`]).
 #[inline(always)]
 pub(super) fn up_springs(
-    layout: GridLayout,
+    grid: &GridRows,
     r: usize,
     (row, up): (Lanes<'_>, Lanes<'_>),
     springs: &mut SpringSlices<'_>,
@@ -172,32 +247,31 @@ pub(super) fn up_springs(
     tension: &mut [f32],
     breaks: &mut Vec<u32>,
 ) {
-    let w = layout.width;
-    let start = layout.vertical(r, 0);
-    let (state, rest_of) = springs.run(start, w, rest, tension);
-    let len = state.tension.len();
-    let ends = Ends::of(row.range(1..len + 1), up.range(1..len + 1));
-    run_springs(ends, state, rest_of, start, w, breaks);
-    if w >= 2 {
-        let start = layout.diagonal(r, 0);
-        let (state, rest_of) = springs.run(start, w - 1, rest, &mut tension[w + 1..]);
-        let len = state.tension.len();
+    let w = grid.layout().width;
+    let columns = union(grid.columns(r), grid.columns(r + 1));
+    springs_into(tension, columns.clone(), grid.vertical(r), 0, |run, t| {
+        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
+        let (len, c) = (state.tension.len(), run.column + 1);
+        let ends = Ends::of(row.range(c..c + len), up.range(c..c + len));
+        run_springs(ends, state, rest_of, run.first, run.len, breaks);
+    });
+    let span = w + columns.start..w + columns.end + 1;
+    springs_into(tension, span, grid.diagonal(r), w + 1, |run, t| {
+        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
+        let (len, j) = (state.tension.len(), run.column);
         // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
         let (a, b) = if r.is_multiple_of(2) {
-            (row.range(2..len + 2), up.range(1..len + 1))
+            (row.range(j + 2..j + 2 + len), up.range(j + 1..j + 1 + len))
         } else {
-            (row.range(1..len + 1), up.range(2..len + 2))
+            (row.range(j + 1..j + 1 + len), up.range(j + 2..j + 2 + len))
         };
-        run_springs(Ends::of(a, b), state, rest_of, start, w - 1, breaks);
-    }
-    // The zeros at the diagonals' ends, which padded runs wrote over.
-    tension[w] = 0.0;
-    tension[2 * w] = 0.0;
+        run_springs(Ends::of(a, b), state, rest_of, run.first, run.len, breaks);
+    });
 }
 
 /// The fused step of one band of rows.
 pub struct BandStep<'a> {
-    pub(super) layout: GridLayout,
+    pub(super) grid: &'a GridRows,
     pub(super) rows: Range<usize>,
     /// Old positions of every point.
     pub(super) positions: &'a [Vec2],
@@ -227,7 +301,7 @@ impl BandStep<'_> {
     #[inline(always)]
     fn run_portable(self) {
         let BandStep {
-            layout,
+            grid,
             rows,
             positions,
             velocities,
@@ -243,7 +317,7 @@ impl BandStep<'_> {
             mu,
             mut energy,
         } = self;
-        let (w, h) = (layout.width, layout.height);
+        let (w, h) = (grid.layout().width, grid.layout().height);
         let BandScratch {
             lanes,
             tension,
@@ -254,10 +328,10 @@ impl BandStep<'_> {
         *finite = true;
         springs.flags = &mut flags[..];
         breaks.clear();
-        let band_start = rows.start * w;
+        let band_start = grid.point_range(rows.clone()).start;
         let split = |lanes: &mut [LineAligned; 6], r: usize| {
             let [x, y] = lanes_of(lanes, r % 3);
-            split_lanes(&positions[r * w..(r + 1) * w], &mut x[1..], &mut y[1..]);
+            split_row(grid, r, positions, x, y);
         };
         if rows.start > 0 {
             split(lanes, rows.start - 1);
@@ -282,21 +356,15 @@ impl BandStep<'_> {
             } else {
                 (t1, &*t0)
             };
-            let start = layout.horizontal(r, 0);
-            let (state, rest_of) = springs.run(start, w - 1, rest, &mut mine[1..]);
-            let len = state.tension.len();
             let row = lane(r);
-            let ends = Ends::of(row.range(1..len + 1), row.range(2..len + 2));
-            run_springs(ends, state, rest_of, start, w - 1, breaks);
-            // The zero at the horizontals' end, which a padded run wrote over.
-            mine[w] = 0.0;
+            horizontal_springs(grid, r, row, &mut springs, rest, mine, breaks);
             let (horizontal, up_buffer) = mine.split_at_mut(w + 1);
             let up_tension: &[f32] = match above {
                 _ if !has_up => &[],
                 Some(above) if r + 1 == rows.end => above,
                 _ => {
                     let rows = (row, lane(r + 1));
-                    up_springs(layout, r, rows, &mut springs, rest, up_buffer, breaks);
+                    up_springs(grid, r, rows, &mut springs, rest, up_buffer, breaks);
                     up_buffer
                 }
             };
@@ -305,26 +373,31 @@ impl BandStep<'_> {
                 Some(below) if r == rows.start => below,
                 _ => &previous[w + 1..],
             };
-            // This row's points.
-            let up = has_up.then(|| neighbours(lane(r + 1), up_tension, w));
-            let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension, w));
-            let local = r * w - band_start;
-            let row_out = RowOut {
-                next: &mut next[local..local + w],
-                velocities: &mut velocities[local..local + w],
-                masses: &masses[r * w..(r + 1) * w],
-                fixed: &fixed[r * w..(r + 1) * w],
-                dt,
-                mu,
-            };
-            *finite &= point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
+            // This row's points, run by run.
+            let mut row_energy = 0.0;
+            for run in grid.points(r) {
+                let (c, n) = (run.column, run.len);
+                let up = has_up.then(|| neighbours(lane(r + 1), up_tension, w, c));
+                let down = (r > 0).then(|| neighbours(lane(r - 1), down_tension, w, c));
+                let local = run.first - band_start;
+                let points = run.first..run.first + n;
+                let row_out = RowOut {
+                    next: &mut next[local..local + n],
+                    velocities: &mut velocities[local..local + n],
+                    masses: &masses[points.clone()],
+                    fixed: &fixed[points.clone()],
+                    dt,
+                    mu,
+                };
+                let (row, horizontal) = (row.range(c..row.x.len()), &horizontal[c..]);
+                *finite &= point_row(row, horizontal, up, down, r.is_multiple_of(2), row_out);
+                if energy.is_some() {
+                    let v = &velocities[local..local + n];
+                    row_energy += kinetic_energy(v, &masses[points.clone()], &fixed[points]);
+                }
+            }
             if let Some(energy) = energy.as_deref_mut() {
-                let (v, m, held) = (
-                    &velocities[local..local + w],
-                    &masses[r * w..(r + 1) * w],
-                    &fixed[r * w..(r + 1) * w],
-                );
-                energy[r - rows.start] = kinetic_energy(v, m, held);
+                energy[r - rows.start] = row_energy;
             }
         }
         if let RestMode::Uniform(_, next) = rest {
@@ -346,12 +419,13 @@ impl<'a> Ends<'a> {
     }
 }
 
-/// A neighbour row and the tensions of the verticals and diagonals to it (see [`up_springs`]).
-fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32], w: usize) -> Neighbours<'a> {
+/// A neighbour row and the tensions of the verticals and diagonals to it (see
+/// [`up_springs`]), as seen from a run of points from column `c`.
+fn neighbours<'a>(row: Lanes<'a>, t: &'a [f32], w: usize, c: usize) -> Neighbours<'a> {
     Neighbours {
-        row,
-        vertical: &t[..w],
-        diagonal: &t[w..2 * w + 1],
+        row: row.range(c..row.x.len()),
+        vertical: &t[c..w],
+        diagonal: &t[w + c..2 * w + 1],
     }
 }
 

@@ -39,15 +39,17 @@ mod band_pool;
 mod points;
 mod springs;
 
+use std::sync::Arc;
+
 use bevy::math::Vec2;
 
 use aligned::LineAligned;
 pub use band::BandStep;
-use band::{BandScratch, PADDING, RestMode, SpringSlices, split_lanes, up_springs};
+use band::{BandScratch, PADDING, RestMode, SpringSlices, split_row, up_springs};
 pub use band_pool::{BandPool, MAX_BAND_THREADS};
 use points::Lanes;
 
-use super::lattice::GridLayout;
+use super::grid_rows::{GridLayout, GridRows};
 use super::params::SimParams;
 use super::state::{PointArrays, SpringArrays};
 use super::step::shrink_fraction;
@@ -131,7 +133,8 @@ impl BandExecutor for Sequential {
 /// Workspace of the fast step for one grid surface.
 #[derive(Clone, Debug)]
 pub struct FastGrid {
-    layout: GridLayout,
+    /// The grid's rows, or those of the shape cut from it.
+    grid: Arc<GridRows>,
     /// Positions being written by the step; after it, the positions it started from.
     next_positions: Vec<Vec2>,
     /// Rows per band, and the number of bands asked for.
@@ -164,16 +167,26 @@ pub struct FastGrid {
 }
 
 impl FastGrid {
-    /// A workspace for a grid of `layout`'s size, its rows split into `bands` bands (at least
-    /// 1; more bands than rows are merged).
+    /// A workspace for a whole grid of `layout`'s size, its rows split into `bands` bands (at
+    /// least 1; more bands than rows are merged).
     pub fn new(layout: GridLayout, bands: usize) -> Self {
+        Self::for_rows(Arc::new(GridRows::full(layout)), bands)
+    }
+
+    /// A workspace for a grid or a shape cut from one ([`Lattice::grid_rows`]), its rows split
+    /// into `bands` bands (at least 1; more bands than rows are merged).
+    ///
+    /// [`Lattice::grid_rows`]: crate::model::Lattice::grid_rows
+    pub fn for_rows(grid: Arc<GridRows>, bands: usize) -> Self {
+        let layout = grid.layout();
         let (w, h) = (layout.width, layout.height);
+        let points = grid.point_range(0..h).end;
         let band_rows = h.div_ceil(bands.max(1)).max(1);
         let band_count = h.div_ceil(band_rows).max(1);
         let boundaries = band_count - 1;
         Self {
-            layout,
-            next_positions: vec![Vec2::ZERO; w * h],
+            grid,
+            next_positions: vec![Vec2::ZERO; points],
             band_rows,
             requested_bands: bands,
             bands: (0..band_count).map(|_| BandScratch::new(w)).collect(),
@@ -202,9 +215,14 @@ impl FastGrid {
         Self { steps, ..self }
     }
 
-    /// The grid's layout.
+    /// The grid's size (for a shape, of the grid it was cut from).
     pub fn layout(&self) -> GridLayout {
-        self.layout
+        self.grid.layout()
+    }
+
+    /// The rows the workspace steps.
+    pub fn grid_rows(&self) -> &Arc<GridRows> {
+        &self.grid
     }
 
     /// Number of bands the rows are split into (at most the number asked for).
@@ -272,11 +290,6 @@ impl FastGrid {
         self.uniform_rest = None;
     }
 
-    /// Rows of band `i`.
-    fn band(&self, i: usize) -> std::ops::Range<usize> {
-        band_range(self.band_rows, self.layout.height, i)
-    }
-
     /// One whole step. Indices of springs that broke are pushed onto `broken` in spring order.
     pub fn step(
         &mut self,
@@ -319,16 +332,12 @@ impl FastGrid {
 
     /// The springs across each boundary between two bands, one after the other.
     fn boundaries(&mut self, positions: &[Vec2], springs: &mut SpringArrays, rest: RestMode) {
-        let (w, layout) = (self.layout.width, self.layout);
+        let grid = &*self.grid;
         for b in 0..self.boundary_tension.len() {
-            let r = self.band(b).end - 1;
+            let r = band_range(self.band_rows, grid.layout().height, b).end - 1;
             let [x0, y0, x1, y1] = &mut self.boundary_lanes;
-            split_lanes(&positions[r * w..(r + 1) * w], &mut x0[1..], &mut y0[1..]);
-            split_lanes(
-                &positions[(r + 1) * w..(r + 2) * w],
-                &mut x1[1..],
-                &mut y1[1..],
-            );
+            split_row(grid, r, positions, x0, y0);
+            split_row(grid, r + 1, positions, x1, y1);
             let mut slices = SpringSlices {
                 first: 0,
                 rest_lengths: &mut springs.rest_lengths,
@@ -342,10 +351,9 @@ impl FastGrid {
             breaks.clear();
             let rows = (Lanes { x: x0, y: y0 }, Lanes { x: x1, y: y1 });
             let tension = &mut self.boundary_tension[b];
-            up_springs(layout, r, rows, &mut slices, rest, tension, breaks);
+            up_springs(grid, r, rows, &mut slices, rest, tension, breaks);
             if let RestMode::Uniform(_, next) = rest {
-                let start = layout.vertical(r, 0);
-                springs.rest_lengths[start..start + 2 * w - 1].fill(next);
+                springs.rest_lengths[grid.up_range(r)].fill(next);
             }
         }
     }
@@ -359,8 +367,8 @@ impl FastGrid {
         rest: RestMode,
         executor: &impl BandExecutor,
     ) {
-        let layout = self.layout;
-        let (w, h) = (layout.width, layout.height);
+        let grid = &*self.grid;
+        let h = grid.layout().height;
         let (band_rows, band_count) = (self.band_rows, self.bands.len());
         let total = springs.len();
         let mut rest_lengths = &mut springs.rest_lengths[..total];
@@ -376,12 +384,10 @@ impl FastGrid {
         let mut energy = self.measured.then_some(&mut self.row_energy[..]);
         let jobs = (0..band_count).map(|i| {
             let rows = band_range(band_rows, h, i);
-            let last = rows.end - 1;
-            let first = layout.row_start(rows.start);
-            let end = layout.row_start(last) + w - 1;
-            let skip = if rows.end < h { 2 * w - 1 } else { 0 };
+            let all = grid.spring_range(rows.clone());
+            let first = all.start;
             // The band's springs, then (skipped) those across the boundary above it.
-            let (n, m) = (end - first, end - first + skip);
+            let (n, m) = (grid.up_range(rows.end - 1).start - first, all.len());
             let springs = SpringSlices {
                 first,
                 rest_lengths: &mut take_mut(&mut rest_lengths, m)[..n],
@@ -392,10 +398,10 @@ impl FastGrid {
                 // Set to the band's scratch when it runs.
                 flags: &mut [],
             };
-            let points = rows.len() * w;
+            let points = grid.point_range(rows.clone()).len();
             let energy = energy.as_mut().map(|e| take_mut(e, rows.len()));
             BandStep {
-                layout,
+                grid,
                 rows,
                 positions,
                 velocities: take_mut(&mut velocities, points),
