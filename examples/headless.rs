@@ -141,6 +141,11 @@ struct Cli {
     /// seeded with `--seed`.
     #[arg(long, default_value_t = 0.0)]
     jitter: f32,
+    /// Cut the grid to the largest disc centred in it (`LatticeBuilder::build_masked`): a
+    /// puddle instead of a rectangle. `--fixed rim` fixes the disc's own rim; the fast kernel
+    /// still runs.
+    #[arg(long)]
+    disc: bool,
     /// Add the crack statistics of the final pattern (`model::analysis::CrackStats`) as a
     /// `stats` object (see docs/analysis.md).
     #[arg(long)]
@@ -301,8 +306,14 @@ fn main() -> ExitCode {
     } else {
         builder
     };
-    let bundle = match builder
-        .build()
+    let lattice = if cli.disc {
+        let area = builder.grid_rect();
+        let (centre, radius) = (area.center(), 0.5 * area.width().min(area.height()));
+        builder.build_masked(|p| p.distance(centre) <= radius)
+    } else {
+        builder.build()
+    };
+    let bundle = match lattice
         .map_err(SurfaceError::from)
         .and_then(|lattice| MudSurface::new(lattice, params.clone()))
     {
@@ -384,6 +395,7 @@ fn main() -> ExitCode {
         "substrate_stiffness": cli.substrate_stiffness,
         "tethered": points.tethered.iter().filter(|&&t| t).count(),
         "jitter": cli.jitter,
+        "shape": if cli.disc { "disc" } else { "rectangle" },
         "threads": app.world().resource::<BandThreads>().threads(),
         "band_threads": match cli.band_threads {
             BandThreadsArg::Dedicated => "dedicated",

@@ -18,7 +18,7 @@ use bevy::math::Vec2;
 use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
 use super::springs::{CHUNK, Ends, Rest, RunState, run_springs};
-use crate::model::grid_rows::{GridRows, Run};
+use crate::model::grid_rows::GridRows;
 
 /// The per-spring state of a range of springs, each slice starting at spring `first`.
 pub(super) struct SpringSlices<'a> {
@@ -172,27 +172,27 @@ pub(super) fn split_row(
     }
 }
 
-/// Runs each of the spring `runs` with `run_one`, which writes the tensions of a run at
-/// column `c` from `tension[offset + c]` (and, for a padded run, past its end), and zeroes
-/// every other value of `span`. Each gap is zeroed after the run before it, so whatever a
-/// padded run wrote past its end is zeroed or written over by the next run.
-#[inline(always)]
-fn springs_into(
-    tension: &mut [f32],
-    span: Range<usize>,
-    runs: &[Run],
-    offset: usize,
-    mut run_one: impl FnMut(Run, &mut [f32]),
-) {
-    let mut gap = span.start;
-    for &run in runs {
-        let at = offset + run.column;
-        tension[gap.min(at)..at].fill(0.0);
-        run_one(run, &mut tension[at..]);
-        gap = at + run.len;
+/// Zeroes the values of a tension span that no run writes. Each gap is zeroed after the run
+/// before it has run, so whatever a padded run wrote past its end is zeroed or written over by
+/// the next run.
+struct Gaps {
+    /// Start of the gap after the last run.
+    from: usize,
+}
+
+impl Gaps {
+    /// Zeroes the gap before a run written from `at`.
+    #[inline(always)]
+    fn before(&mut self, tension: &mut [f32], at: usize) {
+        tension[self.from.min(at)..at].fill(0.0);
     }
-    if gap < span.end {
-        tension[gap..span.end].fill(0.0);
+
+    /// Zeroes what is left of the span, up to `end`.
+    #[inline(always)]
+    fn finish(self, tension: &mut [f32], end: usize) {
+        if self.from < end {
+            tension[self.from..end].fill(0.0);
+        }
     }
 }
 
@@ -221,13 +221,19 @@ fn horizontal_springs(
     if columns.is_empty() {
         return;
     }
-    let span = columns.start..columns.end + 1;
-    springs_into(tension, span, grid.horizontal(r), 1, |run, t| {
-        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
-        let (len, c) = (state.tension.len(), run.column + 1);
+    let mut gaps = Gaps {
+        from: columns.start,
+    };
+    for &run in grid.horizontal(r) {
+        let (c, at) = (run.column + 1, run.column + 1);
+        gaps.before(tension, at);
+        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
+        let len = state.tension.len();
         let ends = Ends::of(row.range(c..c + len), row.range(c + 1..c + 1 + len));
         run_springs(ends, state, rest_of, run.first, run.len, breaks);
-    });
+        gaps.from = at + run.len;
+    }
+    gaps.finish(tension, columns.end + 1);
 }
 
 /// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
@@ -249,16 +255,27 @@ pub(super) fn up_springs(
 ) {
     let w = grid.layout().width;
     let columns = union(grid.columns(r), grid.columns(r + 1));
-    springs_into(tension, columns.clone(), grid.vertical(r), 0, |run, t| {
-        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
-        let (len, c) = (state.tension.len(), run.column + 1);
+    let mut gaps = Gaps {
+        from: columns.start,
+    };
+    for &run in grid.vertical(r) {
+        let (c, at) = (run.column + 1, run.column);
+        gaps.before(tension, at);
+        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
+        let len = state.tension.len();
         let ends = Ends::of(row.range(c..c + len), up.range(c..c + len));
         run_springs(ends, state, rest_of, run.first, run.len, breaks);
-    });
-    let span = w + columns.start..w + columns.end + 1;
-    springs_into(tension, span, grid.diagonal(r), w + 1, |run, t| {
-        let (state, rest_of) = springs.run(run.first, run.len, rest, t);
-        let (len, j) = (state.tension.len(), run.column);
+        gaps.from = at + run.len;
+    }
+    gaps.finish(tension, columns.end);
+    let mut gaps = Gaps {
+        from: w + columns.start,
+    };
+    for &run in grid.diagonal(r) {
+        let (j, at) = (run.column, w + 1 + run.column);
+        gaps.before(tension, at);
+        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
+        let len = state.tension.len();
         // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
         let (a, b) = if r.is_multiple_of(2) {
             (row.range(j + 2..j + 2 + len), up.range(j + 1..j + 1 + len))
@@ -266,7 +283,9 @@ pub(super) fn up_springs(
             (row.range(j + 1..j + 1 + len), up.range(j + 2..j + 2 + len))
         };
         run_springs(Ends::of(a, b), state, rest_of, run.first, run.len, breaks);
-    });
+        gaps.from = at + run.len;
+    }
+    gaps.finish(tension, w + columns.end + 1);
 }
 
 /// The fused step of one band of rows.
