@@ -2,6 +2,7 @@
 //! the plain passes before any spring breaks (to rounding), bit-identical however its rows are
 //! split, and only the shape's own points and springs.
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 mod common;
@@ -18,6 +19,17 @@ fn disc(builder: LatticeBuilder, radius: f32) -> Lattice {
     builder
         .build_masked(|p| p.distance(centre) <= radius)
         .unwrap()
+}
+
+/// The builders of [`shapes`]' grids, in the same order.
+fn shape_grids() -> Vec<LatticeBuilder> {
+    vec![
+        Lattice::grid(30, 30),
+        Lattice::grid(30, 30).fixed(FixedPoints::None),
+        Lattice::grid(30, 30),
+        Lattice::grid(30, 30).jitter(0.1, 5),
+        Lattice::grid(14, 14),
+    ]
 }
 
 /// A square ring in the middle of `builder`'s grid: half-widths `outer` and `inner`.
@@ -39,18 +51,13 @@ fn ring(builder: LatticeBuilder, outer: f32, inner: f32) -> Lattice {
 /// through its hole), a jittered disc (rest lengths spring by spring) and a disc 11 points
 /// across (runs shorter than 16 springs, which the kernel pads).
 fn shapes() -> Vec<(&'static str, Lattice)> {
+    let [a, b, c, d, e] = <[LatticeBuilder; 5]>::try_from(shape_grids()).unwrap();
     vec![
-        ("disc", disc(Lattice::grid(30, 30), 12.0)),
-        (
-            "free disc",
-            disc(Lattice::grid(30, 30).fixed(FixedPoints::None), 12.0),
-        ),
-        ("ring", ring(Lattice::grid(30, 30), 12.0, 4.0)),
-        (
-            "jittered disc",
-            disc(Lattice::grid(30, 30).jitter(0.1, 5), 12.0),
-        ),
-        ("small disc", disc(Lattice::grid(14, 14), 5.5)),
+        ("disc", disc(a, 12.0)),
+        ("free disc", disc(b, 12.0)),
+        ("ring", ring(c, 12.0, 4.0)),
+        ("jittered disc", disc(d, 12.0)),
+        ("small disc", disc(e, 5.5)),
     ]
 }
 
@@ -111,9 +118,12 @@ fn the_fast_kernel_agrees_with_the_plain_one_on_shapes_before_anything_breaks() 
             plain.springs.rest_lengths, fast.springs.rest_lengths,
             "{name}: the fused shrink is the same update"
         );
+        // Near rest a velocity is the small sum of nearly balanced forces, so the rounding of
+        // positions some 15 spacings from the origin (an ulp is about 1e-6) shows in it at
+        // about 1e-5.
         let velocities = plain.points.velocities.iter().zip(&fast.points.velocities);
         for (a, b) in velocities {
-            assert!(a.distance(*b) < 1e-5, "{name}: velocity {a} vs {b}");
+            assert!(a.distance(*b) < 3e-5, "{name}: velocity {a} vs {b}");
         }
         let points = fast.points.positions.iter().zip(lattice.positions());
         let mut held = lattice.fixed().iter().zip(points).filter(|(f, _)| **f);
@@ -186,4 +196,59 @@ fn a_cracked_shape_breaks_about_as_much_on_either_kernel() {
         (fast - plain).abs() < 0.1 * plain,
         "broken fraction: fast {fast}, plain {plain}"
     );
+}
+
+#[test]
+fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
+    // The whole grid on the fast kernel, with the points outside the shape held and their
+    // springs dead, and each kept spring's k and ε_T the shape's: the kept points move exactly
+    // as the shape's do, through the cracks, so the runs skip nothing and add nothing.
+    let p = SimParams {
+        seed: 9,
+        ..quick(Kernel::Fast)
+    };
+    for ((name, lattice), builder) in shapes().into_iter().zip(shape_grids()) {
+        let full = builder.fixed(FixedPoints::None).build().unwrap();
+        let grid_points: Vec<u32> = lattice.grid_rows().unwrap().grid_points().collect();
+        let spring_of: HashMap<[u32; 2], usize> = (full.springs().iter())
+            .enumerate()
+            .map(|(i, &s)| (s, i))
+            .collect();
+        let mut shape = Surface::new(lattice.clone(), p.clone()).unwrap();
+        let mut grid = Surface::new(full.clone(), p.clone()).unwrap();
+        grid.points.fixed.fill(true);
+        for (i, &g) in grid_points.iter().enumerate() {
+            grid.points.fixed[g as usize] = lattice.fixed()[i];
+        }
+        grid.springs.alive.fill(false);
+        let kept: Vec<usize> = (lattice.springs().iter())
+            .map(|&[a, b]| spring_of[&[grid_points[a as usize], grid_points[b as usize]]])
+            .collect();
+        for (s, &f) in kept.iter().enumerate() {
+            grid.springs.alive[f] = true;
+            grid.springs.stiffness[f] = shape.springs.stiffness[s];
+            grid.springs.breaking_strain[f] = shape.springs.breaking_strain[s];
+            assert_eq!(grid.springs.rest_lengths[f], shape.springs.rest_lengths[s]);
+        }
+        for _ in 0..300 {
+            shape.step();
+            grid.step();
+        }
+        assert!(shape.springs.broken > 20, "{name} cracked");
+        assert_eq!(shape.springs.broken, grid.springs.broken, "{name}");
+        for (i, &g) in grid_points.iter().enumerate() {
+            let (a, b) = (shape.points.positions[i], grid.points.positions[g as usize]);
+            assert_eq!(
+                a.to_array().map(f32::to_bits),
+                b.to_array().map(f32::to_bits),
+                "{name}: point {i}"
+            );
+        }
+        for (s, &f) in kept.iter().enumerate() {
+            assert_eq!(
+                shape.springs.alive[s], grid.springs.alive[f],
+                "{name}: spring {s}"
+            );
+        }
+    }
 }

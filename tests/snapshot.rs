@@ -250,16 +250,19 @@ fn custom_meshes_and_masked_grids_round_trip_and_continue() {
     assert_eq!(loaded.lattice().grid_size(), Some((15, 11)));
     continues_bit_for_bit(surface, 100, 100, Surface::step);
     // A disc cut from a grid: it keeps its rows, so it goes on on the fast kernel.
-    let disc = Lattice::grid(20, 20)
-        .jitter(0.1, 3)
-        .build_masked(|p| p.distance(Vec2::new(9.5, 8.0)) <= 7.0)
-        .unwrap();
-    assert!(disc.grid_rows().is_some());
-    let surface = Surface::new(disc.clone(), quick(Kernel::Fast)).unwrap();
-    let loaded = reload(&surface);
-    assert_eq!(**loaded.lattice(), disc);
-    assert_eq!(loaded.lattice().grid_rows(), disc.grid_rows());
-    continues_bit_for_bit(surface, 100, 200, Surface::step);
+    // Unjittered, its rest lengths are all the spacing, as the grid's are.
+    for jitter in [0.0, 0.1] {
+        let disc = Lattice::grid(20, 20)
+            .jitter(jitter, 3)
+            .build_masked(|p| p.distance(Vec2::new(9.5, 8.0)) <= 7.0)
+            .unwrap();
+        assert!(disc.grid_rows().is_some());
+        let surface = Surface::new(disc.clone(), quick(Kernel::Fast)).unwrap();
+        let loaded = reload(&surface);
+        assert_eq!(**loaded.lattice(), disc);
+        assert_eq!(loaded.lattice().grid_rows(), disc.grid_rows());
+        continues_bit_for_bit(surface, 100, 200, Surface::step);
+    }
     // One point, no springs.
     let dot = Lattice::grid(1, 1).spacing(3.0).build().unwrap();
     assert_eq!(

@@ -668,6 +668,14 @@ impl Lattice {
         self.rows.as_ref()
     }
 
+    /// The lattice with the initial lengths of the grid it was cut from (one per spring, the
+    /// same springs), in place of the distances between its points.
+    pub(crate) fn with_initial_lengths(mut self, lengths: Vec<f32>) -> Self {
+        debug_assert_eq!(lengths.len(), self.springs.len());
+        self.initial_lengths = lengths;
+        self
+    }
+
     /// The lattice, cut from the `layout` grid: `grid_points[i]` is the grid index of point
     /// `i`. Leaves the lattice as it is when its springs are not the grid's in its order.
     pub(crate) fn cut_from(mut self, layout: GridLayout, grid_points: &[u32]) -> Self {

@@ -145,12 +145,11 @@ impl LatticeBuilder {
         let n = full.point_count();
         let keep: Vec<bool> = full.positions().iter().map(|&p| inside(p)).collect();
         let mut degree = vec![0u8; n];
-        let springs: Vec<[u32; 2]> = full
-            .springs()
-            .iter()
-            .copied()
-            .filter(|&[a, b]| keep[a as usize] && keep[b as usize])
-            .collect();
+        let (springs, lengths): (Vec<[u32; 2]>, Vec<f32>) = (full.springs().iter())
+            .zip(full.initial_lengths())
+            .filter(|&(&[a, b], _)| keep[a as usize] && keep[b as usize])
+            .map(|(&s, &l)| (s, l))
+            .unzip();
         for &[a, b] in &springs {
             degree[a as usize] += 1;
             degree[b as usize] += 1;
@@ -179,7 +178,11 @@ impl LatticeBuilder {
             .map(|t| t.map(|p| index[p as usize]))
             .collect();
         let grid_points: Vec<u32> = (0..n as u32).filter(|&i| degree[i as usize] > 0).collect();
-        let lattice = Lattice::from_parts_with_limit(positions, fixed, springs, triangles, limit)?;
+        // The grid's rest lengths (the spacing itself, where the distances computed from the
+        // positions can differ from it in the last bit), so that an unjittered shape keeps one
+        // rest length for every spring, as its grid does.
+        let lattice = Lattice::from_parts_with_limit(positions, fixed, springs, triangles, limit)?
+            .with_initial_lengths(lengths);
         Ok(match (full.torus(), full.grid_layout()) {
             (Some(torus), _) => lattice.on_torus(torus)?,
             (None, Some(layout)) => lattice.cut_from(layout, &grid_points),

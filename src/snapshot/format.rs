@@ -210,7 +210,8 @@ enum LatticeWire {
         period: [f32; 2],
     },
     /// A shape cut from an open grid (added after `PeriodicMesh`): its parts, with the grid's
-    /// size and each point's index in the grid, so that it keeps its rows (and its kernel).
+    /// size, each point's index in the grid and the springs' initial lengths (the grid's), so
+    /// that it keeps its rows (and its kernel).
     CutGrid {
         positions: Vec<[f32; 2]>,
         fixed: Bits,
@@ -218,6 +219,7 @@ enum LatticeWire {
         triangles: Vec<[u32; 3]>,
         size: [u64; 2],
         grid_points: Vec<u32>,
+        initial_lengths: Column<f32>,
     },
 }
 
@@ -412,6 +414,7 @@ impl LatticeWire {
                 triangles: lattice.triangles().to_vec(),
                 size: [layout.width as u64, layout.height as u64],
                 grid_points: rows.grid_points().collect(),
+                initial_lengths: Column::of(lattice.initial_lengths(), |l| l),
             };
         }
         match lattice.grid_size().zip(lattice.grid_spec()) {
@@ -526,6 +529,7 @@ impl LatticeWire {
                 triangles,
                 size,
                 grid_points,
+                initial_lengths,
             } => {
                 let [width, height] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
                 let layout = GridLayout { width, height };
@@ -534,10 +538,20 @@ impl LatticeWire {
                     return Err(wrong_length("lattice.grid_points", grid_points.len(), n));
                 }
                 let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
+                let lengths =
+                    initial_lengths.expand(springs.len(), "lattice.initial_lengths", |l| l)?;
+                if !lengths.iter().all(|l| l.is_finite() && *l > 0.0) {
+                    return Err(inconsistent(
+                        "lattice.initial_lengths: not every length is finite and positive",
+                    ));
+                }
                 let positions = positions.into_iter().map(vec2).collect();
                 let lattice =
                     Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
-                        .map(|l| l.cut_from(layout, &grid_points));
+                        .map(|l| {
+                            l.with_initial_lengths(lengths)
+                                .cut_from(layout, &grid_points)
+                        });
                 if lattice.as_ref().is_ok_and(|l| l.grid_rows().is_none()) {
                     return Err(inconsistent(
                         "lattice: the points and springs are not the grid's, in its order",
