@@ -463,6 +463,9 @@ fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &
 /// live spring: a jittered grid (fast kernel, rest lengths spring by spring) and a disc cut from
 /// the grid (its rows as runs of columns), on the fast kernel and on the plain one.
 fn shape_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
+    // Each case takes a fraction of a second: three times the repeats, so that the best of them
+    // is a quiet moment of the shared machine for every case.
+    let repeats = 3 * repeats;
     let n = 200;
     let params = || SimParams {
         shrink_rate: 1e-4,

@@ -1,8 +1,12 @@
-//! The fast seed step for grid lattices: the same model, streamed row by row.
+//! The fast seed step for grid lattices and shapes cut from them: the same model, streamed row
+//! by row.
 //!
 //! On a grid every spring of one row and orientation joins two contiguous runs of points (see
 //! [`GridLayout`]), so the step can be written as loops over contiguous slices that LLVM turns
-//! into SIMD code, with no gather and no scatter. The rows are split into bands, and each band
+//! into SIMD code, with no gather and no scatter. A shape cut from a grid keeps the grid's
+//! order with the removed points and springs left out, so each row is a few such runs
+//! ([`GridRows`]); the step walks them, and the tensions of the springs that are not there
+//! are zeros between the runs. The rows are split into bands, and each band
 //! (`band.rs`) walks its rows upwards doing, per row:
 //!
 //! 1. **Springs** (`springs.rs`): for each spring of the row (its horizontals, and the ones up to
