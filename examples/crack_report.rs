@@ -29,7 +29,9 @@
 //! (cracks healing to half their strength): the T share and the junctions after the first
 //! drying and after the cycles.
 //!
-//! Runs go on `--jobs` threads (default: the machine's cores), each run on one.
+//! Runs go on `--jobs` threads (default: the machine's cores), each run on one. The whole report
+//! takes about 40 minutes on two cores, most of it the mud preset's 200² runs (each break relaxes
+//! the whole surface); `--mud-size 128` takes about 12.
 //!
 //! `--quick` runs a small version (for CI: 48², 2 seeds, 800 steps; mud 32²).
 
@@ -64,8 +66,9 @@ struct Cli {
     /// Steps per run.
     #[arg(long, default_value_t = 3000)]
     steps: u64,
-    /// Points per side of the mud preset's surfaces.
-    #[arg(long, default_value_t = 128)]
+    /// Points per side of the mud preset's surfaces (about 9 minutes of one core a seed at the
+    /// default 200).
+    #[arg(long, default_value_t = 200)]
     mud_size: usize,
     /// Points per side of the mud preset's wet/dry cycle surfaces.
     #[arg(long, default_value_t = 64)]

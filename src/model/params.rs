@@ -262,8 +262,8 @@ impl SimParams {
     /// crack, once started, runs. Meant for a lattice jittered by about 0.1 spacings
     /// ([`LatticeBuilder::jitter`](super::LatticeBuilder::jitter)), periodic or with a free
     /// rim. Each break costs a relaxation of the whole surface: a 128² surface takes about
-    /// 100 s of one core to dry, so bake with it, or let the relaxation budget spread it over
-    /// frames.
+    /// 100 s of one core to dry and a 200² one about 9 minutes, so bake with it, or let the
+    /// relaxation budget spread it over frames.
     pub const MUD: Self = Self {
         dt: 4.0,
         stiffness: ValueRange::constant(1.0),
