@@ -113,17 +113,30 @@ fn two_surfaces_do_not_affect_each_other() {
     }
 }
 
-/// Four small surfaces stepped side by side, and one large enough to have its rows split across
-/// the compute pool, after 300 steps: each one's positions (as bits) and live flags.
-fn five_surfaces(threads: Option<usize>, band_threads: BandThreads) -> Vec<SurfaceState> {
+/// Four small surfaces stepped side by side, one large enough to have its rows split across
+/// the compute pool, and a disc cut from a grid as large, after 300 steps: each one's positions
+/// (as bits) and live flags.
+fn side_by_side_surfaces(threads: Option<usize>, band_threads: BandThreads) -> Vec<SurfaceState> {
     let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
     let mut app = headless_app_with_threads(plugin, threads);
     let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
     es.push(spawn(&mut app, 110, 110, 3));
-    assert!(
-        app.world().get::<SurfaceSprings>(es[4]).unwrap().len()
-            >= bevy_mudcrack::plugin::PARALLEL_SPRINGS
+    let builder = Lattice::grid(150, 150);
+    let centre = builder.grid_rect().center();
+    let disc = builder
+        .build_masked(|p| p.distance(centre) <= 64.0)
+        .unwrap();
+    es.push(
+        app.world_mut()
+            .spawn(MudSurface::new(disc, quick(5)).unwrap())
+            .id(),
     );
+    for &e in &es[4..] {
+        assert!(
+            app.world().get::<SurfaceSprings>(e).unwrap().len()
+                >= bevy_mudcrack::plugin::PARALLEL_SPRINGS
+        );
+    }
     run_fixed_steps(&mut app, 300);
     for &e in &es {
         assert!(
@@ -138,7 +151,7 @@ fn five_surfaces(threads: Option<usize>, band_threads: BandThreads) -> Vec<Surfa
 
 type SurfaceState = (Vec<(u32, u32)>, Vec<bool>);
 
-/// A hash of [`five_surfaces`]'s result. `DefaultHasher::new` has fixed keys, so it is the
+/// A hash of [`side_by_side_surfaces`]'s result. `DefaultHasher::new` has fixed keys, so it is the
 /// same in every process of this test binary.
 fn state_hash(state: &[SurfaceState]) -> u64 {
     use std::hash::{DefaultHasher, Hash, Hasher};
@@ -152,7 +165,7 @@ fn same_seed_is_bit_identical_on_any_number_of_dedicated_threads() {
     // The dedicated threads are the plugin's own, made per app, so their count is real here.
     // (This process's compute pool is whichever one the first test in it made; see the next
     // test for the pool's thread count.)
-    let run = |band_threads| five_surfaces(Some(1), band_threads);
+    let run = |band_threads| side_by_side_surfaces(Some(1), band_threads);
     let one = run(BandThreads::ComputePool);
     assert_eq!(
         one,
@@ -174,7 +187,7 @@ fn same_seed_is_bit_identical_on_any_number_of_dedicated_threads() {
 /// number of threads its compute pool must have.
 const COMPUTE_THREADS_VAR: &str = "BEVY_MUDCRACK_TEST_COMPUTE_THREADS";
 /// What the child prints before the hash of its state.
-const HASH_PREFIX: &str = "five-surfaces state hash: ";
+const HASH_PREFIX: &str = "side-by-side surfaces state hash: ";
 
 #[test]
 fn same_seed_is_bit_identical_on_1_2_3_compute_threads() {
@@ -198,7 +211,7 @@ fn same_seed_is_bit_identical_on_1_2_3_compute_threads() {
             threads,
             "threads of this process's compute pool"
         );
-        let state = five_surfaces(Some(threads), BandThreads::ComputePool);
+        let state = side_by_side_surfaces(Some(threads), BandThreads::ComputePool);
         assert_eq!(
             bevy_mudcrack::headless::compute_threads(),
             threads,
