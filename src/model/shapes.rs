@@ -157,8 +157,10 @@ impl LatticeBuilder {
         let mut index = vec![u32::MAX; n];
         let mut positions = Vec::new();
         let mut fixed = Vec::new();
+        let mut grid_points = Vec::new();
         for i in (0..n).filter(|&i| degree[i] > 0) {
             index[i] = positions.len() as u32;
+            grid_points.push(i as u32);
             positions.push(full.positions()[i]);
             fixed.push(if rim { degree[i] < 6 } else { full.fixed()[i] });
         }
@@ -177,7 +179,6 @@ impl LatticeBuilder {
             .filter(|t| t.iter().all(|&p| keep[p as usize]))
             .map(|t| t.map(|p| index[p as usize]))
             .collect();
-        let grid_points: Vec<u32> = (0..n as u32).filter(|&i| degree[i as usize] > 0).collect();
         // The grid's rest lengths (the spacing itself, where the distances computed from the
         // positions can differ from it in the last bit), so that an unjittered shape keeps one
         // rest length for every spring, as its grid does.

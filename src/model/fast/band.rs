@@ -18,7 +18,7 @@ use bevy::math::Vec2;
 use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
 use super::springs::{CHUNK, Ends, Rest, RunState, run_springs};
-use crate::model::grid_rows::GridRows;
+use crate::model::grid_rows::{GridRows, Run};
 
 /// The per-spring state of a range of springs, each slice starting at spring `first`.
 pub(super) struct SpringSlices<'a> {
@@ -172,30 +172,6 @@ pub(super) fn split_row(
     }
 }
 
-/// Zeroes the values of a tension span that no run writes. Each gap is zeroed after the run
-/// before it has run, so whatever a padded run wrote past its end is zeroed or written over by
-/// the next run.
-struct Gaps {
-    /// Start of the gap after the last run.
-    from: usize,
-}
-
-impl Gaps {
-    /// Zeroes the gap before a run written from `at`.
-    #[inline(always)]
-    fn before(&mut self, tension: &mut [f32], at: usize) {
-        tension[self.from.min(at)..at].fill(0.0);
-    }
-
-    /// Zeroes what is left of the span, up to `end`.
-    #[inline(always)]
-    fn finish(self, tension: &mut [f32], end: usize) {
-        if self.from < end {
-            tension[self.from..end].fill(0.0);
-        }
-    }
-}
-
 /// The columns either of two rows' points span (empty ranges ignored).
 fn union(a: Range<usize>, b: Range<usize>) -> Range<usize> {
     match (a.is_empty(), b.is_empty()) {
@@ -205,8 +181,39 @@ fn union(a: Range<usize>, b: Range<usize>) -> Range<usize> {
     }
 }
 
-/// The springs of row `r`'s horizontal `runs` into `tension` (spring `c` at `c + 1`, zeros
-/// around every run over the row's columns), from the row's lanes.
+/// One kind of a row's springs, run by run: in `ends`, `[(a, a_shift), (b, b_shift)]`, the
+/// springs of a run from column `c` join lanes from `c + a_shift` of `a` to lanes from
+/// `c + b_shift` of `b`, and their tensions go to `tension` from `offset + c`. Every other value of `span` is zeroed, each gap after the run
+/// before it, so whatever a padded run wrote past its end is zeroed or written over by the next
+/// run.
+#[inline(always)]
+fn spring_runs(
+    runs: &[Run],
+    [(a, a_shift), (b, b_shift)]: [(Lanes<'_>, usize); 2],
+    (offset, span): (usize, Range<usize>),
+    springs: &mut SpringSlices<'_>,
+    rest: RestMode,
+    tension: &mut [f32],
+    breaks: &mut Vec<u32>,
+) {
+    let mut gap = span.start;
+    for &run in runs {
+        let at = offset + run.column;
+        tension[gap.min(at)..at].fill(0.0);
+        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
+        let len = state.tension.len();
+        let (ca, cb) = (run.column + a_shift, run.column + b_shift);
+        let ends = Ends::of(a.range(ca..ca + len), b.range(cb..cb + len));
+        run_springs(ends, state, rest_of, run.first, run.len, breaks);
+        gap = at + run.len;
+    }
+    if gap < span.end {
+        tension[gap..span.end].fill(0.0);
+    }
+}
+
+/// The horizontal springs of row `r`, from the row's lanes, into `tension` (spring `c` at
+/// `c + 1`, zeros around every run over the row's columns).
 #[inline(always)]
 fn horizontal_springs(
     grid: &GridRows,
@@ -218,22 +225,17 @@ fn horizontal_springs(
     breaks: &mut Vec<u32>,
 ) {
     let columns = grid.columns(r);
-    if columns.is_empty() {
-        return;
-    }
-    let mut gaps = Gaps {
-        from: columns.start,
-    };
-    for &run in grid.horizontal(r) {
-        let (c, at) = (run.column + 1, run.column + 1);
-        gaps.before(tension, at);
-        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
-        let len = state.tension.len();
-        let ends = Ends::of(row.range(c..c + len), row.range(c + 1..c + 1 + len));
-        run_springs(ends, state, rest_of, run.first, run.len, breaks);
-        gaps.from = at + run.len;
-    }
-    gaps.finish(tension, columns.end + 1);
+    let span = (1, columns.start..columns.end + 1);
+    let ends = [(row, 1), (row, 2)];
+    spring_runs(
+        grid.horizontal(r),
+        ends,
+        span,
+        springs,
+        rest,
+        tension,
+        breaks,
+    );
 }
 
 /// The springs from row `r` up to row `r + 1`, with both rows as lanes (ghost columns
@@ -255,37 +257,33 @@ pub(super) fn up_springs(
 ) {
     let w = grid.layout().width;
     let columns = union(grid.columns(r), grid.columns(r + 1));
-    let mut gaps = Gaps {
-        from: columns.start,
+    let vertical = [(row, 1), (up, 1)];
+    let span = (0, columns.clone());
+    spring_runs(
+        grid.vertical(r),
+        vertical,
+        span,
+        springs,
+        rest,
+        tension,
+        breaks,
+    );
+    // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
+    let diagonal = if r.is_multiple_of(2) {
+        [(row, 2), (up, 1)]
+    } else {
+        [(row, 1), (up, 2)]
     };
-    for &run in grid.vertical(r) {
-        let (c, at) = (run.column + 1, run.column);
-        gaps.before(tension, at);
-        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
-        let len = state.tension.len();
-        let ends = Ends::of(row.range(c..c + len), up.range(c..c + len));
-        run_springs(ends, state, rest_of, run.first, run.len, breaks);
-        gaps.from = at + run.len;
-    }
-    gaps.finish(tension, columns.end);
-    let mut gaps = Gaps {
-        from: w + columns.start,
-    };
-    for &run in grid.diagonal(r) {
-        let (j, at) = (run.column, w + 1 + run.column);
-        gaps.before(tension, at);
-        let (state, rest_of) = springs.run(run.first, run.len, rest, &mut tension[at..]);
-        let len = state.tension.len();
-        // Diagonal j joins columns (j + 1, j) on even rows, (j, j + 1) on odd ones.
-        let (a, b) = if r.is_multiple_of(2) {
-            (row.range(j + 2..j + 2 + len), up.range(j + 1..j + 1 + len))
-        } else {
-            (row.range(j + 1..j + 1 + len), up.range(j + 2..j + 2 + len))
-        };
-        run_springs(Ends::of(a, b), state, rest_of, run.first, run.len, breaks);
-        gaps.from = at + run.len;
-    }
-    gaps.finish(tension, w + columns.end + 1);
+    let span = (w + 1, w + columns.start..w + columns.end + 1);
+    spring_runs(
+        grid.diagonal(r),
+        diagonal,
+        span,
+        springs,
+        rest,
+        tension,
+        breaks,
+    );
 }
 
 /// The fused step of one band of rows.
