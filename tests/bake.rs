@@ -730,3 +730,171 @@ mod files {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// Runs `f` on its own thread and waits at most `limit` for it: a bake that loops forever
+/// fails the test instead of hanging the test run (the thread is left behind, spinning, until
+/// the process exits).
+fn within<T: Send + 'static>(
+    limit: std::time::Duration,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> T {
+    let (send, receive) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = send.send(f());
+    });
+    receive
+        .recv_timeout(limit)
+        .unwrap_or_else(|_| panic!("the bake did not finish within {limit:?}"))
+}
+
+/// A periodic lattice baked over a region far from the origin, 2²⁵ periods away, where an
+/// `f32` counter of periods stops counting (`k + 1 == k` past 2²⁴): the bake finishes. (What it
+/// draws there is not checked: `f32` coordinates that far out are 16 units apart, so the
+/// region is 4 periods wide, the narrowest with a width there.)
+#[test]
+fn a_tileable_bake_far_from_the_origin_finishes() {
+    let maps = within(std::time::Duration::from_secs(60), || {
+        let (squares, alive, positions) = periodic_crack();
+        let input = BakeInput {
+            lattice: &squares.lattice,
+            positions: &positions,
+            alive: &alive,
+            break_times: None,
+            period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
+        };
+        // 2²⁷ is 2²⁵ periods of 4.
+        let x = (1u32 << 27) as f32;
+        let far = Rect::new(x, 0.0, x + 16.0, squares.m as f32);
+        bake(&input, &settings(16, 16, Some(far)))
+    });
+    let maps = maps.expect("a region 4×1 periods is baked");
+    assert_eq!((maps.width, maps.height), (16, 16));
+}
+
+/// A region that spans more periods than `BakeSettings::max_copies` allows is refused before
+/// anything is drawn, naming the setting, rather than drawing every triangle 2⁵⁰ times.
+#[test]
+fn a_tileable_bake_over_too_many_periods_is_refused_by_name() {
+    let result = within(std::time::Duration::from_secs(60), || {
+        let (squares, alive, positions) = periodic_crack();
+        let input = BakeInput {
+            lattice: &squares.lattice,
+            positions: &positions,
+            alive: &alive,
+            break_times: None,
+            period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
+        };
+        let huge = Rect::new(
+            0.0,
+            0.0,
+            8.0 * (1u32 << 25) as f32,
+            8.0 * (1u32 << 25) as f32,
+        );
+        bake(&input, &settings(16, 16, Some(huge))).map(|_| ())
+    });
+    let e = result.expect_err("too many copies");
+    assert!(e.to_string().contains("max_copies"), "{e}");
+}
+
+/// Maps edited after the bake (their fields are public) whose lengths no longer fit their size
+/// are refused by what reads them pixel by pixel, instead of indexing out of range.
+#[test]
+fn edited_maps_are_refused_not_read_out_of_range() {
+    let (squares, alive, positions) = periodic_crack();
+    let input = BakeInput {
+        lattice: &squares.lattice,
+        positions: &positions,
+        alive: &alive,
+        break_times: None,
+        period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
+    };
+    let maps = bake(&input, &settings(16, 16, None)).unwrap();
+    assert!(CrackOpening::from_maps(&maps).is_ok());
+    let mut short = maps.clone();
+    short.crack.truncate(100);
+    assert!(
+        CrackOpening::from_maps(&short).is_err(),
+        "a short crack mask"
+    );
+    let mut short = maps.clone();
+    short.cells.truncate(100);
+    assert!(short.distance_to_plates().is_err(), "a short cell map");
+    let mut wide = maps.clone();
+    wide.width = 17;
+    assert!(
+        CrackOpening::from_maps(&wide).is_err(),
+        "a width the maps do not have"
+    );
+    #[cfg(feature = "bake")]
+    {
+        let dir = std::env::temp_dir().join(format!("mudcrack-edited-{}", std::process::id()));
+        let written = bevy_mudcrack::bake::write::write_maps(&wide, &dir);
+        assert!(written.is_err(), "maps of the wrong size are not written");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// A bake that would allocate more than its memory limit is refused before allocating, naming
+/// the limit, and so is a `max_copies` of 0; the estimate grows with the pixels, not with the
+/// supersampling.
+#[test]
+fn a_bake_over_its_memory_limit_is_refused_by_name() {
+    let (squares, alive, positions) = periodic_crack();
+    let input = BakeInput {
+        lattice: &squares.lattice,
+        positions: &positions,
+        alive: &alive,
+        break_times: None,
+        period: None,
+    };
+    let small = settings(64, 64, None);
+    let needed = small.bytes_needed(&input);
+    assert!(needed >= 64 * 64 * 40, "{needed} bytes for 64² pixels");
+    let big = settings(128, 128, None);
+    assert!(big.bytes_needed(&input) > 3 * needed);
+    let coarse = BakeSettings {
+        supersampling: 1,
+        ..small.clone()
+    };
+    assert_eq!(coarse.bytes_needed(&input), needed);
+    let limited = BakeSettings {
+        max_bytes: Some(needed - 1),
+        ..small.clone()
+    };
+    let e = bake(&input, &limited).unwrap_err();
+    assert_eq!(
+        e,
+        BakeError::OverMemoryLimit {
+            width: 64,
+            height: 64,
+            triangles: squares.lattice.triangles().len(),
+            bytes: needed,
+            limit: needed - 1,
+        }
+    );
+    assert!(e.to_string().contains("max_bytes"), "{e}");
+    let enough = BakeSettings {
+        max_bytes: Some(needed),
+        ..small.clone()
+    };
+    assert!(bake(&input, &enough).is_ok());
+    // The largest maps with the default limit: refused or baked, never an abort; here only the
+    // estimate is compared, as baking 8192² takes a while.
+    let largest = settings(8192, 8192, None);
+    assert!(largest.bytes_needed(&input) > 8192 * 8192 * 40);
+    let none = BakeSettings {
+        max_copies: 0,
+        ..small
+    };
+    let e = bake(&input, &none).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            BakeError::BadSetting {
+                name: "max_copies",
+                ..
+            }
+        ),
+        "{e}"
+    );
+}

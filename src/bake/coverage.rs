@@ -35,14 +35,15 @@ pub(crate) struct Triangles<'a> {
 }
 
 /// Rasterizes every triangle of `input` over `region` into `width`×`height` pixels of
-/// `samples`×`samples` coverage samples.
+/// `samples`×`samples` coverage samples, drawing each triangle at most `max_copies` times
+/// (its periodic copies): a triangle that would need more is [`BakeError::TooManyCopies`].
 pub(crate) fn rasterize(
     input: &BakeInput,
     triangles: &Triangles,
     region: Rect,
-    width: u32,
-    height: u32,
+    [width, height]: [u32; 2],
     samples: u32,
+    max_copies: u32,
 ) -> Result<Coverage, BakeError> {
     let pixels = width as usize * height as usize;
     let mut out = Coverage {
@@ -65,55 +66,62 @@ pub(crate) fn rasterize(
         let cell = triangles.cell[t];
         let time = triangles.time.map_or(f32::INFINITY, |times| times[t]);
         let mut first = true;
-        for_each_copy(corners, input.period, region, |c: [Vec2; 3]| {
-            if cell == 0 && first {
-                out.broken_area += area(c) as f64;
-            }
-            first = false;
-            let bits = if cell != 0 {
-                &mut out.intact
-            } else {
-                &mut out.broken
-            };
-            for_each_span(
-                &sample_grid,
-                c.map(|p| sample_grid.place(p)),
-                |row, start, end| {
-                    let (py, sub) = (row as usize / s, row as usize % s);
-                    let (start, end) = (start as usize, end as usize);
-                    let line = &mut bits[py * w..(py + 1) * w];
-                    let first = start / s;
-                    for (px, pixel) in (first..).zip(&mut line[first..=(end - 1) / s]) {
-                        let lo = start.max(px * s);
-                        let hi = end.min((px + 1) * s);
-                        let run = ((1u32 << (hi - lo)) - 1) << (sub * s + lo - px * s);
-                        *pixel |= run as u16;
-                    }
-                },
-            );
-            for_each_span(
-                &pixel_grid,
-                c.map(|p| pixel_grid.place(p)),
-                |row, start, end| {
-                    let line = row as usize * w;
-                    let range = line + start as usize..line + end as usize;
-                    if cell != 0 {
-                        for id in &mut out.cells[range] {
-                            if *id == 0 || cell < *id {
-                                *id = cell;
+        let copies = for_each_copy(
+            corners,
+            input.period,
+            region,
+            max_copies.into(),
+            |c: [Vec2; 3]| {
+                if cell == 0 && first {
+                    out.broken_area += area(c) as f64;
+                }
+                first = false;
+                let bits = if cell != 0 {
+                    &mut out.intact
+                } else {
+                    &mut out.broken
+                };
+                for_each_span(
+                    &sample_grid,
+                    c.map(|p| sample_grid.place(p)),
+                    |row, start, end| {
+                        let (py, sub) = (row as usize / s, row as usize % s);
+                        let (start, end) = (start as usize, end as usize);
+                        let line = &mut bits[py * w..(py + 1) * w];
+                        let first = start / s;
+                        for (px, pixel) in (first..).zip(&mut line[first..=(end - 1) / s]) {
+                            let lo = start.max(px * s);
+                            let hi = end.min((px + 1) * s);
+                            let run = ((1u32 << (hi - lo)) - 1) << (sub * s + lo - px * s);
+                            *pixel |= run as u16;
+                        }
+                    },
+                );
+                for_each_span(
+                    &pixel_grid,
+                    c.map(|p| pixel_grid.place(p)),
+                    |row, start, end| {
+                        let line = row as usize * w;
+                        let range = line + start as usize..line + end as usize;
+                        if cell != 0 {
+                            for id in &mut out.cells[range] {
+                                if *id == 0 || cell < *id {
+                                    *id = cell;
+                                }
+                            }
+                        } else {
+                            out.centre_broken[range.clone()].fill(true);
+                            if let Some(map) = &mut out.break_time {
+                                for v in &mut map[range] {
+                                    *v = v.min(time);
+                                }
                             }
                         }
-                    } else {
-                        out.centre_broken[range.clone()].fill(true);
-                        if let Some(map) = &mut out.break_time {
-                            for v in &mut map[range] {
-                                *v = v.min(time);
-                            }
-                        }
-                    }
-                },
-            );
-        });
+                    },
+                );
+            },
+        );
+        copies.map_err(|copies| BakeError::TooManyCopies { copies, max_copies })?;
     }
     Ok(out)
 }

@@ -5,8 +5,9 @@ use std::fmt;
 use bevy::math::{Rect, Vec2};
 
 /// Why [`bake`](super::bake) refused its input or settings. Nothing is allocated for the maps
-/// before the input and settings have been checked.
+/// before the input and settings have been checked. New reasons may be added.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum BakeError {
     /// The maps' width or height is 0 or over [`MAX_BAKE_SIZE`](super::MAX_BAKE_SIZE).
     Size {
@@ -50,6 +51,41 @@ pub enum BakeError {
         spring: usize,
         /// The value given.
         time: f32,
+    },
+    /// A tileable bake's region spans more periods than
+    /// [`BakeSettings::max_copies`](super::BakeSettings::max_copies) allows: each triangle
+    /// would be drawn `copies` times.
+    TooManyCopies {
+        /// Copies of one triangle the region needs (saturated at `u64::MAX`).
+        copies: u64,
+        /// The setting's value.
+        max_copies: u32,
+    },
+    /// The bake would allocate more than its memory limit
+    /// ([`BakeSettings::max_bytes`](super::BakeSettings::max_bytes), by default the crate's
+    /// limit, [`default_max_lattice_bytes`](crate::model::default_max_lattice_bytes)).
+    /// Refused before anything is allocated.
+    OverMemoryLimit {
+        /// The maps' width in pixels.
+        width: u32,
+        /// The maps' height in pixels.
+        height: u32,
+        /// Triangles of the lattice.
+        triangles: usize,
+        /// Bytes the bake would allocate at most ([`BakeSettings::bytes_needed`](super::BakeSettings::bytes_needed)).
+        bytes: u64,
+        /// The limit, in bytes.
+        limit: u64,
+    },
+    /// A [`CrackMaps`](super::CrackMaps) whose maps do not have `width × height` entries each
+    /// (its fields are public, so it can be edited after the bake).
+    MapLength {
+        /// Which map.
+        what: &'static str,
+        /// Entries it has.
+        got: usize,
+        /// Entries `width × height` asks for.
+        expected: u64,
     },
     /// The allocator could not provide memory for one of the maps.
     OutOfMemory {
@@ -100,6 +136,31 @@ impl fmt::Display for BakeError {
             Self::BadBreakTime { spring, time } => write!(
                 f,
                 "break time {time} of spring {spring} is invalid: it must be ≥ 0 (or infinite for a spring that never broke)"
+            ),
+            Self::TooManyCopies { copies, max_copies } => write!(
+                f,
+                "the bake region spans too many periods: each triangle would be drawn {copies} \
+                 times, over max_copies = {max_copies}; bake a smaller region or raise max_copies"
+            ),
+            Self::OverMemoryLimit {
+                width,
+                height,
+                triangles,
+                bytes,
+                limit,
+            } => write!(
+                f,
+                "a bake of {width}×{height} pixels from {triangles} triangles needs up to {bytes} \
+                 bytes, over the memory limit of {limit} bytes; lower width or height, or raise \
+                 max_bytes"
+            ),
+            Self::MapLength {
+                what,
+                got,
+                expected,
+            } => write!(
+                f,
+                "the crack maps' {what} has {got} entries but width × height is {expected}"
             ),
             Self::OutOfMemory { what, bytes } => write!(
                 f,

@@ -27,6 +27,7 @@ impl CrackOpening {
     /// distance to the nearest plate ([`CrackMaps::distance_to_plates`]) over the largest such
     /// distance of the bake.
     pub fn from_maps(maps: &CrackMaps) -> Result<Self, BakeError> {
+        maps.check()?;
         let (w, h) = (maps.width as usize, maps.height as usize);
         let depth = maps.distance_to_plates()?;
         let deepest = (0..w * h)

@@ -39,6 +39,8 @@ mod error;
 mod growth;
 mod input;
 mod maps;
+#[cfg(feature = "render")]
+pub(crate) mod plugin;
 mod raster;
 mod seam;
 mod settings;
@@ -51,8 +53,10 @@ use bevy::math::{Rect, Vec2};
 pub use error::BakeError;
 pub use growth::CrackOpening;
 pub use input::{BakeInput, BreakTimes};
+#[cfg(feature = "render")]
+pub use plugin::{BakeFailed, BakeWhenAsleep, SpringBreakTimes};
 pub use seam::SeamMetric;
-pub use settings::{BakeSettings, MAX_BAKE_SIZE};
+pub use settings::{BakeSettings, DEFAULT_MAX_COPIES, MAX_BAKE_SIZE};
 pub use simulate::{SimulationEnd, simulate_to_end};
 
 use error::filled;
@@ -104,6 +108,44 @@ pub struct CrackMaps {
 }
 
 impl CrackMaps {
+    /// Checks that the size is one a bake can have (1..=[`MAX_BAKE_SIZE`] a side) and that every
+    /// map has `width × height` entries (the fields are public, so maps
+    /// edited after the bake may not): what reads the maps pixel by pixel
+    /// ([`CrackOpening::from_maps`], [`CrackMaps::distance_to_plates`], the PNG writer and the
+    /// render feature's images) checks this first and refuses maps that fail it.
+    pub fn check(&self) -> Result<(), BakeError> {
+        let size_ok = |n: u32| (1..=MAX_BAKE_SIZE).contains(&n);
+        if !size_ok(self.width) || !size_ok(self.height) {
+            return Err(BakeError::Size {
+                width: self.width,
+                height: self.height,
+            });
+        }
+        let expected = self.width as u64 * self.height as u64;
+        let lengths = [
+            ("crack", self.crack.len()),
+            ("plate", self.plate.len()),
+            ("heights", self.heights.len()),
+            ("normals", self.normals.len()),
+            ("cells", self.cells.len()),
+            ("distance", self.distance.len()),
+            (
+                "break_time",
+                self.break_time.as_ref().map_or(expected as usize, Vec::len),
+            ),
+        ];
+        for (what, got) in lengths {
+            if got as u64 != expected {
+                return Err(BakeError::MapLength {
+                    what,
+                    got,
+                    expected,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Mean crack coverage over the region (0..=1).
     pub fn crack_coverage(&self) -> f64 {
         self.crack.iter().map(|&c| c as f64).sum::<f64>() / self.crack.len().max(1) as f64
@@ -133,6 +175,7 @@ impl CrackMaps {
     /// `f32::INFINITY` everywhere when there is no plate. Computed on demand (one distance
     /// transform); the growth material orders the widening of cracks by it.
     pub fn distance_to_plates(&self) -> Result<Vec<f32>, BakeError> {
+        self.check()?;
         let pixel = self.pixel_size();
         distance::distance_transform(
             |i| self.cells[i] != 0,
@@ -149,16 +192,15 @@ impl CrackMaps {
     }
 }
 
-/// Bakes every map of `input` as `settings` asks, after validating both.
+/// Bakes every map of `input` as `settings` asks, after validating both and checking the
+/// memory the bake needs and the periodic copies it draws against their limits
+/// ([`BakeSettings::check_against`]): the work is bounded by the settings and the lattice's size.
 pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, BakeError> {
     settings.validate()?;
     input.validate()?;
-    let region = match (settings.region, input.period) {
-        (Some(region), _) => region,
-        (None, Some(p)) => Rect::from_corners(Vec2::ZERO, p),
-        (None, None) => input.lattice.bounds(),
-    };
+    let region = settings.region_for(input);
     settings::check_region(region)?;
+    settings.check_against(input)?;
     let lattice = input.lattice;
     let triangle_springs = lattice.triangle_springs();
     let mut intact = filled(triangle_springs.len(), false, "triangle states")?;
@@ -186,7 +228,14 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         cell: &cell,
         time: time.as_deref(),
     };
-    let cover = coverage::rasterize(input, &triangles, region, width, height, samples)?;
+    let cover = coverage::rasterize(
+        input,
+        &triangles,
+        region,
+        [width, height],
+        samples,
+        settings.max_copies,
+    )?;
     drop((cell, time, intact));
 
     let per_pixel = (samples * samples) as f32;

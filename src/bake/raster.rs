@@ -130,34 +130,55 @@ pub(crate) fn for_each_span(grid: &Grid, corners: [Vec2; 3], mut span: impl FnMu
 /// every multiple of the period whose copy overlaps `region`. Without a period, the corners as
 /// they are. Each corner is computed as `corner + n·period` in one expression, so a corner
 /// shared by two triangles lands on the same value in both.
+///
+/// The periods are counted with integers (an `f32` stops counting at 2²⁴, where `k + 1 == k`),
+/// and when more than `max_copies` copies would overlap the region nothing is drawn: the
+/// number of copies needed comes back as the error.
 pub(crate) fn for_each_copy(
     corners: [Vec2; 3],
     period: Option<Vec2>,
     region: Rect,
+    max_copies: u64,
     mut draw: impl FnMut([Vec2; 3]),
-) {
+) -> Result<(), u64> {
     let Some(p) = period else {
         draw(corners);
-        return;
+        return Ok(());
     };
     let shift = |c: Vec2| ((corners[0] - c) / p).round();
     let n = [Vec2::ZERO, shift(corners[1]), shift(corners[2])];
     let wrapped = [0, 1, 2].map(|k| corners[k] + n[k] * p);
     let lo = wrapped[0].min(wrapped[1]).min(wrapped[2]);
     let hi = wrapped[0].max(wrapped[1]).max(wrapped[2]);
-    // Whole periods k with the copy's box [lo + k·p, hi + k·p] overlapping the region.
+    // Whole periods k with the copy's box [lo + k·p, hi + k·p] overlapping the region, as
+    // integers (`as` saturates, and gives 0 for NaN).
     let k_min = ((region.min - hi) / p).ceil();
     let k_max = ((region.max - lo) / p).floor();
-    let mut ky = k_min.y;
-    while ky <= k_max.y {
-        let mut kx = k_min.x;
-        while kx <= k_max.x {
-            let k = Vec2::new(kx, ky);
-            draw([0, 1, 2].map(|i| corners[i] + (n[i] + k) * p));
-            kx += 1.0;
-        }
-        ky += 1.0;
+    let (x0, x1) = (k_min.x as i64, k_max.x as i64);
+    let (y0, y1) = (k_min.y as i64, k_max.y as i64);
+    let count = |a: i64, b: i64| (b as i128 - a as i128 + 1).max(0) as u128;
+    let copies = count(x0, x1).saturating_mul(count(y0, y1));
+    if copies > max_copies as u128 {
+        return Err(u64::try_from(copies).unwrap_or(u64::MAX));
     }
+    for ky in y0..=y1 {
+        for kx in x0..=x1 {
+            let k = Vec2::new(kx as f32, ky as f32);
+            draw([0, 1, 2].map(|i| corners[i] + (n[i] + k) * p));
+        }
+    }
+    Ok(())
+}
+
+/// The most copies [`for_each_copy`] draws of a triangle no larger than one period over
+/// `region`: per axis, the whole periods the region spans plus two (a copy overlapping each
+/// end), saturated at `u64::MAX`.
+pub(crate) fn copies_needed(region: Rect, period: Vec2) -> u64 {
+    let axis = |length: f32, p: f32| (length as f64 / p as f64).floor() + 2.0;
+    let size = region.size();
+    let copies = axis(size.x, period.x) * axis(size.y, period.y);
+    // `as` saturates (and the product is positive: the region has area, the period is > 0).
+    copies as u64
 }
 
 /// Area of a triangle (either orientation).
@@ -167,7 +188,65 @@ pub(crate) fn area(c: [Vec2; 3]) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    use super::first_at_or_after;
+    use bevy::math::{Rect, Vec2};
+
+    use super::{copies_needed, first_at_or_after, for_each_copy};
+
+    /// The copies of a triangle over a region 2²⁵ periods from the origin, where an `f32`
+    /// counter of periods no longer counts (`k + 1 == k` past 2²⁴): one period's width of
+    /// region needs at most 3×3 copies, counted with integers.
+    #[test]
+    fn copies_are_counted_past_two_to_the_24_periods() {
+        let corners = [
+            Vec2::new(0.1, 0.1),
+            Vec2::new(0.9, 0.1),
+            Vec2::new(0.9, 0.9),
+        ];
+        let period = Vec2::ONE;
+        for x in [(1u32 << 24) as f32, (1u32 << 25) as f32, 1e9] {
+            let region = Rect::new(x, x, x + 1.0, x + 1.0);
+            let mut copies = 0;
+            let drawn = for_each_copy(corners, Some(period), region, 9, |_| {
+                copies += 1;
+                assert!(
+                    copies <= 9,
+                    "more than 3×3 copies at {x}: the count is stuck"
+                );
+            });
+            assert_eq!(drawn, Ok(()), "at {x}");
+            assert!(copies >= 1, "at least one copy at {x}");
+        }
+    }
+
+    /// More copies than the bound allows: none is drawn, and the count needed comes back, also
+    /// when it would not fit in 64 bits.
+    #[test]
+    fn copies_over_the_bound_are_refused_before_drawing() {
+        // Less than half a period across, so its minimum image is itself: [0.1, 0.3]².
+        let corners = [
+            Vec2::new(0.1, 0.1),
+            Vec2::new(0.3, 0.1),
+            Vec2::new(0.3, 0.3),
+        ];
+        let region = Rect::new(0.0, 0.0, 10.0, 10.0);
+        let mut drawn = 0;
+        let needed = for_each_copy(corners, Some(Vec2::ONE), region, 99, |_| drawn += 1);
+        assert_eq!((needed, drawn), (Err(100), 0));
+        assert_eq!(
+            for_each_copy(corners, Some(Vec2::ONE), region, 100, |_| drawn += 1),
+            Ok(())
+        );
+        assert_eq!(drawn, 100);
+        assert!(copies_needed(region, Vec2::ONE) >= 100);
+        let huge = Rect::new(-3e38, -3e38, 3e38, 3e38);
+        let tiny = Vec2::splat(1e-30);
+        assert_eq!(
+            for_each_copy(corners, Some(tiny), huge, u64::MAX, |_| drawn += 1),
+            Err(u64::MAX)
+        );
+        assert_eq!(copies_needed(huge, tiny), u64::MAX);
+        assert_eq!(drawn, 100);
+    }
 
     #[test]
     fn first_at_or_after_is_the_clamped_ceiling() {

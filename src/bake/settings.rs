@@ -4,9 +4,28 @@
 use bevy::math::Rect;
 
 use super::error::BakeError;
+use super::input::BakeInput;
 
 /// Largest width or height of a baked map, in pixels.
 pub const MAX_BAKE_SIZE: u32 = 8192;
+
+/// The default of [`BakeSettings::max_copies`]: each triangle drawn at most 1024 times, a region
+/// of up to 30×30 periods.
+pub const DEFAULT_MAX_COPIES: u32 = 1024;
+
+/// Bytes [`bake`](super::bake) allocates per pixel, every buffer counted as if all were alive
+/// at once: the coverage (two sample masks, cell id, centre flag, break time: 13), crack and
+/// plate coverage (8), the distance transform's mask, scratch and output (1 + 8 + 8 + 4), the
+/// distance, height and normal maps (4 + 4 + 3).
+const BYTES_PER_PIXEL: u64 = 13 + 8 + 21 + 11;
+/// Bytes per triangle: its intact flag, break time, and the cell labelling's forest, labels
+/// and ids.
+const BYTES_PER_TRIANGLE: u64 = 1 + 4 + 4 + 4 + 4;
+/// Bytes per spring: the two triangles on its sides.
+const BYTES_PER_SPRING: u64 = 8;
+/// Bytes per pixel column: the distance transform's line scratch (three copies of a row of
+/// four 8-byte values when wrapping) and its column sweep.
+const BYTES_PER_COLUMN: u64 = 3 * 4 * 8 + 8;
 
 /// How to bake: map size, region, height profile and anti-aliasing. Lengths are in lattice
 /// units (the coordinates of the lattice's points).
@@ -29,6 +48,14 @@ pub struct BakeSettings {
     pub curl_width: f32,
     /// Samples per pixel side for the coverage (1..=4: up to 4×4 samples per pixel).
     pub supersampling: u32,
+    /// Most copies of one triangle a tileable bake draws, ≥ 1 (default
+    /// [`DEFAULT_MAX_COPIES`]): a region that spans more periods than this allows is refused
+    /// ([`BakeError::TooManyCopies`]) rather than drawing every triangle that many times.
+    pub max_copies: u32,
+    /// Most bytes the bake may allocate ([`BakeSettings::bytes_needed`]); `None`: the crate's
+    /// limit, [`default_max_lattice_bytes`](crate::model::default_max_lattice_bytes) (a quarter
+    /// of the machine's memory). A bake over it is refused before anything is allocated.
+    pub max_bytes: Option<u64>,
 }
 
 impl BakeSettings {
@@ -74,7 +101,71 @@ impl BakeSettings {
         if let Some(region) = self.region {
             check_region(region)?;
         }
+        if self.max_copies == 0 {
+            return Err(BakeError::BadSetting {
+                name: "max_copies",
+                value: 0.0,
+                allowed: "≥ 1",
+            });
+        }
         Ok(())
+    }
+
+    /// The most bytes [`bake`](super::bake) allocates for `input` with these settings
+    /// (saturated at `u64::MAX`): the maps and their scratch, per pixel, per triangle and per
+    /// spring of the lattice. The supersampling costs nothing here (a pixel's samples are bits
+    /// of one mask).
+    pub fn bytes_needed(&self, input: &BakeInput) -> u64 {
+        let lattice = input.lattice;
+        let pixels = self.width as u64 * self.height as u64;
+        pixels
+            .saturating_mul(BYTES_PER_PIXEL)
+            .saturating_add((lattice.triangles().len() as u64).saturating_mul(BYTES_PER_TRIANGLE))
+            .saturating_add((lattice.spring_count() as u64).saturating_mul(BYTES_PER_SPRING))
+            .saturating_add((self.width as u64).saturating_mul(BYTES_PER_COLUMN))
+    }
+
+    /// The memory limit of these settings: [`BakeSettings::max_bytes`], or the crate's default.
+    pub fn memory_limit(&self) -> u64 {
+        self.max_bytes
+            .unwrap_or_else(crate::model::default_max_lattice_bytes)
+    }
+
+    /// Checks what depends on both the settings and `input` (after [`BakeSettings::validate`]
+    /// and [`BakeInput::validate`]): the memory the bake needs against
+    /// [`BakeSettings::memory_limit`] and, for a tileable bake, the copies of a triangle the
+    /// region needs against [`BakeSettings::max_copies`]. Nothing is allocated.
+    pub fn check_against(&self, input: &BakeInput) -> Result<(), BakeError> {
+        let (bytes, limit) = (self.bytes_needed(input), self.memory_limit());
+        if bytes > limit {
+            return Err(BakeError::OverMemoryLimit {
+                width: self.width,
+                height: self.height,
+                triangles: input.lattice.triangles().len(),
+                bytes,
+                limit,
+            });
+        }
+        if let Some(period) = input.period {
+            let copies = super::raster::copies_needed(self.region_for(input), period);
+            if copies > self.max_copies as u64 {
+                return Err(BakeError::TooManyCopies {
+                    copies,
+                    max_copies: self.max_copies,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The region a bake of `input` covers: [`BakeSettings::region`], else one period of a
+    /// periodic input, else the lattice's bounds.
+    pub fn region_for(&self, input: &BakeInput) -> Rect {
+        match (self.region, input.period) {
+            (Some(region), _) => region,
+            (None, Some(p)) => Rect::from_corners(bevy::math::Vec2::ZERO, p),
+            (None, None) => input.lattice.bounds(),
+        }
     }
 }
 
@@ -89,7 +180,8 @@ pub(crate) fn check_region(region: Rect) -> Result<(), BakeError> {
 }
 
 impl Default for BakeSettings {
-    /// 1024×1024 pixels, plates 1 high, rim curl 0.25 over 1 lattice unit, 4×4 samples.
+    /// 1024×1024 pixels, plates 1 high, rim curl 0.25 over 1 lattice unit, 4×4 samples, at
+    /// most [`DEFAULT_MAX_COPIES`] copies of a triangle, the crate's memory limit.
     fn default() -> Self {
         Self {
             width: 1024,
@@ -99,6 +191,8 @@ impl Default for BakeSettings {
             curl: 0.25,
             curl_width: 1.0,
             supersampling: 4,
+            max_copies: DEFAULT_MAX_COPIES,
+            max_bytes: None,
         }
     }
 }

@@ -58,7 +58,18 @@ pub const NEVER: u16 = u16::MAX;
 /// `cell_count ≤ 65535`), `distance.png` (16-bit gray, distance / [`CrackMaps::max_distance`],
 /// 65535 where infinite) and, with break times, `break_time.png` (16-bit gray,
 /// round(t / `last_break_time` · 65534), 65535 where never).
+///
+/// Maps whose lengths do not fit their size ([`CrackMaps::check`]) are refused before anything
+/// is written, with a dimension-mismatch error.
 pub fn write_maps(maps: &CrackMaps, dir: &Path) -> Result<Vec<WrittenMap>, WriteError> {
+    if maps.check().is_err() {
+        return Err(WriteError {
+            path: dir.to_path_buf(),
+            source: image::ImageError::Parameter(image::error::ParameterError::from_kind(
+                image::error::ParameterErrorKind::DimensionMismatch,
+            )),
+        });
+    }
     std::fs::create_dir_all(dir).map_err(|e| WriteError {
         path: dir.to_path_buf(),
         source: image::ImageError::IoError(e),

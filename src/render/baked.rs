@@ -4,26 +4,23 @@
 //! [`BakedImages::from_maps`] turns [`CrackMaps`] into an albedo (plates and crack floor in
 //! their colours), a tangent-space normal map, a parallax depth map and the opening map of the
 //! growth material ([`CrackGrowthMaterial`](super::CrackGrowthMaterial)); [`baked_material`]
-//! puts them on a `StandardMaterial`. [`BakeWhenAsleep`] does it for a live surface: once the
-//! surface falls asleep its state is baked (with the break times [`SpringBreakTimes`] recorded)
-//! and [`BakedCrackMaps`] is inserted with the image handles.
+//! puts them on a `StandardMaterial`. [`BakeWhenAsleep`](crate::bake::BakeWhenAsleep) does it
+//! for a live surface (the bake's ECS side, in `bake::plugin`): once the surface falls asleep
+//! its state is baked on Bevy's `AsyncComputeTaskPool` (with the break times
+//! [`SpringBreakTimes`](crate::bake::SpringBreakTimes) recorded) and [`BakedCrackMaps`] is
+//! inserted with the image handles.
 //! A mesh that shows the material needs UVs over the baked region (`v` down the image) and
 //! tangents (`Mesh::with_generated_tangents`) for the normal map.
 
 use bevy::asset::{Assets, Handle, RenderAssetUsages};
 use bevy::color::{Color, ColorToComponents, ColorToPacked, LinearRgba};
-use bevy::ecs::message::MessageReader;
 use bevy::ecs::prelude::*;
 use bevy::image::Image;
-use bevy::log::warn;
 use bevy::pbr::decal::{ForwardDecalMaterial, ForwardDecalMaterialExt};
 use bevy::pbr::{ExtendedMaterial, StandardMaterial};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 
-use crate::bake::{BakeError, BakeInput, BakeSettings, BreakTimes, CrackMaps, CrackOpening, bake};
-use crate::plugin::{
-    MudSurface, Sleeping, SpringBroken, SurfaceClock, SurfacePoints, SurfaceSprings,
-};
+use crate::bake::{BakeError, CrackMaps, CrackOpening};
 
 /// Colours of a baked patch's albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,10 +65,16 @@ pub struct BakedImages {
     pub last_break: f32,
 }
 
+/// Bytes [`BakedImages::from_maps`] allocates per pixel: the albedo and normal images (4 + 4),
+/// depth and occlusion (1 + 1), the opening map and its image (8 + 8), and the distance to the
+/// plates it is computed from (its mask, scratch and output: 1 + 8 + 8 + 4).
+pub(crate) const IMAGE_BYTES_PER_PIXEL: u64 = 8 + 2 + 16 + 21;
+
 impl BakedImages {
-    /// The images of `maps`, coloured with `colours`. Fails only when the memory for the
-    /// opening map cannot be had.
+    /// The images of `maps`, coloured with `colours`. Fails when the maps' lengths do not fit
+    /// their size ([`CrackMaps::check`]) or the memory for the images cannot be had.
     pub fn from_maps(maps: &CrackMaps, colours: BakedColours) -> Result<Self, BakeError> {
+        maps.check()?;
         let size = Extent3d {
             width: maps.width,
             height: maps.height,
@@ -82,7 +85,8 @@ impl BakedImages {
             colours.plate.to_linear().to_f32_array(),
             colours.crack.to_linear().to_f32_array(),
         );
-        let mut albedo = Vec::with_capacity(maps.crack.len() * 4);
+        let pixels = maps.crack.len();
+        let mut albedo = bytes(pixels, 4, "albedo")?;
         for (&c, &p) in maps.crack.iter().zip(&maps.plate) {
             let covered = (c + p).min(1.0);
             let mix = |i: usize| {
@@ -95,27 +99,26 @@ impl BakedImages {
             let linear = LinearRgba::new(mix(0), mix(1), mix(2), covered);
             albedo.extend_from_slice(&Color::from(linear).to_srgba().to_u8_array());
         }
-        let mut normal = Vec::with_capacity(maps.normals.len() * 4);
+        let mut normal = bytes(pixels, 4, "normal image")?;
         for n in &maps.normals {
             normal.extend_from_slice(&[n[0], n[1], n[2], 255]);
         }
         let scale = maps.height_scale.max(f32::MIN_POSITIVE);
-        let depth = (maps.heights.iter())
-            .map(|&h| ((1.0 - (h / scale).clamp(0.0, 1.0)) * 255.0).round() as u8)
-            .collect();
-        let occlusion = (maps.heights.iter())
-            .map(|&h| {
-                let lit = CRACK_FLOOR_OCCLUSION
-                    + (1.0 - CRACK_FLOOR_OCCLUSION) * (h / scale).clamp(0.0, 1.0);
-                (lit * 255.0).round() as u8
-            })
-            .collect();
+        let mut depth = bytes(pixels, 1, "depth image")?;
+        depth.extend(
+            (maps.heights.iter())
+                .map(|&h| ((1.0 - (h / scale).clamp(0.0, 1.0)) * 255.0).round() as u8),
+        );
+        let mut occlusion = bytes(pixels, 1, "occlusion image")?;
+        occlusion.extend((maps.heights.iter()).map(|&h| {
+            let lit =
+                CRACK_FLOOR_OCCLUSION + (1.0 - CRACK_FLOOR_OCCLUSION) * (h / scale).clamp(0.0, 1.0);
+            (lit * 255.0).round() as u8
+        }));
         let opening = CrackOpening::from_maps(maps)?;
-        let opening_bytes = opening
-            .pixels
-            .iter()
-            .flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes()))
-            .collect();
+        let mut opening_bytes = bytes(pixels, 8, "opening image")?;
+        opening_bytes
+            .extend((opening.pixels.iter()).flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes())));
         let image =
             |data: Vec<u8>, format| Image::new(size, TextureDimension::D2, data, format, usage);
         Ok(Self {
@@ -141,8 +144,20 @@ impl BakedImages {
     }
 }
 
+/// An empty buffer with room for `pixels` texels of `per_pixel` bytes, allocated fallibly.
+fn bytes(pixels: usize, per_pixel: usize, what: &'static str) -> Result<Vec<u8>, BakeError> {
+    let n = pixels.saturating_mul(per_pixel);
+    let mut out = Vec::new();
+    out.try_reserve_exact(n)
+        .map_err(|_| BakeError::OutOfMemory {
+            what,
+            bytes: n as u64,
+        })?;
+    Ok(out)
+}
+
 /// The image handles of a bake (see [`BakedImages`]); inserted on a surface by
-/// [`BakeWhenAsleep`].
+/// [`BakeWhenAsleep`](crate::bake::BakeWhenAsleep).
 #[derive(Component, Clone, Debug)]
 pub struct BakedCrackMaps {
     /// Albedo, sRGB.
@@ -198,124 +213,10 @@ pub fn baked_decal(
     }
 }
 
-/// Bakes a surface once it falls asleep (its pattern is done) and inserts [`BakedCrackMaps`];
-/// the component is then removed. A bake that fails is logged and not retried. It brings
-/// [`SpringBreakTimes`], so the bake knows when each crack formed.
-#[derive(Component, Clone, Debug, Default)]
-#[require(SpringBreakTimes)]
-pub struct BakeWhenAsleep {
-    /// What to bake.
-    pub settings: BakeSettings,
-    /// The albedo's colours.
-    pub colours: BakedColours,
-}
-
-/// When each spring of a surface broke, in its simulated seconds (`f32::INFINITY`: not
-/// broken), recorded from [`SpringBroken`] messages in `PostUpdate`. Put it on a surface to
-/// bake with break times (for the growth material); [`BakeWhenAsleep`] brings it.
-///
-/// A message older than the latest recorded break means the surface was reset: the record
-/// starts over. It also starts over when the lattice's spring count changes.
-#[derive(Component, Clone, Debug, PartialEq)]
-pub struct SpringBreakTimes {
-    times: BreakTimes,
-    latest: f32,
-}
-
-impl Default for SpringBreakTimes {
-    fn default() -> Self {
-        Self {
-            times: BreakTimes::new(0),
-            latest: 0.0,
-        }
-    }
-}
-
-impl SpringBreakTimes {
-    /// One time per spring, in spring order (empty before the first break).
-    pub fn as_slice(&self) -> &[f32] {
-        self.times.as_slice()
-    }
-
-    /// Records that `spring` of a surface of `springs` springs broke at `time`.
-    fn record(&mut self, spring: u32, springs: usize, time: f32) {
-        if self.times.len() != springs || time < self.latest {
-            self.times = BreakTimes::new(springs);
-            self.latest = 0.0;
-        }
-        if self.times.record_spring(spring, time) {
-            self.latest = self.latest.max(time);
-        }
-    }
-
-    /// The times for a bake of `springs` springs at simulated time `now`: `None` when nothing
-    /// was recorded for this lattice; records later than `now` (from before a reset) dropped.
-    fn for_bake(&self, springs: usize, now: f32) -> Option<Vec<f32>> {
-        (self.times.len() == springs).then(|| {
-            (self.as_slice().iter())
-                .map(|&t| if t <= now { t } else { f32::INFINITY })
-                .collect()
-        })
-    }
-}
-
-/// Records [`SpringBroken`] messages into the surfaces' [`SpringBreakTimes`].
-pub(crate) fn record_break_times(
-    mut broken: MessageReader<SpringBroken>,
-    mut surfaces: Query<(&mut SpringBreakTimes, &SurfaceSprings)>,
-) {
-    for message in broken.read() {
-        if let Ok((mut times, springs)) = surfaces.get_mut(message.surface) {
-            times.record(message.spring, springs.alive.len(), message.time as f32);
-        }
-    }
-}
-
-/// What the bake of a sleeping surface reads.
-type SleepingToBake = (
-    Entity,
-    &'static BakeWhenAsleep,
-    &'static MudSurface,
-    &'static SurfacePoints,
-    &'static SurfaceSprings,
-    &'static SurfaceClock,
-    Option<&'static SpringBreakTimes>,
-);
-
-/// Bakes the sleeping surfaces that ask for it.
-pub(crate) fn bake_sleeping_surfaces(
-    mut commands: Commands,
-    surfaces: Query<SleepingToBake, With<Sleeping>>,
-    images: Option<ResMut<Assets<Image>>>,
-) {
-    // Without Bevy's image assets (no renderer) there is nowhere to put the images.
-    let Some(mut images) = images else { return };
-    for (entity, request, surface, points, springs, clock, times) in &surfaces {
-        let lattice = surface.lattice();
-        let times = times.and_then(|t| t.for_bake(springs.alive.len(), clock.time as f32));
-        let input = BakeInput {
-            lattice,
-            positions: &points.positions,
-            alive: &springs.alive,
-            break_times: times.as_deref(),
-            period: lattice.period(),
-        };
-        let result: Result<BakedImages, BakeError> = bake(&input, &request.settings)
-            .and_then(|maps: CrackMaps| BakedImages::from_maps(&maps, request.colours));
-        let mut entity = commands.entity(entity);
-        entity.remove::<BakeWhenAsleep>();
-        match result {
-            Ok(baked) => {
-                entity.insert(baked.add_to(&mut images));
-            }
-            Err(e) => warn!("bevy_mudcrack: baking a sleeping surface failed: {e}"),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bake::{BakeInput, BakeSettings, bake};
     use crate::model::Lattice;
 
     #[test]
@@ -371,67 +272,5 @@ mod tests {
             }
         }
         assert!(maps.crack.contains(&1.0));
-    }
-
-    #[test]
-    fn render_a_sleeping_surface_is_baked_once() {
-        let mut app = super::super::main_world_app();
-        let surface = MudSurface::new(
-            Lattice::grid(10, 10).build().unwrap(),
-            crate::SimParams::default(),
-        )
-        .unwrap();
-        let request = BakeWhenAsleep {
-            settings: BakeSettings::square(16),
-            ..BakeWhenAsleep::default()
-        };
-        let e = app.world_mut().spawn((surface, request)).id();
-        app.update();
-        // Two breaks, as the simulation reports them; the first is recorded once.
-        for (spring, time) in [(40, 2.5), (40, 3.0), (41, 4.0)] {
-            app.world_mut().write_message(SpringBroken {
-                surface: e,
-                spring,
-                local_position: bevy::math::Vec2::ZERO,
-                position: bevy::math::Vec3::ZERO,
-                time,
-            });
-        }
-        // Breaks after the surface's clock (from before a reset) are left out of the bake.
-        app.world_mut().get_mut::<SurfaceClock>(e).unwrap().time = 3.5;
-        app.update();
-        let times = app.world().get::<SpringBreakTimes>(e).unwrap().as_slice();
-        assert_eq!((times[40], times[41], times[0]), (2.5, 4.0, f32::INFINITY));
-        assert!(
-            app.world().get::<BakedCrackMaps>(e).is_none(),
-            "awake: not baked"
-        );
-        app.world_mut().entity_mut(e).insert(Sleeping);
-        app.update();
-        let baked = app
-            .world()
-            .get::<BakedCrackMaps>(e)
-            .expect("baked once asleep")
-            .clone();
-        assert!(app.world().get::<BakeWhenAsleep>(e).is_none());
-        let images = app.world().resource::<Assets<Image>>();
-        for handle in [&baked.albedo, &baked.normal, &baked.depth, &baked.occlusion] {
-            assert_eq!(images.get(handle).unwrap().width(), 16);
-        }
-        assert_eq!(images.get(&baked.opening).unwrap().width(), 16);
-        assert_eq!(baked.last_break, 2.5, "the break at 4.0 is after the clock");
-        let material = baked_material(&baked, 0.05);
-        assert_eq!(material.normal_map_texture, Some(baked.normal.clone()));
-        assert_eq!(material.depth_map, Some(baked.depth.clone()));
-        let decal = baked_decal(&baked, 0.5);
-        assert_eq!(decal.base.base_color_texture, Some(baked.albedo.clone()));
-        assert_eq!(decal.base.alpha_mode, bevy::material::AlphaMode::Blend);
-        assert_eq!(decal.extension.depth_fade_factor, 0.5);
-        let growth = super::super::growth_material(&baked, BakedColours::default());
-        assert_eq!(growth.base.depth_map, None, "no parallax under the growth");
-        assert_eq!(growth.extension.opening, baked.opening);
-        assert_eq!(growth.extension.end(), 2.5 * 1.25);
-        assert_eq!(growth.extension.time, growth.extension.end());
-        assert_eq!(growth.extension.progress(), 1.0);
     }
 }

@@ -44,7 +44,7 @@
 
 use std::sync::{Arc, Weak};
 
-mod baked;
+pub(crate) mod baked;
 mod bounds;
 mod draw2d;
 mod growth;
@@ -79,9 +79,11 @@ use bevy::render::{Extract, ExtractSchedule, RenderApp};
 use bevy::transform::components::Transform;
 
 pub use baked::{
-    BakeWhenAsleep, BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION,
-    SpringBreakTimes, baked_decal, baked_material,
+    BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION, baked_decal, baked_material,
 };
+// The bake's ECS side lives in `bake` (it draws nothing); its types stay here too, for games that
+// name them through `render`.
+pub use crate::bake::{BakeFailed, BakeWhenAsleep, SpringBreakTimes};
 pub use draw2d::MudDraw2d;
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 use material::MudUniform;
@@ -151,8 +153,7 @@ fn add_main_world_systems(app: &mut App) {
                     (sync_style, warn_about_non_finite_styles),
                     sync_render_layers,
                     update_bounds,
-                    baked::record_break_times,
-                    baked::bake_sleeping_surfaces,
+                    crate::bake::plugin::bake_systems(),
                 )
                     .chain()
                     .before(VisibilitySystems::CheckVisibility),
