@@ -898,3 +898,35 @@ fn a_bake_over_its_memory_limit_is_refused_by_name() {
         "{e}"
     );
 }
+
+/// Regions whose size or pixel size `f32` cannot hold are refused by name: one whose width
+/// overflows to infinity (its pixels would be infinitely wide and the distances NaN), and one
+/// so small that a pixel's width rounds to 0 (the distance transform would divide by it).
+#[test]
+fn regions_whose_pixels_f32_cannot_hold_are_refused() {
+    for period in [None, Some(Vec2::new(4.0, 4.0))] {
+        let huge = Rect::new(-3e38, -3e38, 3e38, 3e38);
+        let tiny = Rect::new(0.0, 0.0, 1e-44, 1e-44);
+        for region in [huge, tiny] {
+            let result = within(std::time::Duration::from_secs(60), move || {
+                let (squares, alive, positions) = periodic_crack();
+                let input = BakeInput {
+                    lattice: &squares.lattice,
+                    positions: &positions,
+                    alive: &alive,
+                    break_times: None,
+                    period,
+                };
+                bake(&input, &settings(64, 64, Some(region))).map(|m| m.distance)
+            });
+            match result {
+                Err(BakeError::BadRegion(r)) => assert_eq!(r, region),
+                Err(e) => panic!("{region:?}, period {period:?}: {e}"),
+                Ok(distance) => panic!(
+                    "{region:?}, period {period:?} was baked (NaN distances: {})",
+                    distance.iter().any(|d| d.is_nan())
+                ),
+            }
+        }
+    }
+}

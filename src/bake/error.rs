@@ -27,7 +27,8 @@ pub enum BakeError {
         /// The range it must be in, in words.
         allowed: &'static str,
     },
-    /// The region to bake is not finite or has no area.
+    /// The region to bake is not finite or has no area, or its size, its pixels' or its
+    /// coverage samples' size (or their inverses) is not a positive finite `f32`.
     BadRegion(Rect),
     /// The period of a tileable bake is not finite and positive on both axes.
     BadPeriod(Vec2),
@@ -115,7 +116,7 @@ impl fmt::Display for BakeError {
             } => write!(f, "{name} = {value} is invalid: it must be {allowed}"),
             Self::BadRegion(r) => write!(
                 f,
-                "bake region from {} to {} is invalid: it must be finite with a positive width and height",
+                "bake region from {} to {} is invalid: it must be finite with a positive width and height, and pixels whose size f32 can hold",
                 r.min, r.max
             ),
             Self::BadPeriod(p) => write!(

@@ -198,9 +198,8 @@ impl CrackMaps {
 pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, BakeError> {
     settings.validate()?;
     input.validate()?;
-    let region = settings.region_for(input);
-    settings::check_region(region)?;
     settings.check_against(input)?;
+    let region = settings.region_for(input);
     let lattice = input.lattice;
     let triangle_springs = lattice.triangle_springs();
     let mut intact = filled(triangle_springs.len(), false, "triangle states")?;

@@ -151,6 +151,40 @@ struct BakeJob {
 }
 
 impl BakeJob {
+    /// The job for `request` on a surface's lattice and state, with the break times recorded
+    /// up to a simulated time, after checking the settings and the memory the task will need
+    /// (nothing is allocated before).
+    fn new(
+        request: &BakeWhenAsleep,
+        lattice: &Arc<Lattice>,
+        points: &SurfacePoints,
+        springs: &SurfaceSprings,
+        times: Option<(&SpringBreakTimes, f32)>,
+    ) -> Result<Self, BakeError> {
+        let settings = &request.settings;
+        settings.validate()?;
+        let live = BakeInput {
+            lattice,
+            positions: &points.positions,
+            alive: &springs.alive,
+            break_times: None,
+            period: lattice.period(),
+        };
+        check_memory(settings, &live)?;
+        settings.check_against(&live)?;
+        Ok(Self {
+            lattice: lattice.clone(),
+            positions: copy_of(&points.positions, "positions")?,
+            alive: copy_of(&springs.alive, "alive flags")?,
+            times: match times {
+                Some((t, now)) => t.for_bake(springs.alive.len(), now)?,
+                None => None,
+            },
+            settings: settings.clone(),
+            colours: request.colours,
+        })
+    }
+
     /// Bakes and turns the maps into images (both on the task's thread).
     fn run(self) -> BakeOutput {
         let input = BakeInput {
@@ -243,30 +277,13 @@ pub(crate) fn start_bakes(
     }
     for (entity, request, surface, points, springs, clock, times, asleep) in &surfaces {
         let stamps = read_stamps(&request, &asleep, &surface, &points, &springs);
-        let job = (|| {
-            let settings = &request.settings;
-            settings.validate()?;
-            let live = BakeInput {
-                lattice: &surface.lattice,
-                positions: &points.positions,
-                alive: &springs.alive,
-                break_times: None,
-                period: surface.lattice.period(),
-            };
-            check_memory(settings, &live)?;
-            settings.check_against(&live)?;
-            Ok::<_, BakeError>(BakeJob {
-                lattice: surface.lattice.clone(),
-                positions: copy_of(&points.positions, "positions")?,
-                alive: copy_of(&springs.alive, "alive flags")?,
-                times: match times {
-                    Some(t) => t.for_bake(springs.alive.len(), clock.time as f32)?,
-                    None => None,
-                },
-                settings: settings.clone(),
-                colours: request.colours,
-            })
-        })();
+        let job = BakeJob::new(
+            &request,
+            &surface.lattice,
+            &points,
+            &springs,
+            times.map(|t| (t, clock.time as f32)),
+        );
         match job {
             Ok(job) => {
                 let pool = AsyncComputeTaskPool::get_or_init(TaskPool::default);

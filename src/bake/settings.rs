@@ -133,8 +133,9 @@ impl BakeSettings {
 
     /// Checks what depends on both the settings and `input` (after [`BakeSettings::validate`]
     /// and [`BakeInput::validate`]): the memory the bake needs against
-    /// [`BakeSettings::memory_limit`] and, for a tileable bake, the copies of a triangle the
-    /// region needs against [`BakeSettings::max_copies`]. Nothing is allocated.
+    /// [`BakeSettings::memory_limit`], the region (finite, with pixels and samples whose size
+    /// `f32` holds: [`BakeError::BadRegion`]) and, for a tileable bake, the copies of a triangle
+    /// the region needs against [`BakeSettings::max_copies`]. Nothing is allocated.
     pub fn check_against(&self, input: &BakeInput) -> Result<(), BakeError> {
         let (bytes, limit) = (self.bytes_needed(input), self.memory_limit());
         if bytes > limit {
@@ -146,8 +147,21 @@ impl BakeSettings {
                 limit,
             });
         }
+        let region = self.region_for(input);
+        check_region(region)?;
+        // The coverage samples' and the pixels' sizes, and their inverses, must be positive and
+        // finite in `f32` (a region a few ulps wide has pixels of width 0).
+        let samples = self.supersampling.max(1) as f32;
+        let pixels = bevy::math::Vec2::new(self.width as f32, self.height as f32);
+        let size = region.size();
+        for cells in [pixels, pixels * samples] {
+            let (cell, scale) = (size / cells, cells / size);
+            if !(cell.is_finite() && scale.is_finite() && cell.x > 0.0 && cell.y > 0.0) {
+                return Err(BakeError::BadRegion(region));
+            }
+        }
         if let Some(period) = input.period {
-            let copies = super::raster::copies_needed(self.region_for(input), period);
+            let copies = super::raster::copies_needed(region, period);
             if copies > self.max_copies as u64 {
                 return Err(BakeError::TooManyCopies {
                     copies,
@@ -169,10 +183,15 @@ impl BakeSettings {
     }
 }
 
-/// Refuses a region that is not finite or has no area.
-pub(crate) fn check_region(region: Rect) -> Result<(), BakeError> {
+/// Refuses a region that is not finite or has no area, or whose size overflows `f32`.
+fn check_region(region: Rect) -> Result<(), BakeError> {
     let size = region.max - region.min;
-    if region.min.is_finite() && region.max.is_finite() && size.x > 0.0 && size.y > 0.0 {
+    if region.min.is_finite()
+        && region.max.is_finite()
+        && size.is_finite()
+        && size.x > 0.0
+        && size.y > 0.0
+    {
         Ok(())
     } else {
         Err(BakeError::BadRegion(region))
