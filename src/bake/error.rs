@@ -173,17 +173,23 @@ impl fmt::Display for BakeError {
 
 impl std::error::Error for BakeError {}
 
+/// An empty buffer with room for `n` values, or [`BakeError::OutOfMemory`] naming `what`.
+pub(crate) fn with_room<T>(n: usize, what: &'static str) -> Result<Vec<T>, BakeError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| BakeError::OutOfMemory {
+        what,
+        bytes: (n as u64).saturating_mul(size_of::<T>() as u64),
+    })?;
+    Ok(v)
+}
+
 /// A buffer of `n` copies of `value`, or [`BakeError::OutOfMemory`] naming `what`.
 pub(crate) fn filled<T: Clone>(
     n: usize,
     value: T,
     what: &'static str,
 ) -> Result<Vec<T>, BakeError> {
-    let mut v = Vec::new();
-    v.try_reserve_exact(n).map_err(|_| BakeError::OutOfMemory {
-        what,
-        bytes: (n as u64).saturating_mul(size_of::<T>() as u64),
-    })?;
+    let mut v = with_room(n, what)?;
     v.resize(n, value);
     Ok(v)
 }

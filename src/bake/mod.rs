@@ -60,6 +60,8 @@ pub use settings::{BakeSettings, DEFAULT_MAX_COPIES, MAX_BAKE_SIZE};
 pub use simulate::{SimulationEnd, simulate_to_end};
 
 use error::filled;
+#[cfg(feature = "render")]
+pub(crate) use error::with_room;
 
 /// The baked maps of one surface, each `width × height` values in row-major order, row 0 at
 /// the top of the region (largest y). Lengths are in lattice units.

@@ -109,12 +109,7 @@ pub(crate) fn bake_systems() -> ScheduleConfigs<ScheduleSystem> {
 
 /// A copy of `values`, allocated fallibly.
 fn copy_of<T: Clone>(values: &[T], what: &'static str) -> Result<Vec<T>, BakeError> {
-    let mut out = Vec::new();
-    out.try_reserve_exact(values.len())
-        .map_err(|_| BakeError::OutOfMemory {
-            what,
-            bytes: (values.len() as u64).saturating_mul(size_of::<T>() as u64),
-        })?;
+    let mut out = super::with_room(values.len(), what)?;
     out.extend_from_slice(values);
     Ok(out)
 }

@@ -146,14 +146,7 @@ impl BakedImages {
 
 /// An empty buffer with room for `pixels` texels of `per_pixel` bytes, allocated fallibly.
 fn bytes(pixels: usize, per_pixel: usize, what: &'static str) -> Result<Vec<u8>, BakeError> {
-    let n = pixels.saturating_mul(per_pixel);
-    let mut out = Vec::new();
-    out.try_reserve_exact(n)
-        .map_err(|_| BakeError::OutOfMemory {
-            what,
-            bytes: n as u64,
-        })?;
-    Ok(out)
+    crate::bake::with_room(pixels.saturating_mul(per_pixel), what)
 }
 
 /// The image handles of a bake (see [`BakedImages`]); inserted on a surface by
