@@ -42,8 +42,8 @@ pub struct AosSurface {
 impl AosSurface {
     /// The same initial state as a crate `Surface` (same lattice, parameters and draws).
     pub fn from_surface(s: &Surface) -> Self {
-        let p = &s.points;
-        let sp = &s.springs;
+        let p = s.points();
+        let sp = s.springs();
         Self {
             points: (0..p.len())
                 .map(|i| Point {

@@ -45,7 +45,7 @@ fn throughput(c: &mut Criterion) {
         let mut fast = surface(n, Kernel::Fast);
         let mut fast2 = surface(n, Kernel::Fast);
         let mut fast_dedicated = surface(n, Kernel::Fast);
-        group.throughput(Throughput::Elements(plain.springs.len() as u64));
+        group.throughput(Throughput::Elements(plain.springs().len() as u64));
         let mut aos = AosSurface::from_surface(&plain);
         group.bench_function(BenchmarkId::new("aos_baseline", n), |b| {
             b.iter(|| aos.step())

@@ -177,7 +177,7 @@ fn main() -> ExitCode {
     bar.set_message("drying");
 
     let start = Instant::now();
-    let mut times = BreakTimes::new(surface.springs.len());
+    let mut times = BreakTimes::new(surface.springs().len());
     let end = simulate_to_end(&mut surface, &mut times, &sleep, cli.max_steps, |s| {
         if s.steps > bar.length().unwrap_or(0) {
             bar.set_length(s.steps + sleep.check_every);
@@ -198,9 +198,9 @@ fn main() -> ExitCode {
         "steps": surface.steps,
         "sim_time": surface.time,
         "settled": settled,
-        "springs": surface.springs.len(),
-        "broken": surface.springs.broken,
-        "kinetic_energy": surface.points.kinetic_energy(),
+        "springs": surface.springs().len(),
+        "broken": surface.springs().broken,
+        "kinetic_energy": surface.points().kinetic_energy(),
         "simulate_seconds": simulate_seconds,
     });
     if let Some(d) = surface.divergence() {

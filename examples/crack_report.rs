@@ -211,7 +211,7 @@ fn run(preset: Preset, size: usize, seed: u64, steps: u64) -> Run {
     let start = Instant::now();
     surface.run(preset.steps(steps));
     let seconds = start.elapsed().as_secs_f64();
-    let stats = CrackStats::measure(surface.lattice(), &surface.springs.alive)
+    let stats = CrackStats::measure(surface.lattice(), &surface.springs().alive)
         .expect("a grid has triangles");
     Run {
         stats,
@@ -572,7 +572,7 @@ fn cycle_run(preset: Preset, size: usize, seed: u64, steps: u64) -> [(usize, usi
         r.surface.dry();
         r.surface.run(half);
     }
-    let stats = CrackStats::measure(r.surface.lattice(), &r.surface.springs.alive)
+    let stats = CrackStats::measure(r.surface.lattice(), &r.surface.springs().alive)
         .expect("a grid has triangles");
     [first, count(&stats)]
 }

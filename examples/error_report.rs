@@ -248,8 +248,8 @@ fn strain_run(case: &Case, lattice: &Lattice) -> Vec<Vec<f32>> {
             surface.try_step().expect("no divergence");
         }
         out.push(
-            (0..surface.springs.len())
-                .map(|i| surface.springs.strain(i, &surface.points.positions))
+            (0..surface.springs().len())
+                .map(|i| surface.springs().strain(i, &surface.points().positions))
                 .collect(),
         );
     }
@@ -273,7 +273,7 @@ fn fracture_run(case: &Case, lattice: &Lattice, seed: u64) -> Fracture {
     for _ in 0..steps {
         let before = surface.steps as f64 * case.dt as f64;
         surface.try_step().expect("no divergence");
-        if first_break.is_nan() && !surface.last_breaks.is_empty() {
+        if first_break.is_nan() && !surface.last_breaks().is_empty() {
             first_break = if quasistatic {
                 surface.steps as f64 * case.dt as f64
             } else {
@@ -284,7 +284,7 @@ fn fracture_run(case: &Case, lattice: &Lattice, seed: u64) -> Fracture {
     let wall = start.elapsed().as_secs_f64();
     Fracture {
         first_break,
-        broken_fraction: surface.springs.broken as f64 / surface.springs.len() as f64,
+        broken_fraction: surface.springs().broken as f64 / surface.springs().len() as f64,
         fragments: fragments(&surface) as f64,
         wall_per_sim: wall / HORIZON,
     }
@@ -292,7 +292,7 @@ fn fracture_run(case: &Case, lattice: &Lattice, seed: u64) -> Fracture {
 
 /// Connected groups of at least three points joined by live springs.
 fn fragments(surface: &Surface) -> usize {
-    let n = surface.points.len();
+    let n = surface.points().len();
     let mut parent: Vec<usize> = (0..n).collect();
     fn find(p: &mut [usize], mut i: usize) -> usize {
         while p[i] != i {
@@ -301,9 +301,9 @@ fn fragments(surface: &Surface) -> usize {
         }
         i
     }
-    for i in 0..surface.springs.len() {
-        if surface.springs.alive[i] {
-            let [a, b] = surface.springs.ends[i];
+    for i in 0..surface.springs().len() {
+        if surface.springs().alive[i] {
+            let [a, b] = surface.springs().ends[i];
             let (ra, rb) = (find(&mut parent, a as usize), find(&mut parent, b as usize));
             parent[ra.max(rb)] = ra.min(rb);
         }

@@ -289,9 +289,9 @@ fn a_simulated_pattern_gives_finite_consistent_numbers() {
         .unwrap();
     let mut surface = Surface::new(lattice.clone(), common::quick(Kernel::Plain)).unwrap();
     surface.run(400);
-    assert!(surface.springs.broken > 0);
-    let stats = CrackStats::measure(&lattice, &surface.springs.alive).unwrap();
-    let again = CrackStats::measure(&lattice, &surface.springs.alive).unwrap();
+    assert!(surface.springs().broken > 0);
+    let stats = CrackStats::measure(&lattice, &surface.springs().alive).unwrap();
+    let again = CrackStats::measure(&lattice, &surface.springs().alive).unwrap();
     assert_eq!(stats, again);
     assert!(stats.crack_area > 0.0 && stats.crack_area_fraction < 1.0);
     let sum: f64 = stats.cell_areas.iter().map(|&a| a as f64).sum::<f64>()
@@ -328,7 +328,7 @@ fn a_simulated_pattern_gives_finite_consistent_numbers() {
     }
     println!(
         "40×40 quick, 400 steps: {} broken springs, {} cells, {} rim cells, {} junctions, t_share {:?}, speck_share {:?}",
-        surface.springs.broken,
+        surface.springs().broken,
         stats.cells,
         stats.rim_cells,
         stats.junctions.len(),

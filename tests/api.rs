@@ -129,12 +129,24 @@ fn every_game_facing_type_is_registered() {
 #[derive(Resource, Default)]
 struct Observed(Vec<u32>, usize);
 
-/// And as the `SpringBroken` messages told them.
+/// And as the `SpringBroken` messages told them, with their surface.
 #[derive(Resource, Default)]
-struct Messaged(Vec<u32>);
+struct Messaged(Vec<(Entity, u32)>);
+
+impl Messaged {
+    /// The springs the messages gave for `surface`, sorted.
+    fn of(&self, surface: Entity) -> Vec<u32> {
+        let mut springs: Vec<u32> = (self.0.iter())
+            .filter(|(e, _)| *e == surface)
+            .map(|&(_, s)| s)
+            .collect();
+        springs.sort_unstable();
+        springs
+    }
+}
 
 fn read_broken(mut reader: MessageReader<SpringBroken>, mut seen: ResMut<Messaged>) {
-    seen.0.extend(reader.read().map(|m| m.spring));
+    seen.0.extend(reader.read().map(|m| (m.surface, m.spring)));
 }
 
 #[test]
@@ -171,13 +183,14 @@ fn cracks_formed_reaches_observers_on_the_surface_once_per_cracking_step() {
         "every break of this surface, none of the other"
     );
     assert!(observed.1 >= 1 && observed.1 <= 80);
-    let mut by_message = app.world().resource::<Messaged>().0.clone();
-    assert_eq!(by_message.len(), broken + other_broken);
+    let messaged = app.world().resource::<Messaged>();
+    assert_eq!(messaged.0.len(), broken + other_broken);
+    assert_eq!(messaged.of(other).len(), other_broken);
+    // The observer saw this surface's breaks, each once, as its messages gave them.
     let mut by_event = observed.0.clone();
     by_event.sort_unstable();
-    by_message.sort_unstable();
-    by_message.dedup();
-    assert!(by_event.iter().all(|s| by_message.binary_search(s).is_ok()));
+    assert_eq!(by_event, messaged.of(e));
+    assert_ne!(by_event, messaged.of(other));
 }
 
 #[derive(Resource, Default)]

@@ -607,21 +607,21 @@ fn bad_settings_and_inputs_are_refused_by_name() {
 fn break_times_record_each_spring_once_at_the_clock_of_its_step() {
     let lattice = Lattice::grid(20, 20).build().unwrap();
     let mut surface = Surface::new(lattice, common::quick(Kernel::Fast)).unwrap();
-    let mut times = BreakTimes::new(surface.springs.len());
+    let mut times = BreakTimes::new(surface.springs().len());
     assert_eq!(times.last(), None);
     let mut first_break = None;
     for _ in 0..400 {
         surface.step();
         times.record(&surface);
-        if first_break.is_none() && !surface.last_breaks.is_empty() {
-            first_break = Some((surface.time as f32, surface.last_breaks.clone()));
+        if first_break.is_none() && !surface.last_breaks().is_empty() {
+            first_break = Some((surface.time as f32, surface.last_breaks().clone()));
         }
     }
     let (t0, springs) = first_break.expect("the quick parameters crack a 20×20 patch");
     for s in springs {
         assert_eq!(times.as_slice()[s as usize], t0);
     }
-    for (t, &alive) in times.as_slice().iter().zip(&surface.springs.alive) {
+    for (t, &alive) in times.as_slice().iter().zip(&surface.springs().alive) {
         assert_eq!(t.is_finite(), !alive);
         if t.is_finite() {
             assert!(*t >= t0 && *t <= surface.time as f32);
@@ -634,12 +634,12 @@ fn break_times_record_each_spring_once_at_the_clock_of_its_step() {
 fn the_mask_covers_the_broken_triangles_of_a_simulated_surface() {
     let lattice = Lattice::grid(40, 40).build().unwrap();
     let mut surface = Surface::new(lattice, common::quick(Kernel::Fast)).unwrap();
-    let mut times = BreakTimes::new(surface.springs.len());
+    let mut times = BreakTimes::new(surface.springs().len());
     for _ in 0..600 {
         surface.step();
         times.record(&surface);
     }
-    assert!(surface.springs.broken > 0);
+    assert!(surface.springs().broken > 0);
     let input = BakeInput::from_surface(&surface).with_break_times(times.as_slice());
     let maps = bake(&input, &BakeSettings::square(512)).unwrap();
     let (mask, triangles) = (maps.crack_area(), maps.broken_area);

@@ -25,9 +25,9 @@ fn baseline_matches_the_crate_bit_for_bit() {
         surface.step();
         baseline.step();
     }
-    assert!(surface.springs.broken > 100);
-    assert_eq!(baseline.broken(), surface.springs.broken);
-    for (p, q) in baseline.points.iter().zip(&surface.points.positions) {
+    assert!(surface.springs().broken > 100);
+    assert_eq!(baseline.broken(), surface.springs().broken);
+    for (p, q) in baseline.points.iter().zip(&surface.points().positions) {
         assert_eq!(
             p.position.to_array().map(f32::to_bits),
             q.to_array().map(f32::to_bits)

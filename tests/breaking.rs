@@ -18,7 +18,7 @@ fn pair(free_at: Vec2) -> Surface {
         ..SimParams::default()
     };
     let mut surface = Surface::new(lattice, params).unwrap();
-    surface.points.positions[1] = free_at;
+    surface.positions_mut()[1] = free_at;
     surface
 }
 
@@ -27,51 +27,51 @@ fn spring_past_its_limit_dies_in_that_step_and_never_pulls() {
     let at = Vec2::new(1.25, 0.0);
     let mut surface = pair(at);
     surface.step();
-    assert!(!surface.springs.alive[0]);
-    assert_eq!(surface.springs.broken, 1);
-    assert_eq!(surface.last_breaks, vec![0]);
+    assert!(!surface.springs().alive[0]);
+    assert_eq!(surface.springs().broken, 1);
+    assert_eq!(surface.last_breaks(), vec![0]);
     // No force in the step it broke: the free point did not move or gain speed.
-    assert_eq!(surface.points.positions[1], at);
-    assert_eq!(surface.points.velocities[1], Vec2::ZERO);
+    assert_eq!(surface.points().positions[1], at);
+    assert_eq!(surface.points().velocities[1], Vec2::ZERO);
     // Nor later, even when it comes back within the limit.
-    surface.points.positions[1] = Vec2::new(1.05, 0.0);
+    surface.positions_mut()[1] = Vec2::new(1.05, 0.0);
     surface.run(50);
-    assert_eq!(surface.points.positions[1], Vec2::new(1.05, 0.0));
-    assert_eq!(surface.points.velocities[1], Vec2::ZERO);
+    assert_eq!(surface.points().positions[1], Vec2::new(1.05, 0.0));
+    assert_eq!(surface.points().velocities[1], Vec2::ZERO);
     assert!(
-        surface.last_breaks.is_empty(),
+        surface.last_breaks().is_empty(),
         "a dead spring breaks only once"
     );
-    assert_eq!(surface.springs.broken, 1);
+    assert_eq!(surface.springs().broken, 1);
 }
 
 #[test]
 fn strain_exactly_at_the_limit_breaks() {
     // ε = (1.5 − 1)/1 = 0.5 ≥ ε_T = 0.5: exact in binary floating point.
     let mut surface = pair(Vec2::new(1.5, 0.0));
-    surface.springs.breaking_strain[0] = 0.5;
+    surface.breaking_strain_mut()[0] = 0.5;
     surface.step();
-    assert!(!surface.springs.alive[0]);
+    assert!(!surface.springs().alive[0]);
 }
 
 #[test]
 fn strain_below_the_limit_pulls_back() {
     let mut surface = pair(Vec2::new(1.05, 0.0));
     surface.step();
-    assert!(surface.springs.alive[0]);
+    assert!(surface.springs().alive[0]);
     // F = −k(ℓ − L) = −0.05 on the free point: v = μ·Δt·F/m, x += Δt·v.
-    let v = surface.points.velocities[1];
+    let v = surface.points().velocities[1];
     assert!((v.x - (-0.005)).abs() < 1e-7 && v.y == 0.0, "{v}");
-    assert!((surface.points.positions[1].x - (1.05 - 0.0005)).abs() < 1e-6);
+    assert!((surface.points().positions[1].x - (1.05 - 0.0005)).abs() < 1e-6);
 }
 
 #[test]
 fn compressed_springs_push_and_never_break() {
     let mut surface = pair(Vec2::new(0.5, 0.0));
     surface.run(3);
-    assert!(surface.springs.alive[0]);
+    assert!(surface.springs().alive[0]);
     assert!(
-        surface.points.velocities[1].x > 0.0,
+        surface.points().velocities[1].x > 0.0,
         "a compressed spring pushes out"
     );
 }
@@ -80,6 +80,6 @@ fn compressed_springs_push_and_never_break() {
 fn points_that_meet_give_no_nan() {
     let mut surface = pair(Vec2::ZERO);
     surface.run(10);
-    assert!(surface.points.positions[1].is_finite());
-    assert!(surface.points.velocities[1].is_finite());
+    assert!(surface.points().positions[1].is_finite());
+    assert!(surface.points().velocities[1].is_finite());
 }

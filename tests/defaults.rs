@@ -6,7 +6,7 @@ use bevy_mudcrack::{Lattice, SimParams, Surface};
 /// joined through shared springs. This is what a picture of the surface shows as mud.
 fn cell_sizes(surface: &Surface) -> Vec<usize> {
     let lattice = surface.lattice();
-    let alive = &surface.springs.alive;
+    let alive = &surface.springs().alive;
     let intact: Vec<bool> = lattice
         .triangle_springs()
         .iter()
@@ -22,7 +22,7 @@ fn cell_sizes(surface: &Surface) -> Vec<usize> {
         i
     }
     // The intact triangle last seen on each spring.
-    let mut owner = vec![usize::MAX; surface.springs.len()];
+    let mut owner = vec![usize::MAX; surface.springs().len()];
     for (t, springs) in lattice.triangle_springs().iter().enumerate() {
         if !intact[t] {
             continue;
@@ -52,7 +52,7 @@ fn defaults_crack_a_patch_into_cells() {
     let mut first_break = None;
     for step in 1..=1500u32 {
         surface.step();
-        if first_break.is_none() && surface.springs.broken > 0 {
+        if first_break.is_none() && surface.springs().broken > 0 {
             first_break = Some(step);
         }
     }
@@ -64,7 +64,7 @@ fn defaults_crack_a_patch_into_cells() {
         "first break at step {first_break}"
     );
 
-    let broken = surface.springs.broken as f64 / surface.springs.len() as f64;
+    let broken = surface.springs().broken as f64 / surface.springs().len() as f64;
     assert!((0.05..0.35).contains(&broken), "broken fraction {broken}");
     // Cells: several large groups of intact triangles, none holding most of the mud.
     let sizes = cell_sizes(&surface);
@@ -83,5 +83,5 @@ fn defaults_crack_a_patch_into_cells() {
         "one cell holds {} of {intact} triangles",
         sizes[0]
     );
-    assert!(surface.points.positions.iter().all(|p| p.is_finite()));
+    assert!(surface.points().positions.iter().all(|p| p.is_finite()));
 }

@@ -70,10 +70,10 @@ fn n_updates_run_exactly_n_steps_of_the_model() {
     // The same 113 steps outside Bevy give bit-identical state: the plugin runs the model.
     let mut model = Surface::new(lattice(24, 20), quick(5)).unwrap();
     model.run(113);
-    assert_eq!(bits(&positions(&app, e)), bits(&model.points.positions));
-    assert_eq!(alive(&app, e), model.springs.alive);
+    assert_eq!(bits(&positions(&app, e)), bits(&model.points().positions));
+    assert_eq!(alive(&app, e), model.springs().alive);
     assert!(
-        model.springs.broken > 0,
+        model.springs().broken > 0,
         "the run is long enough to break springs"
     );
 }

@@ -34,13 +34,13 @@ fn single_spring_settles_at_its_rest_length() {
         },
     )
     .unwrap();
-    surface.points.positions[1] = Vec2::new(1.2, 0.9);
+    surface.positions_mut()[1] = Vec2::new(1.2, 0.9);
     surface.run(4000);
-    let p = surface.points.positions[1];
+    let p = surface.points().positions[1];
     assert!((p.length() - 1.0).abs() < 1e-5, "settled at {p}");
-    assert!(surface.points.velocities[1].length() < 1e-5);
+    assert!(surface.points().velocities[1].length() < 1e-5);
     assert_eq!(
-        surface.points.positions[0],
+        surface.points().positions[0],
         Vec2::ZERO,
         "the fixed end never moves"
     );
@@ -48,9 +48,9 @@ fn single_spring_settles_at_its_rest_length() {
     // With shrinking, it settles at the final rest length αL0.
     let mut surface = Surface::new(lattice, calm(ValueRange::constant(2.0))).unwrap();
     surface.run(4000);
-    let l = surface.points.positions[1].length();
+    let l = surface.points().positions[1].length();
     assert!((l - 0.7).abs() < 1e-5, "settled at {l}");
-    assert!((surface.springs.rest_lengths[0] - 0.7).abs() < 1e-6);
+    assert!((surface.springs().rest_lengths[0] - 0.7).abs() < 1e-6);
 }
 
 #[test]
@@ -75,14 +75,14 @@ fn series_chain_carries_the_exact_tension() {
     let mut surface = Surface::new(lattice, calm(ValueRange::new(1.0, 10.0))).unwrap();
     surface.run(20_000);
 
-    let springs = &surface.springs;
+    let springs = surface.springs();
     let rest_sum: f64 = springs.rest_lengths.iter().map(|&l| l as f64).sum();
     let compliance: f64 = springs.stiffness.iter().map(|&k| 1.0 / k as f64).sum();
     let tension = (d as f64 - rest_sum) / compliance;
     assert!((rest_sum - 0.7 * d as f64).abs() < 1e-5, "ΣL = {rest_sum}");
     for i in 0..n {
         let expected = tension / (springs.stiffness[i] as f64 * springs.rest_lengths[i] as f64);
-        let strain = springs.strain(i, &surface.points.positions) as f64;
+        let strain = springs.strain(i, &surface.points().positions) as f64;
         assert!(
             (strain - expected).abs() < 1e-4 * expected,
             "spring {i}: strain {strain}, expected {expected}"
@@ -112,11 +112,11 @@ fn uniform_patch(kernel: Kernel) {
     let mut surface = Surface::new(lattice, params).unwrap();
     for _ in 0..20 {
         surface.run(100);
-        for (p, q) in surface.points.positions.iter().zip(&start) {
+        for (p, q) in surface.points().positions.iter().zip(&start) {
             assert!(p.distance(*q) < 1e-4, "a point moved from {q} to {p}");
         }
-        let strains: Vec<f32> = (0..surface.springs.len())
-            .map(|i| surface.springs.strain(i, &surface.points.positions))
+        let strains: Vec<f32> = (0..surface.springs().len())
+            .map(|i| surface.springs().strain(i, &surface.points().positions))
             .collect();
         let (lo, hi) = strains
             .iter()
@@ -128,12 +128,12 @@ fn uniform_patch(kernel: Kernel) {
     }
     // The common strain is the one of a fully shrunk spring held at its initial length.
     let expected = (1.0 - 0.7) / 0.7;
-    let s = surface.springs.strain(0, &surface.points.positions);
+    let s = surface.springs().strain(0, &surface.points().positions);
     assert!(
         (s - expected).abs() < 1e-4,
         "strain {s}, expected {expected}"
     );
-    assert_eq!(surface.springs.broken, 0);
+    assert_eq!(surface.springs().broken, 0);
 }
 
 #[test]
@@ -167,37 +167,37 @@ fn free_mesh(kernel: Kernel) {
         surface.run(200);
         peak_strain = peak_strain.max(
             surface
-                .springs
-                .max_strain(&surface.points.positions)
+                .springs()
+                .max_strain(&surface.points().positions)
                 .unwrap(),
         );
         let speed_sum: f64 = surface
-            .points
+            .points()
             .velocities
             .iter()
             .map(|v| v.length() as f64)
             .sum();
         peak_speed_sum = peak_speed_sum.max(speed_sum);
-        let momentum = surface.points.momentum().length();
+        let momentum = surface.points().momentum().length();
         assert!(
             momentum <= 1e-5 * peak_speed_sum.max(1e-3),
             "momentum {momentum} with speeds summing to {speed_sum}"
         );
     }
-    assert_eq!(surface.springs.broken, 0, "no spring may break");
+    assert_eq!(surface.springs().broken, 0, "no spring may break");
     assert!(peak_strain < 0.05, "peak strain {peak_strain}");
     assert!(peak_speed_sum > 1e-3, "the mesh did move");
     // The centre stays put (to f32 rounding of the force sums, 1e-5 of the mesh size over 6000
     // steps) and the mesh shrinks to α of its size.
     let centre =
         |p: &[Vec2]| p.iter().map(|v| v.as_dvec2()).sum::<bevy::math::DVec2>() / p.len() as f64;
-    let (c0, c1) = (centre(&start), centre(&surface.points.positions));
+    let (c0, c1) = (centre(&start), centre(&surface.points().positions));
     assert!(
         c0.distance(c1) < 1e-4 * 12.0,
         "centre moved from {c0} to {c1}"
     );
     let n = start.len() - 1;
-    let ratio = surface.points.positions[0].distance(surface.points.positions[n])
+    let ratio = surface.points().positions[0].distance(surface.points().positions[n])
         / start[0].distance(start[n]);
     assert!((ratio - 0.7).abs() < 0.01, "diagonal shrank by {ratio}");
 }

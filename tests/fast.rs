@@ -10,8 +10,8 @@ mod common;
 
 use common::{ScopedThreads, position_bits};
 
-use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::fast::{BandExecutor, BandJob, BandPool, FastGrid};
+use bevy_mudcrack::model::{Kernel, PointArrays, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface};
 
 fn params(kernel: Kernel, seed: u64) -> SimParams {
@@ -40,13 +40,13 @@ fn fast_and_plain_agree_before_anything_breaks() {
             plain.step();
             fast.step();
         }
-        assert_eq!(plain.springs.broken, 0, "still before the first break");
+        assert_eq!(plain.springs().broken, 0, "still before the first break");
         let mut moved = 0.0f32;
         for ((p, q), p0) in plain
-            .points
+            .points()
             .positions
             .iter()
-            .zip(&fast.points.positions)
+            .zip(&fast.points().positions)
             .zip(plain.lattice().positions())
         {
             assert!(p.distance(*q) < 1e-5, "{p} vs {q}");
@@ -54,14 +54,14 @@ fn fast_and_plain_agree_before_anything_breaks() {
         }
         assert!(moved > 1e-3, "the points did move ({moved})");
         for (a, b) in plain
-            .springs
+            .springs()
             .rest_lengths
             .iter()
-            .zip(&fast.springs.rest_lengths)
+            .zip(&fast.springs().rest_lengths)
         {
             assert_eq!(a, b, "the fused shrink is the same update");
         }
-        for (a, b) in plain.points.velocities.iter().zip(&fast.points.velocities) {
+        for (a, b) in plain.points().velocities.iter().zip(&fast.points().velocities) {
             assert!(a.distance(*b) < 1e-5, "velocity {a} vs {b}");
         }
     }
@@ -93,28 +93,30 @@ fn bands_and_threads_do_not_change_a_bit() {
 
 fn bands_do_not_change_a_bit(w: usize, h: usize) {
     let (lattice, p, reference) = cracked_reference(w, h);
-    assert!(reference.springs.broken > 3 * w, "{w}×{h} cracked");
+    assert!(reference.springs().broken > 3 * w, "{w}×{h} cracked");
     for bands in [2usize, 3, 7, 37, 100] {
-        let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
+        // The state of a new surface, stepped by a workspace of its own.
+        let mut points = PointArrays::from_lattice(&lattice, p.mass);
+        let mut springs = SpringArrays::from_lattice(&lattice, &p);
         let mut fast = FastGrid::new(lattice.grid_layout().unwrap(), bands);
         let threads = ScopedThreads(AtomicUsize::new(0));
         let mut breaks = Vec::new();
         let mut all_breaks = Vec::new();
         for _ in 0..300 {
             breaks.clear();
-            fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &threads);
+            fast.step(&mut points, &mut springs, &p, &mut breaks, &threads);
             all_breaks.extend_from_slice(&breaks);
         }
         assert!(threads.0.load(Ordering::Relaxed) >= 300 * bands.min(37));
         assert_eq!(
-            position_bits(&s),
-            position_bits(&reference),
+            position_bits(&points),
+            position_bits(reference.points()),
             "{w}×{h}, {bands} bands"
         );
-        assert_eq!(s.springs.alive, reference.springs.alive);
-        assert_eq!(s.springs.broken, reference.springs.broken);
-        assert_eq!(all_breaks.len(), s.springs.broken);
-        assert!(all_breaks.iter().all(|&i| !s.springs.alive[i as usize]));
+        assert_eq!(springs.alive, reference.springs().alive);
+        assert_eq!(springs.broken, reference.springs().broken);
+        assert_eq!(all_breaks.len(), springs.broken);
+        assert!(all_breaks.iter().all(|&i| !springs.alive[i as usize]));
     }
 }
 
@@ -126,7 +128,7 @@ fn crack_statistics_match_the_plain_kernel() {
             .map(|seed| {
                 let mut s = surface(80, 80, FixedPoints::Rim, params(kernel, seed));
                 s.run(1200);
-                s.springs.broken as f64 / s.springs.len() as f64
+                s.springs().broken as f64 / s.springs().len() as f64
             })
             .sum::<f64>()
             / 8.0
@@ -158,25 +160,25 @@ fn tiny_grids_step_and_agree_with_the_plain_kernel() {
             let mut fast = surface(w, h, fixed.clone(), params(Kernel::Fast, 1));
             // Disturb the points so there are forces.
             for s in [&mut plain, &mut fast] {
-                for (i, p) in s.points.positions.iter_mut().enumerate() {
+                for (i, p) in s.positions_mut().iter_mut().enumerate() {
                     p.x += 0.01 * (i % 3) as f32;
                 }
             }
-            let start = plain.points.positions.clone();
+            let start = plain.points().positions.clone();
             let mut moved = 0.0f32;
             for _ in 0..50 {
                 plain.step();
                 fast.step();
-                for (p, q) in plain.points.positions.iter().zip(&start) {
+                for (p, q) in plain.points().positions.iter().zip(&start) {
                     moved = moved.max(p.distance(*q));
                 }
             }
-            for (p, q) in plain.points.positions.iter().zip(&fast.points.positions) {
+            for (p, q) in plain.points().positions.iter().zip(&fast.points().positions) {
                 assert!(p.distance(*q) < 1e-4, "{w}×{h} {fixed:?}: {p} vs {q}");
             }
             let lattice = plain.lattice().clone();
             for s in [&plain, &fast] {
-                for (i, p) in s.points.positions.iter().enumerate() {
+                for (i, p) in s.points().positions.iter().enumerate() {
                     if lattice.fixed()[i] {
                         assert_eq!(*p, start[i], "{w}×{h} {fixed:?}: fixed point {i} moved");
                     }
@@ -217,11 +219,11 @@ fn dedicated_threads_do_not_change_a_bit() {
             s
         });
         assert_eq!(
-            position_bits(&s),
-            position_bits(&reference),
+            position_bits(s.points()),
+            position_bits(reference.points()),
             "{threads} dedicated threads"
         );
-        assert_eq!(s.springs.alive, reference.springs.alive);
+        assert_eq!(s.springs().alive, reference.springs().alive);
     }
 }
 
@@ -270,20 +272,21 @@ fn the_measured_kinetic_energy_is_the_points_own_on_every_measuring_step() {
     let mut grids: Vec<_> = [1usize, 4]
         .iter()
         .map(|&bands| {
-            let s = Surface::new(lattice.clone(), p.clone()).unwrap();
-            (s, FastGrid::new(lattice.grid_layout().unwrap(), bands))
+            let points = PointArrays::from_lattice(&lattice, p.mass);
+            let springs = SpringArrays::from_lattice(&lattice, &p);
+            (points, springs, FastGrid::new(lattice.grid_layout().unwrap(), bands))
         })
         .collect();
     let mut breaks = Vec::new();
     let mut measured = 0;
     for step in 0..200u64 {
         let mut energies = Vec::new();
-        for (s, fast) in &mut grids {
-            fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &Sequential);
+        for (points, springs, fast) in &mut grids {
+            fast.step(points, springs, &p, &mut breaks, &Sequential);
             let energy = fast.kinetic_energy();
             assert_eq!(energy.is_some(), step % ENERGY_EVERY == 0, "step {step}");
             if let Some(energy) = energy {
-                let exact = s.points.kinetic_energy();
+                let exact = points.kinetic_energy();
                 assert!(
                     (energy - exact).abs() <= 1e-5 * exact.max(1e-30),
                     "step {step}: measured {energy}, points hold {exact}"

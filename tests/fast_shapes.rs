@@ -9,7 +9,7 @@ mod common;
 
 use bevy::math::Vec2;
 use bevy_mudcrack::model::fast::FastGrid;
-use bevy_mudcrack::model::{Kernel, Polygon};
+use bevy_mudcrack::model::{Kernel, PointArrays, Polygon, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeBuilder, SimParams, Surface};
 use common::{ScopedThreads, position_bits, quick};
 
@@ -103,29 +103,29 @@ fn the_fast_kernel_agrees_with_the_plain_one_on_shapes_before_anything_breaks() 
             fast.step();
         }
         assert_eq!(
-            plain.springs.broken, 0,
+            plain.springs().broken, 0,
             "{name}: still before the first break"
         );
-        assert_eq!(fast.springs.broken, 0, "{name}");
+        assert_eq!(fast.springs().broken, 0, "{name}");
         let mut moved = 0.0f32;
-        let pairs = plain.points.positions.iter().zip(&fast.points.positions);
+        let pairs = plain.points().positions.iter().zip(&fast.points().positions);
         for ((p, q), p0) in pairs.zip(lattice.positions()) {
             assert!(p.distance(*q) < 1e-5, "{name}: {p} vs {q}");
             moved = moved.max(p.distance(*p0));
         }
         assert!(moved > 1e-3, "{name}: the points did move ({moved})");
         assert_eq!(
-            plain.springs.rest_lengths, fast.springs.rest_lengths,
+            plain.springs().rest_lengths, fast.springs().rest_lengths,
             "{name}: the fused shrink is the same update"
         );
         // Near rest a velocity is the small sum of nearly balanced forces, so the rounding of
         // positions some 15 spacings from the origin (an ulp is about 1e-6) shows in it at
         // about 1e-5.
-        let velocities = plain.points.velocities.iter().zip(&fast.points.velocities);
+        let velocities = plain.points().velocities.iter().zip(&fast.points().velocities);
         for (a, b) in velocities {
             assert!(a.distance(*b) < 3e-5, "{name}: velocity {a} vs {b}");
         }
-        let points = fast.points.positions.iter().zip(lattice.positions());
+        let points = fast.points().positions.iter().zip(lattice.positions());
         let mut held = lattice.fixed().iter().zip(points).filter(|(f, _)| **f);
         assert!(
             held.all(|(_, (p, p0))| p == p0),
@@ -144,29 +144,30 @@ fn bands_and_threads_do_not_change_a_bit_on_shapes() {
         // The surface steps its shape with the fast kernel on one band...
         let mut reference = Surface::new(lattice.clone(), p.clone()).unwrap();
         reference.run(300);
-        assert!(reference.springs.broken > 20, "{name} cracked");
+        assert!(reference.springs().broken > 20, "{name} cracked");
         let height = lattice.grid_rows().unwrap().layout().height;
         for bands in [2usize, 3, 7, height] {
             // ...and the same workspace on several bands, each on its own thread, gives the
             // same bits.
-            let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
+            let mut points = PointArrays::from_lattice(&lattice, p.mass);
+            let mut springs = SpringArrays::from_lattice(&lattice, &p);
             let mut fast = FastGrid::for_rows(lattice.grid_rows().unwrap().clone(), bands);
             let threads = ScopedThreads(AtomicUsize::new(0));
             let (mut breaks, mut all_breaks) = (Vec::new(), Vec::new());
             for _ in 0..300 {
                 breaks.clear();
-                fast.step(&mut s.points, &mut s.springs, &p, &mut breaks, &threads);
+                fast.step(&mut points, &mut springs, &p, &mut breaks, &threads);
                 all_breaks.extend_from_slice(&breaks);
             }
             assert!(fast.bands() > 1 && threads.0.load(Ordering::Relaxed) == 300 * fast.bands());
             assert_eq!(
-                position_bits(&s),
-                position_bits(&reference),
+                position_bits(&points),
+                position_bits(reference.points()),
                 "{name}, {bands} bands"
             );
-            assert_eq!(s.springs.alive, reference.springs.alive, "{name}");
-            assert_eq!(all_breaks.len(), s.springs.broken, "{name}");
-            assert!(all_breaks.iter().all(|&i| !s.springs.alive[i as usize]));
+            assert_eq!(springs.alive, reference.springs().alive, "{name}");
+            assert_eq!(all_breaks.len(), springs.broken, "{name}");
+            assert!(all_breaks.iter().all(|&i| !springs.alive[i as usize]));
         }
     }
 }
@@ -185,7 +186,7 @@ fn a_cracked_shape_breaks_about_as_much_on_either_kernel() {
                 };
                 let mut s = Surface::new(lattice.clone(), p).unwrap();
                 s.run(400);
-                s.springs.broken as f64 / s.springs.len() as f64
+                s.springs().broken as f64 / s.springs().len() as f64
             })
             .sum::<f64>()
             / 6.0
@@ -216,28 +217,39 @@ fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
             .collect();
         let mut shape = Surface::new(lattice.clone(), p.clone()).unwrap();
         let mut grid = Surface::new(full.clone(), p.clone()).unwrap();
-        grid.points.fixed.fill(true);
+        grid.fixed_mut().fill(true);
         for (i, &g) in grid_points.iter().enumerate() {
-            grid.points.fixed[g as usize] = lattice.fixed()[i];
+            grid.fixed_mut()[g as usize] = lattice.fixed()[i];
         }
-        grid.springs.alive.fill(false);
         let kept: Vec<usize> = (lattice.springs().iter())
             .map(|&[a, b]| spring_of[&[grid_points[a as usize], grid_points[b as usize]]])
             .collect();
+        // The springs outside the shape are dead from the start.
+        let mut inside = vec![false; full.spring_count()];
+        for &f in &kept {
+            inside[f] = true;
+        }
+        for f in (0..full.spring_count()).filter(|&f| !inside[f]) {
+            grid.kill(f).unwrap();
+        }
+        let outside = full.spring_count() - kept.len();
         for (s, &f) in kept.iter().enumerate() {
-            grid.springs.alive[f] = true;
-            grid.springs.stiffness[f] = shape.springs.stiffness[s];
-            grid.springs.breaking_strain[f] = shape.springs.breaking_strain[s];
-            assert_eq!(grid.springs.rest_lengths[f], shape.springs.rest_lengths[s]);
+            grid.stiffness_mut()[f] = shape.springs().stiffness[s];
+            grid.breaking_strain_mut()[f] = shape.springs().breaking_strain[s];
+            assert_eq!(grid.springs().rest_lengths[f], shape.springs().rest_lengths[s]);
         }
         for _ in 0..300 {
             shape.step();
             grid.step();
         }
-        assert!(shape.springs.broken > 20, "{name} cracked");
-        assert_eq!(shape.springs.broken, grid.springs.broken, "{name}");
+        assert!(shape.springs().broken > 20, "{name} cracked");
+        assert_eq!(
+            shape.springs().broken,
+            grid.springs().broken - outside,
+            "{name}"
+        );
         for (i, &g) in grid_points.iter().enumerate() {
-            let (a, b) = (shape.points.positions[i], grid.points.positions[g as usize]);
+            let (a, b) = (shape.points().positions[i], grid.points().positions[g as usize]);
             assert_eq!(
                 a.to_array().map(f32::to_bits),
                 b.to_array().map(f32::to_bits),
@@ -246,7 +258,7 @@ fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
         }
         for (s, &f) in kept.iter().enumerate() {
             assert_eq!(
-                shape.springs.alive[s], grid.springs.alive[f],
+                shape.springs().alive[s], grid.springs().alive[f],
                 "{name}: spring {s}"
             );
         }

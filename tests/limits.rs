@@ -1,10 +1,14 @@
 //! The memory limit on a lattice's simulation state and the fallible allocation of that state.
 
 use bevy::math::Vec2;
+use bevy_mudcrack::model::fast::Sequential;
 use bevy_mudcrack::model::{
-    PointArrays, SpringArrays, Surface, SurfaceError, default_max_lattice_bytes, state_bytes,
+    Kernel, PointArrays, Scheme, SpringArrays, Substeps, Surface, SurfaceError,
+    default_max_lattice_bytes, state_bytes,
 };
-use bevy_mudcrack::{Lattice, LatticeError, SimParams};
+use bevy_mudcrack::{Lattice, LatticeError, SimParams, ValueRange};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
 
 /// The error of a lattice over its limit, with the bytes it needs and the limit.
 fn over_limit(err: &LatticeError) -> (u64, u64) {
@@ -100,59 +104,195 @@ fn from_parts_applies_the_limit_too() {
     assert_eq!(Lattice::from_parts(p, f, s, t).unwrap().state_bytes(), need);
 }
 
-#[test]
-fn the_estimate_covers_what_a_surface_allocates() {
-    let lattice = Lattice::grid(30, 20).build().unwrap();
-    let surface = Surface::new(lattice.clone(), SimParams::default()).unwrap();
+/// Bytes `v` allocated (its capacity, not its length).
+fn heap<T>(v: &Vec<T>) -> u64 {
+    (v.capacity() * std::mem::size_of::<T>()) as u64
+}
+
+/// Bytes of the lattice's arrays.
+fn lattice_bytes(lattice: &Lattice) -> u64 {
     fn bytes<T>(v: &[T]) -> u64 {
         std::mem::size_of_val(v) as u64
     }
-    let (p, s) = (&surface.points, &surface.springs);
-    let lattice_arrays = bytes(lattice.positions())
+    bytes(lattice.positions())
         + bytes(lattice.fixed())
         + bytes(lattice.springs())
         + bytes(lattice.initial_lengths())
         + bytes(lattice.triangles())
-        + bytes(lattice.triangle_springs());
-    let point_arrays = bytes(&p.positions)
-        + bytes(&p.velocities)
-        + bytes(&p.forces)
-        + bytes(&p.masses)
-        + bytes(&p.fixed);
-    let spring_arrays = bytes(&s.ends)
-        + bytes(&s.rest_lengths)
-        + bytes(&s.initial_lengths)
-        + bytes(&s.target_lengths)
-        + bytes(&s.stiffness)
-        + bytes(&s.breaking_strain)
-        + bytes(&s.alive);
-    // The step's second position buffer (the fast kernel's next positions).
-    let workspace = 8 * lattice.point_count() as u64;
-    let counted = lattice_arrays + point_arrays + spring_arrays + workspace;
-    let estimate = lattice.state_bytes();
-    assert!(estimate >= counted, "{estimate} < {counted}");
-    // The rest is the fast kernel's per-row and per-column scratch.
-    assert!(
-        estimate - counted <= 512 * 30 + 8 * 20,
-        "{estimate} vs {counted}"
-    );
+        + bytes(lattice.triangle_springs())
+}
+
+/// Bytes the surface's point and spring arrays allocated.
+fn state_arrays_bytes(surface: &Surface) -> u64 {
+    let (p, s) = (surface.points(), surface.springs());
+    heap(&p.positions)
+        + heap(&p.velocities)
+        + heap(&p.forces)
+        + heap(&p.masses)
+        + heap(&p.fixed)
+        + heap(&p.anchors)
+        + heap(&p.tethered)
+        + heap(&s.ends)
+        + heap(&s.rest_lengths)
+        + heap(&s.initial_lengths)
+        + heap(&s.target_lengths)
+        + heap(&s.stiffness)
+        + heap(&s.breaking_strain)
+        + heap(&s.alive)
+}
+
+/// Fast drying: the first springs break within a few hundred steps.
+fn cracking(kernel: Kernel, scheme: Scheme) -> SimParams {
+    SimParams {
+        dt: 0.05,
+        alpha: 0.7,
+        damping: 0.99,
+        shrink_rate: 0.1,
+        kernel,
+        scheme,
+        ..SimParams::default()
+    }
 }
 
 #[test]
-fn the_fallible_constructors_give_the_same_state_bit_for_bit() {
+fn the_estimate_covers_what_a_surface_allocates() {
+    // Tall enough that what grows with the springs outweighs what the estimate rounds up per
+    // column.
+    let (w, h) = (30, 120);
+    let disc = {
+        let builder = Lattice::grid(w, h);
+        let centre = builder.grid_rect().center();
+        builder.build_masked(|p| p.distance(centre) <= 14.0).unwrap()
+    };
+    let cases = [
+        ("grid", Lattice::grid(w, h).build().unwrap(), 1),
+        ("grid on 8 bands", Lattice::grid(w, h).build().unwrap(), 8),
+        // Rest lengths spring by spring: the fast kernel keeps a copy of them to undo a step.
+        (
+            "jittered grid",
+            Lattice::grid(w, h).jitter(0.2, 3).build().unwrap(),
+            1,
+        ),
+        ("disc", disc, 2),
+    ];
+    for (name, lattice, bands) in cases {
+        let params = cracking(Kernel::Fast, Scheme::Original);
+        let mut surface = Surface::new(lattice.clone(), params).unwrap();
+        // Past the first breaks, so the lists of broken springs have grown too.
+        for _ in 0..400 {
+            surface.step_with_bands(&Sequential, bands);
+        }
+        assert!(surface.springs().broken > 0, "{name}: springs broke");
+        let fast = surface.fast_workspace().expect("the fast kernel ran");
+        assert_eq!(fast.bands(), bands, "{name}");
+        let allocated = lattice_bytes(&lattice) + state_arrays_bytes(&surface) + fast.heap_bytes();
+        let estimate = lattice.state_bytes();
+        assert!(estimate >= allocated, "{name}: {estimate} < {allocated}");
+        // The estimate rounds the fast kernel's scratch up per column and row, no more.
+        assert!(
+            estimate - allocated <= 512 * w as u64 + 8 * h as u64,
+            "{name}: {estimate} vs {allocated}"
+        );
+    }
+}
+
+#[test]
+fn the_other_schemes_workspace_stays_within_the_bytes_per_point_documented() {
+    // `state_bytes` leaves the other schemes' workspace out and gives its size per point.
+    const DOCUMENTED_BYTES_PER_POINT: u64 = 200;
+    let lattice = Lattice::grid(30, 20).build().unwrap();
+    for (scheme, substeps) in [
+        (Scheme::Original, Substeps::Auto),
+        (
+            Scheme::Exact {
+                damping_per_second: 2.0,
+            },
+            Substeps::Fixed(1),
+        ),
+        (Scheme::Quasistatic { tolerance: 1e-4 }, Substeps::Fixed(1)),
+    ] {
+        let params = SimParams {
+            substeps,
+            ..cracking(Kernel::Plain, scheme)
+        };
+        let mut surface = Surface::new(lattice.clone(), params).unwrap();
+        surface.run(400);
+        assert!(surface.springs().broken > 0, "{scheme:?}: springs broke");
+        let bytes = surface.scheme_workspace().heap_bytes();
+        let per_point = DOCUMENTED_BYTES_PER_POINT * lattice.point_count() as u64;
+        assert!(bytes > 0, "{scheme:?} allocated its workspace");
+        assert!(bytes <= per_point, "{scheme:?}: {bytes} > {per_point}");
+    }
+}
+
+#[test]
+fn the_fallible_constructors_build_the_documented_state_bit_for_bit() {
     let lattice = Lattice::grid(17, 9).spacing(0.3).build().unwrap();
     let params = SimParams {
         seed: 1234,
         ..Default::default()
     };
-    let points = PointArrays::try_from_lattice(&lattice, 0.7).unwrap();
-    assert_eq!(points, PointArrays::from_lattice(&lattice, 0.7));
-    let springs = SpringArrays::try_from_lattice(&lattice, &params).unwrap();
-    let plain = SpringArrays::from_lattice(&lattice, &params);
+    // The state as the docs describe it, made here without the crate's constructors: the
+    // lattice's points at rest, and per spring k then ε_T drawn from a `Pcg64Mcg` seeded with
+    // the seed, each `min + (max − min)·u`.
+    let n = lattice.point_count();
+    let expected_points = PointArrays {
+        positions: lattice.positions().to_vec(),
+        velocities: vec![Vec2::ZERO; n],
+        forces: vec![Vec2::ZERO; n],
+        masses: vec![0.7; n],
+        fixed: lattice.fixed().to_vec(),
+        anchors: Vec::new(),
+        tethered: Vec::new(),
+    };
+    let mut rng = Pcg64Mcg::seed_from_u64(1234);
+    let mut draw = |r: ValueRange| r.min + (r.max - r.min) * rng.random::<f32>();
+    let (mut stiffness, mut breaking_strain) = (Vec::new(), Vec::new());
+    for _ in 0..lattice.spring_count() {
+        stiffness.push(draw(params.stiffness));
+        breaking_strain.push(draw(params.breaking_strain));
+    }
+    let l0 = lattice.initial_lengths();
+    let expected_springs = SpringArrays {
+        ends: lattice.springs().to_vec(),
+        rest_lengths: l0.to_vec(),
+        initial_lengths: l0.to_vec(),
+        target_lengths: l0.iter().map(|l| params.alpha * l).collect(),
+        stiffness,
+        breaking_strain,
+        alive: vec![true; lattice.spring_count()],
+        broken: 0,
+        period: None,
+    };
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(&springs.stiffness), bits(&plain.stiffness));
-    assert_eq!(bits(&springs.breaking_strain), bits(&plain.breaking_strain));
-    assert_eq!(springs, plain);
+    let same_springs = |s: &SpringArrays, how: &str| {
+        assert_eq!(s, &expected_springs, "{how}");
+        for (a, b) in [
+            (&s.stiffness, &expected_springs.stiffness),
+            (&s.breaking_strain, &expected_springs.breaking_strain),
+            (&s.target_lengths, &expected_springs.target_lengths),
+        ] {
+            assert_eq!(bits(a), bits(b), "{how}");
+        }
+    };
+    let points = PointArrays::try_from_lattice(&lattice, 0.7).unwrap();
+    assert_eq!(points, expected_points);
+    assert_eq!(PointArrays::from_lattice(&lattice, 0.7), expected_points);
+    same_springs(
+        &SpringArrays::try_from_lattice(&lattice, &params).unwrap(),
+        "try_from_lattice",
+    );
+    same_springs(&SpringArrays::from_lattice(&lattice, &params), "from_lattice");
+    let surface = Surface::new(
+        lattice.clone(),
+        SimParams {
+            mass: 0.7,
+            ..params.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(surface.points(), &expected_points);
+    same_springs(surface.springs(), "Surface::new");
     // The draws are those of the seed: another seed gives other springs.
     let other = SpringArrays::try_from_lattice(
         &lattice,
@@ -162,7 +302,7 @@ fn the_fallible_constructors_give_the_same_state_bit_for_bit() {
         },
     )
     .unwrap();
-    assert_ne!(bits(&other.stiffness), bits(&plain.stiffness));
+    assert_ne!(bits(&other.stiffness), bits(&expected_springs.stiffness));
 }
 
 #[test]
@@ -176,8 +316,8 @@ fn a_reset_in_place_gives_the_state_of_a_new_surface() {
     surface.run(50);
     surface.try_reset(Some(10)).unwrap();
     let fresh = Surface::new(lattice, SimParams { seed: 10, ..params }).unwrap();
-    assert_eq!(surface.points, fresh.points);
-    assert_eq!(surface.springs, fresh.springs);
+    assert_eq!(surface.points(), fresh.points());
+    assert_eq!(surface.springs(), fresh.springs());
     assert_eq!(surface.steps, 0);
 }
 

@@ -139,14 +139,14 @@ fn a_uniform_torus_holds_its_period_in_uniform_tension() {
     for _ in 0..steps {
         surface.step();
     }
-    assert_eq!(surface.springs.broken, 0);
-    for (now, start) in surface.points.positions.iter().zip(lattice.positions()) {
+    assert_eq!(surface.springs().broken, 0);
+    for (now, start) in surface.points().positions.iter().zip(lattice.positions()) {
         assert!(now.distance(*start) < 1e-4, "{start} moved to {now}");
     }
     let rest = shrunk_rest_length(&params, steps);
     let expected = (1.0 - rest) / rest;
-    for i in 0..surface.springs.len() {
-        let strain = surface.springs.strain(i, &surface.points.positions) as f64;
+    for i in 0..surface.springs().len() {
+        let strain = surface.springs().strain(i, &surface.points().positions) as f64;
         assert!(
             (strain - expected).abs() < 1e-4,
             "spring {i}: {strain} against {expected}"
@@ -168,7 +168,7 @@ fn moving_the_pattern_across_the_wrap_changes_nothing() {
     let shift = period * Vec2::new(0.37, 0.61);
     let mut plain = Surface::new(lattice.clone(), params.clone()).unwrap();
     let mut moved = Surface::new(lattice, params).unwrap();
-    for p in &mut moved.points.positions {
+    for p in moved.positions_mut() {
         *p = (*p + shift).rem_euclid(period);
     }
     for _ in 0..300 {
@@ -176,10 +176,10 @@ fn moving_the_pattern_across_the_wrap_changes_nothing() {
         moved.step();
     }
     assert!(
-        plain.points.kinetic_energy() > 0.0,
+        plain.points().kinetic_energy() > 0.0,
         "the jittered torus moves"
     );
-    for (a, b) in plain.points.positions.iter().zip(&moved.points.positions) {
+    for (a, b) in plain.points().positions.iter().zip(&moved.points().positions) {
         let off = min_image(*b - *a - shift, period);
         assert!(off.length() < 1e-3, "{a} and {b}: {off}");
     }
@@ -210,10 +210,10 @@ fn every_scheme_dries_a_torus_without_a_rim() {
             surface.divergence()
         );
         // Held only by its period, the layer still cracks; it does not drift as a whole.
-        assert!(surface.springs.broken > 0, "{scheme:?} broke nothing");
-        let momentum = surface.points.momentum().length();
+        assert!(surface.springs().broken > 0, "{scheme:?} broke nothing");
+        let momentum = surface.points().momentum().length();
         assert!(momentum < 1e-3, "{scheme:?}: momentum {momentum}");
-        for (now, start) in surface.points.positions.iter().zip(lattice.positions()) {
+        for (now, start) in surface.points().positions.iter().zip(lattice.positions()) {
             let d = min_image(*now - *start, period);
             // Cells shrink by 1 − α towards their own middles; none gets near half a period.
             let bound = 0.5 * period.min_element();
@@ -342,7 +342,7 @@ fn a_dried_torus_bakes_to_maps_without_a_seam() {
     let lattice = jittered_torus(32, 36, 0.2, 3);
     let mut surface = Surface::new(lattice, quick(Kernel::Plain)).unwrap();
     surface.run(600);
-    assert!(surface.springs.broken > 0);
+    assert!(surface.springs().broken > 0);
     let input = BakeInput::from_surface(&surface);
     assert_eq!(input.period, surface.lattice().period());
     let maps = bake(&input, &BakeSettings::square(128)).unwrap();
@@ -393,6 +393,6 @@ fn snapshots_keep_the_period() {
         let mut restored = Surface::from_snapshot(loaded).unwrap();
         surface.run(50);
         restored.run(50);
-        assert_eq!(restored.points.positions, surface.points.positions);
+        assert_eq!(restored.points().positions, surface.points().positions);
     }
 }

@@ -105,6 +105,7 @@ fn auto_substeps_run_the_stiff_surface_stably() {
 
 #[test]
 fn the_plugin_runs_each_scheme_as_the_model_does() {
+    const STEPS: u64 = 250;
     for params in [
         SimParams {
             scheme: Scheme::Exact {
@@ -137,23 +138,26 @@ fn the_plugin_runs_each_scheme_as_the_model_does() {
     ] {
         let mut app = app();
         let e = spawn(&mut app, 16, params.clone());
-        run_fixed_steps(&mut app, 40);
         let mut model =
             Surface::new(Lattice::grid(16, 16).build().unwrap(), params.clone()).unwrap();
-        for _ in 0..40 {
+        // Past the first breaks (near step 160 with the default parameters), so the alive
+        // flags compared are not all `true`.
+        run_fixed_steps(&mut app, STEPS);
+        for _ in 0..STEPS {
             model.try_step().unwrap();
         }
+        assert!(model.springs().broken > 0, "{params:?}: springs broke");
         let points = app.world().get::<SurfacePoints>(e).unwrap();
         assert_eq!(
-            points.positions, model.points.positions,
+            points.positions,
+            model.points().positions,
             "{:?}",
             params.scheme
         );
-        assert_eq!(
-            app.world().get::<SurfaceSprings>(e).unwrap().alive,
-            model.springs.alive
-        );
-        assert_eq!(steps(&app, e), 40);
+        let springs = app.world().get::<SurfaceSprings>(e).unwrap();
+        assert_eq!(springs.alive, model.springs().alive, "{:?}", params.scheme);
+        assert_eq!(springs.broken, model.springs().broken);
+        assert_eq!(steps(&app, e), STEPS);
     }
 }
 

@@ -216,7 +216,7 @@ proptest! {
                 prop_assert_eq!(Some(got), mask_len);
                 prop_assert_eq!(expected, w * h);
             }
-            Err(other) => prop_assert!(!other.to_string().is_empty()),
+            Err(other) => prop_assert!(false, "unexpected {other:?}"),
         }
     }
 
@@ -232,7 +232,7 @@ proptest! {
         let positions: Vec<Vec2> = points.iter().map(|&(x, y)| Vec2::new(x, y)).collect();
         let springs: Vec<[u32; 2]> = springs.iter().map(|&(a, b)| [a, b]).collect();
         let triangles: Vec<[u32; 3]> = triangles.iter().map(|&(a, b, c)| [a, b, c]).collect();
-        match Lattice::from_parts(positions.clone(), flags.clone(), springs.clone(), triangles) {
+        match Lattice::from_parts(positions.clone(), flags.clone(), springs.clone(), triangles.clone()) {
             Ok(lattice) => {
                 prop_assert_eq!(flags.len(), positions.len());
                 prop_assert!(positions.iter().all(|p| p.is_finite()));
@@ -243,13 +243,83 @@ proptest! {
                 for _ in 0..5 {
                     let _ = surface.try_step();
                 }
-                let state_ok = surface.points.positions.iter().all(|p| p.is_finite())
+                let state_ok = surface.points().positions.iter().all(|p| p.is_finite())
                     || surface.divergence().is_some();
                 prop_assert!(state_ok);
             }
-            Err(e) => prop_assert!(!e.to_string().is_empty()),
+            Err(e) => check_mesh_error(&e, &positions, &flags, &springs, &triangles)?,
         }
     }
+}
+
+/// `e` is one of the errors [`Lattice::from_parts`] gives for a custom mesh, and what it names
+/// is wrong with the input: the checks come in the order the docs give (one flag per point,
+/// finite and distinct points, then spring by spring, then the triangles), so each error
+/// also finds the earlier checks passed.
+fn check_mesh_error(
+    e: &LatticeError,
+    positions: &[Vec2],
+    flags: &[bool],
+    springs: &[[u32; 2]],
+    triangles: &[[u32; 3]],
+) -> Result<(), TestCaseError> {
+    let n = positions.len();
+    let flags_fine = flags.len() == n;
+    let points_fine = flags_fine && positions.iter().all(|p| p.is_finite());
+    let in_range = |&[a, b]: &[u32; 2]| (a as usize) < n && (b as usize) < n;
+    let same_pair = |s: [u32; 2], t: [u32; 2]| s == t || s == [t[1], t[0]];
+    // Springs before `spring` passed their checks.
+    let springs_fine_before = |spring: usize| {
+        springs[..spring].iter().enumerate().all(|(i, s)| {
+            in_range(s) && s[0] != s[1] && !springs[..i].iter().any(|&t| same_pair(*s, t))
+        })
+    };
+    match *e {
+        LatticeError::MaskLength { got, expected } => {
+            prop_assert_eq!((got, expected), (flags.len(), n));
+            prop_assert_ne!(got, expected);
+        }
+        LatticeError::NonFinitePoint { point } => {
+            prop_assert!(flags_fine);
+            prop_assert!(!positions[point].is_finite());
+            prop_assert!(positions[..point].iter().all(|p| p.is_finite()));
+        }
+        LatticeError::CoincidentPoints { a, b } => {
+            prop_assert!(points_fine && a < b && b < n);
+            prop_assert_eq!(positions[a], positions[b]);
+        }
+        LatticeError::IndexOutOfRange {
+            spring,
+            point,
+            points,
+        } => {
+            prop_assert!(points_fine && springs_fine_before(spring));
+            prop_assert_eq!(points, n);
+            prop_assert!(springs[spring].contains(&point) && point as usize >= n);
+        }
+        LatticeError::SelfSpring { spring, point } => {
+            prop_assert!(points_fine && springs_fine_before(spring));
+            prop_assert_eq!(springs[spring], [point, point]);
+        }
+        LatticeError::DuplicateSpring { first, second } => {
+            prop_assert!(points_fine && springs_fine_before(second) && first < second);
+            prop_assert!(in_range(&springs[second]));
+            prop_assert!(same_pair(springs[first], springs[second]));
+        }
+        LatticeError::BadTriangle { triangle } => {
+            prop_assert!(points_fine && springs_fine_before(springs.len()));
+            let t = triangles[triangle];
+            let has_spring = |a: u32, b: u32| springs.iter().any(|&s| same_pair(s, [a, b]));
+            prop_assert!(
+                !(has_spring(t[0], t[1]) && has_spring(t[1], t[2]) && has_spring(t[2], t[0])),
+                "triangle {triangle} {t:?} has its three springs"
+            );
+        }
+        // Distinct finite points give every spring a length; the memory limit and 32-bit
+        // indices are far off for a dozen points.
+        ref other => prop_assert!(false, "unexpected {other:?}"),
+    }
+    Ok(())
 }
 
 /// One thing a game does in a frame.

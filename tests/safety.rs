@@ -466,34 +466,34 @@ fn budget_does_not_change_the_result(substrate: Substrate) {
         (surface, calls, most)
     };
     let (whole, whole_calls, most) = run(10_000);
-    assert!(whole.springs.broken > 0, "the test must break springs");
+    assert!(whole.springs().broken > 0, "the test must break springs");
     assert!(most > 2, "an avalanche of several relaxations happened");
     assert_eq!(whole_calls, 12);
     for budget in [1, 2, 3] {
         let (split, calls, _) = run(budget);
         assert!(calls > whole_calls, "budget {budget}: the step was split");
-        assert_eq!(split.springs.alive, whole.springs.alive, "budget {budget}");
+        assert_eq!(split.springs().alive, whole.springs().alive, "budget {budget}");
         assert_eq!(
-            split.points.positions, whole.points.positions,
+            split.points().positions, whole.points().positions,
             "budget {budget}"
         );
         assert_eq!(
-            split.points.anchors, whole.points.anchors,
+            split.points().anchors, whole.points().anchors,
             "budget {budget}"
         );
         assert_eq!(
-            split.points.tethered, whole.points.tethered,
+            split.points().tethered, whole.points().tethered,
             "budget {budget}"
         );
         assert_eq!(split.time, whole.time);
     }
     if substrate.is_active() {
-        let held = whole.points.tethered.iter().filter(|&&t| t).count();
-        let free = whole.points.fixed.iter().filter(|&&f| !f).count();
+        let held = whole.points().tethered.iter().filter(|&&t| t).count();
+        let free = whole.points().fixed.iter().filter(|&&f| !f).count();
         assert!(held < free, "some tethers detached");
-        let slid = (0..whole.points.len())
-            .filter(|&i| whole.points.tethered[i])
-            .any(|i| whole.points.anchors[i] != whole.lattice().positions()[i]);
+        let slid = (0..whole.points().len())
+            .filter(|&i| whole.points().tethered[i])
+            .any(|i| whole.points().anchors[i] != whole.lattice().positions()[i]);
         assert!(slid, "some anchors slid");
     }
 }

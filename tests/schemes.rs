@@ -174,7 +174,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
         assert_eq!(info.substeps, 1);
         seed_step_checked(&mut p2, &mut s2, &params, &mut ws2, &mut b2).unwrap();
         surface.step();
-        b3.extend_from_slice(&surface.last_breaks);
+        b3.extend_from_slice(&surface.last_breaks());
         let expected = spec.bits();
         assert!(
             state_bits(&p1, &s1) == expected,
@@ -185,7 +185,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
             "seed_step_checked differs from the spec's step at step {n}"
         );
         assert!(
-            state_bits(&surface.points, &surface.springs) == expected,
+            state_bits(surface.points(), surface.springs()) == expected,
             "Surface::step (plain kernel) differs from the spec's step at step {n}"
         );
         assert!(p1.forces.iter().all(|f| *f == Vec2::ZERO));
@@ -198,7 +198,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
     for (name, broken, count) in [
         ("advance", &b1, s1.broken),
         ("seed_step_checked", &b2, s2.broken),
-        ("Surface::step", &b3, surface.springs.broken),
+        ("Surface::step", &b3, surface.springs().broken),
     ] {
         assert_eq!(broken, &spec.broken, "{name}: springs broken, in order");
         assert_eq!(count, spec.broken.len(), "{name}: count of broken springs");
@@ -217,26 +217,25 @@ fn seed_substeps_keep_the_damping_per_step() {
     };
     for n in [1, 2, 7] {
         let mut surface = Surface::new(lattice.clone(), params_n(n)).unwrap();
-        surface.points.positions[1] = Vec2::new(1.3, 0.2);
+        surface.positions_mut()[1] = Vec2::new(1.3, 0.2);
         for _ in 0..3000 {
             let info = surface.try_step().unwrap();
             assert_eq!(info.substeps, n);
         }
-        let l = surface.points.positions[1].length();
+        let l = surface.points().positions[1].length();
         assert!(
-            (l - surface.springs.rest_lengths[0]).abs() < 1e-4,
+            (l - surface.springs().rest_lengths[0]).abs() < 1e-4,
             "n = {n}: {l}"
         );
 
         // The damping over one full step is μ, whatever n: a moving point with no live spring
         // (so no force) keeps μ of its speed after one step.
         let mut coasting = Surface::new(lattice.clone(), params_n(n)).unwrap();
-        coasting.springs.alive[0] = false;
-        coasting.springs.broken = 1;
+        coasting.kill(0).unwrap();
         let v0 = Vec2::new(0.1, -0.05);
-        coasting.points.velocities[1] = v0;
+        coasting.velocities_mut()[1] = v0;
         coasting.try_step().unwrap();
-        let v = coasting.points.velocities[1];
+        let v = coasting.points().velocities[1];
         let expected = calm().damping * v0;
         assert!(
             v.distance(expected) <= 1e-6 * v0.length(),
@@ -262,13 +261,13 @@ fn exact_shrink_follows_the_closed_form_at_any_step() {
             surface.try_step().unwrap();
         }
         let t = dt as f64 * steps as f64;
-        for i in 0..surface.springs.len() {
+        for i in 0..surface.springs().len() {
             let (l0, target) = (
-                surface.springs.initial_lengths[i] as f64,
-                surface.springs.target_lengths[i] as f64,
+                surface.springs().initial_lengths[i] as f64,
+                surface.springs().target_lengths[i] as f64,
             );
             let expected = target + (l0 - target) * (-0.5 * t).exp();
-            let l = surface.springs.rest_lengths[i] as f64;
+            let l = surface.springs().rest_lengths[i] as f64;
             assert!((l - expected).abs() < 1e-5, "Δt {dt}: {l} vs {expected}");
         }
     }
@@ -292,7 +291,7 @@ fn exact_scheme_converges_as_dt_shrinks() {
         for _ in 0..steps {
             surface.try_step().unwrap();
         }
-        strains(&surface.points, &surface.springs)
+        strains(surface.points(), surface.springs())
     };
     let reference = run(0.4 / 64.0);
     let error = |dt| {
@@ -333,19 +332,19 @@ fn quasistatic_chain_carries_the_exact_tension() {
     let mut surface = Surface::new(lattice, params).unwrap();
     let info = surface.try_step().unwrap();
     assert!(info.converged && info.residual.unwrap() <= 1e-8, "{info:?}");
-    let s = &surface.springs;
+    let s = surface.springs();
     let rest: f64 = s.rest_lengths.iter().map(|&l| l as f64).sum();
     let compliance: f64 = s.stiffness.iter().map(|&k| 1.0 / k as f64).sum();
     let tension = (x as f64 - rest) / compliance;
     for i in 0..n {
         let expected = tension / (s.stiffness[i] as f64 * s.rest_lengths[i] as f64);
-        let strain = s.strain(i, &surface.points.positions) as f64;
+        let strain = s.strain(i, &surface.points().positions) as f64;
         assert!(
             (strain - expected).abs() < 1e-5 * expected.max(1e-2),
             "spring {i}: {strain} vs {expected}"
         );
     }
-    assert!(surface.points.velocities.iter().all(|v| *v == Vec2::ZERO));
+    assert!(surface.points().velocities.iter().all(|v| *v == Vec2::ZERO));
 }
 
 #[test]
@@ -370,12 +369,12 @@ fn quasistatic_breaks_the_most_overstrained_spring_and_relaxes_the_rest() {
         ..calm()
     };
     let mut surface = Surface::new(lattice, params).unwrap();
-    surface.springs.breaking_strain = vec![0.3, 0.2, 0.25];
+    surface.springs().breaking_strain = vec![0.3, 0.2, 0.25];
     surface.try_step().unwrap();
-    assert_eq!(surface.last_breaks, vec![1]);
-    assert_eq!(surface.springs.alive, vec![true, false, true]);
+    assert_eq!(surface.last_breaks(), vec![1]);
+    assert_eq!(surface.springs().alive, vec![true, false, true]);
     for i in [0, 2] {
-        let e = surface.springs.strain(i, &surface.points.positions);
+        let e = surface.springs().strain(i, &surface.points().positions);
         assert!(e.abs() < 1e-5, "spring {i} relaxed to strain {e}");
     }
 }
@@ -397,9 +396,9 @@ fn quasistatic_is_deterministic_and_cracks_a_patch() {
         for _ in 0..30 {
             let info = s.try_step().unwrap();
             assert!(info.converged, "{info:?}");
-            breaks.extend_from_slice(&s.last_breaks);
+            breaks.extend_from_slice(&s.last_breaks());
         }
-        (s.points, s.springs, breaks)
+        (s.points(), s.springs(), breaks)
     };
     let (a, b) = (run(), run());
     assert!(

@@ -68,15 +68,15 @@ fn only_the_shapes_points_are_stepped() {
         .build_masked(|p| p.distance(centre) <= 9.0)
         .unwrap();
     let mut surface = Surface::new(disc.clone(), quick(Kernel::Fast)).unwrap();
-    assert_eq!(surface.points.positions.len(), disc.point_count());
-    assert_eq!(surface.springs.len(), disc.spring_count());
+    assert_eq!(surface.points().positions.len(), disc.point_count());
+    assert_eq!(surface.springs().len(), disc.spring_count());
     surface.run(400);
-    assert!(surface.springs.broken > 0, "the disc cracks");
-    assert!(surface.points.positions.iter().all(|p| p.is_finite()));
+    assert!(surface.springs().broken > 0, "the disc cracks");
+    assert!(surface.points().positions.iter().all(|p| p.is_finite()));
     // The fixed rim stayed where it was.
     for (i, &fixed) in disc.fixed().iter().enumerate() {
         if fixed {
-            assert_eq!(surface.points.positions[i], disc.positions()[i]);
+            assert_eq!(surface.points().positions[i], disc.positions()[i]);
         }
     }
 }
@@ -187,19 +187,19 @@ fn a_jittered_grid_runs_the_fast_kernel_as_the_plain_one_does_before_the_first_b
     for _ in 0..400 {
         fast.step();
         plain.step();
-        if fast.springs.broken > 0 || plain.springs.broken > 0 {
+        if fast.springs().broken > 0 || plain.springs().broken > 0 {
             break;
         }
         compared += 1;
-        for (f, p) in fast.points.positions.iter().zip(&plain.points.positions) {
+        for (f, p) in fast.points().positions.iter().zip(&plain.points().positions) {
             assert!(f.distance(*p) < 1e-4, "{f} against {p}");
         }
     }
     assert!(compared > 10, "{compared} steps before the first break");
     // It keeps going without NaN after the breaks.
     fast.run(200);
-    assert!(fast.springs.broken > 0);
-    assert!(fast.points.positions.iter().all(|p| p.is_finite()));
+    assert!(fast.springs().broken > 0);
+    assert!(fast.points().positions.iter().all(|p| p.is_finite()));
 }
 
 #[cfg(feature = "serialize")]
@@ -214,7 +214,7 @@ fn a_jittered_grid_survives_a_snapshot() {
     assert_eq!(**loaded.lattice(), lattice);
     surface.run(50);
     loaded.run(50);
-    assert_eq!(surface.points.positions, loaded.points.positions);
+    assert_eq!(surface.points().positions, loaded.points().positions);
 }
 
 #[cfg(feature = "image")]

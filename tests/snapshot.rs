@@ -64,7 +64,7 @@ fn assert_same_state(a: (&PointArrays, &SpringArrays), b: (&PointArrays, &Spring
 }
 
 fn assert_same_surface(a: &Surface, b: &Surface) {
-    assert_same_state((&a.points, &a.springs), (&b.points, &b.springs));
+    assert_same_state((a.points(), a.springs()), (b.points(), b.springs()));
     assert_eq!(a.steps, b.steps, "steps");
     assert_eq!(a.time.to_bits(), b.time.to_bits(), "time");
 }
@@ -94,30 +94,29 @@ fn continues_bit_for_bit(
     }
     assert_same_surface(&surface, &loaded);
     assert_eq!(surface.lattice(), loaded.lattice());
-    surface.springs.broken
+    surface.springs().broken
 }
 
 #[test]
 fn every_array_survives_the_byte_format_bit_for_bit() {
     let mut surface = Surface::new(grid(24, 20), quick(Kernel::Plain)).unwrap();
     surface.run(250);
-    assert!(surface.springs.broken > 0, "the test wants broken springs");
+    assert!(surface.springs().broken > 0, "the test wants broken springs");
     // Values a game can set, so that no array is the one the lattice or the seed gives.
-    surface.springs.stiffness[3] = 7.0;
-    surface.springs.rest_lengths[5] = 0.5;
-    surface.springs.initial_lengths[6] = 1.25;
-    surface.springs.target_lengths[7] = -0.0;
-    surface.points.masses[8] = 2.0;
-    surface.points.fixed[30] = true;
-    surface.points.forces[9] = Vec2::new(0.25, f32::MIN_POSITIVE);
-    surface.points.velocities[10] = Vec2::new(-0.0, 3.0);
+    surface.stiffness_mut()[3] = 7.0;
+    surface.rest_lengths_mut()[5] = 0.5;
+    // Targets L0 instead of α·L0 (the initial lengths and forces cannot be set).
+    surface.rewet(0.0);
+    surface.masses_mut()[8] = 2.0;
+    surface.fixed_mut()[30] = true;
+    surface.velocities_mut()[10] = Vec2::new(-0.0, 3.0);
     let snapshot = surface.snapshot();
     let bytes = snapshot.to_bytes();
     let read = SurfaceSnapshot::from_bytes(&bytes).unwrap();
     assert_eq!(read, snapshot);
     assert_same_state(
         (read.points(), read.springs()),
-        (&surface.points, &surface.springs),
+        (surface.points(), surface.springs()),
     );
     assert_eq!(read.params(), surface.params());
     assert_eq!(**read.lattice(), **surface.lattice());
@@ -196,7 +195,7 @@ fn a_quasistatic_avalanche_under_way_goes_on_after_loading() {
         calls += 1;
         assert!(calls < 2000, "no avalanche");
     }
-    assert!(surface.springs.broken > 0);
+    assert!(surface.springs().broken > 0);
     let steps = surface.steps;
     let mut loaded = reload(&surface);
     assert_same_surface(&surface, &loaded);
@@ -229,7 +228,7 @@ fn custom_meshes_and_masked_grids_round_trip_and_continue() {
     params.stiffness = ValueRange::new(0.5, 3.0);
     let mut surface = Surface::new(mesh.clone(), params).unwrap();
     // Nudge the centre so something moves.
-    surface.points.positions[0] = Vec2::new(0.1, -0.05);
+    surface.positions_mut()[0] = Vec2::new(0.1, -0.05);
     continues_bit_for_bit(surface, 30, 60, Surface::step);
     let loaded = reload(&Surface::new(mesh.clone(), quick(Kernel::Fast)).unwrap());
     assert_eq!(**loaded.lattice(), mesh);
@@ -276,11 +275,11 @@ fn spring_values_edited_by_hand_are_kept_and_seeded_ones_are_not_stored() {
     let surface = Surface::new(grid(40, 40), SimParams::default()).unwrap();
     let seeded = surface.snapshot().to_bytes().len();
     let mut edited = surface.clone();
-    edited.springs.breaking_strain[100] = 0.2;
+    edited.breaking_strain_mut()[100] = 0.2;
     let stored = edited.snapshot().to_bytes().len();
     // 8 bytes per spring for k and ε_T when they are not the seed's (give or take the few
     // bytes of the checksum and the lengths).
-    let springs = edited.springs.len();
+    let springs = edited.springs().len();
     assert!(
         stored.abs_diff(seeded + 8 * springs) < 8,
         "{seeded} {stored}"
@@ -296,13 +295,13 @@ fn a_100_by_100_snapshot_is_small() {
     // Positions; every velocity zero, every mass and rest length the same.
     assert!(at_rest < 86_000, "{at_rest} bytes");
     surface.run(300);
-    assert!(surface.springs.broken > 0);
+    assert!(surface.springs().broken > 0);
     let bytes = surface.snapshot().to_bytes();
     // Positions and velocities (8 bytes a point each), alive flags and the lattice's fixed
     // flags (a bit each); rest lengths shared, k and ε_T from the seed.
     eprintln!(
         "100×100 after 300 steps, {} springs broken: {} bytes",
-        surface.springs.broken,
+        surface.springs().broken,
         bytes.len()
     );
     assert!(bytes.len() < 170_000, "{} bytes", bytes.len());
@@ -494,20 +493,8 @@ fn a_snapshot_that_decodes_but_cannot_run_is_invalid_and_says_why() {
         }
         other => panic!("{other:?}"),
     }
-    // Arrays that no longer fit the lattice (replaced by hand before saving).
-    let mut short = Surface::new(grid(8, 8), SimParams::default()).unwrap();
-    short.points.positions.pop();
-    let e = SurfaceSnapshot::from_bytes(&short.snapshot().to_bytes()).unwrap_err();
-    match &e {
-        SnapshotError::Invalid(InvalidSnapshot::State(s)) => {
-            assert_eq!((s.array, s.len, s.expected), ("points.positions", 63, 64))
-        }
-        other => panic!("{other:?}"),
-    }
-    assert!(matches!(
-        Surface::from_snapshot(short.snapshot()),
-        Err(SnapshotError::Invalid(InvalidSnapshot::State(_)))
-    ));
+    // (Arrays that no longer fit the lattice, saved and loaded: a unit test of
+    // `model::surface`, the only place left where a `Surface`'s arrays can be shortened.)
     // Over the caller's memory limit.
     match SurfaceSnapshot::from_bytes_with_limit(&bytes, 1000) {
         Err(SnapshotError::Invalid(InvalidSnapshot::Lattice(LatticeError::OverMemoryLimit {
@@ -723,7 +710,7 @@ fn version_1_files_still_load() {
 fn pinned_surface() -> Surface {
     let mut surface = Surface::new(grid(6, 5), quick(Kernel::Plain)).unwrap();
     surface.run(160);
-    surface.springs.rest_lengths[2] = 1.5;
+    surface.rest_lengths_mut()[2] = 1.5;
     surface
 }
 
@@ -837,9 +824,9 @@ fn a_model_surface_goes_on_in_the_plugin() {
     let e = spawn_from(&mut app, &surface.snapshot().to_bytes());
     surface.run(200);
     run_fixed_steps(&mut app, 200);
-    assert_same_state(state(&app, e), (&surface.points, &surface.springs));
+    assert_same_state(state(&app, e), (surface.points(), surface.springs()));
     assert_eq!(clock(&app, e).steps, surface.steps);
-    assert!(surface.springs.broken > 0);
+    assert!(surface.springs().broken > 0);
 }
 
 #[test]

@@ -6,9 +6,9 @@ use bevy_mudcrack::model::{PointArrays, Scheme, SpringArrays, Substeps};
 use bevy_mudcrack::{FixedPoints, Lattice, LatticeError, SimParams, Surface, ValueRange};
 
 fn finite(surface: &Surface) {
-    assert!(surface.points.positions.iter().all(|p| p.is_finite()));
-    assert!(surface.points.velocities.iter().all(|v| v.is_finite()));
-    assert!(surface.springs.rest_lengths.iter().all(|l| l.is_finite()));
+    assert!(surface.points().positions.iter().all(|p| p.is_finite()));
+    assert!(surface.points().velocities.iter().all(|v| v.is_finite()));
+    assert!(surface.springs().rest_lengths.iter().all(|l| l.is_finite()));
 }
 
 fn base() -> SimParams {
@@ -44,9 +44,9 @@ fn all_schemes(params: &SimParams) -> Vec<SimParams> {
 
 /// Max |ε − ε*|/ε_T between two surfaces on the same lattice.
 fn strain_error(a: &Surface, b: &Surface, eps_t: f32) -> f32 {
-    (0..a.springs.len())
+    (0..a.springs().len())
         .map(|i| {
-            (a.springs.strain(i, &a.points.positions) - b.springs.strain(i, &b.points.positions))
+            (a.springs().strain(i, &a.points().positions) - b.springs().strain(i, &b.points().positions))
                 .abs()
                 / eps_t
         })
@@ -102,7 +102,7 @@ fn ten_times_the_stable_step_is_refused_but_auto_substeps_are_stable_and_right()
     };
     // Seed scheme, one substep: stopped and reported, state untouched.
     let mut seed = Surface::new(lattice.clone(), params.clone()).unwrap();
-    let start = seed.points.clone();
+    let start = seed.points().clone();
     let err = seed.try_step().unwrap_err();
     let text = err.to_string();
     assert!(
@@ -113,7 +113,7 @@ fn ten_times_the_stable_step_is_refused_but_auto_substeps_are_stable_and_right()
         text.contains("k_max = 1e4") && text.contains("m = 1"),
         "{text}"
     );
-    assert_eq!(seed.points, start);
+    assert_eq!(seed.points(), start);
     assert_eq!(seed.divergence(), Some(&err));
     seed.run(5);
     assert_eq!(seed.steps, 0, "a stopped surface stays stopped");
@@ -143,7 +143,7 @@ fn ten_times_the_stable_step_is_refused_but_auto_substeps_are_stable_and_right()
         quasi.try_step().unwrap();
     }
     finite(&auto);
-    assert!(auto.springs.max_strain(&auto.points.positions).unwrap() > 0.01);
+    assert!(auto.springs().max_strain(&auto.points().positions).unwrap() > 0.01);
     let e = strain_error(&auto, &quasi, 0.05);
     assert!(e < 0.01, "strain error {e} of ε_T = 0.05");
 }
@@ -168,10 +168,10 @@ fn alpha_of_one_percent() {
         }
         finite(&s);
         if p.scheme == QUASI {
-            assert!(2 * s.springs.broken > s.springs.len());
+            assert!(2 * s.springs().broken > s.springs().len());
             survivors_within_limits(&s);
         } else {
-            assert_eq!(s.springs.broken, s.springs.len(), "{:?}", p.scheme);
+            assert_eq!(s.springs().broken, s.springs().len(), "{:?}", p.scheme);
         }
     }
     let mut s = Surface::new(
@@ -203,7 +203,7 @@ fn shrink_steps_of_one_and_more() {
     };
     let mut s = Surface::new(lattice.clone(), params.clone()).unwrap();
     s.try_step().unwrap();
-    for (l, t) in s.springs.rest_lengths.iter().zip(&s.springs.target_lengths) {
+    for (l, t) in s.springs().rest_lengths.iter().zip(&s.springs().target_lengths) {
         assert!((l - t).abs() < 1e-6);
     }
     // s·Δt = 3: the explicit shrink diverges, so the seed scheme refuses it and says what to
@@ -226,7 +226,7 @@ fn shrink_steps_of_one_and_more() {
             }
         }
         finite(&s);
-        for (l, t) in s.springs.rest_lengths.iter().zip(&s.springs.target_lengths) {
+        for (l, t) in s.springs().rest_lengths.iter().zip(&s.springs().target_lengths) {
             assert!(
                 (l - t).abs() < 1e-5 && *l >= *t - 1e-6,
                 "{:?}: {l} vs {t}",
@@ -238,10 +238,10 @@ fn shrink_steps_of_one_and_more() {
 
 /// Every live spring is below its limit (to the solver's rounding).
 fn survivors_within_limits(s: &Surface) {
-    for i in 0..s.springs.len() {
-        if s.springs.alive[i] {
-            let e = s.springs.strain(i, &s.points.positions);
-            assert!(e < s.springs.breaking_strain[i] + 1e-5, "spring {i}: {e}");
+    for i in 0..s.springs().len() {
+        if s.springs().alive[i] {
+            let e = s.springs().strain(i, &s.points().positions);
+            assert!(e < s.springs().breaking_strain[i] + 1e-5, "spring {i}: {e}");
         }
     }
 }
@@ -263,10 +263,10 @@ fn zero_breaking_strain_breaks_everything_at_once() {
         s.try_step().unwrap();
         let info = s.try_step().unwrap();
         if p.scheme == QUASI {
-            assert!(info.converged && s.springs.broken > 0);
+            assert!(info.converged && s.springs().broken > 0);
             survivors_within_limits(&s);
         } else {
-            assert_eq!(s.springs.broken, s.springs.len(), "{:?}", p.scheme);
+            assert_eq!(s.springs().broken, s.springs().len(), "{:?}", p.scheme);
         }
         s.run(5);
         finite(&s);
@@ -298,7 +298,7 @@ fn coincident_points_are_rejected_and_meeting_points_make_no_nan() {
     for p in all_schemes(&params) {
         let mut s = Surface::new(lattice.clone(), p.clone()).unwrap();
         // Points 1 and 2 meet: the spring between them has no direction.
-        s.points.positions[2] = s.points.positions[1];
+        s.positions_mut()[2] = s.points().positions[1];
         for _ in 0..20 {
             s.try_step().unwrap();
         }
@@ -330,7 +330,7 @@ fn tiny_lattices_run_under_every_scheme() {
                 let case = format!("{w}×{h} {fixed:?} {:?}", p.scheme);
                 let mut moved = 0.0f32;
                 for (i, (x, x0)) in s
-                    .points
+                    .points()
                     .positions
                     .iter()
                     .zip(lattice.positions())
@@ -379,17 +379,17 @@ fn nothing_fixed_under_the_quasistatic_scheme() {
         ..base()
     };
     let mut s = Surface::new(lattice.clone(), params.clone()).unwrap();
-    let start = s.points.positions.clone();
+    let start = s.points().positions.clone();
     for _ in 0..30 {
         let info = s.try_step().unwrap();
         assert!(info.converged, "{info:?}");
     }
     finite(&s);
     let n = start.len() - 1;
-    let ratio = s.points.positions[0].distance(s.points.positions[n]) / start[0].distance(start[n]);
+    let ratio = s.points().positions[0].distance(s.points().positions[n]) / start[0].distance(start[n]);
     assert!((ratio - 0.8).abs() < 1e-3, "{ratio}");
     // A free patch shrinks without stress, so it never cracks.
-    assert_eq!(s.springs.broken, 0);
+    assert_eq!(s.springs().broken, 0);
     // A rim-fixed patch whose interior is cut loose from the rim (every spring to a rim point
     // dead): the interior is a fragment with no fixed point inside a surface that has some.
     // The solver converges on it even with springs as weak as ε_T = 0, and no live spring is
@@ -403,11 +403,10 @@ fn nothing_fixed_under_the_quasistatic_scheme() {
         },
     )
     .unwrap();
-    for i in 0..s.springs.len() {
-        let [a, b] = s.springs.ends[i];
-        if s.points.fixed[a as usize] || s.points.fixed[b as usize] {
-            s.springs.alive[i] = false;
-            s.springs.broken += 1;
+    for i in 0..s.springs().len() {
+        let [a, b] = s.springs().ends[i];
+        if s.points().fixed[a as usize] || s.points().fixed[b as usize] {
+            s.kill(i).unwrap();
         }
     }
     assert_eq!(free_fragments(&s), 1);
@@ -421,7 +420,7 @@ fn nothing_fixed_under_the_quasistatic_scheme() {
 
 /// Connected groups of two or more points (through live springs) with no fixed point.
 fn free_fragments(s: &Surface) -> usize {
-    let n = s.points.len();
+    let n = s.points().len();
     let mut parent: Vec<usize> = (0..n).collect();
     fn find(p: &mut [usize], mut i: usize) -> usize {
         while p[i] != i {
@@ -430,9 +429,9 @@ fn free_fragments(s: &Surface) -> usize {
         }
         i
     }
-    for i in 0..s.springs.len() {
-        if s.springs.alive[i] {
-            let [a, b] = s.springs.ends[i];
+    for i in 0..s.springs().len() {
+        if s.springs().alive[i] {
+            let [a, b] = s.springs().ends[i];
             let (ra, rb) = (find(&mut parent, a as usize), find(&mut parent, b as usize));
             parent[ra.max(rb)] = ra.min(rb);
         }
@@ -442,7 +441,7 @@ fn free_fragments(s: &Surface) -> usize {
     for i in 0..n {
         let r = find(&mut parent, i);
         size[r] += 1;
-        anchored[r] |= s.points.fixed[i];
+        anchored[r] |= s.points().fixed[i];
     }
     (0..n).filter(|&r| size[r] >= 2 && !anchored[r]).count()
 }

@@ -26,15 +26,17 @@ fn settle_one_point(k: f32, rest: f32, substrate: Substrate, scheme: Scheme) -> 
         damping: 0.5,
         substrate,
         kernel: Kernel::Plain,
+        // The target α·L0 is the rest length too (L0 = 1).
+        alpha: rest,
         ..SimParams::default()
     };
     let mut surface = Surface::new(one_spring(), params).unwrap();
-    surface.springs.rest_lengths[0] = rest;
-    surface.springs.target_lengths[0] = rest;
+    surface.rest_lengths_mut()[0] = rest;
+    assert_eq!(surface.springs().target_lengths[0], rest);
     for _ in 0..5000 {
         surface.step();
     }
-    assert!(surface.points.velocities[1].length() < 1e-6);
+    assert!(surface.points().velocities[1].length() < 1e-6);
     surface
 }
 
@@ -55,7 +57,7 @@ fn an_elastic_tether_balances_the_spring_exactly() {
     let (k, ks, rest) = (1.0f32, 0.25f32, 0.6f32);
     for scheme in SCHEMES {
         let surface = settle_one_point(k, rest, tether(ks), scheme);
-        let x = surface.points.positions[1];
+        let x = surface.points().positions[1];
         let expected = (k * rest + ks) / (k + ks);
         assert!(
             (x.x - expected).abs() < 1e-5,
@@ -63,8 +65,8 @@ fn an_elastic_tether_balances_the_spring_exactly() {
         );
         assert!(x.y.abs() < 1e-7);
         // The anchor stays where the point started; the tether holds.
-        assert_eq!(surface.points.anchors[1], Vec2::new(1.0, 0.0));
-        assert_eq!(surface.points.tethered, vec![false, true]);
+        assert_eq!(surface.points().anchors[1], Vec2::new(1.0, 0.0));
+        assert_eq!(surface.points().tethered, vec![false, true]);
     }
 }
 
@@ -85,13 +87,13 @@ fn a_tether_past_its_friction_threshold_slides_and_holds_the_threshold() {
             },
             scheme,
         );
-        let x = surface.points.positions[1].x;
+        let x = surface.points().positions[1].x;
         let expected = rest + slip / k;
         assert!(
             (x - expected).abs() < 1e-5,
             "{scheme:?}: x = {x}, expected {expected}"
         );
-        let anchor = surface.points.anchors[1].x;
+        let anchor = surface.points().anchors[1].x;
         assert!(
             (anchor - (x + slip / ks)).abs() < 1e-5,
             "{scheme:?}: anchor {anchor}"
@@ -115,8 +117,8 @@ fn a_tether_stretched_to_its_detach_distance_lets_go() {
             },
             scheme,
         );
-        assert_eq!(surface.points.tethered, vec![false, false], "{scheme:?}");
-        let x = surface.points.positions[1].x;
+        assert_eq!(surface.points().tethered, vec![false, false], "{scheme:?}");
+        let x = surface.points().positions[1].x;
         assert!((x - rest).abs() < 1e-5, "{scheme:?}: x = {x}");
     }
 }
@@ -131,7 +133,7 @@ fn the_stable_step_counts_the_tether_stiffness() {
         ..SimParams::default()
     };
     let surface = Surface::new(one_spring(), params).unwrap();
-    let stable = stable_step(&surface.points, &surface.springs, surface.params());
+    let stable = stable_step(surface.points(), surface.springs(), surface.params());
     assert!((stable.lambda_bound - 2.0).abs() < 1e-6, "{stable:?}");
     assert!((stable.lambda_max - 2.0).abs() < 1e-3, "{stable:?}");
     let bare = Surface::new(
@@ -142,7 +144,7 @@ fn the_stable_step_counts_the_tether_stiffness() {
         },
     )
     .unwrap();
-    let without = stable_step(&bare.points, &bare.springs, bare.params());
+    let without = stable_step(bare.points(), bare.springs(), bare.params());
     assert!(without.dt_crit > stable.dt_crit);
 }
 
@@ -207,9 +209,9 @@ fn without_a_substrate_nothing_changes() {
         .unwrap();
         a.run(300);
         b.run(300);
-        assert_eq!(a.points, b.points);
-        assert!(a.points.anchors.is_empty());
-        assert_eq!(a.springs.alive, b.springs.alive);
+        assert_eq!(a.points(), b.points());
+        assert!(a.points().anchors.is_empty());
+        assert_eq!(a.springs().alive, b.springs().alive);
     }
 }
 
@@ -225,7 +227,7 @@ fn mean_cell_area(ks: f32) -> (f32, usize) {
     let mut surface = Surface::new(lattice.clone(), params).unwrap();
     surface.run(2000);
     assert!(surface.divergence().is_none());
-    let stats = CrackStats::measure(&lattice, &surface.springs.alive).unwrap();
+    let stats = CrackStats::measure(&lattice, &surface.springs().alive).unwrap();
     (stats.mean_cell_area.unwrap_or(f32::INFINITY), stats.cells)
 }
 
@@ -260,13 +262,13 @@ fn a_tethered_torus_measures_its_anchors_across_the_wrap() {
     let mut a = Surface::new(lattice.clone(), params.clone()).unwrap();
     let mut b = Surface::new(lattice, params).unwrap();
     let shift = period * Vec2::new(0.5, 0.25);
-    for p in &mut b.points.positions {
+    for p in b.positions_mut() {
         *p = (*p + shift).rem_euclid(period);
     }
     a.run(200);
     b.run(200);
-    assert!(a.points.kinetic_energy() > 0.0);
-    for (pa, pb) in a.points.positions.iter().zip(&b.points.positions) {
+    assert!(a.points().kinetic_energy() > 0.0);
+    for (pa, pb) in a.points().positions.iter().zip(&b.points().positions) {
         let d = bevy_mudcrack::model::periodic::min_image(*pb - *pa - shift, period);
         assert!(d.length() < 1e-3, "{pa} {pb}");
     }
@@ -287,7 +289,7 @@ fn a_snapshot_keeps_the_tethers() {
     surface.run(300);
     assert!(
         surface
-            .points
+            .points()
             .anchors
             .iter()
             .zip(surface.lattice().positions())
@@ -298,11 +300,11 @@ fn a_snapshot_keeps_the_tethers() {
     let snapshot = bevy_mudcrack::snapshot::SurfaceSnapshot::from_bytes(&bytes).unwrap();
     let mut restored = Surface::from_snapshot(snapshot).unwrap();
     assert_eq!(restored.params(), surface.params());
-    assert_eq!(restored.points, surface.points);
+    assert_eq!(restored.points(), surface.points());
     surface.run(100);
     restored.run(100);
-    assert_eq!(restored.points, surface.points);
-    assert_eq!(restored.springs.alive, surface.springs.alive);
+    assert_eq!(restored.points(), surface.points());
+    assert_eq!(restored.springs().alive, surface.springs().alive);
 }
 
 #[test]
@@ -321,7 +323,7 @@ fn the_mud_preset_draws_clean_cracks() {
     let stats = |params: SimParams, steps: u64| {
         let mut surface = Surface::new(grid(), params).unwrap();
         surface.run(steps);
-        CrackStats::measure(surface.lattice(), &surface.springs.alive).unwrap()
+        CrackStats::measure(surface.lattice(), &surface.springs().alive).unwrap()
     };
     let mud = stats(
         SimParams {

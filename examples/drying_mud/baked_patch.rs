@@ -149,7 +149,7 @@ pub fn bake_patch(
     let dt = params.dt;
     let start = Instant::now();
     let mut surface = Surface::new(lattice, params)?;
-    let mut times = BreakTimes::new(surface.springs.len());
+    let mut times = BreakTimes::new(surface.springs().len());
     let sleep = SleepSettings::default();
     let end = simulate_to_end(&mut surface, &mut times, &sleep, MAX_STEPS, |_| {});
     if end == SimulationEnd::Diverged {

@@ -16,7 +16,7 @@
 //! let lattice = Lattice::grid(24, 24).build().unwrap();
 //! let params = SimParams { dt: 0.05, alpha: 0.7, damping: 0.99, shrink_rate: 0.1, ..SimParams::default() };
 //! let mut surface = Surface::new(lattice, params).unwrap();
-//! let mut times = BreakTimes::new(surface.springs.len());
+//! let mut times = BreakTimes::new(surface.springs().len());
 //! for _ in 0..400 {
 //!     surface.step();
 //!     times.record(&surface);

@@ -12,6 +12,7 @@ use super::state::{PointArrays, SpringArrays};
 
 /// Why a surface's state is no longer healthy, or is about to turn unhealthy.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum DivergenceCause {
     /// The (sub)step fails the stability condition `(h·ω_max)² < 2(1 + μ)/μ`: refused before
     /// it was taken.

@@ -31,6 +31,7 @@ pub enum FixedPoints {
 
 /// Why a lattice could not be built.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum LatticeError {
     /// The grid has a zero dimension.
     EmptyGrid {
@@ -272,6 +273,11 @@ pub(crate) fn reserve_exact<T>(
             what,
             bytes: (n as u64).saturating_mul(size_of::<T>() as u64),
         })
+}
+
+/// Bytes `v` holds on the heap: its capacity, not its length (what was allocated).
+pub(crate) fn heap_bytes<T>(v: &Vec<T>) -> u64 {
+    (v.capacity() as u64).saturating_mul(size_of::<T>() as u64)
 }
 
 /// The geometry of a surface before simulation: point positions, which points are fixed, the

@@ -51,5 +51,5 @@ pub use shapes::{AlphaMask, Polygon};
 pub use stability::{StableStep, stable_step};
 #[cfg(feature = "serialize")]
 pub(crate) use state::spring_draws;
-pub use state::{PointArrays, SpringArrays, SurfaceError};
+pub use state::{IndexOutOfRange, PointArrays, SpringArrays, SurfaceError};
 pub use surface::Surface;

@@ -285,6 +285,7 @@ impl Default for SimParams {
 
 /// A parameter outside its allowed range.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct ParamError {
     /// Name of the field, as in [`SimParams`] (for example `"alpha"` or `"stiffness.min"`).
     pub field: &'static str,

@@ -125,6 +125,14 @@ pub struct PowerScratch {
     u: Vec<DVec2>,
 }
 
+impl PowerScratch {
+    /// Bytes the scratch holds on the heap.
+    pub(crate) fn heap_bytes(&self) -> u64 {
+        use crate::model::lattice::heap_bytes;
+        heap_bytes(&self.v) + heap_bytes(&self.w) + heap_bytes(&self.u)
+    }
+}
+
 /// Largest stable step of the surface as it is now; see the module docs.
 ///
 /// Allocates two vectors of the point count for the power iteration.

@@ -224,9 +224,13 @@ impl SpringArrays {
     /// closed) with its breaking strain times `heal`, so a healed crack is weaker than the mud
     /// around it. `heal` = 0 leaves the cracks open. Returns the number of springs healed.
     /// [`SpringArrays::dry`] starts the next drying.
+    ///
+    /// The broken count is recounted from the alive flags, so it is right afterwards even where
+    /// it disagreed with them before.
     pub fn rewet(&mut self, positions: &[Vec2], heal: f32) -> usize {
         self.target_lengths.clone_from(&self.initial_lengths);
         if !(heal > 0.0 && heal.is_finite()) {
+            self.recount_broken();
             return 0;
         }
         let mut healed = 0;
@@ -242,8 +246,26 @@ impl SpringArrays {
                 healed += 1;
             }
         }
-        self.broken -= healed;
+        self.recount_broken();
         healed
+    }
+
+    /// Sets the broken count to the number of dead springs, whatever it was (the fields are
+    /// public, so the two may have been made to disagree).
+    fn recount_broken(&mut self) {
+        self.broken = self.alive.iter().filter(|&&alive| !alive).count();
+    }
+
+    /// Breaks spring `spring`: it is never simulated again, as if it had broken, and the broken
+    /// count goes up by one. `Ok(true)` if it was alive, `Ok(false)` if it was dead already.
+    pub fn kill(&mut self, spring: usize) -> Result<bool, IndexOutOfRange> {
+        let len = self.alive.len();
+        let alive = (self.alive.get_mut(spring)).ok_or(IndexOutOfRange { index: spring, len })?;
+        let was = std::mem::replace(alive, false);
+        if was {
+            self.broken += 1;
+        }
+        Ok(was)
     }
 
     /// Every rest length shrinks towards α·L0 from now on: drying again after
@@ -277,9 +299,10 @@ impl SpringArrays {
         }
     }
 
-    /// Number of live springs.
+    /// Number of live springs (none where the broken count was set above the number of
+    /// springs).
     pub fn live(&self) -> usize {
-        self.len() - self.broken
+        self.len().saturating_sub(self.broken)
     }
 
     /// Strain ε = (ℓ − L)/L of spring `i` at the given point positions.
@@ -317,8 +340,30 @@ pub(crate) fn spring_draws(params: &SimParams) -> impl Iterator<Item = (f32, f32
     })
 }
 
+/// An index past the end of a state array.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct IndexOutOfRange {
+    /// The index asked for.
+    pub index: usize,
+    /// The array's length.
+    pub len: usize,
+}
+
+impl fmt::Display for IndexOutOfRange {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "index {} is out of range for {} entries",
+            self.index, self.len
+        )
+    }
+}
+
+impl std::error::Error for IndexOutOfRange {}
+
 /// Why a surface could not be built.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum SurfaceError {
     /// The lattice is invalid.
     Lattice(LatticeError),

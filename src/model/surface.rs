@@ -2,10 +2,12 @@
 
 use std::sync::Arc;
 
+use bevy::math::Vec2;
+
 use super::fast::{BandExecutor, FastGrid, Sequential};
 use super::lattice::Lattice;
 use super::params::{Kernel, Scheme, SimParams, Substeps};
-pub use super::state::{PointArrays, SpringArrays, SurfaceError};
+pub use super::state::{IndexOutOfRange, PointArrays, SpringArrays, SurfaceError};
 use super::step;
 use super::substrate;
 
@@ -48,20 +50,47 @@ pub(crate) fn fast_applies(params: &SimParams) -> bool {
 ///
 /// The plugin keeps the same state in components of one entity; this type serves tests,
 /// benchmarks and programs that do not use an ECS.
+///
+/// The state is read through [`Surface::points`] and [`Surface::springs`], and changed through
+/// accessors that hand out slices of values (positions, velocities, masses, fixed flags, rest
+/// lengths, stiffness, breaking strains) or break a spring ([`Surface::kill`]), as the plugin's
+/// [`SurfacePoints`](crate::plugin::SurfacePoints) and
+/// [`SurfaceSprings`](crate::plugin::SurfaceSprings) do: no length, spring end or broken count
+/// can be changed from outside, so the arrays always fit the lattice and every kernel can rely
+/// on them. A spring's ends, for instance, cannot be rewired:
+///
+/// ```compile_fail
+/// # use bevy_mudcrack::{Lattice, SimParams, Surface};
+/// let mut surface = Surface::new(Lattice::grid(4, 4).build()?, SimParams::default())?;
+/// surface.springs.ends[0] = [0, 9999];
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+///
+/// while its values can be changed:
+///
+/// ```
+/// # use bevy_mudcrack::{Lattice, SimParams, Surface};
+/// let mut surface = Surface::new(Lattice::grid(4, 4).build()?, SimParams::default())?;
+/// surface.rest_lengths_mut()[0] *= 0.9;
+/// surface.kill(1)?;
+/// surface.step();
+/// assert_eq!(surface.springs().broken, 1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct Surface {
     pub(crate) lattice: Arc<Lattice>,
     pub(crate) params: SimParams,
     /// Point state.
-    pub points: PointArrays,
+    pub(crate) points: PointArrays,
     /// Spring state.
-    pub springs: SpringArrays,
+    pub(crate) springs: SpringArrays,
     /// Simulated time, in seconds (steps × Δt).
     pub time: f64,
     /// Steps taken since construction or the last reset.
     pub steps: u64,
     /// Springs that broke during the last step, in the order they broke.
-    pub last_breaks: Vec<u32>,
+    pub(crate) last_breaks: Vec<u32>,
     /// Scratch of the checked step ([`super::schemes::advance`]) used by the exact and
     /// quasistatic schemes, substeps and [`Surface::try_step`].
     pub(crate) workspace: super::schemes::SchemeWorkspace,
@@ -120,6 +149,75 @@ impl Surface {
     /// The lattice the surface was built on.
     pub fn lattice(&self) -> &Arc<Lattice> {
         &self.lattice
+    }
+
+    /// The point state (positions, velocities, forces, masses, fixed flags, tethers).
+    pub fn points(&self) -> &PointArrays {
+        &self.points
+    }
+
+    /// The spring state (ends, rest lengths, stiffness, breaking strains, alive flags).
+    pub fn springs(&self) -> &SpringArrays {
+        &self.springs
+    }
+
+    /// The springs that broke during the last step, in the order they broke.
+    pub fn last_breaks(&self) -> &[u32] {
+        &self.last_breaks
+    }
+
+    /// Positions x, to move points by hand. A position set to NaN or infinity stops the
+    /// surface at its next checked step, like any divergence.
+    pub fn positions_mut(&mut self) -> &mut [Vec2] {
+        &mut self.points.positions
+    }
+
+    /// Velocities v.
+    pub fn velocities_mut(&mut self) -> &mut [Vec2] {
+        &mut self.points.velocities
+    }
+
+    /// Masses m. The cached stable step is recomputed at the next step that uses one.
+    pub fn masses_mut(&mut self) -> &mut [f32] {
+        self.workspace.forget_figures();
+        &mut self.points.masses
+    }
+
+    /// Fixed flags: `true` holds a point in place.
+    pub fn fixed_mut(&mut self) -> &mut [bool] {
+        self.workspace.forget_figures();
+        &mut self.points.fixed
+    }
+
+    /// Rest lengths L, spring by spring. The fast kernel then checks every rest length again
+    /// at its next step, instead of reading the one value they shared.
+    pub fn rest_lengths_mut(&mut self) -> &mut [f32] {
+        if let Some(fast) = self.fast.as_mut() {
+            fast.forget_uniform_rest();
+        }
+        self.workspace.forget_figures();
+        &mut self.springs.rest_lengths
+    }
+
+    /// Stiffness k, spring by spring. The cached stable step and energy bound are recomputed
+    /// at the next step that uses them.
+    pub fn stiffness_mut(&mut self) -> &mut [f32] {
+        self.workspace.forget_figures();
+        &mut self.springs.stiffness
+    }
+
+    /// Breaking strains ε_T, spring by spring. The cached energy bound is recomputed at the
+    /// next checked step.
+    pub fn breaking_strain_mut(&mut self) -> &mut [f32] {
+        self.workspace.forget_figures();
+        &mut self.springs.breaking_strain
+    }
+
+    /// Breaks spring `spring`: it is never simulated again, as if it had broken (it is not
+    /// added to [`Surface::last_breaks`]). `Ok(true)` if it was alive, `Ok(false)` if it was
+    /// dead already.
+    pub fn kill(&mut self, spring: usize) -> Result<bool, IndexOutOfRange> {
+        self.springs.kill(spring)
     }
 
     /// The parameters.
@@ -213,7 +311,7 @@ impl Surface {
             step::shrink_rest_lengths(&mut self.springs, &self.params);
             step::integrate(&mut self.points, &self.params);
         }
-        self.steps += 1;
+        self.steps = self.steps.saturating_add(1);
         self.time += self.params.dt as f64;
     }
 
@@ -236,7 +334,7 @@ impl Surface {
         }
         self.last_breaks.clear();
         if self.state_error().is_some() {
-            // Arrays replaced from outside by ones that do not fit the lattice: no step (see
+            // Arrays that do not fit the lattice (a failed reset): no step (see
             // `Surface::state_error`).
             return Ok(super::schemes::StepInfo::default());
         }
@@ -251,7 +349,7 @@ impl Surface {
             // A quasistatic step still under way completes (and advances the clock) later.
             Ok(info) if !info.complete => {}
             Ok(_) => {
-                self.steps += 1;
+                self.steps = self.steps.saturating_add(1);
                 self.time += self.params.dt as f64;
             }
             Err(d) => self.divergence = Some(d.clone()),
@@ -259,13 +357,26 @@ impl Surface {
         result
     }
 
-    /// Why the surface takes no step, if its public arrays were changed to lengths that do not
-    /// fit its lattice ([`check_shapes`](super::health::check_shapes)); [`Surface::reset`]
-    /// rebuilds them. While this is `Some`, [`Surface::step`] does nothing and
+    /// Why the surface takes no step, if its arrays do not fit its lattice
+    /// ([`check_shapes`](super::health::check_shapes)): the accessors cannot change a length,
+    /// so this stays `None` unless a reset ran out of memory ([`Surface::try_reset`]);
+    /// [`Surface::reset`] rebuilds them. While this is `Some`, [`Surface::step`] does nothing and
     /// [`Surface::try_step`] returns a [`StepInfo`](super::schemes::StepInfo) with
     /// `complete: false` and no substeps.
     pub fn state_error(&self) -> Option<super::health::StateError> {
         super::health::check_shapes(&self.lattice, &self.points, &self.springs).err()
+    }
+
+    /// The fast kernel's workspace, once a step made it (for the crate's tests).
+    #[doc(hidden)]
+    pub fn fast_workspace(&self) -> Option<&FastGrid> {
+        self.fast.as_ref()
+    }
+
+    /// The other schemes' workspace (for the crate's tests).
+    #[doc(hidden)]
+    pub fn scheme_workspace(&self) -> &super::schemes::SchemeWorkspace {
+        &self.workspace
     }
 
     /// Why the surface stopped, if a checked step diverged.
@@ -276,5 +387,30 @@ impl Surface {
     /// The stable step of the current state ([`super::stability::stable_step`]).
     pub fn stable_step(&self) -> super::stability::StableStep {
         super::stability::stable_step(&self.points, &self.springs, &self.params)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(feature = "serialize")]
+    #[test]
+    fn a_saved_state_whose_arrays_do_not_fit_the_lattice_is_refused() {
+        use super::*;
+        use crate::snapshot::{InvalidSnapshot, SnapshotError, SurfaceSnapshot};
+        // Arrays shortened before saving (from outside the crate, the accessors cannot).
+        let lattice = Lattice::grid(8, 8).build().unwrap();
+        let mut short = Surface::new(lattice, SimParams::default()).unwrap();
+        short.points.positions.pop();
+        let e = SurfaceSnapshot::from_bytes(&short.snapshot().to_bytes()).unwrap_err();
+        match &e {
+            SnapshotError::Invalid(InvalidSnapshot::State(s)) => {
+                assert_eq!((s.array, s.len, s.expected), ("points.positions", 63, 64))
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            Surface::from_snapshot(short.snapshot()),
+            Err(SnapshotError::Invalid(InvalidSnapshot::State(_)))
+        ));
     }
 }

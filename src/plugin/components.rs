@@ -17,6 +17,7 @@ use crate::model::divergence::Divergence;
 use crate::model::fast::FastGrid;
 use crate::model::health::StopReason;
 use crate::model::schemes::SchemeWorkspace;
+pub use crate::model::IndexOutOfRange;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
@@ -286,26 +287,6 @@ impl SurfaceHealth {
     }
 }
 
-/// An index past the end of a state array.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct IndexOutOfRange {
-    /// The index asked for.
-    pub index: usize,
-    /// The array's length.
-    pub len: usize,
-}
-
-impl std::fmt::Display for IndexOutOfRange {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "index {} is out of range for {} entries",
-            self.index, self.len
-        )
-    }
-}
-
-impl std::error::Error for IndexOutOfRange {}
 
 /// The point arrays of a surface (positions, velocities, forces, masses, fixed flags).
 ///
@@ -389,17 +370,7 @@ impl SurfaceSprings {
     /// Breaks spring `spring` (it is never simulated again, as if it had broken; no
     /// [`SpringBroken`](super::SpringBroken) message is sent). `Ok(true)` if it was alive.
     pub fn kill(&mut self, spring: usize) -> Result<bool, IndexOutOfRange> {
-        let len = self.arrays.alive.len();
-        let alive = self
-            .arrays
-            .alive
-            .get_mut(spring)
-            .ok_or(IndexOutOfRange { index: spring, len })?;
-        let was = std::mem::replace(alive, false);
-        if was {
-            self.arrays.broken += 1;
-        }
-        Ok(was)
+        self.arrays.kill(spring)
     }
 
     /// The arrays themselves, for the plugin's passes.

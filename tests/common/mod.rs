@@ -60,13 +60,11 @@ pub fn within<T: Send + 'static>(
     }
 }
 
-/// The bits of every position of `surface`, to compare two runs exactly.
+/// The bits of every position of `points` (a surface's `points()`), to compare two runs
+/// exactly.
 #[allow(dead_code)]
-pub fn position_bits(surface: &bevy_mudcrack::Surface) -> Vec<[u32; 2]> {
-    surface
-        .points
-        .positions
-        .iter()
+pub fn position_bits(points: &bevy_mudcrack::model::PointArrays) -> Vec<[u32; 2]> {
+    (points.positions.iter())
         .map(|p| p.to_array().map(f32::to_bits))
         .collect()
 }

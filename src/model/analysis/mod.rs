@@ -17,7 +17,7 @@
 //! let mut surface = Surface::new(lattice, SimParams { dt: 0.05, alpha: 0.7, damping: 0.99,
 //!                                                    shrink_rate: 0.1, ..SimParams::default() })?;
 //! surface.run(300);
-//! let stats = CrackStats::measure(surface.lattice(), &surface.springs.alive)?;
+//! let stats = CrackStats::measure(surface.lattice(), &surface.springs().alive)?;
 //! println!("{} cells, {} junctions, T share {:?}", stats.cells, stats.junctions.len(), stats.t_share);
 //! assert!(stats.crack_area_fraction > 0.0);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -42,6 +42,7 @@ use crate::model::Lattice;
 
 /// Why a pattern could not be measured.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum AnalysisError {
     /// The alive flags are not one per spring of the lattice.
     AliveLength {

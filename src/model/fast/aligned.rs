@@ -36,6 +36,11 @@ impl LineAligned {
             len,
         }
     }
+
+    /// Bytes allocated for the row.
+    pub fn heap_bytes(&self) -> u64 {
+        crate::model::lattice::heap_bytes(&self.lines)
+    }
 }
 
 impl Deref for LineAligned {

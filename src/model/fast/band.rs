@@ -19,6 +19,7 @@ use super::aligned::LineAligned;
 use super::points::{Lanes, Neighbours, RowOut, point_row};
 use super::springs::{CHUNK, Ends, Rest, RunState, run_springs};
 use crate::model::grid_rows::{GridRows, Run};
+use crate::model::lattice::heap_bytes;
 
 /// The per-spring state of a range of springs, each slice starting at spring `first`.
 pub(super) struct SpringSlices<'a> {
@@ -107,6 +108,14 @@ pub(super) struct BandScratch {
 }
 
 impl BandScratch {
+    /// Bytes allocated for the band's scratch.
+    pub fn heap_bytes(&self) -> u64 {
+        let rows: u64 = (self.lanes.iter().chain(&self.tension))
+            .map(LineAligned::heap_bytes)
+            .sum();
+        rows + heap_bytes(&self.flags) + heap_bytes(&self.breaks)
+    }
+
     pub fn new(width: usize) -> Self {
         Self {
             lanes: std::array::from_fn(|_| LineAligned::zeros(width + 2 + PADDING)),

@@ -270,6 +270,28 @@ impl FastGrid {
         self.uniform_rest = None;
     }
 
+    /// Bytes the workspace holds on the heap now (the grid's rows, shared with the lattice, not
+    /// counted), to check [`state_bytes`](crate::model::state_bytes) against.
+    pub fn heap_bytes(&self) -> u64 {
+        use crate::model::lattice::heap_bytes;
+        let bands: u64 = self.bands.iter().map(BandScratch::heap_bytes).sum();
+        let boundaries: u64 = (self.boundary_tension.iter())
+            .chain(&self.boundary_lanes)
+            .map(LineAligned::heap_bytes)
+            .sum();
+        let boundary_breaks: u64 = self.boundary_breaks.iter().map(heap_bytes).sum();
+        heap_bytes(&self.next_positions)
+            + heap_bytes(&self.bands)
+            + bands
+            + heap_bytes(&self.boundary_tension)
+            + boundaries
+            + heap_bytes(&self.boundary_breaks)
+            + boundary_breaks
+            + heap_bytes(&self.boundary_flags)
+            + heap_bytes(&self.row_energy)
+            + heap_bytes(&self.saved_rest)
+    }
+
     /// Takes the last step back: positions and rest lengths as they were before it, and the
     /// springs it broke (`broken`, as the step pushed them) alive again. Velocities were updated
     /// in place and are not kept: they are set to zero. Call it at most once after a step.

@@ -192,6 +192,26 @@ impl SchemeWorkspace {
         self.relax.invalidate();
     }
 
+    /// Bytes the workspace holds on the heap now (saved state, power iteration, solver).
+    pub fn heap_bytes(&self) -> u64 {
+        use crate::model::lattice::heap_bytes;
+        heap_bytes(&self.saved_positions)
+            + heap_bytes(&self.saved_velocities)
+            + heap_bytes(&self.saved_rest)
+            + heap_bytes(&self.saved_anchors)
+            + heap_bytes(&self.saved_tethered)
+            + self.power.heap_bytes()
+            + self.relax.heap_bytes()
+    }
+
+    /// Forgets the cached stable step and energy bound (after masses, stiffness, breaking
+    /// strains, rest lengths or fixed flags were changed from outside), keeping the solver's
+    /// warm start and any step under way.
+    pub(crate) fn forget_figures(&mut self) {
+        self.stable = None;
+        self.bound = None;
+    }
+
     /// The stable step of the current state, cached for [`REFRESH_STEPS`] steps (or until Δt,
     /// μ, s, the mass, the scheme or the array sizes change); refreshes warm-start the power
     /// iteration.

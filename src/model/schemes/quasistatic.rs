@@ -182,6 +182,28 @@ fn dot(a: &[DVec2], b: &[DVec2]) -> f64 {
 }
 
 impl Relaxer {
+    /// Bytes the solver's vectors hold on the heap.
+    pub(crate) fn heap_bytes(&self) -> u64 {
+        use crate::model::lattice::heap_bytes;
+        let points: u64 = [
+            &self.x,
+            &self.g,
+            &self.s,
+            &self.r,
+            &self.z,
+            &self.p,
+            &self.q,
+            &self.trial,
+            &self.g_trial,
+            &self.diag,
+            &self.dir,
+        ]
+        .into_iter()
+        .map(heap_bytes)
+        .sum();
+        points + heap_bytes(&self.written) + heap_bytes(&self.k_along) + heap_bytes(&self.k_perp)
+    }
+
     /// Forgets the warm start.
     pub fn invalidate(&mut self) {
         self.valid = false;
