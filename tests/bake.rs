@@ -614,7 +614,7 @@ fn break_times_record_each_spring_once_at_the_clock_of_its_step() {
         surface.step();
         times.record(&surface);
         if first_break.is_none() && !surface.last_breaks().is_empty() {
-            first_break = Some((surface.time as f32, surface.last_breaks().clone()));
+            first_break = Some((surface.time as f32, surface.last_breaks().to_vec()));
         }
     }
     let (t0, springs) = first_break.expect("the quick parameters crack a 20×20 patch");

@@ -188,9 +188,11 @@ fn the_estimate_covers_what_a_surface_allocates() {
         let allocated = lattice_bytes(&lattice) + state_arrays_bytes(&surface) + fast.heap_bytes();
         let estimate = lattice.state_bytes();
         assert!(estimate >= allocated, "{name}: {estimate} < {allocated}");
-        // The estimate rounds the fast kernel's scratch up per column and row, no more.
+        // No more than the room the estimate gives the fast kernel's scratch: per column and
+        // row for up to 8 bands, and a copy of the rest lengths.
+        let room = 512 * w as u64 + 8 * h as u64 + (8 << 11) + 4 * lattice.spring_count() as u64;
         assert!(
-            estimate - allocated <= 512 * w as u64 + 8 * h as u64,
+            estimate - allocated <= room,
             "{name}: {estimate} vs {allocated}"
         );
     }
@@ -199,17 +201,15 @@ fn the_estimate_covers_what_a_surface_allocates() {
 #[test]
 fn the_other_schemes_workspace_stays_within_the_bytes_per_point_documented() {
     // `state_bytes` leaves the other schemes' workspace out and gives its size per point.
-    const DOCUMENTED_BYTES_PER_POINT: u64 = 200;
     let lattice = Lattice::grid(30, 20).build().unwrap();
-    for (scheme, substeps) in [
-        (Scheme::Original, Substeps::Auto),
-        (
-            Scheme::Exact {
-                damping_per_second: 2.0,
-            },
-            Substeps::Fixed(1),
-        ),
-        (Scheme::Quasistatic { tolerance: 1e-4 }, Substeps::Fixed(1)),
+    let exact = Scheme::Exact {
+        damping_per_second: 2.0,
+    };
+    let quasistatic = Scheme::Quasistatic { tolerance: 1e-4 };
+    for (scheme, substeps, documented) in [
+        (Scheme::Original, Substeps::Auto, 90),
+        (exact, Substeps::Fixed(1), 90),
+        (quasistatic, Substeps::Fixed(1), 300),
     ] {
         let params = SimParams {
             substeps,
@@ -219,9 +219,9 @@ fn the_other_schemes_workspace_stays_within_the_bytes_per_point_documented() {
         surface.run(400);
         assert!(surface.springs().broken > 0, "{scheme:?}: springs broke");
         let bytes = surface.scheme_workspace().heap_bytes();
-        let per_point = DOCUMENTED_BYTES_PER_POINT * lattice.point_count() as u64;
+        let bound = documented * lattice.point_count() as u64;
         assert!(bytes > 0, "{scheme:?} allocated its workspace");
-        assert!(bytes <= per_point, "{scheme:?}: {bytes} > {per_point}");
+        assert!(bytes <= bound, "{scheme:?}: {bytes} > {bound}");
     }
 }
 

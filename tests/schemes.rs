@@ -369,7 +369,9 @@ fn quasistatic_breaks_the_most_overstrained_spring_and_relaxes_the_rest() {
         ..calm()
     };
     let mut surface = Surface::new(lattice, params).unwrap();
-    surface.springs().breaking_strain = vec![0.3, 0.2, 0.25];
+    surface
+        .breaking_strain_mut()
+        .copy_from_slice(&[0.3, 0.2, 0.25]);
     surface.try_step().unwrap();
     assert_eq!(surface.last_breaks(), vec![1]);
     assert_eq!(surface.springs().alive, vec![true, false, true]);
@@ -398,7 +400,7 @@ fn quasistatic_is_deterministic_and_cracks_a_patch() {
             assert!(info.converged, "{info:?}");
             breaks.extend_from_slice(&s.last_breaks());
         }
-        (s.points(), s.springs(), breaks)
+        (s.points().clone(), s.springs().clone(), breaks)
     };
     let (a, b) = (run(), run());
     assert!(

@@ -113,7 +113,7 @@ fn ten_times_the_stable_step_is_refused_but_auto_substeps_are_stable_and_right()
         text.contains("k_max = 1e4") && text.contains("m = 1"),
         "{text}"
     );
-    assert_eq!(seed.points(), start);
+    assert_eq!(seed.points(), &start);
     assert_eq!(seed.divergence(), Some(&err));
     seed.run(5);
     assert_eq!(seed.steps, 0, "a stopped surface stays stopped");

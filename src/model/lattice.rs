@@ -318,6 +318,13 @@ const GRID_BYTES_PER_ROW: u64 = 8;
 /// The fast kernel's workspace on a grid, per column: its bands' scratch rows (about 49 bytes
 /// per column per band) and boundaries, rounded up for up to 8 bands.
 const GRID_BYTES_PER_COLUMN: u64 = 512;
+/// The fast kernel's workspace on a grid, whatever its size: each band's scratch rows start
+/// and end in whole cache lines with room past their ends (about 1.8 KiB a band), for up to 8
+/// bands.
+const GRID_BYTES_FIXED: u64 = 8 << 11;
+/// The fast kernel's workspace on a grid, per spring: its copy of the rest lengths, to take a
+/// step back where they differ from spring to spring (a jittered grid, a healed crack).
+const GRID_BYTES_PER_SPRING: u64 = 4;
 /// Fallback for [`default_max_lattice_bytes`] where the machine's memory cannot be read (4 GiB).
 pub const FALLBACK_MAX_LATTICE_BYTES: u64 = 4 << 30;
 
@@ -336,8 +343,9 @@ pub const MAX_LATTICE_BYTES: u64 = 64 << 30;
 /// [`SpringArrays`](crate::model::SpringArrays) and the step's workspace (for a grid of
 /// `(width, height)`, the fast kernel's too). `None` on overflow.
 ///
-/// Not counted: the other schemes' workspaces (exact and quasistatic, up to about 200 bytes per
-/// point more, allocated at their first step), and drawing (see the `render` module).
+/// Not counted: the other schemes' workspaces (allocated at their first step: about 90 bytes
+/// per point for the exact scheme and automatic substeps, 300 for the quasistatic scheme), the
+/// lists of springs broken in a step (4 bytes a break), and drawing (see the `render` module).
 pub fn state_bytes(
     points: usize,
     springs: usize,
@@ -347,7 +355,9 @@ pub fn state_bytes(
     let grid_bytes = match grid {
         Some((w, h)) => (w as u64)
             .checked_mul(GRID_BYTES_PER_COLUMN)?
-            .checked_add((h as u64).checked_mul(GRID_BYTES_PER_ROW)?)?,
+            .checked_add((h as u64).checked_mul(GRID_BYTES_PER_ROW)?)?
+            .checked_add((springs as u64).checked_mul(GRID_BYTES_PER_SPRING)?)?
+            .checked_add(GRID_BYTES_FIXED)?,
         None => 0,
     };
     (points as u64)
