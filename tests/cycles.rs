@@ -35,7 +35,13 @@ fn rewetting_without_healing_swells_every_rest_length_back_to_l0() {
     surface.run(n);
     let params = surface.params().clone();
     let factor = (1.0 - (params.dt * params.shrink_rate) as f64).powi(n as i32);
-    for (i, (&now, &before)) in surface.springs().rest_lengths.iter().zip(&start).enumerate() {
+    for (i, (&now, &before)) in surface
+        .springs()
+        .rest_lengths
+        .iter()
+        .zip(&start)
+        .enumerate()
+    {
         let l0 = surface.springs().initial_lengths[i] as f64;
         let expected = l0 + (before as f64 - l0) * factor;
         assert!(

@@ -61,7 +61,12 @@ fn fast_and_plain_agree_before_anything_breaks() {
         {
             assert_eq!(a, b, "the fused shrink is the same update");
         }
-        for (a, b) in plain.points().velocities.iter().zip(&fast.points().velocities) {
+        for (a, b) in plain
+            .points()
+            .velocities
+            .iter()
+            .zip(&fast.points().velocities)
+        {
             assert!(a.distance(*b) < 1e-5, "velocity {a} vs {b}");
         }
     }
@@ -173,7 +178,12 @@ fn tiny_grids_step_and_agree_with_the_plain_kernel() {
                     moved = moved.max(p.distance(*q));
                 }
             }
-            for (p, q) in plain.points().positions.iter().zip(&fast.points().positions) {
+            for (p, q) in plain
+                .points()
+                .positions
+                .iter()
+                .zip(&fast.points().positions)
+            {
                 assert!(p.distance(*q) < 1e-4, "{w}×{h} {fixed:?}: {p} vs {q}");
             }
             let lattice = plain.lattice().clone();
@@ -274,7 +284,11 @@ fn the_measured_kinetic_energy_is_the_points_own_on_every_measuring_step() {
         .map(|&bands| {
             let points = PointArrays::from_lattice(&lattice, p.mass);
             let springs = SpringArrays::from_lattice(&lattice, &p);
-            (points, springs, FastGrid::new(lattice.grid_layout().unwrap(), bands))
+            (
+                points,
+                springs,
+                FastGrid::new(lattice.grid_layout().unwrap(), bands),
+            )
         })
         .collect();
     let mut breaks = Vec::new();

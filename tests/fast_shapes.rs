@@ -103,25 +103,35 @@ fn the_fast_kernel_agrees_with_the_plain_one_on_shapes_before_anything_breaks() 
             fast.step();
         }
         assert_eq!(
-            plain.springs().broken, 0,
+            plain.springs().broken,
+            0,
             "{name}: still before the first break"
         );
         assert_eq!(fast.springs().broken, 0, "{name}");
         let mut moved = 0.0f32;
-        let pairs = plain.points().positions.iter().zip(&fast.points().positions);
+        let pairs = plain
+            .points()
+            .positions
+            .iter()
+            .zip(&fast.points().positions);
         for ((p, q), p0) in pairs.zip(lattice.positions()) {
             assert!(p.distance(*q) < 1e-5, "{name}: {p} vs {q}");
             moved = moved.max(p.distance(*p0));
         }
         assert!(moved > 1e-3, "{name}: the points did move ({moved})");
         assert_eq!(
-            plain.springs().rest_lengths, fast.springs().rest_lengths,
+            plain.springs().rest_lengths,
+            fast.springs().rest_lengths,
             "{name}: the fused shrink is the same update"
         );
         // Near rest a velocity is the small sum of nearly balanced forces, so the rounding of
         // positions some 15 spacings from the origin (an ulp is about 1e-6) shows in it at
         // about 1e-5.
-        let velocities = plain.points().velocities.iter().zip(&fast.points().velocities);
+        let velocities = plain
+            .points()
+            .velocities
+            .iter()
+            .zip(&fast.points().velocities);
         for (a, b) in velocities {
             assert!(a.distance(*b) < 3e-5, "{name}: velocity {a} vs {b}");
         }
@@ -236,7 +246,10 @@ fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
         for (s, &f) in kept.iter().enumerate() {
             grid.stiffness_mut()[f] = shape.springs().stiffness[s];
             grid.breaking_strain_mut()[f] = shape.springs().breaking_strain[s];
-            assert_eq!(grid.springs().rest_lengths[f], shape.springs().rest_lengths[s]);
+            assert_eq!(
+                grid.springs().rest_lengths[f],
+                shape.springs().rest_lengths[s]
+            );
         }
         for _ in 0..300 {
             shape.step();
@@ -249,7 +262,10 @@ fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
             "{name}"
         );
         for (i, &g) in grid_points.iter().enumerate() {
-            let (a, b) = (shape.points().positions[i], grid.points().positions[g as usize]);
+            let (a, b) = (
+                shape.points().positions[i],
+                grid.points().positions[g as usize],
+            );
             assert_eq!(
                 a.to_array().map(f32::to_bits),
                 b.to_array().map(f32::to_bits),
@@ -258,7 +274,8 @@ fn a_shape_steps_bit_for_bit_as_its_grid_with_the_outside_held_and_cut_off() {
         }
         for (s, &f) in kept.iter().enumerate() {
             assert_eq!(
-                shape.springs().alive[s], grid.springs().alive[f],
+                shape.springs().alive[s],
+                grid.springs().alive[f],
                 "{name}: spring {s}"
             );
         }

@@ -162,7 +162,9 @@ fn the_estimate_covers_what_a_surface_allocates() {
     let disc = {
         let builder = Lattice::grid(w, h);
         let centre = builder.grid_rect().center();
-        builder.build_masked(|p| p.distance(centre) <= 14.0).unwrap()
+        builder
+            .build_masked(|p| p.distance(centre) <= 14.0)
+            .unwrap()
     };
     let cases = [
         ("grid", Lattice::grid(w, h).build().unwrap(), 1),
@@ -282,7 +284,10 @@ fn the_fallible_constructors_build_the_documented_state_bit_for_bit() {
         &SpringArrays::try_from_lattice(&lattice, &params).unwrap(),
         "try_from_lattice",
     );
-    same_springs(&SpringArrays::from_lattice(&lattice, &params), "from_lattice");
+    same_springs(
+        &SpringArrays::from_lattice(&lattice, &params),
+        "from_lattice",
+    );
     let surface = Surface::new(
         lattice.clone(),
         SimParams {

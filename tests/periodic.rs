@@ -179,7 +179,12 @@ fn moving_the_pattern_across_the_wrap_changes_nothing() {
         plain.points().kinetic_energy() > 0.0,
         "the jittered torus moves"
     );
-    for (a, b) in plain.points().positions.iter().zip(&moved.points().positions) {
+    for (a, b) in plain
+        .points()
+        .positions
+        .iter()
+        .zip(&moved.points().positions)
+    {
         let off = min_image(*b - *a - shift, period);
         assert!(off.length() < 1e-3, "{a} and {b}: {off}");
     }

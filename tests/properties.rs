@@ -224,14 +224,27 @@ proptest! {
     /// step without panicking.
     #[test]
     fn custom_meshes_build_or_name_the_problem(
-        points in proptest::collection::vec((any_value(), any_value()), 0..12),
+        // Mostly finite points, one flag per point and springs between them, so that every
+        // check is reached, not only the first ones.
+        points in proptest::collection::vec(
+            prop_oneof![9 => (-2.0f32..2.0, -2.0f32..2.0), 1 => (any_value(), any_value())],
+            0..12,
+        ),
         flags in proptest::collection::vec(any::<bool>(), 0..14),
+        flags_fit in proptest::bool::weighted(0.9),
         springs in proptest::collection::vec((0u32..14, 0u32..14), 0..24),
         triangles in proptest::collection::vec((0u32..14, 0u32..14, 0u32..14), 0..4),
     ) {
         let positions: Vec<Vec2> = points.iter().map(|&(x, y)| Vec2::new(x, y)).collect();
-        let springs: Vec<[u32; 2]> = springs.iter().map(|&(a, b)| [a, b]).collect();
-        let triangles: Vec<[u32; 3]> = triangles.iter().map(|&(a, b, c)| [a, b, c]).collect();
+        let mut flags = flags;
+        if flags_fit {
+            flags.resize(positions.len(), false);
+        }
+        // Point indices up to the point count: in range but for one value in n + 1.
+        let within = |i: u32| i % (positions.len() as u32 + 1);
+        let springs: Vec<[u32; 2]> = springs.iter().map(|&(a, b)| [within(a), within(b)]).collect();
+        let triangles: Vec<[u32; 3]> =
+            triangles.iter().map(|&(a, b, c)| [within(a), within(b), within(c)]).collect();
         match Lattice::from_parts(positions.clone(), flags.clone(), springs.clone(), triangles.clone()) {
             Ok(lattice) => {
                 prop_assert_eq!(flags.len(), positions.len());

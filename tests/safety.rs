@@ -472,17 +472,24 @@ fn budget_does_not_change_the_result(substrate: Substrate) {
     for budget in [1, 2, 3] {
         let (split, calls, _) = run(budget);
         assert!(calls > whole_calls, "budget {budget}: the step was split");
-        assert_eq!(split.springs().alive, whole.springs().alive, "budget {budget}");
         assert_eq!(
-            split.points().positions, whole.points().positions,
+            split.springs().alive,
+            whole.springs().alive,
             "budget {budget}"
         );
         assert_eq!(
-            split.points().anchors, whole.points().anchors,
+            split.points().positions,
+            whole.points().positions,
             "budget {budget}"
         );
         assert_eq!(
-            split.points().tethered, whole.points().tethered,
+            split.points().anchors,
+            whole.points().anchors,
+            "budget {budget}"
+        );
+        assert_eq!(
+            split.points().tethered,
+            whole.points().tethered,
             "budget {budget}"
         );
         assert_eq!(split.time, whole.time);

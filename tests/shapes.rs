@@ -191,7 +191,12 @@ fn a_jittered_grid_runs_the_fast_kernel_as_the_plain_one_does_before_the_first_b
             break;
         }
         compared += 1;
-        for (f, p) in fast.points().positions.iter().zip(&plain.points().positions) {
+        for (f, p) in fast
+            .points()
+            .positions
+            .iter()
+            .zip(&plain.points().positions)
+        {
             assert!(f.distance(*p) < 1e-4, "{f} against {p}");
         }
     }

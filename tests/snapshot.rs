@@ -101,7 +101,10 @@ fn continues_bit_for_bit(
 fn every_array_survives_the_byte_format_bit_for_bit() {
     let mut surface = Surface::new(grid(24, 20), quick(Kernel::Plain)).unwrap();
     surface.run(250);
-    assert!(surface.springs().broken > 0, "the test wants broken springs");
+    assert!(
+        surface.springs().broken > 0,
+        "the test wants broken springs"
+    );
     // Values a game can set, so that no array is the one the lattice or the seed gives.
     surface.stiffness_mut()[3] = 7.0;
     surface.rest_lengths_mut()[5] = 0.5;

@@ -46,8 +46,9 @@ fn all_schemes(params: &SimParams) -> Vec<SimParams> {
 fn strain_error(a: &Surface, b: &Surface, eps_t: f32) -> f32 {
     (0..a.springs().len())
         .map(|i| {
-            (a.springs().strain(i, &a.points().positions) - b.springs().strain(i, &b.points().positions))
-                .abs()
+            (a.springs().strain(i, &a.points().positions)
+                - b.springs().strain(i, &b.points().positions))
+            .abs()
                 / eps_t
         })
         .fold(0.0, f32::max)
@@ -203,7 +204,12 @@ fn shrink_steps_of_one_and_more() {
     };
     let mut s = Surface::new(lattice.clone(), params.clone()).unwrap();
     s.try_step().unwrap();
-    for (l, t) in s.springs().rest_lengths.iter().zip(&s.springs().target_lengths) {
+    for (l, t) in s
+        .springs()
+        .rest_lengths
+        .iter()
+        .zip(&s.springs().target_lengths)
+    {
         assert!((l - t).abs() < 1e-6);
     }
     // s·Δt = 3: the explicit shrink diverges, so the seed scheme refuses it and says what to
@@ -226,7 +232,12 @@ fn shrink_steps_of_one_and_more() {
             }
         }
         finite(&s);
-        for (l, t) in s.springs().rest_lengths.iter().zip(&s.springs().target_lengths) {
+        for (l, t) in s
+            .springs()
+            .rest_lengths
+            .iter()
+            .zip(&s.springs().target_lengths)
+        {
             assert!(
                 (l - t).abs() < 1e-5 && *l >= *t - 1e-6,
                 "{:?}: {l} vs {t}",
@@ -386,7 +397,8 @@ fn nothing_fixed_under_the_quasistatic_scheme() {
     }
     finite(&s);
     let n = start.len() - 1;
-    let ratio = s.points().positions[0].distance(s.points().positions[n]) / start[0].distance(start[n]);
+    let ratio =
+        s.points().positions[0].distance(s.points().positions[n]) / start[0].distance(start[n]);
     assert!((ratio - 0.8).abs() < 1e-3, "{ratio}");
     // A free patch shrinks without stress, so it never cracks.
     assert_eq!(s.springs().broken, 0);

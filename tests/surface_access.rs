@@ -84,7 +84,11 @@ fn rewet_keeps_the_broken_count_of_the_alive_flags() {
     // A count above the dead springs: rewetting recounts it.
     springs.alive[1] = false;
     springs.broken = 40;
-    assert_eq!(springs.rewet(lattice.positions(), 0.0), 0, "heal 0 heals nothing");
+    assert_eq!(
+        springs.rewet(lattice.positions(), 0.0),
+        0,
+        "heal 0 heals nothing"
+    );
     assert_eq!(springs.broken, 1);
     assert_eq!(springs.rewet(lattice.positions(), 1.0), 1);
     assert_eq!((springs.broken, springs.live()), (0, springs.len()));

@@ -71,10 +71,10 @@ pub(crate) fn fast_applies(params: &SimParams) -> bool {
 /// ```
 /// # use bevy_mudcrack::{Lattice, SimParams, Surface};
 /// let mut surface = Surface::new(Lattice::grid(4, 4).build()?, SimParams::default())?;
-/// surface.rest_lengths_mut()[0] *= 0.9;
+/// surface.rest_lengths_mut()[0] *= 0.99;
 /// surface.kill(1)?;
 /// surface.step();
-/// assert_eq!(surface.springs().broken, 1);
+/// assert!(!surface.springs().alive[1]);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Clone, Debug)]

@@ -13,11 +13,11 @@ use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
 use bevy::transform::components::Transform;
 
+pub use crate::model::IndexOutOfRange;
 use crate::model::divergence::Divergence;
 use crate::model::fast::FastGrid;
 use crate::model::health::StopReason;
 use crate::model::schemes::SchemeWorkspace;
-pub use crate::model::IndexOutOfRange;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
 
 /// A drying surface: its lattice and its validated parameters.
@@ -286,7 +286,6 @@ impl SurfaceHealth {
         self.stop.is_some()
     }
 }
-
 
 /// The point arrays of a surface (positions, velocities, forces, masses, fixed flags).
 ///
