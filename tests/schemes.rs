@@ -174,7 +174,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
         assert_eq!(info.substeps, 1);
         seed_step_checked(&mut p2, &mut s2, &params, &mut ws2, &mut b2).unwrap();
         surface.step();
-        b3.extend_from_slice(&surface.last_breaks());
+        b3.extend_from_slice(surface.last_breaks());
         let expected = spec.bits();
         assert!(
             state_bits(&p1, &s1) == expected,
@@ -398,7 +398,7 @@ fn quasistatic_is_deterministic_and_cracks_a_patch() {
         for _ in 0..30 {
             let info = s.try_step().unwrap();
             assert!(info.converged, "{info:?}");
-            breaks.extend_from_slice(&s.last_breaks());
+            breaks.extend_from_slice(s.last_breaks());
         }
         (s.points().clone(), s.springs().clone(), breaks)
     };
