@@ -161,6 +161,11 @@ pub(crate) fn for_each_copy(
     if copies > max_copies as u128 {
         return Err(u64::try_from(copies).unwrap_or(u64::MAX));
     }
+    // No copy overlaps along one axis: the other axis's range may still span billions of
+    // periods, which the loops below would walk drawing nothing.
+    if copies == 0 {
+        return Ok(());
+    }
     for ky in y0..=y1 {
         for kx in x0..=x1 {
             let k = Vec2::new(kx as f32, ky as f32);
@@ -246,6 +251,28 @@ mod tests {
         );
         assert_eq!(copies_needed(huge, tiny), u64::MAX);
         assert_eq!(drawn, 100);
+    }
+
+    /// A triangle that no copy along x brings over the region, whose y range spans about 10¹²
+    /// periods: nothing to draw, and the call returns at once instead of walking every y period
+    /// (found by the bake fuzz target). Run on a thread so that a hang fails the test.
+    #[test]
+    fn no_copy_along_one_axis_returns_at_once() {
+        let corners = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(0.5, 0.0005),
+        ];
+        let period = Vec2::new(10.0, 1e-3);
+        let region = Rect::new(2.0, 0.0, 3.0, 1e9);
+        let (send, receive) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut drawn = 0u64;
+            let result = for_each_copy(corners, Some(period), region, u64::MAX, |_| drawn += 1);
+            let _ = send.send((result, drawn));
+        });
+        let got = receive.recv_timeout(std::time::Duration::from_secs(20));
+        assert_eq!(got, Ok((Ok(()), 0)), "the copies of an empty axis were walked");
     }
 
     #[test]
