@@ -230,3 +230,30 @@ fn an_alpha_mask_reads_an_images_alpha() {
     let opaque = AlphaMask::from_image(&grey, 128).unwrap();
     assert_eq!(opaque, AlphaMask::new(3, 2, vec![255; 6], 128).unwrap());
 }
+
+#[cfg(feature = "image")]
+#[path = "../fuzz/harness/pictures.rs"]
+mod pictures;
+
+#[cfg(feature = "image")]
+#[test]
+fn a_picture_is_checked_against_the_memory_limit_before_it_is_allocated() {
+    let png = pictures::png(6, 4);
+    let mask = AlphaMask::from_png(&png, 100).unwrap();
+    let decoded = image::load_from_memory(&png).unwrap();
+    assert_eq!(mask, AlphaMask::from_image(&decoded, 100).unwrap());
+    // A header claiming 60000×60000 pixels (14 GB of RGBA) over 96 bytes of data: refused
+    // by the limit before the decoder allocates for it.
+    let lying = pictures::with_claimed_size(&png, 60_000, 60_000);
+    let e = AlphaMask::from_png_with_limit(&lying, 100, 1 << 20).unwrap_err();
+    assert!(e.to_string().contains("memory limit"), "{e}");
+    // Within the limit but cut short: the decoder's error.
+    let short = pictures::with_claimed_size(&png, 60, 40);
+    let e = AlphaMask::from_png(&short, 100).unwrap_err();
+    assert!(e.to_string().contains("PNG"), "{e}");
+    // A decoded picture larger than the mask limit.
+    let e = AlphaMask::from_image_with_limit(&decoded, 100, 23).unwrap_err();
+    assert!(e.to_string().contains("memory limit"), "{e}");
+    assert!(AlphaMask::from_image_with_limit(&decoded, 100, 24).is_ok());
+    assert!(AlphaMask::from_png(b"not a picture", 100).is_err());
+}

@@ -633,20 +633,24 @@ proptest! {
         prop_assert!(is_truncated);
     }
 
-    /// A payload with bytes changed and its checksum made right again, as a buggy or hostile
+    /// A payload of any lattice variant (grid, mesh, jittered, periodic grid and mesh, cut
+    /// grid) with bytes changed and its checksum made right again, as a buggy or hostile
     /// writer would leave it: decoding gives an error or a snapshot that loads and steps, and
-    /// never panics.
+    /// never panics or aborts.
     #[test]
     fn payloads_with_a_valid_checksum_never_panic(
         edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..6),
         scheme in 0..3usize,
+        lattice in any::<prop::sample::Index>(),
     ) {
         let params = match scheme {
             0 => quick(Kernel::Fast),
             1 => SimParams { scheme: Scheme::Exact { damping_per_second: 0.5 }, substeps: Substeps::Auto, ..quick(Kernel::Plain) },
             _ => quasistatic(2),
         };
-        let mut surface = Surface::new(grid(7, 6), params).unwrap();
+        let lattices = seeds::lattices();
+        let lattice = lattices[lattice.index(lattices.len())].1.clone();
+        let mut surface = Surface::new(lattice, params).unwrap();
         for _ in 0..40 {
             let _ = surface.try_step();
         }
@@ -1085,4 +1089,194 @@ fn the_presets_plugin_without_an_asset_server_only_warns() {
     app.add_plugins(MudParamsPlugin);
     run_fixed_steps(&mut app, 3);
     assert!(!app.world().contains_resource::<Assets<MudParams>>());
+}
+
+// --- sizes and counts from the file: checked before anything is allocated ---
+
+#[path = "../fuzz/harness/seeds.rs"]
+mod seeds;
+
+/// Postcard's varint of `v`.
+fn varint(mut v: u64) -> Vec<u8> {
+    let mut out = Vec::new();
+    loop {
+        let byte = (v & 0x7f) as u8;
+        v >>= 7;
+        if v == 0 {
+            out.push(byte);
+            return out;
+        }
+        out.push(byte | 0x80);
+    }
+}
+
+/// `bytes` with the only occurrence of `from` in its payload replaced by `to` (any length),
+/// the header made right.
+fn with_replaced(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    with_payload(bytes, |p| {
+        let at: Vec<usize> = (0..p.len().saturating_sub(from.len()))
+            .filter(|&i| p[i..].starts_with(from))
+            .collect();
+        assert_eq!(at.len(), 1, "the pattern {from:?} is in the payload once");
+        p.splice(at[0]..at[0] + from.len(), to.iter().copied());
+    })
+}
+
+/// A shape cut from a 301×257 grid (sizes whose varints are a pattern found once in the
+/// payload): a strip of row 0 when `strip`, else a small disc.
+fn cut_from_301_by_257(strip: bool) -> Vec<u8> {
+    let lattice = Lattice::grid(301, 257)
+        .fixed(FixedPoints::None)
+        .build_masked(|p| {
+            if strip {
+                p.y < 0.1 && p.x < 10.0
+            } else {
+                p.distance(Vec2::new(4.0, 4.0)) < 3.0
+            }
+        })
+        .unwrap();
+    assert!(lattice.grid_rows().is_some_and(|r| !r.is_full()));
+    Surface::new(lattice, quick(Kernel::Fast))
+        .unwrap()
+        .snapshot()
+        .to_bytes()
+}
+
+fn is_over_the_limit(e: &SnapshotError) -> bool {
+    matches!(
+        e,
+        SnapshotError::Invalid(InvalidSnapshot::Lattice(
+            LatticeError::OverMemoryLimit { .. } | LatticeError::TooLarge { .. }
+        ))
+    )
+}
+
+#[test]
+fn a_cut_grid_whose_grid_size_is_changed_is_refused_before_it_allocates() {
+    let size = [varint(301), varint(257)].concat();
+    for (strip, width, height) in [
+        // Its rows' table alone would be 137 GB.
+        (false, 2, (1 << 31) - 1),
+        // Loads as a strip of row 0, and the fast kernel's scratch would be 2^31 columns wide.
+        (true, (1 << 31) - 1, 2),
+        (true, u64::MAX, 1),
+        (false, 1 << 20, 1 << 20),
+    ] {
+        let bytes = cut_from_301_by_257(strip);
+        assert!(SurfaceSnapshot::from_bytes(&bytes).is_ok());
+        let edited = with_replaced(&bytes, &size, &[varint(width), varint(height)].concat());
+        let e = SurfaceSnapshot::from_bytes(&edited).unwrap_err();
+        assert!(is_over_the_limit(&e), "{width}×{height}: {e:?}");
+        assert!(e.to_string().contains("too large"), "{e}");
+    }
+    // A size that fits the limit is checked against the points as before.
+    let bytes = cut_from_301_by_257(false);
+    let edited = with_replaced(&bytes, &size, &[varint(300), varint(257)].concat());
+    assert!(matches!(
+        SurfaceSnapshot::from_bytes(&edited),
+        Err(SnapshotError::Invalid(InvalidSnapshot::Inconsistent(_)))
+    ));
+}
+
+/// The JSON of a snapshot's payload (`SurfaceSnapshot` is `Serialize`), edited by `edit` and
+/// read back: the same checks as [`SurfaceSnapshot::from_bytes`] after the header.
+fn edited_json(
+    surface: &Surface,
+    edit: impl FnOnce(&mut serde_json::Value),
+) -> Result<SurfaceSnapshot, String> {
+    let mut json = serde_json::to_value(surface.snapshot()).unwrap();
+    edit(&mut json);
+    serde_json::from_value(json).map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_periodic_mesh_whose_grid_size_does_not_fit_is_refused() {
+    let lattice = Lattice::grid(8, 8)
+        .periodic()
+        .build_masked(|p| p.distance(Vec2::new(4.0, 3.5)) < 3.0)
+        .unwrap();
+    let surface = Surface::new(lattice, quick(Kernel::Fast)).unwrap();
+    assert!(edited_json(&surface, |_| {}).is_ok());
+    let points = surface.lattice().point_count() as u64;
+    for size in [
+        [1u64 << 40, 1 << 40],
+        [u64::MAX, 2],
+        [1 << 31, 1 << 20],
+        // Exactly the point count: the full grid, which a periodic mesh is not.
+        [points, 1],
+        // Fewer grid points than the mesh has.
+        [2, 2],
+    ] {
+        let e = edited_json(&surface, |json| {
+            json[0]["lattice"]["PeriodicMesh"]["size"] = serde_json::json!(size);
+        })
+        .unwrap_err();
+        assert!(
+            e.contains("too large") || e.contains("lattice:"),
+            "{size:?}: {e}"
+        );
+    }
+}
+
+#[test]
+fn a_broken_count_that_disagrees_with_the_alive_flags_is_refused() {
+    let mut surface = Surface::new(grid(12, 12), quick(Kernel::Fast)).unwrap();
+    surface.run(300);
+    let broken = surface.snapshot().springs().broken as u64;
+    assert!(broken > 0);
+    assert!(edited_json(&surface, |_| {}).is_ok());
+    for wrong in [0, broken - 1, broken + 1] {
+        let e = edited_json(&surface, |json| json[0]["broken"] = wrong.into()).unwrap_err();
+        assert!(e.contains("springs.broken"), "{wrong}: {e}");
+    }
+}
+
+#[test]
+fn a_snapshot_of_every_lattice_variant_round_trips() {
+    for (name, bytes) in seeds::snapshots() {
+        let snapshot = SurfaceSnapshot::from_bytes(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(snapshot.to_bytes(), bytes, "{name}");
+        Surface::from_snapshot(snapshot).unwrap();
+    }
+}
+
+#[test]
+fn parameter_text_past_the_size_limit_is_refused_unparsed() {
+    use bevy_mudcrack::snapshot::MAX_PARAMS_BYTES;
+    let padded = format!("(alpha: 0.8){}", " ".repeat(MAX_PARAMS_BYTES));
+    assert!(matches!(
+        SimParams::from_ron(&padded),
+        Err(ParamsFileError::TooLarge { .. })
+    ));
+    assert!(SimParams::from_ron(&padded[..MAX_PARAMS_BYTES]).is_ok());
+    assert!(matches!(
+        MudParams::from_bytes(padded.as_bytes()),
+        Err(ParamsFileError::TooLarge { .. })
+    ));
+    assert!(matches!(
+        MudParams::from_bytes(b"(alpha: 0.8) // \xff"),
+        Err(ParamsFileError::NotUtf8 { at: 16 })
+    ));
+    // The loader stops reading one byte past the limit and says why.
+    let dir = std::env::temp_dir().join(format!("mudcrack-large-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("large.mudparams.ron"), &padded).unwrap();
+    let mut app = asset_app(dir.to_str().unwrap());
+    let handle: Handle<MudParams> = app
+        .world()
+        .resource::<AssetServer>()
+        .load("large.mudparams.ron");
+    let mut error = None;
+    let done = update_until(&mut app, |app| {
+        match app.world().resource::<AssetServer>().load_state(&handle) {
+            LoadState::Failed(e) => error = Some(e.to_string()),
+            LoadState::Loaded => error = Some("loaded".into()),
+            _ => return false,
+        }
+        true
+    });
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(done);
+    let error = error.unwrap();
+    assert!(error.contains("longer than the limit"), "{error}");
 }

@@ -53,6 +53,14 @@ impl RowRuns {
     }
 }
 
+/// `n` copies of `value`, or `None` when the allocator cannot give them.
+fn table<T: Clone>(value: T, n: usize) -> Option<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).ok()?;
+    v.resize(n, value);
+    Some(v)
+}
+
 /// What a row's runs list: its points, or one of the three kinds of its springs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Kind {
@@ -81,8 +89,17 @@ impl GridRows {
     /// The rows of a whole `layout.width`×`layout.height` grid, in the order [`GridLayout`]
     /// describes.
     pub fn full(layout: GridLayout) -> Self {
+        // The builder checked the grid's size against its memory limit: a failure here is the
+        // allocator's, which `vec!` would report the same way.
+        Self::try_full(layout).unwrap_or_else(|| {
+            let table = std::alloc::Layout::array::<RowRuns>(layout.height);
+            std::alloc::handle_alloc_error(table.unwrap_or(std::alloc::Layout::new::<RowRuns>()))
+        })
+    }
+
+    fn try_full(layout: GridLayout) -> Option<Self> {
         let (w, h) = (layout.width, layout.height);
-        let mut rows = Self::empty(layout);
+        let mut rows = Self::empty(layout)?;
         for r in 0..h {
             rows.push_run(r, Kind::Points, 0, w, r * w);
             rows.push_run(r, Kind::Horizontal, 0, w - 1, layout.horizontal(r, 0));
@@ -98,13 +115,15 @@ impl GridRows {
 
     /// The rows of a shape cut from a `layout` grid: `grid_points[i]` is the index in the grid
     /// (`row · width + column`) of the shape's point `i`, and `springs` are the shape's springs.
-    /// `None` unless the points and springs are the grid's, in its order, with some left out.
+    /// `None` unless the points and springs are the grid's, in its order, with some left out,
+    /// or when the allocator cannot give the table of the grid's rows (its size comes from
+    /// `layout`, which may be a file's: check it against the memory limit first).
     pub fn cut(layout: GridLayout, grid_points: &[u32], springs: &[[u32; 2]]) -> Option<Self> {
         let (w, h) = (layout.width, layout.height);
         if w < 2 || h < 1 || w.checked_mul(h)? > u32::MAX as usize {
             return None;
         }
-        let mut rows = Self::empty(layout);
+        let mut rows = Self::empty(layout)?;
         let mut previous = None;
         for (i, &g) in grid_points.iter().enumerate() {
             let g = g as usize;
@@ -127,18 +146,19 @@ impl GridRows {
             previous = Some(index);
             rows.push(r, kind, column, s);
         }
-        Some(rows.finish(grid_points.len(), springs.len()))
+        rows.finish(grid_points.len(), springs.len())
     }
 
-    fn empty(layout: GridLayout) -> Self {
-        Self {
+    /// No runs yet; `None` when the rows' table cannot be allocated.
+    fn empty(layout: GridLayout) -> Option<Self> {
+        Some(Self {
             layout,
-            rows: vec![RowRuns::default(); layout.height],
+            rows: table(RowRuns::default(), layout.height)?,
             runs: Vec::new(),
             spring_starts: Vec::new(),
             point_starts: Vec::new(),
             full: false,
-        }
+        })
     }
 
     /// Adds item `first` at `column` of row `r` to the row's runs of `kind`, extending the
@@ -170,9 +190,11 @@ impl GridRows {
     }
 
     /// Fills in where each row's points and springs start, once every run is pushed.
-    fn finish(mut self, points: usize, springs: usize) -> Self {
+    /// `None` when the tables of row starts cannot be allocated.
+    fn finish(mut self, points: usize, springs: usize) -> Option<Self> {
         let h = self.layout.height;
-        let (mut point_starts, mut spring_starts) = (vec![points; h + 1], vec![springs; h + 1]);
+        let (mut point_starts, mut spring_starts) =
+            (table(points, h.checked_add(1)?)?, table(springs, h + 1)?);
         for r in (0..h).rev() {
             let first = |kinds: &[Kind], next: usize| {
                 kinds
@@ -188,7 +210,7 @@ impl GridRows {
         }
         self.point_starts = point_starts;
         self.spring_starts = spring_starts;
-        self
+        Some(self)
     }
 
     /// The size of the grid (for a cut shape, of the grid it was cut from).

@@ -9,6 +9,8 @@
 use bevy::math::{Rect, Vec2};
 
 use super::lattice::{FixedPoints, Lattice, LatticeBuilder, LatticeError};
+#[cfg(feature = "image")]
+use super::lattice::{default_max_lattice_bytes, reserve_exact};
 
 /// A polygon with holes, in the lattice's local XY plane: a point is inside when it is inside
 /// the outer ring and in none of the holes (even–odd rule over all rings).
@@ -66,6 +68,21 @@ fn check_ring(ring: &[Vec2], index: usize) -> Result<(), LatticeError> {
     Ok(())
 }
 
+/// The bytes of a `width`×`height` alpha mask, refused when over `max_bytes`.
+#[cfg(feature = "image")]
+fn mask_bytes(width: usize, height: usize, max_bytes: u64) -> Result<usize, LatticeError> {
+    match width.checked_mul(height) {
+        Some(n) if n as u64 <= max_bytes => Ok(n),
+        n => Err(LatticeError::BadShape {
+            reason: format!(
+                "an alpha mask of {width}×{height} would need {} bytes, over the memory limit \
+                 of {max_bytes} bytes",
+                n.map_or(u64::MAX, |n| n as u64)
+            ),
+        }),
+    }
+}
+
 /// An image's alpha channel laid over the grid's rectangle: a point is inside where the pixel
 /// under it has an alpha of at least `threshold`. Row 0 is the top of the image (the largest y).
 #[derive(Clone, Debug, PartialEq)]
@@ -102,13 +119,60 @@ impl AlphaMask {
     }
 
     /// The alpha channel of `image` (any colour type; no alpha reads as opaque), top row
-    /// first, as the `image` crate stores it.
+    /// first, as the `image` crate stores it. The mask's size (a byte per pixel) is checked
+    /// against [`default_max_lattice_bytes`] and allocated fallibly, so a huge picture gives an
+    /// error, not an abort.
     #[cfg(feature = "image")]
     pub fn from_image(image: &image::DynamicImage, threshold: u8) -> Result<Self, LatticeError> {
-        let rgba = image.to_rgba8();
-        let (width, height) = (rgba.width() as usize, rgba.height() as usize);
-        let alpha = rgba.pixels().map(|p| p.0[3]).collect();
+        Self::from_image_with_limit(image, threshold, default_max_lattice_bytes())
+    }
+
+    /// [`AlphaMask::from_image`] with the caller's limit on the mask's bytes.
+    #[cfg(feature = "image")]
+    pub fn from_image_with_limit(
+        image: &image::DynamicImage,
+        threshold: u8,
+        max_bytes: u64,
+    ) -> Result<Self, LatticeError> {
+        use image::GenericImageView;
+        let (width, height) = (image.width() as usize, image.height() as usize);
+        let n = mask_bytes(width, height, max_bytes)?;
+        let mut alpha = Vec::new();
+        reserve_exact(&mut alpha, n, "alpha mask")?;
+        alpha.extend(image.pixels().map(|(_, _, p)| p.0[3]));
         Self::new(width, height, alpha, threshold)
+    }
+
+    /// The alpha channel of a PNG file's bytes ([`AlphaMask::from_image`]), decoded within
+    /// [`default_max_lattice_bytes`]: a picture whose header claims more is refused before its
+    /// pixels are allocated.
+    #[cfg(feature = "image")]
+    pub fn from_png(bytes: &[u8], threshold: u8) -> Result<Self, LatticeError> {
+        Self::from_png_with_limit(bytes, threshold, default_max_lattice_bytes())
+    }
+
+    /// [`AlphaMask::from_png`] with the caller's limit, in bytes, on the decoded picture and
+    /// on the mask.
+    #[cfg(feature = "image")]
+    pub fn from_png_with_limit(
+        bytes: &[u8],
+        threshold: u8,
+        max_bytes: u64,
+    ) -> Result<Self, LatticeError> {
+        let mut reader =
+            image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png);
+        let mut limits = image::Limits::default();
+        limits.max_alloc = Some(max_bytes);
+        reader.limits(limits);
+        let image = reader.decode().map_err(|e| LatticeError::BadShape {
+            reason: match e {
+                image::ImageError::Limits(e) => format!(
+                    "the picture does not fit the memory limit of {max_bytes} bytes: {e}"
+                ),
+                e => format!("the picture does not decode as a PNG: {e}"),
+            },
+        })?;
+        Self::from_image_with_limit(&image, threshold, max_bytes)
     }
 
     /// Whether `p` falls on a pixel at or over the threshold, with the image stretched over

@@ -16,11 +16,13 @@ use bevy::ecs::message::MessageReader;
 use bevy::ecs::system::{Query, Res};
 use bevy::log::warn;
 use bevy::reflect::TypePath;
+use bevy::tasks::futures_lite::AsyncReadExt;
 
 use crate::model::{ParamError, SimParams};
 use crate::plugin::MudSurface;
 
 /// Why parameters could not be read from RON.
+#[non_exhaustive]
 #[derive(Debug)]
 pub enum ParamsFileError {
     /// The file could not be read.
@@ -37,7 +39,24 @@ pub enum ParamsFileError {
     },
     /// The parameters read, but one is out of range.
     Invalid(ParamError),
+    /// The text is longer than [`MAX_PARAMS_BYTES`]: not a parameter file (every field of
+    /// [`SimParams`] written out takes well under a kilobyte).
+    TooLarge {
+        /// Bytes read (up to one past the limit: reading stops there).
+        bytes: u64,
+        /// The limit, [`MAX_PARAMS_BYTES`].
+        limit: u64,
+    },
+    /// The file is not UTF-8 text.
+    NotUtf8 {
+        /// Offset of the first byte that is not part of a UTF-8 character.
+        at: usize,
+    },
 }
+
+/// Longest parameter text [`SimParams::from_ron`] and the [`MudParams`] loader read, in bytes
+/// (1 MiB); a longer one is refused before it is parsed (the loader stops reading there).
+pub const MAX_PARAMS_BYTES: usize = 1 << 20;
 
 impl fmt::Display for ParamsFileError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -49,6 +68,15 @@ impl fmt::Display for ParamsFileError {
                 message,
             } => write!(f, "parameters, line {line}, column {column}: {message}"),
             Self::Invalid(e) => e.fmt(f),
+            Self::TooLarge { bytes, limit } => write!(
+                f,
+                "parameters of {bytes} bytes or more: longer than the limit of {limit} bytes for a \
+                 parameter file"
+            ),
+            Self::NotUtf8 { at } => write!(
+                f,
+                "parameters: the file is not UTF-8 text (byte {at} is not part of a character)"
+            ),
         }
     }
 }
@@ -57,8 +85,8 @@ impl std::error::Error for ParamsFileError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Io(e) => Some(e),
-            Self::Syntax { .. } => None,
             Self::Invalid(e) => Some(e),
+            Self::Syntax { .. } | Self::TooLarge { .. } | Self::NotUtf8 { .. } => None,
         }
     }
 }
@@ -75,7 +103,8 @@ impl SimParams {
 
     /// Parameters read from RON and validated ([`SimParams::validate`]). A field the text
     /// leaves out takes its default ([`SimParams::default`]); a field `SimParams` does not
-    /// have is an error that names it.
+    /// have is an error that names it. A text longer than [`MAX_PARAMS_BYTES`] is refused
+    /// unread.
     ///
     /// ```
     /// # use bevy_mudcrack::prelude::*;
@@ -85,9 +114,19 @@ impl SimParams {
     /// assert!(SimParams::from_ron("(alpha: 2.0)").unwrap_err().to_string().contains("alpha"));
     /// ```
     pub fn from_ron(text: &str) -> Result<Self, ParamsFileError> {
+        if text.len() > MAX_PARAMS_BYTES {
+            return Err(too_large(text.len()));
+        }
         let params = parse_ron(text)?;
         params.validate().map_err(ParamsFileError::Invalid)?;
         Ok(params)
+    }
+}
+
+fn too_large(bytes: usize) -> ParamsFileError {
+    ParamsFileError::TooLarge {
+        bytes: bytes as u64,
+        limit: MAX_PARAMS_BYTES as u64,
     }
 }
 
@@ -115,7 +154,25 @@ pub struct MudParams {
     pub params: SimParams,
 }
 
-/// Loads [`MudParams`] from RON ([`SimParams::from_ron`]); files ending `.mudparams.ron`.
+impl MudParams {
+    /// The preset of a file's bytes, as [`MudParamsLoader`] reads them: UTF-8 text of at most
+    /// [`MAX_PARAMS_BYTES`] bytes, then [`SimParams::from_ron`].
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, ParamsFileError> {
+        if bytes.len() > MAX_PARAMS_BYTES {
+            return Err(too_large(bytes.len()));
+        }
+        let text = std::str::from_utf8(bytes).map_err(|e| ParamsFileError::NotUtf8 {
+            at: e.valid_up_to(),
+        })?;
+        Ok(Self {
+            params: SimParams::from_ron(text)?,
+        })
+    }
+}
+
+/// Loads [`MudParams`] from RON ([`MudParams::from_bytes`]); files ending `.mudparams.ron`.
+/// It reads at most one byte past [`MAX_PARAMS_BYTES`], so a huge file is refused without
+/// being read into memory.
 #[derive(Default, TypePath)]
 pub struct MudParamsLoader;
 
@@ -131,14 +188,11 @@ impl AssetLoader for MudParamsLoader {
         _load_context: &mut LoadContext<'_>,
     ) -> Result<MudParams, ParamsFileError> {
         let mut bytes = Vec::new();
-        reader
+        AsyncReadExt::take(reader, MAX_PARAMS_BYTES as u64 + 1)
             .read_to_end(&mut bytes)
             .await
             .map_err(ParamsFileError::Io)?;
-        let text = String::from_utf8_lossy(&bytes);
-        Ok(MudParams {
-            params: SimParams::from_ron(&text)?,
-        })
+        MudParams::from_bytes(&bytes)
     }
 
     fn extensions(&self) -> &[&str] {

@@ -19,9 +19,11 @@ use crate::model::schemes::quasistatic::Pending;
 use crate::model::spring_draws;
 use crate::model::stability::StableStep;
 use crate::model::{
-    FixedPoints, GridLayout, Kernel, Lattice, PointArrays, Scheme, SimParams, SpringArrays,
-    StateError, Substeps, Substrate, ValueRange,
+    FixedPoints, GridLayout, Kernel, Lattice, LatticeError, PointArrays, Scheme, SimParams,
+    SpringArrays, StateError, Substeps, Substrate, ValueRange,
 };
+#[cfg(doc)]
+use crate::model::LatticeBuilder;
 
 /// The first 8 bytes of every snapshot.
 pub const MAGIC: [u8; 8] = *b"MUDCRACK";
@@ -278,12 +280,22 @@ fn wrong_length(array: &'static str, len: usize, expected: usize) -> SnapshotErr
 
 /// `n` copies of `value`, allocated fallibly.
 fn filled<T: Clone>(value: T, n: usize, what: &'static str) -> Result<Vec<T>, SnapshotError> {
+    collected(std::iter::repeat_n(value, n), n, what)
+}
+
+/// The first `n` items of `items` (all of them when there are fewer), in a vector allocated
+/// fallibly: for arrays whose length comes from the file.
+fn collected<T>(
+    items: impl Iterator<Item = T>,
+    n: usize,
+    what: &'static str,
+) -> Result<Vec<T>, SnapshotError> {
     let mut v = Vec::new();
     reserve_exact(&mut v, n, what).map_err(|e| SnapshotError::OutOfMemory {
         what: e.what,
         bytes: e.bytes,
     })?;
-    v.resize(n, value);
+    v.extend(items.take(n));
     Ok(v)
 }
 
@@ -353,7 +365,7 @@ impl Bits {
         if self.0.len() != n.div_ceil(8) || past_end {
             return Err(inconsistent(what));
         }
-        Ok((0..n).map(|i| self.0[i / 8] >> (i % 8) & 1 == 1).collect())
+        collected((0..n).map(|i| self.0[i / 8] >> (i % 8) & 1 == 1), n, what)
     }
 }
 
@@ -510,17 +522,22 @@ impl LatticeWire {
                 period,
             } => {
                 let period = vec2(period);
-                let size = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+                let (width, height) = full_grid(size, true, max_bytes)?;
                 if !(period.is_finite() && period.x > 0.0 && period.y > 0.0) {
                     return Err(inconsistent(
                         "lattice: the period is not finite and positive",
                     ));
                 }
                 let n = positions.len();
+                if n >= width * height {
+                    return Err(inconsistent(
+                        "lattice: a periodic mesh must have fewer points than its grid's size",
+                    ));
+                }
                 let fixed = fixed.flags(n, "lattice.fixed: not one bit per point")?;
                 let positions = positions.into_iter().map(vec2).collect();
                 Lattice::from_parts_with_limit(positions, fixed, springs, triangles, max_bytes)
-                    .and_then(|l| l.on_torus(((size[0], size[1]), period)))
+                    .and_then(|l| l.on_torus(((width, height), period)))
             }
             Self::CutGrid {
                 positions,
@@ -531,7 +548,7 @@ impl LatticeWire {
                 grid_points,
                 initial_lengths,
             } => {
-                let [width, height] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+                let (width, height) = full_grid(size, false, max_bytes)?;
                 let layout = GridLayout { width, height };
                 let n = positions.len();
                 if grid_points.len() != n {
@@ -562,6 +579,46 @@ impl LatticeWire {
         };
         lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))
     }
+}
+
+/// The size of the full grid a cut grid was cut from, or of a periodic mesh's torus, checked
+/// against `max_bytes` as a grid of that size would be ([`LatticeBuilder::estimated_bytes`])
+/// before anything is allocated: the rows' table and the fast kernel's scratch rows scale with
+/// it, not with the shape's points, and a shape is cut from a grid that was built within the
+/// limit.
+fn full_grid(size: [u64; 2], periodic: bool, max_bytes: u64) -> Result<(usize, usize), SnapshotError> {
+    let [w, h] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+    let builder = Lattice::grid(w, h);
+    let builder = if periodic { builder.periodic() } else { builder };
+    let bytes = builder.estimated_bytes().unwrap_or(u64::MAX);
+    let lattice_error = |e| Err(invalid(InvalidSnapshot::Lattice(e)));
+    let too_large = |reason| {
+        lattice_error(LatticeError::TooLarge {
+            width: w,
+            height: h,
+            bytes,
+            reason,
+        })
+    };
+    let Some(points) = w.checked_mul(h) else {
+        return too_large("the point count overflows");
+    };
+    if points > u32::MAX as usize {
+        return too_large("point indices must fit in 32 bits");
+    }
+    if bytes > max_bytes {
+        let springs = match periodic {
+            true => points.saturating_mul(3),
+            false => Lattice::grid_spring_count(w, h).unwrap_or(usize::MAX),
+        };
+        return lattice_error(LatticeError::OverMemoryLimit {
+            points,
+            springs,
+            bytes,
+            limit: max_bytes,
+        });
+    }
+    Ok((w, h))
 }
 
 /// A grid lattice of a state of `points` points, within `max_bytes`; the point count is checked
@@ -695,25 +752,31 @@ impl Payload {
             masses: self.masses.expand(n, "points.masses", |m| m)?,
             fixed: match self.fixed {
                 Some(bits) => bits.flags(n, "points.fixed: not one bit per point")?,
-                None => lattice.fixed().to_vec(),
+                None => collected(lattice.fixed().iter().copied(), n, "points.fixed")?,
             },
             anchors,
             tethered,
         };
         let initial_lengths = match self.initial_lengths {
             Some(column) => column.expand(s, "springs.initial_lengths", |l| l)?,
-            None => lattice.initial_lengths().to_vec(),
+            None => collected(lattice.initial_lengths().iter().copied(), s, "springs.initial_lengths")?,
         };
         let target_lengths = match self.target_lengths {
             Some(column) => column.expand(s, "springs.target_lengths", |l| l)?,
-            None => initial_lengths
-                .iter()
-                .map(|&l0| params.alpha * l0)
-                .collect(),
+            None => collected(
+                initial_lengths.iter().map(|&l0| params.alpha * l0),
+                s,
+                "springs.target_lengths",
+            )?,
         };
         let (stiffness, breaking_strain) = match self.draws {
             Draws::Seeded { checksum } => {
-                let (k, e): (Vec<f32>, Vec<f32>) = spring_draws(&params).take(s).unzip();
+                let mut k = collected(std::iter::empty(), s, "springs.stiffness")?;
+                let mut e = collected(std::iter::empty(), s, "springs.breaking_strain")?;
+                for (stiffness, breaking_strain) in spring_draws(&params).take(s) {
+                    k.push(stiffness);
+                    e.push(breaking_strain);
+                }
                 if draws_checksum(&k, &e) != checksum {
                     return Err(inconsistent(
                         "springs.stiffness: the seeded draws do not give the saved values (the \
@@ -727,16 +790,22 @@ impl Payload {
                 breaking_strain,
             } => (stiffness, breaking_strain),
         };
+        let alive = self
+            .alive
+            .flags(s, "springs.alive: not one bit per spring")?;
+        if usize::try_from(self.broken).ok() != Some(alive.iter().filter(|a| !**a).count()) {
+            return Err(inconsistent(
+                "springs.broken: not the number of springs the alive flags mark broken",
+            ));
+        }
         let springs = SpringArrays {
-            ends: lattice.springs().to_vec(),
+            ends: collected(lattice.springs().iter().copied(), s, "springs.ends")?,
             rest_lengths: self.rest_lengths.expand(s, "springs.rest_lengths", |l| l)?,
             initial_lengths,
             target_lengths,
             stiffness,
             breaking_strain,
-            alive: self
-                .alive
-                .flags(s, "springs.alive: not one bit per spring")?,
+            alive,
             broken: usize::try_from(self.broken).unwrap_or(usize::MAX),
             period: lattice.period(),
         };

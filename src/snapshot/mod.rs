@@ -49,7 +49,9 @@ use crate::model::{
     check_shapes,
 };
 
-pub use asset::{MudParams, MudParamsHandle, MudParamsLoader, MudParamsPlugin, ParamsFileError};
+pub use asset::{
+    MAX_PARAMS_BYTES, MudParams, MudParamsHandle, MudParamsLoader, MudParamsPlugin, ParamsFileError,
+};
 pub(crate) use ecs::restore_on_insert;
 pub use ecs::{SnapshotQuery, SnapshotQueryItem};
 pub use format::{FORMAT_VERSION, HEADER_LEN, MAGIC};
@@ -406,6 +408,7 @@ impl TryFrom<SurfaceSnapshot> for Surface {
 
 /// Why a snapshot could not be read, loaded or taken. Each variant says which: not a snapshot,
 /// cut short, damaged, from a newer format, or decoded but unable to run.
+#[non_exhaustive]
 #[derive(Clone, Debug, PartialEq)]
 pub enum SnapshotError {
     /// The bytes do not start with the snapshot magic ([`MAGIC`]): not a snapshot at all.
@@ -441,6 +444,7 @@ pub enum SnapshotError {
 }
 
 /// How the bytes of a snapshot were damaged.
+#[non_exhaustive]
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Corruption {
     /// The payload's CRC-32 is not the one in the header.
@@ -459,6 +463,7 @@ pub enum Corruption {
 }
 
 /// What is wrong with a snapshot that decodes but cannot run.
+#[non_exhaustive]
 #[derive(Clone, Debug, PartialEq)]
 pub enum InvalidSnapshot {
     /// The lattice is invalid, or too large for the memory limit.
