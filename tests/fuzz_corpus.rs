@@ -9,6 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
+#[path = "../fuzz/harness/corpus.rs"]
+mod corpus;
 #[path = "../fuzz/harness/alpha_mask.rs"]
 mod alpha_mask;
 #[path = "../fuzz/harness/bake.rs"]
@@ -17,10 +19,6 @@ mod bake;
 mod mud_params_asset;
 #[path = "../fuzz/harness/params_ron.rs"]
 mod params_ron;
-#[path = "../fuzz/harness/pictures.rs"]
-mod pictures;
-#[path = "../fuzz/harness/seeds.rs"]
-mod seeds;
 #[path = "../fuzz/harness/snapshot.rs"]
 mod snapshot;
 
@@ -86,73 +84,20 @@ fn the_bake_corpus_replays() {
     replay("bake", bake::run);
 }
 
-/// The seeds of every target, by target and name.
-fn seed_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
-    let mut out = Vec::new();
-    for (name, bytes) in seeds::snapshots() {
-        out.push(("snapshot", format!("{name}-payload"), snapshot::input_of(&bytes)));
-        out.push(("snapshot", format!("{name}-raw"), [&[0u8][..], &bytes].concat()));
-    }
-    let mut texts = vec![
-        ("default".to_string(), bevy_mudcrack::SimParams::default().to_ron()),
-        ("partial".to_string(), "(alpha: 0.8, stiffness: (min: 1.0, max: 2.0))".to_string()),
-        ("empty".to_string(), "()".to_string()),
-    ];
-    for (name, params) in seeds::params() {
-        texts.push((name.to_string(), params.to_ron()));
-    }
-    let presets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets");
-    for path in files(&presets) {
-        let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        texts.push((name, std::fs::read_to_string(&path).unwrap()));
-    }
-    for (name, text) in texts {
-        out.push(("params_ron", name.clone(), text.clone().into_bytes()));
-        out.push(("mud_params_asset", name, text.into_bytes()));
-    }
-    // Raw alpha: mode 0, threshold, the grid's three bytes, width and height, the values.
-    let mut raw = vec![0u8, 128, 11, 9, 0];
-    raw.extend_from_slice(&4u32.to_le_bytes());
-    raw.extend_from_slice(&3u32.to_le_bytes());
-    raw.extend((0..12).map(|i| (i * 23) as u8));
-    out.push(("alpha_mask", "raw-4x3".into(), raw));
-    let png = pictures::png(6, 4);
-    for (name, picture) in [
-        ("png-6x4", png.clone()),
-        ("png-claims-60x40", pictures::with_claimed_size(&png, 60, 40)),
-    ] {
-        out.push(("alpha_mask", name.into(), [&[1u8, 100, 9, 7, 5][..], &picture].concat()));
-    }
-    // Bake: each lattice, small maps, then with moved points, broken springs and break times.
-    for lattice in 0..seeds::lattices().len() as u8 {
-        for flags in [0u8, 4 | 16 | 32] {
-            let mut input = vec![lattice, flags];
-            input.extend_from_slice(&31u32.to_le_bytes());
-            input.extend_from_slice(&17u32.to_le_bytes());
-            input.push(2);
-            input.extend((0..200u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8));
-            out.push(("bake", format!("lattice-{lattice}-flags-{flags}"), input));
-        }
-    }
-    out
-}
-
 /// Writes the seed corpora into fuzz/corpus/<target>/seed-<name> (run with `--ignored`
 /// before a fresh fuzzing campaign; the committed corpora are these seeds grown by the
-/// fuzzer and minimised).
+/// fuzzer and minimised). The `snapshot` fuzz target writes the same seeds when
+/// `MUDCRACK_WRITE_SEEDS` names a directory.
 #[test]
 #[ignore = "writes files: run by hand to regenerate the seeds"]
 fn write_seed_corpora() {
-    for (target, name, bytes) in seed_inputs() {
-        let dir = fuzz_dir().join("corpus").join(target);
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join(format!("seed-{name}")), bytes).unwrap();
-    }
+    let written = corpus::write_seeds(&fuzz_dir().join("corpus")).unwrap();
+    eprintln!("{written} seeds written");
 }
 
 #[test]
 fn every_seed_runs() {
-    let inputs = seed_inputs();
+    let inputs = corpus::seed_inputs();
     for target in ["snapshot", "params_ron", "mud_params_asset", "alpha_mask", "bake"] {
         assert!(inputs.iter().any(|(t, _, _)| *t == target), "no seed for {target}");
     }

@@ -76,9 +76,12 @@ fn load(bytes: &[u8]) {
     let points = snapshot.points().len();
     let params = snapshot.params().clone();
     let mut surface = Surface::from_snapshot(snapshot).expect("a checked snapshot restores");
-    let cheap = matches!(params.substeps, Substeps::Fixed(n) if n <= 4)
-        && params.relaxation_budget <= 4
-        && points <= MAX_STEPPED_POINTS;
+    // Automatic substeps may be up to 1024 a step: only on small surfaces.
+    let substeps_ok = match params.substeps {
+        Substeps::Fixed(n) => n <= 4,
+        Substeps::Auto => points <= MAX_STEPPED_POINTS / 10,
+    };
+    let cheap = substeps_ok && params.relaxation_budget <= 4 && points <= MAX_STEPPED_POINTS;
     if cheap {
         for _ in 0..3 {
             let _ = surface.try_step();
