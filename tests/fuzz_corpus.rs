@@ -91,7 +91,7 @@ fn the_bake_corpus_replays() {
 #[test]
 #[ignore = "writes files: run by hand to regenerate the seeds"]
 fn write_seed_corpora() {
-    let written = corpus::write_seeds(&fuzz_dir().join("corpus")).unwrap();
+    let written = corpus::write_seeds(&fuzz_dir()).unwrap();
     eprintln!("{written} seeds written");
 }
 

@@ -316,18 +316,6 @@ fn small_snapshot() -> Vec<u8> {
     surface.snapshot().to_bytes()
 }
 
-/// `bytes` with its payload changed by `edit`, and the header's length and checksum made to
-/// fit it again: what a writer would have written.
-fn with_payload(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
-    let mut payload = bytes[HEADER_LEN..].to_vec();
-    edit(&mut payload);
-    let mut out = bytes[..HEADER_LEN].to_vec();
-    out[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
-    out[20..24].copy_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
-    out
-}
-
 /// Replaces the first occurrence of `from` in `bytes` with `to`.
 fn replace_first(bytes: &mut [u8], from: &[u8], to: &[u8]) {
     let at = bytes
@@ -1093,54 +1081,11 @@ fn the_presets_plugin_without_an_asset_server_only_warns() {
 
 // --- sizes and counts from the file: checked before anything is allocated ---
 
+#[path = "../fuzz/harness/hostile.rs"]
+mod hostile;
 #[path = "../fuzz/harness/seeds.rs"]
 mod seeds;
-
-/// Postcard's varint of `v`.
-fn varint(mut v: u64) -> Vec<u8> {
-    let mut out = Vec::new();
-    loop {
-        let byte = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(byte);
-            return out;
-        }
-        out.push(byte | 0x80);
-    }
-}
-
-/// `bytes` with the only occurrence of `from` in its payload replaced by `to` (any length),
-/// the header made right.
-fn with_replaced(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
-    with_payload(bytes, |p| {
-        let at: Vec<usize> = (0..p.len().saturating_sub(from.len()))
-            .filter(|&i| p[i..].starts_with(from))
-            .collect();
-        assert_eq!(at.len(), 1, "the pattern {from:?} is in the payload once");
-        p.splice(at[0]..at[0] + from.len(), to.iter().copied());
-    })
-}
-
-/// A shape cut from a 301×257 grid (sizes whose varints are a pattern found once in the
-/// payload): a strip of row 0 when `strip`, else a small disc.
-fn cut_from_301_by_257(strip: bool) -> Vec<u8> {
-    let lattice = Lattice::grid(301, 257)
-        .fixed(FixedPoints::None)
-        .build_masked(|p| {
-            if strip {
-                p.y < 0.1 && p.x < 10.0
-            } else {
-                p.distance(Vec2::new(4.0, 4.0)) < 3.0
-            }
-        })
-        .unwrap();
-    assert!(lattice.grid_rows().is_some_and(|r| !r.is_full()));
-    Surface::new(lattice, quick(Kernel::Fast))
-        .unwrap()
-        .snapshot()
-        .to_bytes()
-}
+use hostile::with_payload;
 
 fn is_over_the_limit(e: &SnapshotError) -> bool {
     matches!(
@@ -1153,29 +1098,38 @@ fn is_over_the_limit(e: &SnapshotError) -> bool {
 
 #[test]
 fn a_cut_grid_whose_grid_size_is_changed_is_refused_before_it_allocates() {
-    let size = [varint(301), varint(257)].concat();
-    for (strip, width, height) in [
-        // Its rows' table alone would be 137 GB.
-        (false, 2, (1 << 31) - 1),
-        // Loads as a strip of row 0, and the fast kernel's scratch would be 2^31 columns wide.
-        (true, (1 << 31) - 1, 2),
-        (true, u64::MAX, 1),
-        (false, 1 << 20, 1 << 20),
-    ] {
-        let bytes = cut_from_301_by_257(strip);
-        assert!(SurfaceSnapshot::from_bytes(&bytes).is_ok());
-        let edited = with_replaced(&bytes, &size, &[varint(width), varint(height)].concat());
-        let e = SurfaceSnapshot::from_bytes(&edited).unwrap_err();
-        assert!(is_over_the_limit(&e), "{width}×{height}: {e:?}");
+    for strip in [false, true] {
+        assert!(SurfaceSnapshot::from_bytes(&hostile::cut_from_301_by_257(strip)).is_ok());
+    }
+    // [2, 2^31 − 1]: its rows' table alone would be 137 GB (an abort); [2^31 − 1, 2] loads as
+    // a strip of row 0, and its first fast step would allocate scratch rows 2^31 columns wide.
+    for (name, bytes) in hostile::oversized_cut_grids() {
+        let e = SurfaceSnapshot::from_bytes(&bytes).unwrap_err();
+        assert!(is_over_the_limit(&e), "{name}: {e:?}");
         assert!(e.to_string().contains("too large"), "{e}");
     }
     // A size that fits the limit is checked against the points as before.
-    let bytes = cut_from_301_by_257(false);
-    let edited = with_replaced(&bytes, &size, &[varint(300), varint(257)].concat());
     assert!(matches!(
-        SurfaceSnapshot::from_bytes(&edited),
+        SurfaceSnapshot::from_bytes(&hostile::cut_grid_sized(false, 300, 257)),
         Err(SnapshotError::Invalid(InvalidSnapshot::Inconsistent(_)))
     ));
+}
+
+#[test]
+fn a_periodic_mesh_whose_grid_size_does_not_fit_is_refused() {
+    assert!(SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(301, 258)).is_ok());
+    for (name, bytes) in hostile::bad_periodic_meshes() {
+        let e = SurfaceSnapshot::from_bytes(&bytes).unwrap_err();
+        let inconsistent = matches!(e, SnapshotError::Invalid(InvalidSnapshot::Inconsistent(_)));
+        assert!(is_over_the_limit(&e) || inconsistent, "{name}: {e:?}");
+    }
+    // Exactly the mesh's point count: the full grid, which a masked grid is not.
+    let points = SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(301, 258))
+        .unwrap()
+        .points()
+        .len() as u64;
+    let e = SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(points, 1)).unwrap_err();
+    assert!(e.to_string().contains("fewer points"), "{e}");
 }
 
 /// The JSON of a snapshot's payload (`SurfaceSnapshot` is `Serialize`), edited by `edit` and
@@ -1187,35 +1141,6 @@ fn edited_json(
     let mut json = serde_json::to_value(surface.snapshot()).unwrap();
     edit(&mut json);
     serde_json::from_value(json).map_err(|e| e.to_string())
-}
-
-#[test]
-fn a_periodic_mesh_whose_grid_size_does_not_fit_is_refused() {
-    let lattice = Lattice::grid(8, 8)
-        .periodic()
-        .build_masked(|p| p.distance(Vec2::new(4.0, 3.5)) < 3.0)
-        .unwrap();
-    let surface = Surface::new(lattice, quick(Kernel::Fast)).unwrap();
-    assert!(edited_json(&surface, |_| {}).is_ok());
-    let points = surface.lattice().point_count() as u64;
-    for size in [
-        [1u64 << 40, 1 << 40],
-        [u64::MAX, 2],
-        [1 << 31, 1 << 20],
-        // Exactly the point count: the full grid, which a periodic mesh is not.
-        [points, 1],
-        // Fewer grid points than the mesh has.
-        [2, 2],
-    ] {
-        let e = edited_json(&surface, |json| {
-            json[0]["lattice"]["PeriodicMesh"]["size"] = serde_json::json!(size);
-        })
-        .unwrap_err();
-        assert!(
-            e.contains("too large") || e.contains("lattice:"),
-            "{size:?}: {e}"
-        );
-    }
 }
 
 #[test]

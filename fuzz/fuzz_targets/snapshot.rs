@@ -7,8 +7,9 @@ mod harness;
 
 libfuzzer_sys::fuzz_target!(
     init: {
-        // `MUDCRACK_WRITE_SEEDS=corpus cargo +nightly fuzz run snapshot -- -runs=0` writes every
-        // target's seeds (as the ignored test `write_seed_corpora` does).
+        // `MUDCRACK_WRITE_SEEDS=. cargo +nightly fuzz run snapshot -- -runs=0` (in fuzz/) writes
+        // every target's seeds and regression inputs (as the ignored test `write_seed_corpora`
+        // does).
         if let Some(dir) = std::env::var_os("MUDCRACK_WRITE_SEEDS") {
             let written = corpus::write_seeds(std::path::Path::new(&dir)).expect("seeds written");
             eprintln!("{written} seeds written");

@@ -5,6 +5,8 @@
 
 #![allow(dead_code)]
 
+#[path = "hostile.rs"]
+mod hostile;
 #[path = "pictures.rs"]
 mod pictures;
 #[path = "seeds.rs"]
@@ -89,13 +91,26 @@ fn presets_files() -> Vec<std::path::PathBuf> {
     files
 }
 
-/// Writes every seed into `root/<target>/seed-<name>`; returns how many.
-pub fn write_seeds(root: &Path) -> std::io::Result<usize> {
-    let seeds = seed_inputs();
-    for (target, name, bytes) in &seeds {
-        let dir = root.join(target);
+/// The inputs that once failed (or that the issue reported), as (target, name, bytes): the
+/// `snapshot` target's raw mode (0) and the file.
+pub fn regression_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
+    (hostile::oversized_cut_grids().into_iter())
+        .chain(hostile::bad_periodic_meshes())
+        .map(|(name, bytes)| ("snapshot", name, [&[0u8][..], &bytes].concat()))
+        .collect()
+}
+
+/// Writes every seed into `fuzz/corpus/<target>/seed-<name>` and every regression input into
+/// `fuzz/regressions/<target>/<name>`, under `fuzz`; returns how many files.
+pub fn write_seeds(fuzz: &Path) -> std::io::Result<usize> {
+    let seeds = seed_inputs().into_iter().map(|(t, n, b)| ("corpus", t, format!("seed-{n}"), b));
+    let regressions = regression_inputs().into_iter().map(|(t, n, b)| ("regressions", t, n, b));
+    let mut written = 0;
+    for (kind, target, name, bytes) in seeds.chain(regressions) {
+        let dir = fuzz.join(kind).join(target);
         std::fs::create_dir_all(&dir)?;
-        std::fs::write(dir.join(format!("seed-{name}")), bytes)?;
+        std::fs::write(dir.join(name), bytes)?;
+        written += 1;
     }
-    Ok(seeds.len())
+    Ok(written)
 }

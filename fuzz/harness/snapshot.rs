@@ -14,7 +14,7 @@
 mod input;
 
 use bevy::ecs::world::World;
-use bevy_mudcrack::model::Substeps;
+use bevy_mudcrack::model::{Scheme, Substeps};
 use bevy_mudcrack::snapshot::{FORMAT_VERSION, HEADER_LEN, MAGIC};
 use bevy_mudcrack::{MudSurface, Surface, SurfaceSnapshot};
 
@@ -81,11 +81,17 @@ fn load(bytes: &[u8]) {
         Substeps::Fixed(n) => n <= 4,
         Substeps::Auto => points <= MAX_STEPPED_POINTS / 10,
     };
-    let cheap = substeps_ok && params.relaxation_budget <= 4 && points <= MAX_STEPPED_POINTS;
+    // The relaxation budget bounds the quasistatic scheme's work a step.
+    let quasistatic = matches!(params.scheme, Scheme::Quasistatic { .. });
+    let budget_ok = !quasistatic || params.relaxation_budget <= 4;
+    let cheap = substeps_ok && budget_ok && points <= MAX_STEPPED_POINTS;
     if cheap {
         for _ in 0..3 {
             let _ = surface.try_step();
             surface.step();
         }
+        // Wetting heals broken springs: it reads the broken count and the alive flags together.
+        surface.rewet(0.5);
+        let _ = surface.try_step();
     }
 }
