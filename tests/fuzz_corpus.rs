@@ -9,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-#[path = "../fuzz/harness/corpus.rs"]
-mod corpus;
 #[path = "../fuzz/harness/alpha_mask.rs"]
 mod alpha_mask;
 #[path = "../fuzz/harness/bake.rs"]
 mod bake;
+#[path = "../fuzz/harness/corpus.rs"]
+mod corpus;
 #[path = "../fuzz/harness/mud_params_asset.rs"]
 mod mud_params_asset;
 #[path = "../fuzz/harness/params_ron.rs"]
@@ -98,8 +98,17 @@ fn write_seed_corpora() {
 #[test]
 fn every_seed_runs() {
     let inputs = corpus::seed_inputs();
-    for target in ["snapshot", "params_ron", "mud_params_asset", "alpha_mask", "bake"] {
-        assert!(inputs.iter().any(|(t, _, _)| *t == target), "no seed for {target}");
+    for target in [
+        "snapshot",
+        "params_ron",
+        "mud_params_asset",
+        "alpha_mask",
+        "bake",
+    ] {
+        assert!(
+            inputs.iter().any(|(t, _, _)| *t == target),
+            "no seed for {target}"
+        );
     }
     for (target, name, bytes) in inputs {
         let run: fn(&[u8]) = match target {

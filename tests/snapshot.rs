@@ -1159,7 +1159,8 @@ fn a_broken_count_that_disagrees_with_the_alive_flags_is_refused() {
 #[test]
 fn a_snapshot_of_every_lattice_variant_round_trips() {
     for (name, bytes) in seeds::snapshots() {
-        let snapshot = SurfaceSnapshot::from_bytes(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let snapshot =
+            SurfaceSnapshot::from_bytes(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(snapshot.to_bytes(), bytes, "{name}");
         Surface::from_snapshot(snapshot).unwrap();
     }

@@ -51,7 +51,13 @@ fn cut(mask: &AlphaMask, input: &mut Input) {
         builder = builder.jitter(0.2, u64::from(flags));
     }
     let area = Rect::from_corners(Vec2::ZERO, Vec2::new(w as f32, h as f32));
-    for p in [Vec2::ZERO, Vec2::splat(0.5), Vec2::NAN, Vec2::INFINITY, area.max] {
+    for p in [
+        Vec2::ZERO,
+        Vec2::splat(0.5),
+        Vec2::NAN,
+        Vec2::INFINITY,
+        area.max,
+    ] {
         let _ = mask.covers(area, p);
     }
     match builder.build_in_alpha(mask) {

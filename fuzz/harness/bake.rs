@@ -55,7 +55,10 @@ pub fn run(data: &[u8]) {
         settings.curl_width = input.f32();
     }
     if flags & 2 == 2 {
-        let (a, b) = (Vec2::new(input.f32(), input.f32()), Vec2::new(input.f32(), input.f32()));
+        let (a, b) = (
+            Vec2::new(input.f32(), input.f32()),
+            Vec2::new(input.f32(), input.f32()),
+        );
         settings.region = Some(Rect { min: a, max: b });
     }
     let period = match flags >> 2 & 3 {
@@ -97,7 +100,11 @@ pub fn run(data: &[u8]) {
     match bake(&bake_input, &settings) {
         Ok(maps) => {
             assert_eq!(maps.crack.len() as u64, pixels);
-            let _ = (maps.crack_coverage(), maps.crack_area(), maps.max_distance());
+            let _ = (
+                maps.crack_coverage(),
+                maps.crack_area(),
+                maps.max_distance(),
+            );
             let _ = maps.seam();
             if let Err(e) = CrackOpening::from_maps(&maps) {
                 assert!(!e.to_string().is_empty());

@@ -20,12 +20,26 @@ use std::path::Path;
 pub fn seed_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
     let mut out = Vec::new();
     for (name, bytes) in seeds::snapshots() {
-        out.push(("snapshot", format!("{name}-payload"), snapshot::input_of(&bytes)));
-        out.push(("snapshot", format!("{name}-raw"), [&[0u8][..], &bytes].concat()));
+        out.push((
+            "snapshot",
+            format!("{name}-payload"),
+            snapshot::input_of(&bytes),
+        ));
+        out.push((
+            "snapshot",
+            format!("{name}-raw"),
+            [&[0u8][..], &bytes].concat(),
+        ));
     }
     let mut texts = vec![
-        ("default".to_string(), bevy_mudcrack::SimParams::default().to_ron()),
-        ("partial".to_string(), "(alpha: 0.8, stiffness: (min: 1.0, max: 2.0))".to_string()),
+        (
+            "default".to_string(),
+            bevy_mudcrack::SimParams::default().to_ron(),
+        ),
+        (
+            "partial".to_string(),
+            "(alpha: 0.8, stiffness: (min: 1.0, max: 2.0))".to_string(),
+        ),
         ("empty".to_string(), "()".to_string()),
     ];
     for (name, params) in seeds::params() {
@@ -48,9 +62,16 @@ pub fn seed_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
     let png = pictures::png(6, 4);
     for (name, picture) in [
         ("png-6x4", png.clone()),
-        ("png-claims-60x40", pictures::with_claimed_size(&png, 60, 40)),
+        (
+            "png-claims-60x40",
+            pictures::with_claimed_size(&png, 60, 40),
+        ),
     ] {
-        out.push(("alpha_mask", name.into(), [&[1u8, 100, 9, 7, 5][..], &picture].concat()));
+        out.push((
+            "alpha_mask",
+            name.into(),
+            [&[1u8, 100, 9, 7, 5][..], &picture].concat(),
+        ));
     }
     // Bake: each lattice, small maps, then with points moved a little, every fifth spring
     // broken and break times.
@@ -77,7 +98,6 @@ pub fn seed_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
     out
 }
 
-
 /// The crate's parameter presets (assets/presets), from the main crate's directory or the fuzz
 /// crate's inside it.
 fn presets_files() -> Vec<std::path::PathBuf> {
@@ -103,8 +123,12 @@ pub fn regression_inputs() -> Vec<(&'static str, String, Vec<u8>)> {
 /// Writes every seed into `fuzz/corpus/<target>/seed-<name>` and every regression input into
 /// `fuzz/regressions/<target>/<name>`, under `fuzz`; returns how many files.
 pub fn write_seeds(fuzz: &Path) -> std::io::Result<usize> {
-    let seeds = seed_inputs().into_iter().map(|(t, n, b)| ("corpus", t, format!("seed-{n}"), b));
-    let regressions = regression_inputs().into_iter().map(|(t, n, b)| ("regressions", t, n, b));
+    let seeds = seed_inputs()
+        .into_iter()
+        .map(|(t, n, b)| ("corpus", t, format!("seed-{n}"), b));
+    let regressions = regression_inputs()
+        .into_iter()
+        .map(|(t, n, b)| ("regressions", t, n, b));
     let mut written = 0;
     for (kind, target, name, bytes) in seeds.chain(regressions) {
         let dir = fuzz.join(kind).join(target);

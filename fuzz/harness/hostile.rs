@@ -105,10 +105,15 @@ pub fn periodic_mesh_sized(width: u64, height: u64) -> Vec<u8> {
 /// Masked periodic grids whose stored grid size does not fit: past the memory limit, or with
 /// no more points than the mesh.
 pub fn bad_periodic_meshes() -> Vec<(String, Vec<u8>)> {
-    [(1 << 40, 1 << 40), (u64::MAX, 2), (1 << 31, 1 << 20), (4, 4)]
-        .into_iter()
-        .map(|(w, h)| (format!("periodic-mesh-{w}x{h}"), periodic_mesh_sized(w, h)))
-        .collect()
+    [
+        (1 << 40, 1 << 40),
+        (u64::MAX, 2),
+        (1 << 31, 1 << 20),
+        (4, 4),
+    ]
+    .into_iter()
+    .map(|(w, h)| (format!("periodic-mesh-{w}x{h}"), periodic_mesh_sized(w, h)))
+    .collect()
 }
 
 /// The files and their kin, by name, each one the reader must refuse: a cut grid

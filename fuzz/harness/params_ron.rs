@@ -10,7 +10,9 @@ pub fn run(data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     match SimParams::from_ron(&text) {
         Ok(params) => {
-            params.validate().expect("from_ron returns valid parameters");
+            params
+                .validate()
+                .expect("from_ron returns valid parameters");
             let again = SimParams::from_ron(&params.to_ron()).expect("to_ron reads back");
             assert!(
                 again.to_ron() == params.to_ron(),

@@ -9,11 +9,19 @@ mod input;
 /// A `width`×`height` RGBA picture as PNG bytes, its alpha a diagonal gradient.
 pub fn png(width: u32, height: u32) -> Vec<u8> {
     let picture = image::RgbaImage::from_fn(width, height, |x, y| {
-        image::Rgba([200, 150, 100, ((x + y) * 255 / (width + height).max(1)) as u8])
+        image::Rgba([
+            200,
+            150,
+            100,
+            ((x + y) * 255 / (width + height).max(1)) as u8,
+        ])
     });
     let mut bytes = Vec::new();
     image::DynamicImage::ImageRgba8(picture)
-        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
         .expect("a small picture encodes");
     bytes
 }

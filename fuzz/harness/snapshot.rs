@@ -68,7 +68,10 @@ fn load(bytes: &[u8]) {
     let again = snapshot.to_bytes();
     let reread = SurfaceSnapshot::from_bytes_with_limit(&again, LIMIT)
         .expect("a loaded snapshot's own bytes load");
-    assert!(reread.to_bytes() == again, "a snapshot's bytes change when written again");
+    assert!(
+        reread.to_bytes() == again,
+        "a snapshot's bytes change when written again"
+    );
     let _ = format!("{snapshot:?}");
     let mut world = World::new();
     let surface = MudSurface::from_snapshot(snapshot.clone()).expect("a checked snapshot spawns");

@@ -166,9 +166,9 @@ impl AlphaMask {
         reader.limits(limits);
         let image = reader.decode().map_err(|e| LatticeError::BadShape {
             reason: match e {
-                image::ImageError::Limits(e) => format!(
-                    "the picture does not fit the memory limit of {max_bytes} bytes: {e}"
-                ),
+                image::ImageError::Limits(e) => {
+                    format!("the picture does not fit the memory limit of {max_bytes} bytes: {e}")
+                }
                 e => format!("the picture does not decode as a PNG: {e}"),
             },
         })?;

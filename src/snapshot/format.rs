@@ -13,6 +13,8 @@ use bevy::math::{DVec2, Vec2};
 use serde::{Deserialize, Serialize};
 
 use super::{Corruption, EcsState, InvalidSnapshot, SnapshotError, SurfaceSnapshot};
+#[cfg(doc)]
+use crate::model::LatticeBuilder;
 use crate::model::lattice::reserve_exact;
 use crate::model::schemes::CarriedState;
 use crate::model::schemes::quasistatic::Pending;
@@ -22,8 +24,6 @@ use crate::model::{
     FixedPoints, GridLayout, Kernel, Lattice, LatticeError, PointArrays, Scheme, SimParams,
     SpringArrays, StateError, Substeps, Substrate, ValueRange,
 };
-#[cfg(doc)]
-use crate::model::LatticeBuilder;
 
 /// The first 8 bytes of every snapshot.
 pub const MAGIC: [u8; 8] = *b"MUDCRACK";
@@ -586,10 +586,18 @@ impl LatticeWire {
 /// before anything is allocated: the rows' table and the fast kernel's scratch rows scale with
 /// it, not with the shape's points, and a shape is cut from a grid that was built within the
 /// limit.
-fn full_grid(size: [u64; 2], periodic: bool, max_bytes: u64) -> Result<(usize, usize), SnapshotError> {
+fn full_grid(
+    size: [u64; 2],
+    periodic: bool,
+    max_bytes: u64,
+) -> Result<(usize, usize), SnapshotError> {
     let [w, h] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
     let builder = Lattice::grid(w, h);
-    let builder = if periodic { builder.periodic() } else { builder };
+    let builder = if periodic {
+        builder.periodic()
+    } else {
+        builder
+    };
     let bytes = builder.estimated_bytes().unwrap_or(u64::MAX);
     let lattice_error = |e| Err(invalid(InvalidSnapshot::Lattice(e)));
     let too_large = |reason| {
@@ -759,7 +767,11 @@ impl Payload {
         };
         let initial_lengths = match self.initial_lengths {
             Some(column) => column.expand(s, "springs.initial_lengths", |l| l)?,
-            None => collected(lattice.initial_lengths().iter().copied(), s, "springs.initial_lengths")?,
+            None => collected(
+                lattice.initial_lengths().iter().copied(),
+                s,
+                "springs.initial_lengths",
+            )?,
         };
         let target_lengths = match self.target_lengths {
             Some(column) => column.expand(s, "springs.target_lengths", |l| l)?,
