@@ -13,8 +13,6 @@ use bevy::math::{DVec2, Vec2};
 use serde::{Deserialize, Serialize};
 
 use super::{Corruption, EcsState, InvalidSnapshot, SnapshotError, SurfaceSnapshot};
-#[cfg(doc)]
-use crate::model::LatticeBuilder;
 use crate::model::lattice::reserve_exact;
 use crate::model::schemes::CarriedState;
 use crate::model::schemes::quasistatic::Pending;
@@ -582,10 +580,10 @@ impl LatticeWire {
 }
 
 /// The size of the full grid a cut grid was cut from, or of a periodic mesh's torus, checked
-/// against `max_bytes` as a grid of that size would be ([`LatticeBuilder::estimated_bytes`])
-/// before anything is allocated: the rows' table and the fast kernel's scratch rows scale with
-/// it, not with the shape's points, and a shape is cut from a grid that was built within the
-/// limit.
+/// against `max_bytes` as a grid of that size would be
+/// ([`estimated_bytes`](crate::model::LatticeBuilder::estimated_bytes)) before anything is
+/// allocated: the rows' table and the fast kernel's scratch rows scale with it, not with the
+/// shape's points, and a shape is cut from a grid that was built within the limit.
 fn full_grid(
     size: [u64; 2],
     periodic: bool,
