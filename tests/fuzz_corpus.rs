@@ -6,6 +6,9 @@
 //! inputs), reproducibly.
 
 #![cfg(all(feature = "serialize", feature = "image"))]
+// The harness modules include their shared helpers (input.rs, seeds.rs, snapshot.rs) each on
+// their own, as the fuzz targets build them one at a time.
+#![allow(clippy::duplicate_mod)]
 
 use std::path::{Path, PathBuf};
 
