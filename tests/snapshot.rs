@@ -318,18 +318,6 @@ fn small_snapshot() -> Vec<u8> {
     surface.snapshot().to_bytes()
 }
 
-/// `bytes` with its payload changed by `edit`, and the header's length and checksum made to
-/// fit it again: what a writer would have written.
-fn with_payload(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
-    let mut payload = bytes[HEADER_LEN..].to_vec();
-    edit(&mut payload);
-    let mut out = bytes[..HEADER_LEN].to_vec();
-    out[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
-    out[20..24].copy_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
-    out
-}
-
 /// Replaces the first occurrence of `from` in `bytes` with `to`.
 fn replace_first(bytes: &mut [u8], from: &[u8], to: &[u8]) {
     let at = bytes
@@ -623,20 +611,24 @@ proptest! {
         prop_assert!(is_truncated);
     }
 
-    /// A payload with bytes changed and its checksum made right again, as a buggy or hostile
+    /// A payload of any lattice variant (grid, mesh, jittered, periodic grid and mesh, cut
+    /// grid) with bytes changed and its checksum made right again, as a buggy or hostile
     /// writer would leave it: decoding gives an error or a snapshot that loads and steps, and
-    /// never panics.
+    /// never panics or aborts.
     #[test]
     fn payloads_with_a_valid_checksum_never_panic(
         edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..6),
         scheme in 0..3usize,
+        lattice in any::<prop::sample::Index>(),
     ) {
         let params = match scheme {
             0 => quick(Kernel::Fast),
             1 => SimParams { scheme: Scheme::Exact { damping_per_second: 0.5 }, substeps: Substeps::Auto, ..quick(Kernel::Plain) },
             _ => quasistatic(2),
         };
-        let mut surface = Surface::new(grid(7, 6), params).unwrap();
+        let lattices = seeds::lattices();
+        let lattice = lattices[lattice.index(lattices.len())].1.clone();
+        let mut surface = Surface::new(lattice, params).unwrap();
         for _ in 0..40 {
             let _ = surface.try_step();
         }
@@ -1075,4 +1067,132 @@ fn the_presets_plugin_without_an_asset_server_only_warns() {
     app.add_plugins(MudParamsPlugin);
     run_fixed_steps(&mut app, 3);
     assert!(!app.world().contains_resource::<Assets<MudParams>>());
+}
+
+// --- sizes and counts from the file: checked before anything is allocated ---
+
+#[path = "../fuzz/harness/hostile.rs"]
+mod hostile;
+#[path = "../fuzz/harness/seeds.rs"]
+mod seeds;
+use hostile::with_payload;
+
+fn is_over_the_limit(e: &SnapshotError) -> bool {
+    matches!(
+        e,
+        SnapshotError::Invalid(InvalidSnapshot::Lattice(
+            LatticeError::OverMemoryLimit { .. } | LatticeError::TooLarge { .. }
+        ))
+    )
+}
+
+#[test]
+fn a_cut_grid_whose_grid_size_is_changed_is_refused_before_it_allocates() {
+    for strip in [false, true] {
+        assert!(SurfaceSnapshot::from_bytes(&hostile::cut_from_301_by_257(strip)).is_ok());
+    }
+    // [2, 2^31 − 1]: its rows' table alone would be 137 GB (an abort); [2^31 − 1, 2] loads as
+    // a strip of row 0, and its first fast step would allocate scratch rows 2^31 columns wide.
+    for (name, bytes) in hostile::oversized_cut_grids() {
+        let e = SurfaceSnapshot::from_bytes(&bytes).unwrap_err();
+        assert!(is_over_the_limit(&e), "{name}: {e:?}");
+        assert!(e.to_string().contains("too large"), "{e}");
+    }
+    // A size that fits the limit is checked against the points as before.
+    assert!(matches!(
+        SurfaceSnapshot::from_bytes(&hostile::cut_grid_sized(false, 300, 257)),
+        Err(SnapshotError::Invalid(InvalidSnapshot::Inconsistent(_)))
+    ));
+}
+
+#[test]
+fn a_periodic_mesh_whose_grid_size_does_not_fit_is_refused() {
+    assert!(SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(301, 258)).is_ok());
+    for (name, bytes) in hostile::bad_periodic_meshes() {
+        let e = SurfaceSnapshot::from_bytes(&bytes).unwrap_err();
+        let inconsistent = matches!(e, SnapshotError::Invalid(InvalidSnapshot::Inconsistent(_)));
+        assert!(is_over_the_limit(&e) || inconsistent, "{name}: {e:?}");
+    }
+    // Exactly the mesh's point count: the full grid, which a masked grid is not.
+    let points = SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(301, 258))
+        .unwrap()
+        .points()
+        .len() as u64;
+    let e = SurfaceSnapshot::from_bytes(&hostile::periodic_mesh_sized(points, 1)).unwrap_err();
+    assert!(e.to_string().contains("fewer points"), "{e}");
+}
+
+/// The JSON of a snapshot's payload (`SurfaceSnapshot` is `Serialize`), edited by `edit` and
+/// read back: the same checks as [`SurfaceSnapshot::from_bytes`] after the header.
+fn edited_json(
+    surface: &Surface,
+    edit: impl FnOnce(&mut serde_json::Value),
+) -> Result<SurfaceSnapshot, String> {
+    let mut json = serde_json::to_value(surface.snapshot()).unwrap();
+    edit(&mut json);
+    serde_json::from_value(json).map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_broken_count_that_disagrees_with_the_alive_flags_is_refused() {
+    let mut surface = Surface::new(grid(12, 12), quick(Kernel::Fast)).unwrap();
+    surface.run(300);
+    let broken = surface.snapshot().springs().broken as u64;
+    assert!(broken > 0);
+    assert!(edited_json(&surface, |_| {}).is_ok());
+    for wrong in [0, broken - 1, broken + 1] {
+        let e = edited_json(&surface, |json| json[0]["broken"] = wrong.into()).unwrap_err();
+        assert!(e.contains("springs.broken"), "{wrong}: {e}");
+    }
+}
+
+#[test]
+fn a_snapshot_of_every_lattice_variant_round_trips() {
+    for (name, bytes) in seeds::snapshots() {
+        let snapshot =
+            SurfaceSnapshot::from_bytes(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(snapshot.to_bytes(), bytes, "{name}");
+        Surface::from_snapshot(snapshot).unwrap();
+    }
+}
+
+#[test]
+fn parameter_text_past_the_size_limit_is_refused_unparsed() {
+    use bevy_mudcrack::snapshot::MAX_PARAMS_BYTES;
+    let padded = format!("(alpha: 0.8){}", " ".repeat(MAX_PARAMS_BYTES));
+    assert!(matches!(
+        SimParams::from_ron(&padded),
+        Err(ParamsFileError::TooLarge { .. })
+    ));
+    assert!(SimParams::from_ron(&padded[..MAX_PARAMS_BYTES]).is_ok());
+    assert!(matches!(
+        MudParams::from_bytes(padded.as_bytes()),
+        Err(ParamsFileError::TooLarge { .. })
+    ));
+    assert!(matches!(
+        MudParams::from_bytes(b"(alpha: 0.8) // \xff"),
+        Err(ParamsFileError::NotUtf8 { at: 16 })
+    ));
+    // The loader stops reading one byte past the limit and says why.
+    let dir = std::env::temp_dir().join(format!("mudcrack-large-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("large.mudparams.ron"), &padded).unwrap();
+    let mut app = asset_app(dir.to_str().unwrap());
+    let handle: Handle<MudParams> = app
+        .world()
+        .resource::<AssetServer>()
+        .load("large.mudparams.ron");
+    let mut error = None;
+    let done = update_until(&mut app, |app| {
+        match app.world().resource::<AssetServer>().load_state(&handle) {
+            LoadState::Failed(e) => error = Some(e.to_string()),
+            LoadState::Loaded => error = Some("loaded".into()),
+            _ => return false,
+        }
+        true
+    });
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(done);
+    let error = error.unwrap();
+    assert!(error.contains("longer than the limit"), "{error}");
 }
