@@ -67,10 +67,13 @@ fn measure(
     mut last: Local<SimulationTotals>,
     surfaces: Query<&SurfaceSprings, With<MudSurface>>,
 ) {
+    // The totals are a public resource: a game may reset them (or set them to anything). Totals
+    // below the last frame's started again from zero, and count from there.
+    let since = |now: u64, then: u64| now.checked_sub(then).unwrap_or(now);
     let (steps, updates, busy) = (
-        totals.steps - last.steps,
-        totals.spring_updates - last.spring_updates,
-        totals.busy.saturating_sub(last.busy),
+        since(totals.steps, last.steps),
+        since(totals.spring_updates, last.spring_updates),
+        totals.busy.checked_sub(last.busy).unwrap_or(totals.busy),
     );
     *last = totals.clone();
     let dt = time.delta_secs_f64();

@@ -122,10 +122,11 @@ impl Writeback<'_, '_> {
                 });
             }
             if !workspace.step_unfinished {
-                clock.steps += 1;
+                // Saturating: the clock and the totals are public, and may be set to anything.
+                clock.steps = clock.steps.saturating_add(1);
                 clock.time += surface.params.dt as f64;
-                totals.steps += 1;
-                totals.spring_updates += springs.live() as u64;
+                totals.steps = totals.steps.saturating_add(1);
+                totals.spring_updates = totals.spring_updates.saturating_add(springs.live() as u64);
             }
             if settings.enabled
                 && !workspace.step_unfinished
@@ -141,6 +142,6 @@ impl Writeback<'_, '_> {
                 outbox.settled.write(SurfaceSettled { surface: entity });
             }
         }
-        totals.busy += tracker.spend();
+        totals.busy = totals.busy.saturating_add(tracker.spend());
     }
 }
