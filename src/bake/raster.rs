@@ -272,7 +272,11 @@ mod tests {
             let _ = send.send((result, drawn));
         });
         let got = receive.recv_timeout(std::time::Duration::from_secs(20));
-        assert_eq!(got, Ok((Ok(()), 0)), "the copies of an empty axis were walked");
+        assert_eq!(
+            got,
+            Ok((Ok(()), 0)),
+            "the copies of an empty axis were walked"
+        );
     }
 
     #[test]
