@@ -334,6 +334,22 @@ fn periodic_crack() -> (Squares, Vec<bool>, Vec<Vec2>) {
     (sq, alive, positions)
 }
 
+/// [`periodic_crack`] baked with `settings`, repeating every `period` (`None`: an open lattice).
+fn bake_periodic_crack(
+    period: Option<Vec2>,
+    settings: &BakeSettings,
+) -> Result<CrackMaps, BakeError> {
+    let (squares, alive, positions) = periodic_crack();
+    let input = BakeInput {
+        lattice: &squares.lattice,
+        positions: &positions,
+        alive: &alive,
+        break_times: None,
+        period,
+    };
+    bake(&input, settings)
+}
+
 #[test]
 fn a_periodic_crack_crosses_the_wrap_edge() {
     let (sq, alive, positions) = periodic_crack();
@@ -731,41 +747,17 @@ mod files {
     }
 }
 
-/// Runs `f` on its own thread and waits at most `limit` for it: a bake that loops forever
-/// fails the test instead of hanging the test run (the thread is left behind, spinning, until
-/// the process exits).
-fn within<T: Send + 'static>(
-    limit: std::time::Duration,
-    f: impl FnOnce() -> T + Send + 'static,
-) -> T {
-    let (send, receive) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = send.send(f());
-    });
-    receive
-        .recv_timeout(limit)
-        .unwrap_or_else(|_| panic!("the bake did not finish within {limit:?}"))
-}
-
 /// A periodic lattice baked over a region far from the origin, 2²⁵ periods away, where an
 /// `f32` counter of periods stops counting (`k + 1 == k` past 2²⁴): the bake finishes. (What it
 /// draws there is not checked: `f32` coordinates that far out are 16 units apart, so the
 /// region is 4 periods wide, the narrowest with a width there.)
 #[test]
 fn a_tileable_bake_far_from_the_origin_finishes() {
-    let maps = within(std::time::Duration::from_secs(60), || {
-        let (squares, alive, positions) = periodic_crack();
-        let input = BakeInput {
-            lattice: &squares.lattice,
-            positions: &positions,
-            alive: &alive,
-            break_times: None,
-            period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
-        };
+    let maps = common::within(60, "the bake", || {
         // 2²⁷ is 2²⁵ periods of 4.
         let x = (1u32 << 27) as f32;
-        let far = Rect::new(x, 0.0, x + 16.0, squares.m as f32);
-        bake(&input, &settings(16, 16, Some(far)))
+        let far = Rect::new(x, 0.0, x + 16.0, 4.0);
+        bake_periodic_crack(Some(Vec2::splat(4.0)), &settings(16, 16, Some(far)))
     });
     let maps = maps.expect("a region 4×1 periods is baked");
     assert_eq!((maps.width, maps.height), (16, 16));
@@ -775,22 +767,14 @@ fn a_tileable_bake_far_from_the_origin_finishes() {
 /// anything is drawn, naming the setting, rather than drawing every triangle 2⁵⁰ times.
 #[test]
 fn a_tileable_bake_over_too_many_periods_is_refused_by_name() {
-    let result = within(std::time::Duration::from_secs(60), || {
-        let (squares, alive, positions) = periodic_crack();
-        let input = BakeInput {
-            lattice: &squares.lattice,
-            positions: &positions,
-            alive: &alive,
-            break_times: None,
-            period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
-        };
+    let result = common::within(60, "the bake", || {
         let huge = Rect::new(
             0.0,
             0.0,
             8.0 * (1u32 << 25) as f32,
             8.0 * (1u32 << 25) as f32,
         );
-        bake(&input, &settings(16, 16, Some(huge))).map(|_| ())
+        bake_periodic_crack(Some(Vec2::splat(4.0)), &settings(16, 16, Some(huge))).map(|_| ())
     });
     let e = result.expect_err("too many copies");
     assert!(e.to_string().contains("max_copies"), "{e}");
@@ -800,15 +784,7 @@ fn a_tileable_bake_over_too_many_periods_is_refused_by_name() {
 /// are refused by what reads them pixel by pixel, instead of indexing out of range.
 #[test]
 fn edited_maps_are_refused_not_read_out_of_range() {
-    let (squares, alive, positions) = periodic_crack();
-    let input = BakeInput {
-        lattice: &squares.lattice,
-        positions: &positions,
-        alive: &alive,
-        break_times: None,
-        period: Some(Vec2::new(squares.n as f32, squares.m as f32)),
-    };
-    let maps = bake(&input, &settings(16, 16, None)).unwrap();
+    let maps = bake_periodic_crack(Some(Vec2::splat(4.0)), &settings(16, 16, None)).unwrap();
     assert!(CrackOpening::from_maps(&maps).is_ok());
     let mut short = maps.clone();
     short.crack.truncate(100);
@@ -908,16 +884,8 @@ fn regions_whose_pixels_f32_cannot_hold_are_refused() {
         let huge = Rect::new(-3e38, -3e38, 3e38, 3e38);
         let tiny = Rect::new(0.0, 0.0, 1e-44, 1e-44);
         for region in [huge, tiny] {
-            let result = within(std::time::Duration::from_secs(60), move || {
-                let (squares, alive, positions) = periodic_crack();
-                let input = BakeInput {
-                    lattice: &squares.lattice,
-                    positions: &positions,
-                    alive: &alive,
-                    break_times: None,
-                    period,
-                };
-                bake(&input, &settings(64, 64, Some(region))).map(|m| m.distance)
+            let result = common::within(60, "the bake", move || {
+                bake_periodic_crack(period, &settings(64, 64, Some(region))).map(|m| m.distance)
             });
             match result {
                 Err(BakeError::BadRegion(r)) => assert_eq!(r, region),

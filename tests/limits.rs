@@ -1,5 +1,7 @@
 //! The memory limit on a lattice's simulation state and the fallible allocation of that state.
 
+mod common;
+
 use bevy::math::Vec2;
 use bevy_mudcrack::model::fast::Sequential;
 use bevy_mudcrack::model::{
@@ -141,16 +143,12 @@ fn state_arrays_bytes(surface: &Surface) -> u64 {
         + heap(&s.alive)
 }
 
-/// Fast drying: the first springs break within a few hundred steps.
+/// Fast drying ([`common::quick`]) with `scheme`: the first springs break within a few hundred
+/// steps.
 fn cracking(kernel: Kernel, scheme: Scheme) -> SimParams {
     SimParams {
-        dt: 0.05,
-        alpha: 0.7,
-        damping: 0.99,
-        shrink_rate: 0.1,
-        kernel,
         scheme,
-        ..SimParams::default()
+        ..common::quick(kernel)
     }
 }
 
