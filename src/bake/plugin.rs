@@ -304,17 +304,7 @@ fn check_memory(settings: &BakeSettings, live: &BakeInput) -> Result<(), BakeErr
         .saturating_add(pixels.saturating_mul(IMAGE_BYTES_PER_PIXEL))
         .saturating_add(points.saturating_mul(size_of::<Vec2>() as u64))
         .saturating_add(springs.saturating_mul((size_of::<bool>() + size_of::<f32>()) as u64));
-    let limit = settings.memory_limit();
-    if bytes > limit {
-        return Err(BakeError::OverMemoryLimit {
-            width: settings.width,
-            height: settings.height,
-            triangles: live.lattice.triangles().len(),
-            bytes,
-            limit,
-        });
-    }
-    Ok(())
+    settings.check_bytes(live, bytes)
 }
 
 /// Reports a failed bake: a warning and [`BakeFailed`] in place of the request.

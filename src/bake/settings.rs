@@ -137,16 +137,7 @@ impl BakeSettings {
     /// `f32` holds: [`BakeError::BadRegion`]) and, for a tileable bake, the copies of a triangle
     /// the region needs against [`BakeSettings::max_copies`]. Nothing is allocated.
     pub fn check_against(&self, input: &BakeInput) -> Result<(), BakeError> {
-        let (bytes, limit) = (self.bytes_needed(input), self.memory_limit());
-        if bytes > limit {
-            return Err(BakeError::OverMemoryLimit {
-                width: self.width,
-                height: self.height,
-                triangles: input.lattice.triangles().len(),
-                bytes,
-                limit,
-            });
-        }
+        self.check_bytes(input, self.bytes_needed(input))?;
         let region = self.region_for(input);
         check_region(region)?;
         // The coverage samples' and the pixels' sizes, and their inverses, must be positive and
@@ -168,6 +159,22 @@ impl BakeSettings {
                     max_copies: self.max_copies,
                 });
             }
+        }
+        Ok(())
+    }
+
+    /// Refuses `bytes` of work on `input` past [`BakeSettings::memory_limit`], naming the limit
+    /// ([`BakeError::OverMemoryLimit`]).
+    pub(crate) fn check_bytes(&self, input: &BakeInput, bytes: u64) -> Result<(), BakeError> {
+        let limit = self.memory_limit();
+        if bytes > limit {
+            return Err(BakeError::OverMemoryLimit {
+                width: self.width,
+                height: self.height,
+                triangles: input.lattice.triangles().len(),
+                bytes,
+                limit,
+            });
         }
         Ok(())
     }
