@@ -20,9 +20,9 @@ pub use model::{
 pub use plugin::MudSurfaceBundle;
 pub use plugin::{
     BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin, MudcrackSystems,
-    SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget, SurfaceBreaks,
-    SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints, SurfaceSettled,
-    SurfaceSprings, SurfaceWoke,
+    ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
+    SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
+    SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
 };
 #[cfg(feature = "serialize")]
 pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SurfaceSnapshot};
@@ -35,9 +35,9 @@ pub mod prelude {
     };
     pub use crate::plugin::{
         BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin,
-        MudcrackSystems, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
-        SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
-        SurfaceSettled, SurfaceSprings, SurfaceWoke,
+        MudcrackSystems, ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken,
+        StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth,
+        SurfacePoints, SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
     };
     #[cfg(feature = "render")]
     pub use crate::render::{MudBaseMaterial, MudDraw2d, MudLayers, MudRenderPlugin, MudStyle};

@@ -6,7 +6,7 @@
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
 use bevy_mudcrack::model::{Kernel, MAX_SUBSTEPS, Scheme, Substeps, Substrate};
-use bevy_mudcrack::plugin::{SleepSettings, Sleeping, SurfaceDiverged};
+use bevy_mudcrack::plugin::{SleepSettings, Sleeping, SurfaceDiverged, SurfaceStopped};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{StopReason, Surface};
 
@@ -16,15 +16,18 @@ use common::quick;
 #[derive(Resource, Default)]
 struct Log {
     diverged: Vec<SurfaceDiverged>,
+    stopped: Vec<SurfaceStopped>,
     broken: Vec<SpringBroken>,
 }
 
 fn listen(
     mut diverged: MessageReader<SurfaceDiverged>,
+    mut stopped: MessageReader<SurfaceStopped>,
     mut broken: MessageReader<SpringBroken>,
     mut log: ResMut<Log>,
 ) {
     log.diverged.extend(diverged.read().cloned());
+    log.stopped.extend(stopped.read().cloned());
     log.broken.extend(broken.read().copied());
 }
 
@@ -99,12 +102,13 @@ fn a_replaced_state_component_stops_the_surface_naming_the_array() {
         assert_eq!(error.array, "points.positions");
         assert_eq!((error.len, error.expected), (0, 256));
         assert_eq!(steps(&app, e), 10, "{kernel:?}: no step on a broken state");
-        let log = &app.world().resource::<Log>().diverged;
-        assert_eq!(log.len(), 1, "{kernel:?}: reported once");
+        let log = app.world().resource::<Log>();
+        assert!(log.diverged.is_empty(), "{kernel:?}: not a divergence");
+        assert_eq!(log.stopped.len(), 1, "{kernel:?}: reported once");
         assert!(
-            log[0].reason.contains("points.positions"),
-            "{}",
-            log[0].reason
+            matches!(&log.stopped[0].reason, StopReason::BrokenState(e) if e.array == "points.positions"),
+            "{:?}",
+            log.stopped[0].reason
         );
         // A reset rebuilds the state and runs again.
         app.world_mut()

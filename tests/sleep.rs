@@ -7,19 +7,14 @@ use bevy_mudcrack::model::Shrink;
 use bevy_mudcrack::plugin::{SleepSettings, Sleeping};
 use bevy_mudcrack::prelude::*;
 
+mod common;
+use common::settled;
+
 fn spawn(app: &mut App, params: SimParams) -> Entity {
     let lattice = Lattice::grid(20, 20).build().unwrap();
     app.world_mut()
         .spawn(MudSurface::new(lattice, params).unwrap())
         .id()
-}
-
-/// α = 1: nothing shrinks, nothing moves, so the surface is settled from the start.
-fn settled() -> SimParams {
-    SimParams {
-        alpha: 1.0,
-        ..SimParams::default()
-    }
 }
 
 fn asleep(app: &App, e: Entity) -> bool {

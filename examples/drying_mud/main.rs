@@ -200,12 +200,19 @@ fn main() -> AppExit {
     )
     .add_systems(Last, FrameTimes::measure);
     #[cfg(feature = "egui")]
-    app.add_plugins(bevy_mudcrack::ui::MudcrackUiPlugin)
-        // The panel goes on the main camera (see `setup`), not on the grazing view.
-        .insert_resource(bevy_egui::EguiGlobalSettings {
-            auto_create_primary_context: false,
-            ..default()
-        });
+    // The panel reads egui and the frame-time and simulation diagnostics: the app adds them
+    // (`DefaultPlugins` has Bevy's `DiagnosticsPlugin`).
+    app.add_plugins((
+        bevy_egui::EguiPlugin::default(),
+        bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
+        MudDiagnosticsPlugin,
+        bevy_mudcrack::ui::MudcrackUiPlugin,
+    ))
+    // The panel goes on the main camera (see `setup`), not on the grazing view.
+    .insert_resource(bevy_egui::EguiGlobalSettings {
+        auto_create_primary_context: false,
+        ..default()
+    });
     if args.passes == Passes::Deferred {
         app.insert_resource(bevy::pbr::DefaultOpaqueRendererMethod::deferred());
     }

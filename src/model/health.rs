@@ -17,7 +17,7 @@ use bevy::reflect::Reflect;
 
 use super::divergence::{Divergence, DivergenceCause};
 use super::lattice::Lattice;
-use super::params::SimParams;
+use super::params::{ParamError, SimParams};
 use super::stability::{ENERGY_FACTOR, crit_for, substeps_of};
 use super::state::{PointArrays, SpringArrays};
 
@@ -34,6 +34,14 @@ pub struct StateError {
 
 impl fmt::Display for StateError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.len == self.expected {
+            return write!(
+                f,
+                "the state array {} does not match the lattice (it was written from outside): \
+                 reset the surface to rebuild its state",
+                self.array
+            );
+        }
         write!(
             f,
             "the state array {} has {} entries where the lattice needs {} (it was replaced from \
@@ -86,11 +94,26 @@ pub fn check_shapes(
     Ok(())
 }
 
+/// Checks that the springs' ends are the lattice's own (O(springs)): for arrays written from
+/// outside, whose lengths [`check_shapes`] has checked, since every pass indexes points by them.
+pub fn check_ends(lattice: &Lattice, springs: &SpringArrays) -> Result<(), StateError> {
+    if springs.ends != lattice.springs() {
+        return Err(StateError {
+            array: "springs.ends",
+            len: springs.ends.len(),
+            expected: lattice.spring_count(),
+        });
+    }
+    Ok(())
+}
+
 /// Why a surface stopped stepping.
 ///
-/// Reflected as one opaque value (its `Debug` text), for inspectors.
+/// Reflected as one opaque value (its `Debug` text), for inspectors. More reasons may be added
+/// in later versions: match with a wildcard arm.
 #[derive(Clone, Debug, PartialEq, Reflect)]
 #[reflect(opaque, Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum StopReason {
     /// Its state diverged, or its next step was certainly unstable and was refused.
     Diverged(Divergence),
@@ -99,6 +122,9 @@ pub enum StopReason {
     /// Its state could not be allocated: the message (starting "out of memory") names what and
     /// how many bytes.
     OutOfMemory(String),
+    /// It was given invalid parameters with no valid ones to keep (a surface inserted through
+    /// reflection: the remote protocol, a scene); valid parameters start it.
+    InvalidParams(ParamError),
 }
 
 impl StopReason {
@@ -117,6 +143,7 @@ impl fmt::Display for StopReason {
             Self::Diverged(d) => d.fmt(f),
             Self::BrokenState(e) => e.fmt(f),
             Self::OutOfMemory(what) => what.fmt(f),
+            Self::InvalidParams(e) => write!(f, "{e}; give it valid parameters"),
         }
     }
 }
@@ -124,6 +151,12 @@ impl fmt::Display for StopReason {
 impl From<Divergence> for StopReason {
     fn from(d: Divergence) -> Self {
         Self::Diverged(d)
+    }
+}
+
+impl From<ParamError> for StopReason {
+    fn from(e: ParamError) -> Self {
+        Self::InvalidParams(e)
     }
 }
 

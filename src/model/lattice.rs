@@ -428,6 +428,51 @@ impl Lattice {
         }
     }
 
+    /// The size of a full grid that outside data names (the grid a cut grid was cut from, a
+    /// periodic mesh's torus), checked against `max_bytes` as a grid of that size would be
+    /// ([`LatticeBuilder::estimated_bytes`]) before anything of that size is allocated: a cut
+    /// grid's rows table and the fast kernel's scratch rows scale with the full grid, not with
+    /// the points kept. Point indices must fit in 32 bits.
+    pub(crate) fn check_full_grid(
+        size: [u64; 2],
+        periodic: bool,
+        max_bytes: u64,
+    ) -> Result<(usize, usize), LatticeError> {
+        let [w, h] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
+        let builder = Lattice::grid(w, h);
+        let builder = if periodic {
+            builder.periodic()
+        } else {
+            builder
+        };
+        let bytes = builder.estimated_bytes().unwrap_or(u64::MAX);
+        let too_large = |reason| LatticeError::TooLarge {
+            width: w,
+            height: h,
+            bytes,
+            reason,
+        };
+        let Some(points) = w.checked_mul(h) else {
+            return Err(too_large("the point count overflows"));
+        };
+        if points > u32::MAX as usize {
+            return Err(too_large("point indices must fit in 32 bits"));
+        }
+        if bytes > max_bytes {
+            let springs = match periodic {
+                true => points.saturating_mul(3),
+                false => Lattice::grid_spring_count(w, h).unwrap_or(usize::MAX),
+            };
+            return Err(LatticeError::OverMemoryLimit {
+                points,
+                springs,
+                bytes,
+                limit: max_bytes,
+            });
+        }
+        Ok((w, h))
+    }
+
     /// Number of springs of a `width`×`height` grid: (W−1)·H + W·(H−1) + (W−1)·(H−1).
     ///
     /// Returns `None` on overflow.

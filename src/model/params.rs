@@ -2,13 +2,12 @@
 
 use std::fmt;
 
-use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
+use bevy::reflect::{Reflect, ReflectDeserialize, ReflectSerialize};
 
 /// A closed range `[min, max]` from which a per-spring value is drawn uniformly.
-#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serialize", serde(deny_unknown_fields))]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 #[reflect(Debug, PartialEq)]
 pub struct ValueRange {
     /// Smallest value.
@@ -42,18 +41,68 @@ impl ValueRange {
 /// stiffness k_s that slips past a friction threshold and breaks at a detach distance (see
 /// [`model::substrate`](super::substrate)). The default, [`Substrate::NONE`], has no
 /// tethers: the model as specified.
-#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serialize", serde(default, deny_unknown_fields))]
-#[reflect(Default, Debug, PartialEq)]
+///
+/// In JSON (the remote protocol, scene files) an infinite limit reads as `null`, which is what
+/// JSON can carry, and `null` writes one back.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+#[reflect(Default, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Substrate {
     /// Tether stiffness k_s ≥ 0; 0 turns the substrate off.
     pub stiffness: f32,
     /// Friction threshold: the largest force a tether holds before its anchor slides (> 0;
     /// `f32::INFINITY`: it never slips).
+    #[serde(deserialize_with = "limit::deserialize")]
     pub slip_force: f32,
     /// A tether breaks when its point is this far from its anchor (> 0; `f32::INFINITY`: never).
+    #[serde(deserialize_with = "limit::deserialize")]
     pub detach_distance: f32,
+}
+
+/// A limit that may be infinite: a number, or `null` (how JSON writes an infinite one) for
+/// infinity. Formats that carry infinity themselves (RON's `inf`) read as before.
+mod limit {
+    use std::fmt;
+
+    use serde::de::{Deserializer, Error, Visitor};
+
+    struct Limit;
+
+    impl Visitor<'_> for Limit {
+        type Value = f32;
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a number, or null for no limit")
+        }
+
+        fn visit_f64<E: Error>(self, v: f64) -> Result<f32, E> {
+            Ok(v as f32)
+        }
+
+        fn visit_f32<E: Error>(self, v: f32) -> Result<f32, E> {
+            Ok(v)
+        }
+
+        fn visit_i64<E: Error>(self, v: i64) -> Result<f32, E> {
+            Ok(v as f32)
+        }
+
+        fn visit_u64<E: Error>(self, v: u64) -> Result<f32, E> {
+            Ok(v as f32)
+        }
+
+        fn visit_unit<E: Error>(self) -> Result<f32, E> {
+            Ok(f32::INFINITY)
+        }
+
+        fn visit_none<E: Error>(self) -> Result<f32, E> {
+            Ok(f32::INFINITY)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f32, D::Error> {
+        deserializer.deserialize_any(Limit)
+    }
 }
 
 impl Substrate {
@@ -107,15 +156,14 @@ impl Default for Substrate {
 }
 
 /// How a surface advances in time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
     /// The model's original step, exactly as specified: damping μ per step and the explicit
     /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. (Called `Seed` before 0.2; RON
     /// files that say `Seed` still read.)
     #[default]
-    #[cfg_attr(feature = "serialize", serde(alias = "Seed"))]
+    #[serde(alias = "Seed")]
     Original,
     /// Damping given per second (μ = e^(−γΔt)) and the exact shrink
     /// `L ← αL0 + (L − αL0)·e^(−sΔt)`, so that results converge as Δt shrinks.
@@ -140,8 +188,9 @@ impl Scheme {
 }
 
 /// Which implementation runs the original scheme's step.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Kernel {
     /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
@@ -156,8 +205,7 @@ pub enum Kernel {
 }
 
 /// How many substeps each step is split into.
-#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Substeps {
     /// Exactly this many substeps of Δt/n each (1: no splitting).
@@ -188,9 +236,8 @@ impl Default for Substeps {
 /// With the `serialize` feature it reads and writes RON (`SimParams::from_ron`,
 /// `SimParams::to_ron`): a field left out takes its default, and a field the struct does not
 /// have is an error that names it.
-#[derive(Clone, Debug, PartialEq, Reflect)]
-#[cfg_attr(feature = "serialize", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serialize", serde(default, deny_unknown_fields))]
+#[derive(Clone, Debug, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 #[reflect(Default, Debug, PartialEq)]
 pub struct SimParams {
     /// Minimum length factor α in (0, 1]: rest lengths shrink towards `α·L0`.
@@ -284,7 +331,10 @@ impl Default for SimParams {
 }
 
 /// A parameter outside its allowed range.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// Reflected as one opaque value (for the plugin's `ParamsRefused` message).
+#[derive(Clone, Debug, PartialEq, Reflect)]
+#[reflect(opaque, Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub struct ParamError {
     /// Name of the field, as in [`SimParams`] (for example `"alpha"` or `"stiffness.min"`).

@@ -4,6 +4,8 @@
 use std::fmt;
 
 use bevy::math::Vec2;
+use bevy::reflect::Reflect;
+use bevy::reflect::std_traits::ReflectDefault;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -12,7 +14,8 @@ use super::params::{ParamError, SimParams};
 use super::periodic::separation;
 
 /// Point state, one entry per point in each array (struct of arrays).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+#[reflect(Debug, Default, PartialEq)]
 pub struct PointArrays {
     /// Positions x, in the surface's local XY plane.
     pub positions: Vec<Vec2>,
@@ -125,7 +128,8 @@ impl PointArrays {
 }
 
 /// Spring state, one entry per spring in each array (struct of arrays).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+#[reflect(Debug, Default, PartialEq)]
 pub struct SpringArrays {
     /// The two point indices `[a, b]` of each spring.
     pub ends: Vec<[u32; 2]>,

@@ -4,13 +4,16 @@
 use std::sync::Arc;
 
 use bevy::ecs::bundle::Bundle;
+use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::world::DeferredWorld;
+use bevy::log::warn;
 use bevy::math::Vec2;
 use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
+use bevy::reflect::{ReflectDeserialize, ReflectSerialize};
 use bevy::transform::components::Transform;
 
 pub use crate::model::IndexOutOfRange;
@@ -19,6 +22,10 @@ use crate::model::fast::FastGrid;
 use crate::model::health::StopReason;
 use crate::model::schemes::SchemeWorkspace;
 use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, SurfaceError};
+
+use super::messages::ParamsRefused;
+use super::reflect::HealthForm;
+pub use super::reflect::SurfaceLattice;
 
 /// A drying surface: its lattice and its validated parameters.
 ///
@@ -37,8 +44,15 @@ use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, Su
 ///                 Transform::from_xyz(0.0, 0.0, 0.0)));
 /// # Ok(()) }
 /// ```
-#[derive(Component, Reflect, Debug, Clone)]
-#[reflect(Component, Debug, from_reflect = false)]
+///
+/// Through reflection (the remote protocol, a scene, an inspector) it reads and writes as its
+/// lattice ([`SurfaceLattice`], validated when read back) and its parameters; parameters written
+/// in place are validated at the next tick, awake or asleep, as [`MudSurface::set_params`]
+/// validates them, and a surface inserted with invalid ones keeps the entity's last valid ones
+/// or, with none, does not start (see [`ParamsRefused`](super::ParamsRefused)).
+#[derive(Component, Reflect, Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[reflect(Component, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 #[require(
     Transform,
     SurfacePoints,
@@ -51,21 +65,25 @@ use crate::model::{Lattice, ParamError, PointArrays, SimParams, SpringArrays, Su
 )]
 #[component(on_insert = rebuild_state)]
 pub struct MudSurface {
-    #[reflect(ignore)]
-    pub(crate) lattice: Arc<Lattice>,
+    /// The lattice, shared with the state.
+    pub(crate) lattice: SurfaceLattice,
     /// Edited in place (through reflection, say, as an inspector does), the parameters are
-    /// validated at the next tick: accepted ones apply as [`MudSurface::set_params`] would,
-    /// rejected ones are put back (with a warning naming the field).
+    /// validated at the next tick, awake or asleep: accepted ones apply as
+    /// [`MudSurface::set_params`] would, rejected ones are put back (with a warning naming the
+    /// field and a [`ParamsRefused`](super::ParamsRefused) message).
+    #[serde(default)]
     pub(crate) params: SimParams,
     /// Bumped by every accepted [`MudSurface::set_params`]: the systems compare it with the
     /// one they last applied, so a mutable access that changes nothing (or a rejected change)
     /// neither wakes nor restarts the surface.
     #[reflect(ignore)]
+    #[serde(skip)]
     pub(crate) generation: u64,
     /// A saved state for the insert hook to put in place of a fresh one
     /// (`MudSurface::from_snapshot`); taken by the hook.
     #[cfg(feature = "serialize")]
     #[reflect(ignore)]
+    #[serde(skip)]
     pub(crate) restore: Option<Box<crate::snapshot::SurfaceSnapshot>>,
 }
 
@@ -75,7 +93,7 @@ impl MudSurface {
     pub fn new(lattice: impl Into<Arc<Lattice>>, params: SimParams) -> Result<Self, SurfaceError> {
         params.validate()?;
         Ok(Self {
-            lattice: lattice.into(),
+            lattice: SurfaceLattice(lattice.into()),
             params,
             generation: 0,
             #[cfg(feature = "serialize")]
@@ -107,7 +125,7 @@ impl MudSurface {
 
     /// The lattice the surface was built on.
     pub fn lattice(&self) -> &Arc<Lattice> {
-        &self.lattice
+        &self.lattice.0
     }
 
     /// The rectangle the surface spans at rest in its entity's local XY plane
@@ -159,7 +177,32 @@ fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
     let Some(surface) = world.get::<MudSurface>(entity) else {
         return;
     };
-    let (lattice, params) = (Arc::clone(&surface.lattice), surface.params.clone());
+    let (lattice, mut params) = (Arc::clone(surface.lattice()), surface.params.clone());
+    if let Err(error) = params.validate() {
+        // Inserted through reflection (a remote protocol, a scene) with parameters that
+        // `MudSurface::new` would have refused: keep the entity's last valid ones, or, with
+        // none, build the state from the defaults and let the first tick stop the surface.
+        let previous = world
+            .get::<SurfaceWorkspace>(entity)
+            .and_then(|w| w.applied_params.clone())
+            .filter(|p| p.validate().is_ok());
+        match previous {
+            Some(previous) => {
+                warn!(
+                    "mud surface {entity}: inserted with parameters refused ({error}); keeping                      its previous ones"
+                );
+                if let Some(mut surface) = world.get_mut::<MudSurface>(entity) {
+                    surface.bypass_change_detection().params = previous.clone();
+                }
+                params = previous;
+                world.write_message(ParamsRefused {
+                    surface: entity,
+                    error,
+                });
+            }
+            None => params = SimParams::default(),
+        }
+    }
     let state = initial_state(&lattice, &params);
     let stop = match state {
         Ok((points, springs)) => {
@@ -186,6 +229,7 @@ fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
         *workspace = SurfaceWorkspace::default();
     }
     if let Some(mut health) = world.get_mut::<SurfaceHealth>(entity) {
+        // The workspace was reset above: the first tick takes this health as the plugin's own.
         *health = SurfaceHealth { stop };
     }
     if let Some(mut control) = world.get_mut::<SurfaceControl>(entity) {
@@ -234,6 +278,10 @@ pub struct SurfaceWorkspace {
     /// The parameters of that generation, to tell an edit in place (through reflection) from
     /// no change, and to put them back when the edit is rejected.
     pub(crate) applied_params: Option<SimParams>,
+    /// The health the plugin last gave the surface, to put back one written from outside (an
+    /// insert, reflection); `None` after a rebuild or a restore: the next tick takes the
+    /// current one as its own.
+    pub(crate) own_health: Option<SurfaceHealth>,
     /// `true` while a step is still under way: a quasistatic avalanche that used up its
     /// budget of relaxations goes on at the next tick, and the clock waits for it.
     pub(crate) step_unfinished: bool,
@@ -264,10 +312,43 @@ pub(crate) struct SavedState {
 /// that broke in it. Velocities are put back on the plain kernel and the other schemes; the fast
 /// kernel updates them in place and keeps no copy (that would cost about a tenth of its step), so
 /// there they are set to zero: the surface stops at rest.
+///
+/// The plugin's to write: a `SurfaceHealth` inserted or written from outside (through
+/// reflection, say) is put back at the next tick, with a warning, so a stopped surface is
+/// restarted only by a reset ([`SurfaceControl::reset`]) or new parameters. Through reflection
+/// it is one value, in JSON `{"stopped": true, "reason": "…"}`: what a remote client reads. Read
+/// back from JSON it is a running surface's health (a stop reason cannot be made from its
+/// words), as a snapshot saved stopped loads running.
 #[derive(Component, Reflect, Debug, Clone, Default, PartialEq)]
-#[reflect(Component, Default, Debug, PartialEq)]
+#[reflect(
+    opaque,
+    Component,
+    Default,
+    Debug,
+    PartialEq,
+    Clone,
+    Serialize,
+    Deserialize
+)]
 pub struct SurfaceHealth {
     pub(crate) stop: Option<StopReason>,
+}
+
+impl serde::Serialize for SurfaceHealth {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        HealthForm {
+            stopped: self.is_stopped(),
+            reason: self.stop.as_ref().map(ToString::to_string),
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for SurfaceHealth {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        HealthForm::deserialize(deserializer)?;
+        Ok(Self::default())
+    }
 }
 
 impl SurfaceHealth {
@@ -276,7 +357,8 @@ impl SurfaceHealth {
         self.stop.as_ref().and_then(StopReason::divergence)
     }
 
-    /// Why the surface was stopped, if it was (divergence, broken state or no memory).
+    /// Why the surface was stopped, if it was (divergence, broken state, no memory, invalid
+    /// parameters).
     pub fn reason(&self) -> Option<&StopReason> {
         self.stop.as_ref()
     }
@@ -292,10 +374,12 @@ impl SurfaceHealth {
 /// Read them through `Deref` ([`PointArrays`]). Their values can be changed through the slice
 /// accessors, which cannot change a length: the plugin builds the arrays to fit the lattice and
 /// relies on it. A position or velocity set to NaN or infinity stops the surface at its next
-/// health check, like any divergence.
+/// health check, like any divergence. Through reflection (and in JSON) the arrays read and
+/// write whole; arrays written there that do not fit the lattice stop the surface with a
+/// [`StopReason::BrokenState`] naming the array.
 #[derive(Component, Reflect, Debug, Clone, Default)]
 #[reflect(Component, Default, Debug)]
-pub struct SurfacePoints(#[reflect(ignore)] PointArrays);
+pub struct SurfacePoints(PointArrays);
 
 impl SurfacePoints {
     /// Positions x, to move points by hand (wake a sleeping surface after it:
@@ -330,11 +414,12 @@ impl SurfacePoints {
 /// Read them through `Deref` ([`SpringArrays`]). Rest lengths, stiffness and breaking strains
 /// can be changed through the slice accessors; a spring is broken with
 /// [`SurfaceSprings::kill`], which keeps the broken count right. Ends and lengths cannot be
-/// changed: the plugin relies on them fitting the lattice.
+/// changed: the plugin relies on them fitting the lattice. Through reflection (and in JSON) the
+/// arrays read and write whole; arrays written there that do not fit the lattice (lengths, ends,
+/// the broken count) stop the surface with a [`StopReason::BrokenState`] naming the array.
 #[derive(Component, Reflect, Debug, Clone, Default)]
 #[reflect(Component, Default, Debug)]
 pub struct SurfaceSprings {
-    #[reflect(ignore)]
     arrays: SpringArrays,
     /// Set when rest lengths were handed out mutably: the fast kernel then checks whether they
     /// are still all equal.
@@ -425,10 +510,15 @@ pub struct SurfaceControl {
     pub(crate) reset: Option<Option<u64>>,
     /// A wet/dry request for the next tick: `Some(Some(heal))` rewet, `Some(None)` dry.
     pub(crate) wetting: Option<Option<f32>>,
+    /// Internal (not reflected): counts wake requests, so that a request changes the component.
+    #[reflect(ignore)]
     wake_requests: u32,
+    /// Internal (not reflected): whether the surface steps this tick.
+    #[reflect(ignore)]
     pub(crate) stepping: bool,
     /// Whether this tick's step used up a single-step request (to hand it back if the step
-    /// waits for the next tick).
+    /// waits for the next tick). Internal (not reflected).
+    #[reflect(ignore)]
     took_single_step: bool,
     /// Set by the render plugin on a surface that simulates only while seen, while no camera
     /// or light sees it: it does not step (its clock stops, as if paused).

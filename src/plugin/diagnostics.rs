@@ -12,7 +12,8 @@ use super::totals::SimulationTotals;
 
 /// Records, once per frame (in `Last`), the simulation's rates and spring counts as Bevy
 /// diagnostics, from the [`SimulationTotals`] that [`MudcrackPlugin`](super::MudcrackPlugin)
-/// keeps in whatever schedule it runs in. Add it beside `MudcrackPlugin`.
+/// keeps in whatever schedule it runs in. Add it beside `MudcrackPlugin` (without it, a warning
+/// says so and the figures stay at zero).
 ///
 /// Read them from `DiagnosticsStore` by the paths below, e.g.
 /// `store.get(&MudDiagnosticsPlugin::STEPS_PER_SECOND).and_then(|d| d.smoothed())`.
@@ -56,6 +57,16 @@ impl Plugin for MudDiagnosticsPlugin {
                     .with_max_history_length(1),
             )
             .add_systems(Last, measure);
+    }
+
+    // Once every plugin is added, so that the order they were added in does not matter.
+    fn finish(&self, app: &mut App) {
+        if !app.is_plugin_added::<super::MudcrackPlugin>() {
+            bevy::log::warn!(
+                "MudDiagnosticsPlugin measures what MudcrackPlugin simulates, and the app has no \
+                 MudcrackPlugin: add it (bevy_mudcrack::MudcrackPlugin), or the figures stay at zero"
+            );
+        }
     }
 }
 

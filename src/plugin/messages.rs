@@ -6,6 +6,8 @@ use bevy::ecs::message::Message;
 use bevy::math::{Vec2, Vec3};
 use bevy::reflect::Reflect;
 
+use crate::model::{ParamError, StopReason};
+
 /// A spring broke: play a sound, spawn dust.
 ///
 /// Sent once per broken spring, in the [`MudcrackSystems::Writeback`](super::MudcrackSystems::Writeback)
@@ -56,6 +58,9 @@ pub struct CracksFormed {
 /// A surface was stopped because its state diverged, or because its next step was certainly
 /// unstable and was refused. Its [`SurfaceHealth`](super::SurfaceHealth) holds the details;
 /// the surface keeps its last good state until reset or given new parameters.
+///
+/// Sent for divergence only ([`StopReason::Diverged`]); every stop, whatever its reason, also
+/// sends a [`SurfaceStopped`].
 #[derive(Message, Reflect, Debug, Clone, PartialEq)]
 #[reflect(Debug, PartialEq)]
 pub struct SurfaceDiverged {
@@ -82,4 +87,33 @@ pub struct SurfaceSettled {
 pub struct SurfaceWoke {
     /// The surface entity.
     pub surface: Entity,
+}
+
+/// A surface was stopped, for whatever reason ([`StopReason`]: divergence, a state that no
+/// longer fits its lattice, no memory for its state, invalid parameters with no valid ones to
+/// keep). Sent once per stop, in the
+/// [`MudcrackSystems::Writeback`](super::MudcrackSystems::Writeback) set of the tick it stopped;
+/// the surface takes no step until reset ([`SurfaceControl::reset`](super::SurfaceControl::reset))
+/// or given new parameters.
+#[derive(Message, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Debug, PartialEq)]
+pub struct SurfaceStopped {
+    /// The surface entity.
+    pub surface: Entity,
+    /// Why it stopped (as its [`SurfaceHealth`](super::SurfaceHealth) says).
+    pub reason: StopReason,
+}
+
+/// Parameters written to a surface without [`MudSurface::set_params`](super::MudSurface::set_params)
+/// (through reflection: the remote protocol, an inspector, a scene) failed its validation and
+/// were refused: the surface keeps its last valid parameters and goes on as it was (a surface
+/// inserted with invalid ones and no valid ones to keep is stopped instead, with
+/// [`StopReason::InvalidParams`]). A warning naming the field is logged as well.
+#[derive(Message, Reflect, Debug, Clone, PartialEq)]
+#[reflect(Debug, PartialEq)]
+pub struct ParamsRefused {
+    /// The surface entity.
+    pub surface: Entity,
+    /// The first field out of range, its value and what is allowed.
+    pub error: ParamError,
 }

@@ -11,6 +11,7 @@ mod diagnostics;
 mod kernel;
 mod messages;
 mod prepare;
+mod reflect;
 mod sets;
 mod sleep;
 mod step;
@@ -33,13 +34,16 @@ pub use budget::StepBudget;
 pub use components::MudSurfaceBundle;
 pub use components::{
     IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
-    SurfaceHealth, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
 pub use diagnostics::MudDiagnosticsPlugin;
 pub use kernel::PARALLEL_SPRINGS;
 #[doc(hidden)]
 pub use kernel::TaskPoolExecutor;
-pub use messages::{CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceWoke};
+pub use messages::{
+    CracksFormed, ParamsRefused, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceStopped,
+    SurfaceWoke,
+};
 pub use sets::MudcrackSystems;
 pub use sleep::SleepSettings;
 pub use totals::SimulationTotals;
@@ -109,6 +113,8 @@ impl Plugin for MudcrackPlugin {
         register_types(app);
         app.add_message::<SpringBroken>()
             .add_message::<SurfaceDiverged>()
+            .add_message::<SurfaceStopped>()
+            .add_message::<ParamsRefused>()
             .add_message::<SurfaceSettled>()
             .add_message::<SurfaceWoke>()
             .insert_resource(band_threads)
@@ -183,6 +189,9 @@ fn register_types(app: &mut App) {
         .register_type::<SpringBroken>()
         .register_type::<CracksFormed>()
         .register_type::<SurfaceDiverged>()
+        .register_type::<SurfaceStopped>()
+        .register_type::<ParamsRefused>()
+        .register_type::<SurfaceLattice>()
         .register_type::<SurfaceSettled>()
         .register_type::<SurfaceWoke>()
         .register_type::<crate::model::SimParams>();

@@ -15,10 +15,10 @@ use super::components::{
     SurfacePoints, SurfaceSprings, SurfaceWorkspace, initial_state,
 };
 use super::kernel::{runs_fast, uses_advance};
-use super::messages::SurfaceWoke;
+use super::messages::{ParamsRefused, SurfaceWoke};
 use super::sleep::SleepSettings;
 use crate::model::divergence::refuse_unstable_step;
-use crate::model::health::{StopReason, check_shapes};
+use crate::model::health::{StopReason, check_ends, check_shapes};
 
 /// What [`prepare_surfaces`] reads and writes of each awake surface.
 type PrepareData = (
@@ -30,14 +30,26 @@ type PrepareData = (
     &'static mut SurfaceBreaks,
     &'static mut SurfaceWorkspace,
     &'static mut SurfaceHealth,
+    Entity,
 );
 
-/// What [`prepare_surfaces`] reads of each sleeping surface.
+/// What [`prepare_surfaces`] reads and writes of each sleeping surface.
 type SleeperData = (
     Entity,
-    Ref<'static, MudSurface>,
-    &'static SurfaceWorkspace,
+    &'static mut MudSurface,
+    &'static mut SurfaceWorkspace,
     Ref<'static, SurfaceControl>,
+    &'static mut SurfaceHealth,
+);
+
+/// A sleeping surface entity with all its state components (the ones without are
+/// [`MissingState`]).
+type CompleteSleeper = (
+    With<Sleeping>,
+    With<SurfacePoints>,
+    With<SurfaceSprings>,
+    With<SurfaceClock>,
+    With<SurfaceBreaks>,
 );
 
 /// A surface entity missing one of its state components (removed by the game).
@@ -55,13 +67,14 @@ type MissingState = Or<(
 #[derive(SystemParam)]
 pub(crate) struct Prepare<'w, 's> {
     surfaces: Query<'w, 's, PrepareData, Without<Sleeping>>,
-    sleepers: Query<'w, 's, SleeperData, With<Sleeping>>,
+    sleepers: Query<'w, 's, SleeperData, CompleteSleeper>,
     incomplete: Query<'w, 's, (Entity, &'static MudSurface), MissingState>,
     settings: Res<'w, SleepSettings>,
     budget: Res<'w, StepBudget>,
     tracker: ResMut<'w, BudgetTracker>,
     real_time: Res<'w, Time<Real>>,
     woke: MessageWriter<'w, SurfaceWoke>,
+    refused: MessageWriter<'w, ParamsRefused>,
     commands: Commands<'w, 's>,
 }
 
@@ -76,22 +89,24 @@ impl Prepare<'_, '_> {
     pub(crate) fn run(&mut self) {
         repair(&self.incomplete, &mut self.commands);
         wake(
-            &self.sleepers,
+            &mut self.sleepers,
             &self.settings,
-            &mut self.woke,
+            (&mut self.woke, &mut self.refused),
             &mut self.commands,
         );
         for item in &mut self.surfaces {
-            prepare(item);
+            prepare(item, &mut self.refused);
         }
         self.tracker
             .begin_frame_if_new(self.real_time.last_update());
         if let Some(limit) = self.budget.max_time_per_frame {
             self.tracker.admit(
                 limit,
-                self.surfaces.iter().map(|(_, control, .., workspace, _)| {
-                    control.stepping.then_some(workspace.last_step_cost)
-                }),
+                self.surfaces
+                    .iter()
+                    .map(|(_, control, .., workspace, _, _)| {
+                        control.stepping.then_some(workspace.last_step_cost)
+                    }),
             );
             let surfaces = self.surfaces.iter_mut();
             for ((_, mut control, ..), waits) in surfaces.zip(self.tracker.waiting()) {
@@ -100,7 +115,7 @@ impl Prepare<'_, '_> {
                 }
             }
         }
-        for (surface, control, points, springs, _, _, mut workspace, _) in &mut self.surfaces {
+        for (surface, control, points, springs, _, _, mut workspace, ..) in &mut self.surfaces {
             if control.stepping && !uses_advance(&surface.params) && !runs_fast(&surface) {
                 // The plain kernel overwrites its state in place: keep what it changes.
                 let saved = &mut workspace.bypass_change_detection().last_good;
@@ -124,16 +139,25 @@ fn repair(incomplete: &Query<(Entity, &MudSurface), MissingState>, commands: &mu
 }
 
 /// Wakes sleeping surfaces whose parameters changed (an accepted
-/// [`MudSurface::set_params`]) or whose controls changed, or all of them when sleep is off.
+/// [`MudSurface::set_params`], or valid ones written in place) or whose controls changed, or all
+/// of them when sleep is off. Parameters written in place are validated here, as on an awake
+/// surface: refused ones are put back and the surface sleeps on.
 fn wake(
-    sleepers: &Query<SleeperData, With<Sleeping>>,
+    sleepers: &mut Query<SleeperData, CompleteSleeper>,
     settings: &SleepSettings,
-    woke: &mut MessageWriter<SurfaceWoke>,
+    (woke, refused): (
+        &mut MessageWriter<SurfaceWoke>,
+        &mut MessageWriter<ParamsRefused>,
+    ),
     commands: &mut Commands,
 ) {
-    for (entity, surface, workspace, control) in sleepers {
-        let new_params = workspace.applied_generation != Some(surface.generation)
-            || (surface.is_changed() && edited_in_place(&surface, workspace));
+    for (entity, mut surface, mut workspace, control, mut health) in sleepers {
+        adopt_restored_params(&surface, &mut workspace);
+        guard_health(entity, &mut health, &workspace);
+        if surface.is_changed() && edited_in_place(&surface, &workspace) {
+            accept_edit(entity, &mut surface, &workspace, refused);
+        }
+        let new_params = workspace.applied_generation != Some(surface.generation);
         // A surface spawned asleep (loaded from a snapshot) stays asleep: its new control
         // component counts as changed, but nothing asked it to wake.
         let woken = control.is_changed() && !control.is_added();
@@ -142,6 +166,33 @@ fn wake(
             commands.entity(entity).try_remove::<Sleeping>();
             woke.write(SurfaceWoke { surface: entity });
         }
+    }
+}
+
+/// A restored surface (from a snapshot) has its parameters applied but not recorded: record
+/// them, so that an edit in place is told from them.
+fn adopt_restored_params(surface: &MudSurface, workspace: &mut Mut<SurfaceWorkspace>) {
+    if workspace.applied_params.is_none()
+        && workspace.applied_generation == Some(surface.generation)
+    {
+        workspace.bypass_change_detection().applied_params = Some(surface.params.clone());
+    }
+}
+
+/// Puts back the plugin's own health over one inserted or written from outside: a stop is
+/// cleared only by a reset or new parameters, and only the plugin stops a surface.
+fn guard_health(entity: Entity, health: &mut Mut<SurfaceHealth>, workspace: &SurfaceWorkspace) {
+    if !health.is_changed() {
+        return;
+    }
+    if let Some(own) = &workspace.own_health
+        && **health != *own
+    {
+        warn!(
+            "mud surface {entity}: its SurfaceHealth was written from outside and is put back \
+             (only the plugin stops a surface; reset it or give it new parameters to restart it)"
+        );
+        *health.bypass_change_detection() = own.clone();
     }
 }
 
@@ -156,22 +207,38 @@ fn edited_in_place(surface: &MudSurface, workspace: &SurfaceWorkspace) -> bool {
 }
 
 /// Validates parameters edited in place: accepted, they count as a new generation (as
-/// [`MudSurface::set_params`] would make); rejected, the applied ones are put back.
-fn accept_edit(surface: &mut Mut<MudSurface>, workspace: &SurfaceWorkspace) {
+/// [`MudSurface::set_params`] would make); refused, the applied ones are put back, with a
+/// warning naming the field and a [`ParamsRefused`] message.
+fn accept_edit(
+    entity: Entity,
+    surface: &mut Mut<MudSurface>,
+    workspace: &SurfaceWorkspace,
+    refused: &mut MessageWriter<ParamsRefused>,
+) {
     let surface = surface.bypass_change_detection();
     match surface.params.validate() {
         Ok(()) => surface.generation = surface.generation.wrapping_add(1),
-        Err(e) => {
-            warn!("mud surface: edited parameters refused ({e}); keeping the previous ones");
+        Err(error) => {
+            warn!(
+                "mud surface {entity}: edited parameters refused ({error}); keeping the previous \
+                 ones"
+            );
             if let Some(applied) = &workspace.applied_params {
                 surface.params = applied.clone();
             }
+            refused.write(ParamsRefused {
+                surface: entity,
+                error,
+            });
         }
     }
 }
 
 /// One awake surface's requests and parameter changes; sets whether it steps this tick.
-fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
+fn prepare(
+    item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>,
+    refused: &mut MessageWriter<ParamsRefused>,
+) {
     let (
         mut surface,
         mut control,
@@ -181,18 +248,39 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
         mut breaks,
         mut workspace,
         mut health,
+        entity,
     ) = item;
     if !breaks.springs.is_empty() {
         breaks.springs.clear();
         breaks.midpoints.clear();
     }
+    adopt_restored_params(&surface, &mut workspace);
+    guard_health(entity, &mut health, &workspace);
+    let outside_springs = springs.is_changed();
+    if outside_springs {
+        // Written from outside (reflection writes the arrays whole): the fast kernel checks
+        // its rest lengths again, and the ends are checked against the lattice below.
+        springs.bypass_change_detection().rest_edited = true;
+    }
     if surface.is_changed() && edited_in_place(&surface, &workspace) {
-        accept_edit(&mut surface, &workspace);
+        accept_edit(entity, &mut surface, &workspace, refused);
     }
     let reset = control.bypass_change_detection().take_reset();
     let new_params = workspace.applied_generation != Some(surface.generation);
+    // Parameters that reach a surface without `MudSurface::new` or `set_params` (inserted
+    // through reflection with none valid to keep) are checked here; a surface that never
+    // started for want of valid ones starts afresh on its first valid ones.
+    let invalid = (reset.is_some() || new_params)
+        .then(|| surface.params.validate().err())
+        .flatten();
+    let never_started = new_params && matches!(health.reason(), Some(StopReason::InvalidParams(_)));
     let mut stop = None;
-    if let Some(seed) = reset {
+    let rebuild = if invalid.is_none() && never_started {
+        Some(None)
+    } else {
+        reset.filter(|_| invalid.is_none())
+    };
+    if let Some(seed) = rebuild {
         if let Some(seed) = seed {
             surface.params.seed = seed;
         }
@@ -205,8 +293,19 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
         }
         *clock = SurfaceClock::default();
     }
-    let shapes = check_shapes(&surface.lattice, &points, &springs);
-    if reset.is_none() && new_params && workspace.applied_generation.is_some() && shapes.is_ok() {
+    let shapes = check_shapes(&surface.lattice, &points, &springs).and_then(|()| {
+        if outside_springs {
+            check_ends(&surface.lattice, &springs)
+        } else {
+            Ok(())
+        }
+    });
+    if rebuild.is_none()
+        && invalid.is_none()
+        && new_params
+        && workspace.applied_generation.is_some()
+        && shapes.is_ok()
+    {
         // α and the mass live in per-spring and per-point arrays: refresh them.
         let (alpha, mass) = (surface.params.alpha, surface.params.mass);
         springs.arrays_mut().dry(alpha);
@@ -240,7 +339,14 @@ fn prepare(item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>) {
         workspace.energy_bound = None;
         workspace.step_unfinished = false;
         let params = &surface.params;
-        if stop.is_none() && shapes.is_ok() && !uses_advance(params) {
+        if let Some(error) = invalid {
+            warn!("mud surface {entity}: parameters refused ({error}); it does not start");
+            refused.write(ParamsRefused {
+                surface: entity,
+                error: error.clone(),
+            });
+            stop = Some(StopReason::InvalidParams(error));
+        } else if stop.is_none() && shapes.is_ok() && !uses_advance(params) {
             stop = refuse_unstable_step(&points, &springs, params).map(StopReason::from);
         }
         health.set_if_neq(SurfaceHealth { stop });

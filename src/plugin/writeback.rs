@@ -1,7 +1,7 @@
 //! The last stage of a tick: clocks advance, the game hears what happened, settled surfaces fall
 //! asleep.
 
-use bevy::ecs::change_detection::{DetectChanges, Ref};
+use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::message::MessageWriter;
 use bevy::ecs::name::Name;
@@ -16,7 +16,9 @@ use super::components::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
     SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
-use super::messages::{CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled};
+use super::messages::{
+    CracksFormed, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceStopped,
+};
 use super::sleep::SleepSettings;
 use super::totals::SimulationTotals;
 
@@ -27,8 +29,8 @@ type WritebackData = (
     &'static MudSurface,
     &'static SurfaceControl,
     &'static SurfaceBreaks,
-    &'static SurfaceWorkspace,
-    Ref<'static, SurfaceHealth>,
+    &'static mut SurfaceWorkspace,
+    &'static SurfaceHealth,
     &'static mut SurfaceClock,
     &'static SurfacePoints,
     &'static SurfaceSprings,
@@ -40,6 +42,7 @@ type WritebackData = (
 pub(crate) struct Outbox<'w> {
     broken: MessageWriter<'w, SpringBroken>,
     diverged: MessageWriter<'w, SurfaceDiverged>,
+    stopped: MessageWriter<'w, SurfaceStopped>,
     settled: MessageWriter<'w, SurfaceSettled>,
 }
 
@@ -57,7 +60,8 @@ pub(crate) struct Writeback<'w, 's> {
 impl Writeback<'_, '_> {
     /// The whole stage: per surface that stepped, a [`SpringBroken`] message per broken spring
     /// and one [`CracksFormed`] event, its clock advanced (unless its step goes on next tick);
-    /// per surface stopped this tick, a warning and a [`SurfaceDiverged`] message; settled
+    /// per surface stopped this tick, a warning, a [`SurfaceStopped`] message and, for a
+    /// divergence, a [`SurfaceDiverged`] message; settled
     /// surfaces put to sleep (checked every [`SleepSettings::check_every`] steps) with a
     /// [`SurfaceSettled`] message. Then the tick's time is added to the frame's budget and to
     /// the [`SimulationTotals`].
@@ -78,22 +82,32 @@ impl Writeback<'_, '_> {
                 surface,
                 control,
                 breaks,
-                workspace,
+                mut workspace,
                 health,
                 mut clock,
                 points,
                 springs,
                 transform,
             ) = item;
-            if health.is_changed()
-                && let Some(reason) = health.reason()
-            {
-                let label = name.map_or_else(|| format!("{entity}"), |n| format!("{n} ({entity})"));
-                warn!("mud surface {label} stopped: {reason}");
-                outbox.diverged.write(SurfaceDiverged {
-                    surface: entity,
-                    reason: reason.to_string(),
-                });
+            // The plugin's own health changes only here and in the stages before, within this
+            // system: one that differs from the last recorded was set this tick.
+            if workspace.own_health.as_ref() != Some(health) {
+                if let Some(reason) = health.reason() {
+                    let label =
+                        name.map_or_else(|| format!("{entity}"), |n| format!("{n} ({entity})"));
+                    warn!("mud surface {label} stopped: {reason}");
+                    if reason.divergence().is_some() {
+                        outbox.diverged.write(SurfaceDiverged {
+                            surface: entity,
+                            reason: reason.to_string(),
+                        });
+                    }
+                    outbox.stopped.write(SurfaceStopped {
+                        surface: entity,
+                        reason: reason.clone(),
+                    });
+                }
+                workspace.bypass_change_detection().own_health = Some(health.clone());
             }
             if !control.stepping || health.is_stopped() {
                 continue;

@@ -13,7 +13,7 @@ use bevy::log::warn;
 use super::{EcsState, ParamsApplied, ResetRequest, Restored, SnapshotError, SurfaceSnapshot};
 use crate::plugin::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
-    SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
 };
 
 /// What a snapshot reads of a surface entity: `Query<SnapshotQuery>` in a system, then
@@ -47,7 +47,7 @@ impl SnapshotQueryItem<'_, '_> {
     pub fn snapshot(&self) -> SurfaceSnapshot {
         let (surface, workspace) = (self.surface, self.workspace);
         let snapshot = SurfaceSnapshot::of_state(
-            &surface.lattice,
+            surface.lattice(),
             &surface.params,
             (self.clock.time, self.clock.steps),
             self.points,
@@ -100,7 +100,7 @@ impl MudSurface {
     pub fn from_snapshot(snapshot: SurfaceSnapshot) -> Result<Self, SnapshotError> {
         snapshot.check()?;
         Ok(Self {
-            lattice: Arc::clone(&snapshot.lattice),
+            lattice: SurfaceLattice(Arc::clone(&snapshot.lattice)),
             params: snapshot.params.clone(),
             generation: 0,
             restore: Some(Box::new(snapshot)),

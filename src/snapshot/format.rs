@@ -520,7 +520,8 @@ impl LatticeWire {
                 period,
             } => {
                 let period = vec2(period);
-                let (width, height) = full_grid(size, true, max_bytes)?;
+                let (width, height) = Lattice::check_full_grid(size, true, max_bytes)
+                    .map_err(|e| invalid(InvalidSnapshot::Lattice(e)))?;
                 if !(period.is_finite() && period.x > 0.0 && period.y > 0.0) {
                     return Err(inconsistent(
                         "lattice: the period is not finite and positive",
@@ -546,7 +547,8 @@ impl LatticeWire {
                 grid_points,
                 initial_lengths,
             } => {
-                let (width, height) = full_grid(size, false, max_bytes)?;
+                let (width, height) = Lattice::check_full_grid(size, false, max_bytes)
+                    .map_err(|e| invalid(InvalidSnapshot::Lattice(e)))?;
                 let layout = GridLayout { width, height };
                 let n = positions.len();
                 if grid_points.len() != n {
@@ -577,54 +579,6 @@ impl LatticeWire {
         };
         lattice.map_err(|e| invalid(InvalidSnapshot::Lattice(e)))
     }
-}
-
-/// The size of the full grid a cut grid was cut from, or of a periodic mesh's torus, checked
-/// against `max_bytes` as a grid of that size would be
-/// ([`estimated_bytes`](crate::model::LatticeBuilder::estimated_bytes)) before anything is
-/// allocated: the rows' table and the fast kernel's scratch rows scale with it, not with the
-/// shape's points, and a shape is cut from a grid that was built within the limit.
-fn full_grid(
-    size: [u64; 2],
-    periodic: bool,
-    max_bytes: u64,
-) -> Result<(usize, usize), SnapshotError> {
-    let [w, h] = size.map(|v| usize::try_from(v).unwrap_or(usize::MAX));
-    let builder = Lattice::grid(w, h);
-    let builder = if periodic {
-        builder.periodic()
-    } else {
-        builder
-    };
-    let bytes = builder.estimated_bytes().unwrap_or(u64::MAX);
-    let lattice_error = |e| Err(invalid(InvalidSnapshot::Lattice(e)));
-    let too_large = |reason| {
-        lattice_error(LatticeError::TooLarge {
-            width: w,
-            height: h,
-            bytes,
-            reason,
-        })
-    };
-    let Some(points) = w.checked_mul(h) else {
-        return too_large("the point count overflows");
-    };
-    if points > u32::MAX as usize {
-        return too_large("point indices must fit in 32 bits");
-    }
-    if bytes > max_bytes {
-        let springs = match periodic {
-            true => points.saturating_mul(3),
-            false => Lattice::grid_spring_count(w, h).unwrap_or(usize::MAX),
-        };
-        return lattice_error(LatticeError::OverMemoryLimit {
-            points,
-            springs,
-            bytes,
-            limit: max_bytes,
-        });
-    }
-    Ok((w, h))
 }
 
 /// A grid lattice of a state of `points` points, within `max_bytes`; the point count is checked

@@ -23,27 +23,52 @@ use crate::plugin::{
 };
 use crate::render::MudLayers;
 
-/// Adds the panel, and what it reads if the app lacks it: [`EguiPlugin`], Bevy's
-/// `DiagnosticsPlugin` and `FrameTimeDiagnosticsPlugin`, and [`MudDiagnosticsPlugin`].
+/// Adds the panel. It reads what other plugins provide, and the game adds them (before or after
+/// this one): [`EguiPlugin`], Bevy's `DiagnosticsPlugin` (in `DefaultPlugins`) and
+/// `FrameTimeDiagnosticsPlugin`, and [`MudDiagnosticsPlugin`]. It never adds them itself (a game
+/// adding one after it would then panic on a duplicate plugin): when one is missing once every
+/// plugin is added ([`Plugin::finish`]), it logs an error naming the missing ones and adds no
+/// panel.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MudcrackUiPlugin;
 
-impl Plugin for MudcrackUiPlugin {
-    fn build(&self, app: &mut App) {
+impl MudcrackUiPlugin {
+    /// The plugins the panel needs that `app` lacks, by name (empty: none is missing).
+    pub fn missing_plugins(app: &App) -> Vec<&'static str> {
+        let mut missing = Vec::new();
         if !app.is_plugin_added::<EguiPlugin>() {
-            app.add_plugins(EguiPlugin::default());
+            missing.push("bevy_egui::EguiPlugin");
         }
         if !app.is_plugin_added::<DiagnosticsPlugin>() {
-            app.add_plugins(DiagnosticsPlugin);
+            missing.push("bevy::diagnostic::DiagnosticsPlugin");
         }
         if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
-            app.add_plugins(FrameTimeDiagnosticsPlugin::default());
+            missing.push("bevy::diagnostic::FrameTimeDiagnosticsPlugin");
         }
         if !app.is_plugin_added::<MudDiagnosticsPlugin>() {
-            app.add_plugins(MudDiagnosticsPlugin);
+            missing.push("bevy_mudcrack::MudDiagnosticsPlugin");
         }
-        app.register_type::<MudSurfaceLabel>()
-            .add_systems(EguiPrimaryContextPass, panel);
+        missing
+    }
+}
+
+impl Plugin for MudcrackUiPlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<MudSurfaceLabel>();
+    }
+
+    // In `finish`, once every plugin is added, so that the order they were added in does not
+    // matter.
+    fn finish(&self, app: &mut App) {
+        let missing = Self::missing_plugins(app);
+        if !missing.is_empty() {
+            bevy::log::error!(
+                "MudcrackUiPlugin needs {}: add them to the app; the mud panel is off",
+                missing.join(", ")
+            );
+            return;
+        }
+        app.add_systems(EguiPrimaryContextPass, panel);
     }
 }
 
@@ -291,5 +316,35 @@ fn surface_ui(
     ui.small("k, ε_T and the seed apply at the next reset; an invalid value is reported in red and not applied.");
     for (_, e) in errors.iter().filter(|(e, _)| *e == entity) {
         ui.colored_label(egui::Color32::LIGHT_RED, e);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use bevy::app::App;
+    use bevy::diagnostic::{DiagnosticsPlugin, FrameTimeDiagnosticsPlugin};
+
+    use super::MudcrackUiPlugin;
+    use crate::plugin::MudDiagnosticsPlugin;
+
+    /// The game adds what the panel reads after the panel: no duplicate-plugin panic, and the
+    /// one it left out is named.
+    #[test]
+    fn the_panel_adds_no_plugin_of_its_own_and_names_the_missing_ones() {
+        let mut app = App::new();
+        app.add_plugins(bevy::MinimalPlugins)
+            .add_plugins(MudcrackUiPlugin)
+            .add_plugins((
+                DiagnosticsPlugin,
+                FrameTimeDiagnosticsPlugin::default(),
+                MudDiagnosticsPlugin,
+            ));
+        app.finish();
+        assert_eq!(
+            MudcrackUiPlugin::missing_plugins(&app),
+            ["bevy_egui::EguiPlugin"]
+        );
+        let bare = App::new();
+        assert_eq!(MudcrackUiPlugin::missing_plugins(&bare).len(), 4);
     }
 }

@@ -5,6 +5,16 @@ use bevy_mudcrack::Lattice;
 use bevy_mudcrack::SimParams;
 use bevy_mudcrack::model::Kernel;
 
+/// α = 1: nothing shrinks or moves, so a surface is settled from the start (and falls asleep at
+/// its first sleep check).
+#[allow(dead_code)]
+pub fn settled() -> SimParams {
+    SimParams {
+        alpha: 1.0,
+        ..SimParams::default()
+    }
+}
+
 /// The foundation issue's flags: fast drying that cracks within a few hundred steps.
 #[allow(dead_code)]
 pub fn quick(kernel: Kernel) -> SimParams {
