@@ -112,8 +112,8 @@ impl Default for Substrate {
 #[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
     /// The model's original step, exactly as specified: damping μ per step and the explicit
-    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. (Called `Seed` before 0.2; RON
-    /// files that say `Seed` still read.)
+    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. RON also reads it as `Seed`, its
+    /// deprecated name.
     #[default]
     #[cfg_attr(feature = "serialize", serde(alias = "Seed"))]
     Original,
@@ -178,12 +178,11 @@ impl Default for Substeps {
 /// [`SimParams::validate`] (surfaces validate at construction, so an invalid set never reaches a
 /// running simulation).
 ///
-/// The defaults give a well-formed pattern of polygonal cells at one model step per tick of
-/// Bevy's default 64 Hz fixed clock: a 64×64 or 128×128 rim-fixed patch breaks its first spring
-/// at about step 160 (2.5 s of game time), has most of its cracks by step 1000 (16 s) and is
-/// done by step 1500 (23 s). Slow drying against fast elastic relaxation (s·Δt = 0.002 per
-/// step, Δt at about half the stable step) is what makes cracks run and join into cells rather
-/// than damage the whole surface at once.
+/// The defaults crack a rim-fixed patch into polygonal cells within seconds of game time at one
+/// model step per tick of Bevy's default 64 Hz fixed clock (`docs/model.md` gives the steps).
+/// Slow drying against fast elastic relaxation (s·Δt = 0.002 per step, Δt at about half the
+/// stable step) is what makes cracks run and join into cells rather than damage the whole
+/// surface at once.
 ///
 /// With the `serialize` feature it reads and writes RON (`SimParams::from_ron`,
 /// `SimParams::to_ron`): a field left out takes its default, and a field the struct does not
@@ -261,8 +260,8 @@ impl SimParams {
     /// disorder and isolated breaks) and a narrow strength range ε_T in [0.05, 0.055], so that a
     /// crack, once started, runs. Meant for a lattice jittered by about 0.1 spacings
     /// ([`LatticeBuilder::jitter`](super::LatticeBuilder::jitter)), periodic or with a free
-    /// rim. Each break costs a relaxation of the whole surface: a 128² surface takes about
-    /// 100 s of one core to dry and a 200² one about 9 minutes, so bake with it, or let the
+    /// rim. Each break costs a relaxation of the whole surface, so a surface takes far longer
+    /// to dry than with the defaults (`docs/model.md` gives the cost): bake with it, or let the
     /// relaxation budget spread it over frames.
     pub const MUD: Self = Self {
         dt: 4.0,

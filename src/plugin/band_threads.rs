@@ -23,22 +23,21 @@ use crate::model::fast::BandPool;
 #[derive(Resource, Reflect, Debug, Clone, PartialEq)]
 #[reflect(Resource, Debug, PartialEq)]
 pub enum BandThreads {
-    /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, and waking one takes
-    /// tens of microseconds, so this pays for surfaces whose step takes well over that (about
-    /// 1000×1000), and costs nothing when the simulation is idle.
+    /// Bevy's `ComputeTaskPool` (the default). Its idle threads sleep, so it costs nothing when
+    /// the simulation is idle, but waking one costs more than a small surface's step: it pays
+    /// for large surfaces (`docs/performance.md` says from which size).
     ComputePool,
     /// `threads` threads of the plugin's own: the system's thread and a rayon pool of
     /// `threads − 1`, whose idle threads look for work a short while before they sleep. Steps
     /// that follow each other closely (a headless run, several fixed steps in one frame) hand a
-    /// band over without waking a thread, so even a 200×200 surface runs faster on two threads
-    /// than on one.
+    /// band over without waking a thread, so smaller surfaces gain from a second thread too
+    /// (`docs/performance.md`).
     Dedicated {
         /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has
         /// when the plugin is added.
         threads: usize,
     },
-    /// The plugin's own spinning threads, now the same as [`BandThreads::Dedicated`] (a rayon
-    /// pool replaced them; `spin` is ignored).
+    /// Deprecated name of [`BandThreads::Dedicated`]; `spin` is ignored.
     #[deprecated(
         since = "0.3.0",
         note = "use `BandThreads::Dedicated` (`spin` is ignored)"
@@ -57,8 +56,8 @@ impl BandThreads {
         Self::Dedicated { threads }
     }
 
-    /// [`BandThreads::Dedicated`] on `threads` threads (the spinning threads it used to start
-    /// were replaced by a rayon pool).
+    /// Deprecated name of [`BandThreads::dedicated`]: [`BandThreads::Dedicated`] on `threads`
+    /// threads.
     #[deprecated(since = "0.3.0", note = "use `BandThreads::dedicated`")]
     pub fn spinning(threads: usize) -> Self {
         Self::dedicated(threads)

@@ -1757,8 +1757,7 @@ mod tests {
             mud_mesh + 2 * 8_000_000 + 2_996_004 + 47_904_048 + 1_000_000 + 4 * 16
         );
         assert_eq!(mud_only, 139_780_164);
-        // 46.7 bytes per spring (47.7 with the springs at each point and no walls; 93 before the
-        // triangle table; 264 of spring mesh alone at first).
+        // 46.7 bytes per spring (docs/rendering.md gives the earlier layouts' figures).
         assert_eq!(mud_only / springs, 46);
         // The springs layer alone: its mesh (6 vertices a spring), positions, flags, rest
         // lengths, breaking strains, ends.
@@ -1776,7 +1775,7 @@ mod tests {
             sizes.upload_bytes([true, true, false]),
             mud_uploads + 8 * springs
         );
-        // Every layer (before this layout, 449 bytes per spring).
+        // Every layer.
         let every = sizes.gpu_bytes([true; 3]);
         assert_eq!(every - 16, 283_620_140);
         assert_eq!((every - 16) / springs, 94);

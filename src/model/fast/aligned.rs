@@ -3,7 +3,8 @@
 //! The bands read rows of scratch (lanes of positions, tensions) with full-width vector loads.
 //! Where such a row starts in its cache line decides which of those loads straddle two lines
 //! (and cost two). An ordinary `Vec<f32>` starts wherever the allocator put it, which differs
-//! from band to band and run to run, so bands doing the same work ran at different speeds.
+//! from band to band and run to run, so bands doing the same work would run at different
+//! speeds, and a step waits for its slowest band.
 //! Every [`LineAligned`] row starts at the same place in a line.
 
 use std::ops::{Deref, DerefMut};

@@ -7,9 +7,8 @@
 //! CPU time. Rayon's scope waits for every band it was given on every path out, and resumes a
 //! band's panic on the calling thread once the others are done.
 //!
-//! This replaced a pool of spinning threads written for the crate (with its own handoff
-//! protocol in unsafe code): measured side by side, rayon's pool was as fast within about 10%
-//! (see the performance page of the docs).
+//! A maintained pool keeps the handoff between threads out of this crate, with no unsafe code
+//! of its own; `docs/performance.md` ("Executors") compares it with the other executors.
 
 use super::{BandExecutor, BandJob};
 

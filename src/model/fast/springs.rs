@@ -179,8 +179,8 @@ fn spring_loop<const PER_SPRING: bool>(
 /// a `&mut` argument overlaps no other memory the function touches, and LLVM keeps that when
 /// it inlines the function, so the vectorized loop needs no runtime overlap checks. Slices
 /// reached through a struct carry no such promise: LLVM then compares every written range
-/// with every read one before each loop, which on rows 32 points wide took about a third of
-/// the step.
+/// with every read one before each loop, a cost that weighs most on narrow rows (see
+/// `docs/performance.md`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn spring_kernel<const PER_SPRING: bool>(
