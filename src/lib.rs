@@ -13,8 +13,8 @@ pub mod snapshot;
 pub mod ui;
 
 pub use model::{
-    FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError, ParamError, Scheme, SimParams,
-    StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
+    AlphaMask, FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError, ParamError, Polygon,
+    Scheme, SimParams, StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
 };
 #[allow(deprecated)]
 pub use plugin::MudSurfaceBundle;
@@ -28,10 +28,14 @@ pub use plugin::{
 pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SurfaceSnapshot};
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
+///
+/// [`Polygon`](crate::Polygon) is not in it: `bevy::prelude` has a `Polygon` of its own (a
+/// primitive shape), and the two globs together would make the name ambiguous. Name it
+/// `bevy_mudcrack::Polygon`.
 pub mod prelude {
     pub use crate::model::{
-        FixedPoints, Kernel, Lattice, ParamError, Scheme, SimParams, StopReason, Substeps,
-        SurfaceError, ValueRange,
+        AlphaMask, FixedPoints, Kernel, Lattice, LatticeError, ParamError, Scheme, SimParams,
+        StopReason, Substeps, Surface, SurfaceError, ValueRange,
     };
     pub use crate::plugin::{
         BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin,

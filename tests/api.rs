@@ -250,9 +250,22 @@ fn diagnostics_report_rates_and_spring_counts() {
     let steps_per_second = value(&MudDiagnosticsPlugin::STEPS_PER_SECOND);
     assert!(steps_per_second > 0.0, "{steps_per_second}");
     assert!(value(&MudDiagnosticsPlugin::SPRING_UPDATES_PER_SECOND) > steps_per_second);
-    assert!(value(&MudDiagnosticsPlugin::SIMULATION_TIME_PER_FRAME) > 0.0);
+    assert!(value(&MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME) > 0.0);
     let totals = app.world().resource::<SimulationTotals>();
     assert_eq!(totals.steps, 60);
+}
+
+#[test]
+#[allow(deprecated)]
+fn the_deprecated_simulation_time_name_is_the_same_path() {
+    assert_eq!(
+        MudDiagnosticsPlugin::SIMULATION_TIME_PER_FRAME,
+        MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME
+    );
+    assert_eq!(
+        MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME.as_str(),
+        "mudcrack/simulation_ms_per_frame"
+    );
 }
 
 #[test]

@@ -27,8 +27,15 @@ impl MudDiagnosticsPlugin {
     pub const SPRING_UPDATES_PER_SECOND: DiagnosticPath =
         DiagnosticPath::const_new("mudcrack/spring_updates_per_second");
     /// Wall-clock milliseconds the simulation took in the frame, over every run of its schedule.
-    pub const SIMULATION_TIME_PER_FRAME: DiagnosticPath =
+    pub const SIMULATION_MS_PER_FRAME: DiagnosticPath =
         DiagnosticPath::const_new("mudcrack/simulation_ms_per_frame");
+    /// The old name of [`SIMULATION_MS_PER_FRAME`](Self::SIMULATION_MS_PER_FRAME) (the same
+    /// path).
+    #[deprecated(
+        since = "0.5.0",
+        note = "use `MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME`, the same path; removed in 0.6"
+    )]
+    pub const SIMULATION_TIME_PER_FRAME: DiagnosticPath = Self::SIMULATION_MS_PER_FRAME;
     /// Live springs, over every surface.
     pub const LIVE_SPRINGS: DiagnosticPath = DiagnosticPath::const_new("mudcrack/live_springs");
     /// Broken springs, over every surface.
@@ -42,9 +49,7 @@ impl Plugin for MudDiagnosticsPlugin {
             .register_diagnostic(
                 Diagnostic::new(Self::SPRING_UPDATES_PER_SECOND).with_suffix(" updates/s"),
             )
-            .register_diagnostic(
-                Diagnostic::new(Self::SIMULATION_TIME_PER_FRAME).with_suffix(" ms"),
-            )
+            .register_diagnostic(Diagnostic::new(Self::SIMULATION_MS_PER_FRAME).with_suffix(" ms"))
             .register_diagnostic(
                 Diagnostic::new(Self::LIVE_SPRINGS)
                     .with_smoothing_factor(0.0)
@@ -85,7 +90,7 @@ fn measure(
             updates as f64 / dt
         });
     }
-    diagnostics.add_measurement(&MudDiagnosticsPlugin::SIMULATION_TIME_PER_FRAME, || {
+    diagnostics.add_measurement(&MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME, || {
         busy.as_secs_f64() * 1e3
     });
     let (live, broken) = surfaces

@@ -205,7 +205,7 @@ fn panel(
             ui.label(format!(
                 "{:.0} fps   simulation {:.2} ms per frame\n{:.0} steps/s   {:.2} M spring updates/s",
                 smoothed(&FrameTimeDiagnosticsPlugin::FPS),
-                smoothed(&MudDiagnosticsPlugin::SIMULATION_TIME_PER_FRAME),
+                smoothed(&MudDiagnosticsPlugin::SIMULATION_MS_PER_FRAME),
                 smoothed(&MudDiagnosticsPlugin::STEPS_PER_SECOND),
                 smoothed(&MudDiagnosticsPlugin::SPRING_UPDATES_PER_SECOND) / 1e6,
             ));
