@@ -29,9 +29,8 @@ pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, S
 
 /// Everything a game usually needs: `use bevy_mudcrack::prelude::*;`.
 ///
-/// [`Polygon`](crate::Polygon) is not in it: `bevy::prelude` has a `Polygon` of its own (a
-/// primitive shape), and the two globs together would make the name ambiguous. Name it
-/// `bevy_mudcrack::Polygon`.
+/// [`Polygon`] is not in it: `bevy::prelude` has a `Polygon` of its own (a primitive shape),
+/// and the two globs together would make the name ambiguous. Name it `bevy_mudcrack::Polygon`.
 pub mod prelude {
     pub use crate::model::{
         AlphaMask, FixedPoints, Kernel, Lattice, LatticeError, ParamError, Scheme, SimParams,
