@@ -37,7 +37,7 @@ pub enum BandThreads {
         /// when the plugin is added.
         threads: usize,
     },
-    /// Deprecated name of [`BandThreads::Dedicated`]; `spin` is ignored.
+    /// Deprecated: runs as [`BandThreads::Dedicated`] on `threads` threads; `spin` is ignored.
     #[deprecated(
         since = "0.3.0",
         note = "use `BandThreads::Dedicated` (`spin` is ignored)"
