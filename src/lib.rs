@@ -16,8 +16,6 @@ pub use model::{
     AlphaMask, FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError, ParamError, Polygon,
     Scheme, SimParams, StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
 };
-#[allow(deprecated)]
-pub use plugin::MudSurfaceBundle;
 pub use plugin::{
     BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin, MudcrackSystems,
     ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,

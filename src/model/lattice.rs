@@ -328,15 +328,6 @@ const GRID_BYTES_PER_SPRING: u64 = 4;
 /// Fallback for [`default_max_lattice_bytes`] where the machine's memory cannot be read (4 GiB).
 pub const FALLBACK_MAX_LATTICE_BYTES: u64 = 4 << 30;
 
-/// The most memory a lattice may ask for (64 GiB): a larger request is refused with an error.
-#[deprecated(
-    since = "0.1.0",
-    note = "the limit is configurable now and depends on the machine: see \
-            `default_max_lattice_bytes`, `LatticeBuilder::max_bytes` and \
-            `Lattice::from_parts_with_limit`"
-)]
-pub const MAX_LATTICE_BYTES: u64 = 64 << 30;
-
 /// Bytes of memory a surface on a lattice of `points` points, `springs` springs and `triangles`
 /// triangles allocates for its simulation state: the lattice's arrays, the
 /// [`PointArrays`](crate::model::PointArrays), the

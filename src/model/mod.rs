@@ -24,6 +24,7 @@ pub mod lattice;
 pub mod params;
 pub mod periodic;
 pub mod schemes;
+mod settle;
 pub mod shapes;
 pub mod stability;
 mod state;
@@ -47,6 +48,7 @@ pub use params::{
 #[doc(hidden)]
 pub use schemes::{SchemeWorkspace, seed_step_checked};
 pub use schemes::{Shrink, StepInfo, advance};
+pub use settle::SettleCheck;
 pub use shapes::{AlphaMask, Polygon};
 pub use stability::{StableStep, stable_step};
 #[cfg(feature = "serialize")]

@@ -160,8 +160,8 @@ impl Default for Substrate {
 #[reflect(Default, Debug, PartialEq)]
 pub enum Scheme {
     /// The model's original step, exactly as specified: damping μ per step and the explicit
-    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. RON also reads it as `Seed`, its
-    /// deprecated name.
+    /// shrink `L ← L + Δt·s·(αL0 − L)`. Results depend on Δt. RON also reads it by its old
+    /// name, `Seed`, so older parameter files load.
     #[default]
     #[serde(alias = "Seed")]
     Original,
@@ -177,14 +177,6 @@ pub enum Scheme {
         /// Relative force residual at which a relaxation stops.
         tolerance: f32,
     },
-}
-
-#[allow(non_upper_case_globals)]
-impl Scheme {
-    /// The old name of [`Scheme::Original`], which read like the random seed
-    /// ([`SimParams::seed`]).
-    #[deprecated(since = "0.2.0", note = "renamed `Scheme::Original`")]
-    pub const Seed: Scheme = Scheme::Original;
 }
 
 /// Which implementation runs the original scheme's step.

@@ -1,8 +1,4 @@
 //! Which threads split a large surface's rows: Bevy's compute pool or a pool of the plugin's own.
-// The deprecated `BandThreads::Spinning` variant is still handled here (and by its derives).
-#![allow(deprecated)]
-
-use std::time::Duration;
 
 use bevy::app::App;
 use bevy::ecs::reflect::ReflectResource;
@@ -37,17 +33,6 @@ pub enum BandThreads {
         /// when the plugin is added.
         threads: usize,
     },
-    /// Deprecated: runs as [`BandThreads::Dedicated`] on `threads` threads; `spin` is ignored.
-    #[deprecated(
-        since = "0.3.0",
-        note = "use `BandThreads::Dedicated` (`spin` is ignored)"
-    )]
-    Spinning {
-        /// Threads in all, the calling thread included; 0: as many as Bevy's compute pool has.
-        threads: usize,
-        /// Ignored.
-        spin: Duration,
-    },
 }
 
 impl BandThreads {
@@ -56,19 +41,12 @@ impl BandThreads {
         Self::Dedicated { threads }
     }
 
-    /// Deprecated name of [`BandThreads::dedicated`]: [`BandThreads::Dedicated`] on `threads`
-    /// threads.
-    #[deprecated(since = "0.3.0", note = "use `BandThreads::dedicated`")]
-    pub fn spinning(threads: usize) -> Self {
-        Self::dedicated(threads)
-    }
-
     /// Threads a large surface's rows are split across: those of Bevy's compute pool (1 before
     /// it exists), or the dedicated pool's.
     pub fn threads(&self) -> usize {
         match self {
             Self::ComputePool => ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num()),
-            Self::Dedicated { threads } | Self::Spinning { threads, .. } => *threads,
+            Self::Dedicated { threads } => *threads,
         }
     }
 }
@@ -81,8 +59,7 @@ pub(crate) struct BandWorkers(pub BandPool);
 /// Starts the dedicated threads `asked` names, if any; the band threads in use (the compute
 /// pool, with a warning, when they cannot be started).
 pub(super) fn start(asked: &BandThreads, app: &mut App) -> BandThreads {
-    let (BandThreads::Dedicated { threads } | BandThreads::Spinning { threads, .. }) = *asked
-    else {
+    let BandThreads::Dedicated { threads } = *asked else {
         return BandThreads::ComputePool;
     };
     let threads = match threads {

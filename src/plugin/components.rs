@@ -3,7 +3,6 @@
 
 use std::sync::Arc;
 
-use bevy::ecs::bundle::Bundle;
 use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::lifecycle::HookContext;
@@ -98,28 +97,6 @@ impl MudSurface {
             generation: 0,
             #[cfg(feature = "serialize")]
             restore: None,
-        })
-    }
-
-    /// Validates `params` and builds every component of a surface entity at rest.
-    #[deprecated(
-        since = "0.2.0",
-        note = "spawn `MudSurface::new(lattice, params)?` instead: the state components are required components built when it is inserted"
-    )]
-    pub fn bundle(
-        lattice: impl Into<Arc<Lattice>>,
-        params: SimParams,
-    ) -> Result<MudSurfaceBundle, SurfaceError> {
-        // The arrays are left empty: the insert hook builds them from the lattice.
-        Ok(MudSurfaceBundle {
-            surface: Self::new(lattice, params)?,
-            points: SurfacePoints::default(),
-            springs: SurfaceSprings::default(),
-            clock: SurfaceClock::default(),
-            control: SurfaceControl::default(),
-            breaks: SurfaceBreaks::default(),
-            workspace: SurfaceWorkspace::default(),
-            health: SurfaceHealth::default(),
         })
     }
 
@@ -237,27 +214,6 @@ fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
         control.stepping = false;
     }
     world.commands().entity(entity).try_remove::<Sleeping>();
-}
-
-/// Every component of a surface entity; made by the deprecated `MudSurface::bundle`.
-#[derive(Bundle)]
-pub struct MudSurfaceBundle {
-    /// Lattice and parameters.
-    pub surface: MudSurface,
-    /// Point state.
-    pub points: SurfacePoints,
-    /// Spring state.
-    pub springs: SurfaceSprings,
-    /// Simulated time.
-    pub clock: SurfaceClock,
-    /// Pause, single-step and reset.
-    pub control: SurfaceControl,
-    /// Springs broken in the last step.
-    pub breaks: SurfaceBreaks,
-    /// Scratch state of the step kernels.
-    pub workspace: SurfaceWorkspace,
-    /// Running, or stopped on divergence.
-    pub health: SurfaceHealth,
 }
 
 /// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and

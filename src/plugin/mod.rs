@@ -30,8 +30,6 @@ pub use band_threads::BandThreads;
 pub(crate) use band_threads::BandWorkers;
 pub(crate) use budget::BudgetTracker;
 pub use budget::StepBudget;
-#[allow(deprecated)]
-pub use components::MudSurfaceBundle;
 pub use components::{
     IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
     SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
@@ -133,21 +131,6 @@ impl Plugin for MudcrackPlugin {
                 MudcrackSystems::Writeback,
             )
                 .chain_ignore_deferred(),
-        );
-        #[allow(deprecated)]
-        app.configure_sets(
-            self.schedule,
-            (
-                (
-                    MudcrackSystems::Forces,
-                    MudcrackSystems::Shrink,
-                    MudcrackSystems::Integrate,
-                )
-                    .chain()
-                    .after(MudcrackSystems::Step)
-                    .before(MudcrackSystems::Writeback),
-                MudcrackSystems::Finish.in_set(MudcrackSystems::Writeback),
-            ),
         );
         app.add_systems(self.schedule, simulate.in_set(MudcrackSystems::Step));
     }

@@ -34,26 +34,4 @@ pub enum MudcrackSystems {
     Step,
     /// After the tick: the new state, clocks and this tick's messages are there to read.
     Writeback,
-    /// Empty since 0.2: the passes run fused in [`Step`](Self::Step). Kept for one release,
-    /// between `Step` and `Writeback`, so systems ordered around it still build.
-    #[deprecated(
-        since = "0.2.0",
-        note = "the passes run fused in `MudcrackSystems::Step`"
-    )]
-    Forces,
-    /// Empty since 0.2; see [`Forces`](Self::Forces).
-    #[deprecated(
-        since = "0.2.0",
-        note = "the passes run fused in `MudcrackSystems::Step`"
-    )]
-    Shrink,
-    /// Empty since 0.2; see [`Forces`](Self::Forces).
-    #[deprecated(
-        since = "0.2.0",
-        note = "the passes run fused in `MudcrackSystems::Step`"
-    )]
-    Integrate,
-    /// The old name of [`Writeback`](Self::Writeback), which it contains.
-    #[deprecated(since = "0.2.0", note = "renamed `MudcrackSystems::Writeback`")]
-    Finish,
 }

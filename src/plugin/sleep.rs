@@ -5,7 +5,7 @@ use bevy::ecs::resource::Resource;
 use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
 
-use crate::model::{PointArrays, Shrink, SpringArrays};
+use crate::model::{PointArrays, SettleCheck, Shrink, SpringArrays};
 
 /// When settled surfaces fall asleep (see [`Sleeping`](super::Sleeping)). A resource; change it
 /// at any time.
@@ -27,19 +27,36 @@ pub struct SleepSettings {
 
 impl Default for SleepSettings {
     fn default() -> Self {
+        let check = SettleCheck::default();
         Self {
             enabled: true,
-            rest_tolerance: 1e-5,
-            kinetic_energy_per_point: 1e-12,
-            check_every: 32,
+            rest_tolerance: check.rest_tolerance,
+            kinetic_energy_per_point: check.kinetic_energy_per_point,
+            check_every: check.check_every,
         }
     }
 }
 
+impl From<&SleepSettings> for SettleCheck {
+    fn from(settings: &SleepSettings) -> Self {
+        settings.check()
+    }
+}
+
 impl SleepSettings {
+    /// The settle check these settings make ([`SettleCheck`], the model's).
+    pub fn check(&self) -> SettleCheck {
+        SettleCheck {
+            rest_tolerance: self.rest_tolerance,
+            kinetic_energy_per_point: self.kinetic_energy_per_point,
+            check_every: self.check_every,
+        }
+    }
+
     /// `true` when every rest length has dried (within [`SleepSettings::rest_tolerance`] of its
     /// target, or at the f32 fixed point of `shrink`, which no further step moves) and the
-    /// points are at rest. `shrink` is the surface's own ([`Surface::shrink`] outside Bevy).
+    /// points are at rest: [`SettleCheck::is_settled`]. `shrink` is the surface's own
+    /// ([`Surface::shrink`] outside Bevy).
     ///
     /// [`Surface::shrink`]: crate::model::Surface::shrink
     pub fn is_settled_with(
@@ -48,7 +65,7 @@ impl SleepSettings {
         springs: &SpringArrays,
         shrink: Shrink,
     ) -> bool {
-        self.rest_lengths_dried(springs, |l, t| shrink.is_fixed_point(l, t)) && self.at_rest(points)
+        self.check().is_settled(points, springs, shrink)
     }
 
     /// `true` when every rest length is within tolerance of its target and the points are at
@@ -58,32 +75,11 @@ impl SleepSettings {
         since = "0.4.0",
         note = "never true for a surface whose rest lengths stall at their f32 fixed point short \
                 of the tolerance (default parameters): use `SleepSettings::is_settled_with` \
-                with the surface's `Shrink` (`Surface::shrink`)"
+                with the surface's `Shrink` (`Surface::shrink`); removed in 0.6"
     )]
     pub fn is_settled(&self, points: &PointArrays, springs: &SpringArrays) -> bool {
-        self.rest_lengths_dried(springs, |_, _| false) && self.at_rest(points)
-    }
-
-    /// Whether every spring's rest length `L` is within tolerance of its target, or `stalled`
-    /// says it stays where it is (`stalled(L, αL0)`).
-    fn rest_lengths_dried(
-        &self,
-        springs: &SpringArrays,
-        stalled: impl Fn(f32, f32) -> bool,
-    ) -> bool {
-        // While drying, the first spring already fails.
-        springs
-            .rest_lengths
-            .iter()
-            .zip(&springs.target_lengths)
-            .zip(&springs.initial_lengths)
-            .all(|((&l, &t), &l0)| (l - t).abs() <= self.rest_tolerance * l0 || stalled(l, t))
-    }
-
-    /// Whether the kinetic energy per point is at most [`SleepSettings::kinetic_energy_per_point`].
-    fn at_rest(&self, points: &PointArrays) -> bool {
-        let n = points.len().max(1) as f64;
-        points.kinetic_energy() <= self.kinetic_energy_per_point * n
+        let check = self.check();
+        check.rest_lengths_dried(springs, |_, _| false) && check.at_rest(points)
     }
 }
 

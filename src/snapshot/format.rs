@@ -19,8 +19,8 @@ use crate::model::schemes::quasistatic::Pending;
 use crate::model::spring_draws;
 use crate::model::stability::StableStep;
 use crate::model::{
-    FixedPoints, GridLayout, Kernel, Lattice, LatticeError, PointArrays, Scheme, SimParams,
-    SpringArrays, StateError, Substeps, Substrate, ValueRange,
+    FixedPoints, GridLayout, Kernel, Lattice, PointArrays, Scheme, SimParams, SpringArrays,
+    StateError, Substeps, Substrate, ValueRange,
 };
 
 /// The first 8 bytes of every snapshot.
