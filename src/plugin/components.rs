@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::reflect::ReflectComponent;
 use bevy::ecs::world::DeferredWorld;
@@ -80,10 +81,33 @@ pub struct MudSurface {
     pub(crate) generation: u64,
     /// A saved state for the insert hook to put in place of a fresh one
     /// (`MudSurface::from_snapshot`); taken by the hook.
-    #[cfg(feature = "serialize")]
     #[reflect(ignore)]
     #[serde(skip)]
-    pub(crate) restore: Option<Box<crate::snapshot::SurfaceSnapshot>>,
+    pub(crate) restore: Option<Box<dyn CarriedState>>,
+}
+
+/// A saved state a [`MudSurface`] carries into its insert hook (a snapshot's, see
+/// `MudSurface::from_snapshot`), which puts it into the entity's state components in place of a
+/// fresh state. The plugin only knows this trait, so that it does not depend on the snapshot
+/// format.
+pub(crate) trait CarriedState: std::fmt::Debug + Send + Sync {
+    /// Puts the state into `entity`'s components (`generation` is the inserted surface's);
+    /// `false` when it cannot, and the hook builds a fresh state instead.
+    fn restore_into(
+        self: Box<Self>,
+        world: &mut DeferredWorld,
+        entity: Entity,
+        generation: u64,
+    ) -> bool;
+
+    /// A copy, for a cloned [`MudSurface`].
+    fn clone_box(&self) -> Box<dyn CarriedState>;
+}
+
+impl Clone for Box<dyn CarriedState> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
 }
 
 impl MudSurface {
@@ -95,7 +119,6 @@ impl MudSurface {
             lattice: SurfaceLattice(lattice.into()),
             params,
             generation: 0,
-            #[cfg(feature = "serialize")]
             restore: None,
         })
     }
@@ -147,9 +170,14 @@ pub(crate) fn initial_state(
 /// so the state always fits the lattice of the `MudSurface` it sits beside.
 fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
     let entity = context.entity;
-    #[cfg(feature = "serialize")]
-    if crate::snapshot::restore_on_insert(&mut world, entity) {
-        return;
+    let saved = world
+        .get_mut::<MudSurface>(entity)
+        .and_then(|mut surface| surface.bypass_change_detection().restore.take());
+    if let Some(saved) = saved {
+        let generation = world.get::<MudSurface>(entity).map_or(0, |s| s.generation);
+        if saved.restore_into(&mut world, entity, generation) {
+            return;
+        }
     }
     let Some(surface) = world.get::<MudSurface>(entity) else {
         return;

@@ -30,6 +30,8 @@ pub use band_threads::BandThreads;
 pub(crate) use band_threads::BandWorkers;
 pub(crate) use budget::BudgetTracker;
 pub use budget::StepBudget;
+#[cfg(feature = "serialize")]
+pub(crate) use components::CarriedState;
 pub use components::{
     IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
     SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,

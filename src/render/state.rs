@@ -7,7 +7,7 @@ use bevy::ecs::prelude::*;
 use bevy::math::Rect;
 use bevy::mesh::Mesh;
 
-use super::buffers::{Counts, LAYER_NAMES, LayerBuffers, LayerSizes};
+use super::buffers::{Counts, LayerBuffers, LayerSizes};
 use super::material::{MudMaterial, MudPlatesMaterial};
 use super::style::MudLayers;
 use crate::model::Lattice;
@@ -30,7 +30,7 @@ pub struct MudRenderState {
     /// The storage buffers the drawn layers read.
     pub(super) buffers: LayerBuffers,
     pub(super) layers: [Entity; 3],
-    /// The mesh of each drawn layer, in [`LAYER_NAMES`] order.
+    /// The mesh of each drawn layer, in [`LAYER_NAMES`](super::buffers::LAYER_NAMES) order.
     pub(super) meshes: [Option<Handle<Mesh>>; 3],
     /// Layers found too large for the GPU (warned about once).
     pub(super) too_large: [bool; 3],

@@ -15,7 +15,6 @@ use crate::plugin::{MudSurface, SurfacePoints, SurfaceSprings};
 use super::*;
 use super::{
     buffers::{BUFFERS, BufferKind, BufferLimits, EMPTY_BUFFER_BYTES, LayerSizes, uniform},
-    layers::visibility,
     state::MudRenderState,
     style::{MudBaseMaterial, MudLayers, MudStyle},
     upload::fits_render_state,

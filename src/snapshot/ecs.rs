@@ -11,6 +11,7 @@ use bevy::ecs::world::{DeferredWorld, World};
 use bevy::log::warn;
 
 use super::{EcsState, ParamsApplied, ResetRequest, Restored, SnapshotError, SurfaceSnapshot};
+use crate::plugin::CarriedState;
 use crate::plugin::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
     SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
@@ -109,24 +110,29 @@ impl MudSurface {
 }
 
 /// The insert hook's part for a [`MudSurface::from_snapshot`]: puts the saved state into the
-/// entity's components. `false` when the inserted `MudSurface` carries no snapshot (the hook
-/// then builds a fresh state).
-pub(crate) fn restore_on_insert(world: &mut DeferredWorld, entity: Entity) -> bool {
-    let carries = |world: &DeferredWorld| {
-        world
-            .get::<MudSurface>(entity)
-            .is_some_and(|s| s.restore.is_some())
-    };
-    if !carries(world) {
-        return false;
+/// entity's components. `false` when the snapshot cannot be restored (the hook then builds a
+/// fresh state).
+impl CarriedState for SurfaceSnapshot {
+    fn restore_into(
+        self: Box<Self>,
+        world: &mut DeferredWorld,
+        entity: Entity,
+        generation: u64,
+    ) -> bool {
+        restore_into(*self, world, entity, generation)
     }
-    let Some(mut surface) = world.get_mut::<MudSurface>(entity) else {
-        return false;
-    };
-    let generation = surface.generation;
-    let Some(snapshot) = surface.bypass_change_detection().restore.take() else {
-        return false;
-    };
+
+    fn clone_box(&self) -> Box<dyn CarriedState> {
+        Box::new(self.clone())
+    }
+}
+
+fn restore_into(
+    snapshot: SurfaceSnapshot,
+    world: &mut DeferredWorld,
+    entity: Entity,
+    generation: u64,
+) -> bool {
     let Restored {
         time,
         steps,

@@ -52,7 +52,6 @@ use crate::model::{
 pub use asset::{
     MAX_PARAMS_BYTES, MudParams, MudParamsHandle, MudParamsLoader, MudParamsPlugin, ParamsFileError,
 };
-pub(crate) use ecs::restore_on_insert;
 pub use ecs::{SnapshotQuery, SnapshotQueryItem};
 pub use format::{FORMAT_VERSION, HEADER_LEN, MAGIC};
 
