@@ -37,6 +37,8 @@ mod coverage;
 mod distance;
 mod error;
 mod growth;
+#[cfg(feature = "render")]
+pub(crate) mod images;
 mod input;
 mod maps;
 #[cfg(feature = "render")]

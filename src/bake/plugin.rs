@@ -25,14 +25,13 @@ use bevy::math::Vec2;
 use bevy::tasks::futures_lite::future::{block_on, poll_once};
 use bevy::tasks::{AsyncComputeTaskPool, Task, TaskPool};
 
+use super::images::{BakedColours, BakedImages, IMAGE_BYTES_PER_PIXEL};
 use super::input::BreakTimes;
 use super::{BakeError, BakeInput, BakeSettings, bake};
 use crate::model::Lattice;
 use crate::plugin::{
     MudSurface, Sleeping, SpringBroken, SurfaceClock, SurfacePoints, SurfaceSprings,
 };
-use crate::render::baked::IMAGE_BYTES_PER_PIXEL;
-use crate::render::{BakedColours, BakedImages};
 
 /// When each spring of a surface broke, in its simulated seconds (`f32::INFINITY`: not
 /// broken), recorded from [`SpringBroken`] messages in `PostUpdate`. Put it on a surface to

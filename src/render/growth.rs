@@ -10,7 +10,7 @@ use bevy::reflect::Reflect;
 use bevy::render::render_resource::AsBindGroup;
 use bevy::shader::ShaderRef;
 
-use super::baked::{BakedColours, BakedCrackMaps, baked_material};
+use crate::bake::images::{BakedColours, BakedCrackMaps, baked_material};
 
 /// The shader, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER: &str = "embedded://bevy_mudcrack/render/growth.wgsl";

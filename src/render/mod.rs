@@ -42,7 +42,6 @@
 //! [`MudDraw2d`] on the surface (feature `render2d`): the same layers are then `Mesh2d`s drawn
 //! unlit through Bevy's 2D pipeline (`MudMaterial2d`).
 
-pub(crate) mod baked;
 mod bounds;
 mod buffers;
 mod draw2d;
@@ -67,7 +66,7 @@ use bevy::ecs::prelude::*;
 use bevy::pbr::MaterialPlugin;
 use bevy::render::{ExtractSchedule, RenderApp};
 
-pub use baked::{
+pub use crate::bake::images::{
     BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION, baked_decal, baked_material,
 };
 // The bake's ECS side lives in `bake` (it draws nothing); its types stay here too, for games that

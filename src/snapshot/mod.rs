@@ -551,3 +551,27 @@ impl std::error::Error for InvalidSnapshot {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_saved_state_whose_arrays_do_not_fit_the_lattice_is_refused() {
+        use super::{InvalidSnapshot, SnapshotError, SurfaceSnapshot};
+        use crate::model::{Lattice, SimParams, Surface};
+        // Arrays shortened before saving (from outside the crate, the accessors cannot).
+        let lattice = Lattice::grid(8, 8).build().unwrap();
+        let mut short = Surface::new(lattice, SimParams::default()).unwrap();
+        short.points.positions.pop();
+        let e = SurfaceSnapshot::from_bytes(&short.snapshot().to_bytes()).unwrap_err();
+        match &e {
+            SnapshotError::Invalid(InvalidSnapshot::State(s)) => {
+                assert_eq!((s.array, s.len, s.expected), ("points.positions", 63, 64))
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            Surface::from_snapshot(short.snapshot()),
+            Err(SnapshotError::Invalid(InvalidSnapshot::State(_)))
+        ));
+    }
+}

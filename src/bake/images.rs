@@ -3,7 +3,7 @@
 //!
 //! [`BakedImages::from_maps`] turns [`CrackMaps`] into an albedo (plates and crack floor in
 //! their colours), a tangent-space normal map, a parallax depth map and the opening map of the
-//! growth material ([`CrackGrowthMaterial`](super::CrackGrowthMaterial)); [`baked_material`]
+//! growth material ([`CrackGrowthMaterial`](crate::render::CrackGrowthMaterial)); [`baked_material`]
 //! puts them on a `StandardMaterial`. [`BakeWhenAsleep`](crate::bake::BakeWhenAsleep) does it
 //! for a live surface (the bake's ECS side, in `bake::plugin`): once the surface falls asleep
 //! its state is baked on Bevy's `AsyncComputeTaskPool` (with the break times
@@ -20,7 +20,7 @@ use bevy::pbr::decal::{ForwardDecalMaterial, ForwardDecalMaterialExt};
 use bevy::pbr::{ExtendedMaterial, StandardMaterial};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 
-use crate::bake::{BakeError, CrackMaps, CrackOpening};
+use super::{BakeError, CrackMaps, CrackOpening};
 
 /// Colours of a baked patch's albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -146,7 +146,7 @@ impl BakedImages {
 
 /// An empty buffer with room for `pixels` texels of `per_pixel` bytes, allocated fallibly.
 fn bytes(pixels: usize, per_pixel: usize, what: &'static str) -> Result<Vec<u8>, BakeError> {
-    crate::bake::with_room(pixels.saturating_mul(per_pixel), what)
+    super::with_room(pixels.saturating_mul(per_pixel), what)
 }
 
 /// The image handles of a bake (see [`BakedImages`]); inserted on a surface by
@@ -161,7 +161,7 @@ pub struct BakedCrackMaps {
     pub depth: Handle<Image>,
     /// Ambient occlusion map.
     pub occlusion: Handle<Image>,
-    /// Crack opening times, for [`CrackGrowth`](super::CrackGrowth).
+    /// Crack opening times, for [`CrackGrowth`](crate::render::CrackGrowth).
     pub opening: Handle<Image>,
     /// The latest break time of the bake, in the surface's simulated seconds (0: none known).
     pub last_break: f32,
@@ -242,7 +242,7 @@ mod tests {
             }
         }
         // The opening map: two little-endian f32 per texel, as CrackOpening computes them.
-        let opening = crate::bake::CrackOpening::from_maps(&maps).unwrap();
+        let opening = super::super::CrackOpening::from_maps(&maps).unwrap();
         let bytes = images.opening.data.as_ref().unwrap();
         assert_eq!(bytes.len(), 32 * 32 * 8);
         for (i, p) in opening.pixels.iter().enumerate() {
