@@ -1,5 +1,5 @@
 //! The benchmark's baseline: a straightforward single-threaded array-of-structs implementation
-//! of the seed scheme's step, with a struct per point and per spring and forces scattered spring
+//! of the original scheme's step, with a struct per point and per spring and forces scattered spring
 //! by spring. Same model, same order of operations as `bevy_mudcrack::model::step`, so the same
 //! results bit for bit (checked by tests/baseline.rs).
 

@@ -1,4 +1,4 @@
-//! Step throughput of the seed scheme, measured side by side with the array-of-structs
+//! Step throughput of the original scheme, measured side by side with the array-of-structs
 //! baseline, and the plugin's cost with many small and many sleeping surfaces.
 //!
 //! `cargo bench --no-default-features --bench step`; the README's performance table comes from
@@ -71,7 +71,7 @@ fn plugin(c: &mut Criterion) {
     let mut group = c.benchmark_group("plugin");
     group.sample_size(20);
     let app = |surfaces: &[(usize, SimParams)]| {
-        let mut app = headless_app(MudcrackPlugin::default());
+        let mut app = headless_app(MudPlugin::default());
         for (n, p) in surfaces {
             app.world_mut()
                 .spawn(MudSurface::new(Lattice::grid(*n, *n).build().unwrap(), p.clone()).unwrap());

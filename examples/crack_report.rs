@@ -51,7 +51,7 @@ static FONT: &[u8] = include_bytes!("assets/DejaVuSans.ttf");
 /// Command-line flags.
 #[derive(Parser, Debug)]
 #[command(
-    about = "Crack statistics of the seed model, the adhesion and the mud presets over seeds"
+    about = "Crack statistics of the original model, the adhesion and the mud presets over seeds"
 )]
 struct Cli {
     /// Directory to write the report into.
@@ -577,7 +577,7 @@ fn cycle_run(preset: Preset, size: usize, seed: u64, steps: u64) -> [(usize, usi
     [first, count(&stats)]
 }
 
-const COLOURS: [RGBColor; 3] = [
+const COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -620,15 +620,15 @@ fn histogram(
         .label_style(("sans-serif", 14))
         .draw()?;
     let bar = 0.9 / shares.len().max(1) as f64;
-    for (p, (h, colour)) in shares.iter().zip(COLOURS).enumerate() {
+    for (p, (h, color)) in shares.iter().zip(COLORS).enumerate() {
         let offset = width * bar * p as f64;
         chart
             .draw_series(h.iter().enumerate().map(|(b, &y)| {
                 let x0 = lo + b as f64 * width + 0.05 * width + offset;
-                Rectangle::new([(x0, 0.0), (x0 + bar * width, y)], colour.filled())
+                Rectangle::new([(x0, 0.0), (x0 + bar * width, y)], color.filled())
             }))?
             .label(PRESETS[p].name)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], colour.filled()));
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled()));
     }
     chart
         .configure_series_labels()
@@ -748,12 +748,12 @@ fn plot_patterns(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std::er
                 let mix = |a: f32, b: f32, c: f32| {
                     (a * plate + b * crack + c * (1.0 - plate - crack).max(0.0)) as u8
                 };
-                let colour = RGBColor(
+                let color = RGBColor(
                     mix(176.0, 40.0, 255.0),
                     mix(132.0, 28.0, 255.0),
                     mix(92.0, 20.0, 255.0),
                 );
-                root.draw_pixel((x0 + x as i32, 35 + y as i32), &colour)?;
+                root.draw_pixel((x0 + x as i32, 35 + y as i32), &color)?;
             }
         }
     }
@@ -801,7 +801,7 @@ fn plot_cell_size(dir: &Path, sweeps: &[Sweep]) -> Result<(), Box<dyn std::error
         .label_style(("sans-serif", 14))
         .draw()?;
     for sweep in sweeps {
-        let colour = COLOURS[PRESETS
+        let color = COLORS[PRESETS
             .iter()
             .position(|p| p.name == sweep.preset.name)
             .unwrap_or(0)];
@@ -810,10 +810,10 @@ fn plot_cell_size(dir: &Path, sweeps: &[Sweep]) -> Result<(), Box<dyn std::error
                 sweep
                     .points
                     .iter()
-                    .map(|&p| Circle::new(p, 5, colour.filled())),
+                    .map(|&p| Circle::new(p, 5, color.filled())),
             )?
             .label(format!("{} ({}²)", sweep.preset.name, sweep.size))
-            .legend(move |(x, y)| Circle::new((x + 7, y), 5, colour.filled()));
+            .legend(move |(x, y)| Circle::new((x + 7, y), 5, color.filled()));
         if sweep.exponent.is_finite() {
             let (lo, hi) = sweep
                 .points
@@ -822,7 +822,7 @@ fn plot_cell_size(dir: &Path, sweeps: &[Sweep]) -> Result<(), Box<dyn std::error
                     (lo.min(x), hi.max(x))
                 });
             let line = [lo, hi].map(|x| (x, (sweep.intercept + sweep.exponent * x.ln()).exp()));
-            chart.draw_series(LineSeries::new(line, colour.stroke_width(2)))?;
+            chart.draw_series(LineSeries::new(line, color.stroke_width(2)))?;
         }
     }
     chart

@@ -1,6 +1,6 @@
 //! Mud drying and cracking in a 2D game: a `Camera2d` and two surfaces drawn as `Mesh2d`s
 //! (`MudDraw2d`), the same lattice and seed side by side: on the left the mud with its cracks,
-//! on the right the springs coloured by strain over breaking strain (blue slack, green, yellow,
+//! on the right the springs colored by strain over breaking strain (blue slack, green, yellow,
 //! red about to break), as the write-up's own SFML program drew them.
 //!
 //! ```text
@@ -66,7 +66,7 @@ fn main() -> AppExit {
         }),
         ..default()
     }))
-    .add_plugins((MudcrackPlugin::default(), MudRenderPlugin))
+    .add_plugins((MudPlugin::default(), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.19)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()

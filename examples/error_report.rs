@@ -24,7 +24,7 @@
 //! The reference (*) is the quasistatic scheme at tolerance 1e-9 and Δt = 0.25 s. Run time is
 //! wall seconds per simulated second, the median over the eight fracture runs.
 //!
-//! Rows: the seed scheme at Δt ∈ {0.4, 0.2, 0.1, 0.05} for μ = 0.9 and μ = 0.99; the exact
+//! Rows: the original scheme at Δt ∈ {0.4, 0.2, 0.1, 0.05} for μ = 0.9 and μ = 0.99; the exact
 //! scheme (γ = 0.5/s, about critical damping of the patch's slowest mode) at Δt ∈ {0.4, 0.2,
 //! 0.1, 0.05} and at Δt = 2 with auto substeps and with 4 substeps; the quasistatic scheme at
 //! Δt = 1 for tolerances 1e-2 … 1e-5, and at Δt = 0.25 for tolerance 1e-4.
@@ -32,7 +32,7 @@
 //! The realistic preset (`SimParams::MUD`: its stiffness, strengths ε_T ∈ [0.05, 0.055],
 //! α = 0.9, s = 0.005/s and substrate k_s = 0.001, on the same patch) has a block of its own
 //! against its own reference (the same physics, quasistatic at tolerance 1e-9 and Δt = 0.25):
-//! the preset as it is (quasistatic, Δt = 4, tolerance 1e-3) and the seed scheme (μ = 0.9,
+//! the preset as it is (quasistatic, Δt = 4, tolerance 1e-3) and the original scheme (μ = 0.9,
 //! Δt = 0.4) on the same physics. Its (a) strain error is over ε̄_T = 0.0525.
 
 use std::fmt::Write as _;
@@ -227,7 +227,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
         },
         Case {
             physics: Physics::Mud,
-            family: "mud physics, seed scheme",
+            family: "mud physics, original scheme",
             label: "mud physics: seed μ=0.9 Δt=0.4".into(),
             dt: 0.4,
             damping: 0.9,
@@ -531,7 +531,7 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         f.dedup();
         f
     };
-    let colours = [
+    let colors = [
         RGBColor(214, 39, 40),
         RGBColor(255, 127, 14),
         RGBColor(31, 119, 180),
@@ -578,7 +578,7 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
             .x_label_formatter(&|v| format!("{v:.0e}"))
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()?;
-        for (family, colour) in families.iter().zip(colours) {
+        for (family, color) in families.iter().zip(colors) {
             let points: Vec<(f64, f64)> = plotted
                 .iter()
                 .zip(&values)
@@ -586,12 +586,12 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
                 .map(|(r, &v)| (r.wall_per_sim, v))
                 .collect();
             chart
-                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))?
+                .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))?
                 .label(*family)
                 .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                 });
-            chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+            chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
         }
         chart
             .configure_series_labels()

@@ -6,7 +6,7 @@ use bevy_mudcrack::prelude::*;
 fn main() {
     App::new()
         // The simulation, and `MudRenderPlugin` (feature `render`) to draw the surfaces.
-        .add_plugins((DefaultPlugins, MudcrackPlugin::default(), MudRenderPlugin))
+        .add_plugins((DefaultPlugins, MudPlugin::default(), MudRenderPlugin))
         .add_systems(Startup, (spawn_camera_and_sun, spawn_mud))
         .add_systems(Update, crack_sounds)
         .run();

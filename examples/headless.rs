@@ -92,7 +92,7 @@ struct Cli {
     /// Quasistatic scheme: relative force residual at which a relaxation stops.
     #[arg(long, default_value_t = 1e-6)]
     tolerance: f32,
-    /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the seed scheme's damping
+    /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the original scheme's damping
     /// at this Δt).
     #[arg(long)]
     damping_per_second: Option<f32>,
@@ -108,7 +108,7 @@ struct Cli {
     /// Performance section).
     #[arg(long, value_enum, default_value_t = BandThreadsArg::Pool)]
     band_threads: BandThreadsArg,
-    /// Implementation of the seed step: `fast` (row-streamed, multi-threaded) or `plain` (the
+    /// Implementation of the original step: `fast` (row-streamed, multi-threaded) or `plain` (the
     /// three passes exactly as written).
     #[arg(long, value_enum, default_value_t = KernelArg::Fast)]
     kernel: KernelArg,
@@ -175,7 +175,9 @@ enum KernelArg {
 /// The `--scheme` choices.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum SchemeArg {
-    /// The model's own step.
+    /// The original scheme (`Scheme::Original`), the model's own step; `original` reads as the
+    /// same, and the JSON keeps `"seed"`.
+    #[value(alias = "original")]
     Seed,
     /// Damping per second and the exact shrink.
     Exact,
@@ -335,7 +337,7 @@ fn main() -> ExitCode {
         }
         BandThreadsArg::Pool => BandThreads::ComputePool,
     };
-    let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
+    let plugin = MudPlugin::default().with_band_threads(band_threads);
     let mut app = headless_app_with_threads(plugin, threads);
     let surface = app.world_mut().spawn(bundle).id();
     // The stable step of the surface as spawned, and whether its steps are certainly unstable.

@@ -287,7 +287,7 @@ fn main() {
 
     // 100 surfaces of 32×32 against one of 320×320: the same number of points.
     let updates = if quick { 50 } else { 200 };
-    let mut small = headless_app_with_threads(MudcrackPlugin::default(), None);
+    let mut small = headless_app_with_threads(MudPlugin::default(), None);
     for seed in 0..100 {
         small.world_mut().spawn(
             MudSurface::new(
@@ -300,7 +300,7 @@ fn main() {
             .unwrap(),
         );
     }
-    let mut large = headless_app_with_threads(MudcrackPlugin::default(), None);
+    let mut large = headless_app_with_threads(MudPlugin::default(), None);
     large
         .world_mut()
         .spawn(MudSurface::new(grid(320), foundation(Kernel::Fast)).unwrap());
@@ -374,7 +374,7 @@ fn main() {
         alpha: 1.0,
         ..SimParams::default()
     };
-    let mut app = headless_app_with_threads(MudcrackPlugin::default(), None);
+    let mut app = headless_app_with_threads(MudPlugin::default(), None);
     app.world_mut()
         .spawn(MudSurface::new(grid(200), active).unwrap());
     let (mut with_sleepers, mut alone) = (f64::INFINITY, f64::INFINITY);
@@ -548,7 +548,7 @@ fn game_app(n: Option<usize>) -> App {
     app.add_plugins(MinimalPlugins)
         .insert_resource(bevy::time::TimeUpdateStrategy::FixedTimesteps(1));
     if let Some(n) = n {
-        app.add_plugins(MudcrackPlugin::default());
+        app.add_plugins(MudPlugin::default());
         app.world_mut()
             .spawn(MudSurface::new(grid(n), slow_drying()).unwrap());
     }
@@ -584,7 +584,7 @@ fn game_rows(repeats: usize, updates: u64, row: &mut impl FnMut(String, f64, &st
     for n in [16usize, 112] {
         let mut empty = game_app(None);
         let mut game = game_app(Some(n));
-        let mut headless = headless_app_with_threads(MudcrackPlugin::default(), None);
+        let mut headless = headless_app_with_threads(MudPlugin::default(), None);
         headless
             .world_mut()
             .spawn(MudSurface::new(grid(n), slow_drying()).unwrap());

@@ -5,7 +5,7 @@
 //! use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
 //! use bevy_mudcrack::prelude::*;
 //!
-//! let mut app = headless_app(MudcrackPlugin::default());
+//! let mut app = headless_app(MudPlugin::default());
 //! let lattice = Lattice::grid(16, 16).build().unwrap();
 //! let surface = app
 //!     .world_mut()
@@ -24,7 +24,7 @@ use bevy::app::{
 use bevy::ecs::schedule::{Schedules, SingleThreadedExecutor};
 use bevy::time::{Real, Time, TimeUpdateStrategy, Virtual};
 
-use crate::plugin::MudcrackPlugin;
+use crate::plugin::MudPlugin;
 
 /// An [`App`] with `MinimalPlugins` and `plugin`, whose every [`App::update`] runs exactly one
 /// tick of the fixed clock (`TimeUpdateStrategy::FixedTimesteps(1)`), from the first update on.
@@ -35,14 +35,14 @@ use crate::plugin::MudcrackPlugin;
 ///
 /// Its schedules run on Bevy's single-threaded executor ([`single_threaded_schedules`]); the
 /// simulation still uses every thread of the compute pool inside its systems.
-pub fn headless_app(plugin: MudcrackPlugin) -> App {
+pub fn headless_app(plugin: MudPlugin) -> App {
     headless_app_with_threads(plugin, None)
 }
 
 /// Like [`headless_app`], with Bevy's compute pool, which runs the simulation, given exactly
 /// `threads` threads (`None`: Bevy's default, one per core less the I/O and async threads).
 /// With one thread every surface steps on the calling thread. Results do not depend on it.
-pub fn headless_app_with_threads(plugin: MudcrackPlugin, threads: Option<usize>) -> App {
+pub fn headless_app_with_threads(plugin: MudPlugin, threads: Option<usize>) -> App {
     let task_pool_options = match threads {
         Some(n) => TaskPoolOptions {
             compute: TaskPoolThreadAssignmentPolicy {

@@ -17,11 +17,13 @@ pub use model::{
     Scheme, SimParams, StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
 };
 pub use plugin::{
-    BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin, MudcrackSystems,
+    BandThreads, CracksFormed, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,
     ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
     SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
     SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
 };
+#[allow(deprecated)]
+pub use plugin::{MudcrackPlugin, MudcrackSystems};
 #[cfg(feature = "serialize")]
 pub use snapshot::{MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SurfaceSnapshot};
 
@@ -35,11 +37,13 @@ pub mod prelude {
         StopReason, Substeps, Surface, SurfaceError, ValueRange,
     };
     pub use crate::plugin::{
-        BandThreads, CracksFormed, MudDiagnosticsPlugin, MudSurface, MudcrackPlugin,
-        MudcrackSystems, ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken,
-        StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth,
-        SurfacePoints, SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
+        BandThreads, CracksFormed, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,
+        ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
+        SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
+        SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
     };
+    #[allow(deprecated)]
+    pub use crate::plugin::{MudcrackPlugin, MudcrackSystems};
     #[cfg(feature = "render")]
     pub use crate::render::{MudBaseMaterial, MudDraw2d, MudLayers, MudRenderPlugin, MudStyle};
     #[cfg(feature = "serialize")]
@@ -47,5 +51,8 @@ pub mod prelude {
         MudParams, MudParamsHandle, MudParamsPlugin, SnapshotError, SnapshotQuery, SurfaceSnapshot,
     };
     #[cfg(feature = "egui")]
-    pub use crate::ui::{MudSurfaceLabel, MudcrackUiPlugin};
+    #[allow(deprecated)]
+    pub use crate::ui::MudcrackUiPlugin;
+    #[cfg(feature = "egui")]
+    pub use crate::ui::{MudSurfaceLabel, MudUiPlugin};
 }

@@ -50,7 +50,7 @@ fn edit_through_reflection(app: &mut App, entity: Entity, path: &str, value: f32
 
 #[test]
 fn parameters_edited_through_reflection_apply_and_bad_ones_are_refused() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, 12, SimParams::default());
     run_fixed_steps(&mut app, 2);
 
@@ -79,7 +79,7 @@ fn parameters_edited_through_reflection_apply_and_bad_ones_are_refused() {
 
 #[test]
 fn every_game_facing_type_is_registered() {
-    let app = headless_app(MudcrackPlugin::default());
+    let app = headless_app(MudPlugin::default());
     let registry = app.world().resource::<AppTypeRegistry>().read();
     for (name, id) in [
         ("MudSurface", std::any::TypeId::of::<MudSurface>()),
@@ -151,10 +151,10 @@ fn read_broken(mut reader: MessageReader<SpringBroken>, mut seen: ResMut<Message
 
 #[test]
 fn cracks_formed_reaches_observers_on_the_surface_once_per_cracking_step() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.init_resource::<Observed>()
         .init_resource::<Messaged>()
-        .add_systems(FixedUpdate, read_broken.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, read_broken.after(MudSystems::Writeback));
     let e = spawn(&mut app, 16, cracking());
     let other = spawn(
         &mut app,
@@ -207,9 +207,9 @@ fn log_sleep(
 
 #[test]
 fn settling_and_waking_send_messages() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.init_resource::<SleepLog>()
-        .add_systems(FixedUpdate, log_sleep.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, log_sleep.after(MudSystems::Writeback));
     // α = 1: nothing shrinks or moves, so the surface settles at its first check.
     let e = spawn(
         &mut app,
@@ -230,7 +230,7 @@ fn settling_and_waking_send_messages() {
 
 #[test]
 fn diagnostics_report_rates_and_spring_counts() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.add_plugins((DiagnosticsPlugin, MudDiagnosticsPlugin));
     let e = spawn(&mut app, 16, cracking());
     run_fixed_steps(&mut app, 60);

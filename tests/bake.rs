@@ -681,7 +681,7 @@ fn the_mask_covers_the_broken_triangles_of_a_simulated_surface() {
 #[cfg(feature = "bake")]
 mod files {
     use super::*;
-    use bevy_mudcrack::bake::write::{NEVER, cell_colour, write_maps};
+    use bevy_mudcrack::bake::write::{NEVER, cell_color, write_maps};
 
     #[test]
     fn the_straight_crack_is_written_as_pngs_that_read_back() {
@@ -740,9 +740,9 @@ mod files {
         assert_eq!(normal.get_pixel(5, 0).0, [128, 128, 255]);
         assert_eq!(normal.get_pixel(0, 0).0, maps.normals[0]);
         let cells = open("cells").into_rgb8();
-        assert_eq!(cells.get_pixel(0, 0).0, cell_colour(1));
+        assert_eq!(cells.get_pixel(0, 0).0, cell_color(1));
         assert_eq!(cells.get_pixel(5, 0).0, [0, 0, 0]);
-        assert_ne!(cell_colour(1), cell_colour(2));
+        assert_ne!(cell_color(1), cell_color(2));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

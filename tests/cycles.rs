@@ -129,7 +129,7 @@ fn rewetting_makes_the_tethers_again_where_the_points_are() {
 #[test]
 fn the_plugin_cycles_as_the_model_does() {
     let params = quick(Kernel::Fast);
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let lattice = Lattice::grid(24, 24).build().unwrap();
     let e = app
         .world_mut()

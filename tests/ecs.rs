@@ -10,7 +10,7 @@ use bevy::transform::TransformPlugin;
 use bevy_mudcrack::BandThreads;
 use bevy_mudcrack::headless::{headless_app, headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::prelude::*;
-use bevy_mudcrack::{MudcrackSystems, Surface};
+use bevy_mudcrack::{MudSystems, Surface};
 
 fn lattice(w: usize, h: usize) -> Lattice {
     Lattice::grid(w, h).build().unwrap()
@@ -52,7 +52,7 @@ fn bits(p: &[Vec2]) -> Vec<(u32, u32)> {
 
 #[test]
 fn n_updates_run_exactly_n_steps_of_the_model() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, 24, 20, 5);
     for n in [1u64, 2, 10, 100] {
         let before = app.world().get::<SurfaceClock>(e).unwrap().steps;
@@ -80,11 +80,11 @@ fn n_updates_run_exactly_n_steps_of_the_model() {
 
 #[test]
 fn two_surfaces_do_not_affect_each_other() {
-    let mut alone = headless_app(MudcrackPlugin::default());
+    let mut alone = headless_app(MudPlugin::default());
     let a = spawn(&mut alone, 30, 30, 1);
     run_fixed_steps(&mut alone, 300);
 
-    let mut pair = headless_app(MudcrackPlugin::default());
+    let mut pair = headless_app(MudPlugin::default());
     let b = spawn(&mut pair, 17, 40, 99);
     let a2 = spawn(&mut pair, 30, 30, 1);
     pair.world_mut()
@@ -93,7 +93,7 @@ fn two_surfaces_do_not_affect_each_other() {
     run_fixed_steps(&mut pair, 300);
 
     // And the other one of the pair alone, too: neither surface changes the other.
-    let mut other = headless_app(MudcrackPlugin::default());
+    let mut other = headless_app(MudPlugin::default());
     let b_alone = spawn(&mut other, 17, 40, 99);
     run_fixed_steps(&mut other, 300);
 
@@ -117,7 +117,7 @@ fn two_surfaces_do_not_affect_each_other() {
 /// the compute pool, and a disc cut from a grid as large, after 300 steps: each one's positions
 /// (as bits) and live flags.
 fn side_by_side_surfaces(threads: Option<usize>, band_threads: BandThreads) -> Vec<SurfaceState> {
-    let plugin = MudcrackPlugin::default().with_band_threads(band_threads);
+    let plugin = MudPlugin::default().with_band_threads(band_threads);
     let mut app = headless_app_with_threads(plugin, threads);
     let mut es: Vec<Entity> = (0..4).map(|i| spawn(&mut app, 32, 32, 7 + i)).collect();
     es.push(spawn(&mut app, 110, 110, 3));
@@ -261,7 +261,7 @@ fn same_seed_is_bit_identical_on_1_2_3_compute_threads() {
 
 #[test]
 fn another_seed_gives_another_pattern() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let a = spawn(&mut app, 40, 40, 1);
     let b = spawn(&mut app, 40, 40, 2);
     run_fixed_steps(&mut app, 500);
@@ -285,10 +285,10 @@ fn listen(mut reader: MessageReader<SpringBroken>, mut heard: ResMut<Heard>) {
 
 #[test]
 fn one_break_message_per_broken_spring() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.add_plugins(TransformPlugin)
         .init_resource::<Heard>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, listen.after(MudSystems::Writeback));
     let a = spawn(&mut app, 30, 30, 3);
     let b = spawn(&mut app, 20, 20, 4);
     let offset = Vec3::new(100.0, -20.0, 5.0);
@@ -327,7 +327,7 @@ fn one_break_message_per_broken_spring() {
 
 #[test]
 fn pause_single_step_resume_and_reset() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, 20, 20, 8);
     let steps = |app: &App| app.world().get::<SurfaceClock>(e).unwrap().steps;
     fn control(app: &mut App, e: Entity) -> Mut<'_, SurfaceControl> {
@@ -386,7 +386,7 @@ fn pause_single_step_resume_and_reset() {
 
 #[test]
 fn parameter_changes_apply_and_invalid_ones_are_refused() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, 10, 10, 1);
     run_fixed_steps(&mut app, 1);
     let mut surface = app.world_mut().get_mut::<MudSurface>(e).unwrap();

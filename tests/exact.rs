@@ -1,4 +1,4 @@
-//! The seed scheme against answers known exactly: a single spring, a series chain, a uniform
+//! The original scheme against answers known exactly: a single spring, a series chain, a uniform
 //! patch with a fixed rim, and a free mesh that contracts with zero total momentum.
 
 mod common;

@@ -16,9 +16,9 @@ fn listen(mut reader: MessageReader<SurfaceDiverged>, mut reports: ResMut<Report
 }
 
 fn app() -> App {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.init_resource::<Reports>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, listen.after(MudSystems::Writeback));
     app
 }
 

@@ -588,7 +588,7 @@ proptest! {
     /// ends running with a finite state or stopped with a reason.
     #[test]
     fn game_operations_never_panic(ops in proptest::collection::vec(any_op(), 1..24)) {
-        let mut app = headless_app(MudcrackPlugin::default());
+        let mut app = headless_app(MudPlugin::default());
         let mut surfaces = Vec::new();
         for op in ops {
             apply(&mut app, &mut surfaces, op);

@@ -11,7 +11,7 @@ use bevy_mudcrack::prelude::*;
 
 /// A headless app with the diagnostics plugins and one small surface.
 fn app_with_surface() -> (App, Entity) {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.add_plugins((DiagnosticsPlugin, MudDiagnosticsPlugin));
     let lattice = Lattice::grid(16, 16).build().unwrap();
     let mud = app

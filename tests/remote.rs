@@ -49,9 +49,9 @@ fn listen(
 }
 
 fn app() -> App {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.init_resource::<Log>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, listen.after(MudSystems::Writeback));
     app
 }
 

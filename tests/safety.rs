@@ -31,15 +31,15 @@ fn listen(
     log.broken.extend(broken.read().copied());
 }
 
-fn app_with(plugin: MudcrackPlugin) -> App {
+fn app_with(plugin: MudPlugin) -> App {
     let mut app = headless_app(plugin);
     app.init_resource::<Log>()
-        .add_systems(FixedUpdate, listen.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, listen.after(MudSystems::Writeback));
     app
 }
 
 fn app() -> App {
-    app_with(MudcrackPlugin::default())
+    app_with(MudPlugin::default())
 }
 
 fn spawn(app: &mut App, w: usize, h: usize, params: SimParams) -> Entity {
@@ -189,10 +189,7 @@ fn despawning_a_surface_as_it_falls_asleep_does_not_panic() {
         check_every: 4,
         ..SleepSettings::default()
     })
-    .add_systems(
-        FixedUpdate,
-        despawn_on_check.in_set(MudcrackSystems::Writeback),
-    );
+    .add_systems(FixedUpdate, despawn_on_check.in_set(MudSystems::Writeback));
     let es: Vec<_> = (0..4)
         .map(|_| spawn(&mut app, 8, 8, quick(Kernel::Fast)))
         .collect();
@@ -512,9 +509,9 @@ fn budget_does_not_change_the_result(substrate: Substrate) {
 #[test]
 fn a_frame_budget_takes_surfaces_in_turn_without_changing_their_results() {
     let run = |budget: Option<std::time::Duration>| {
-        let mut app = app_with(MudcrackPlugin {
+        let mut app = app_with(MudPlugin {
             max_time_per_frame: budget,
-            ..MudcrackPlugin::default()
+            ..MudPlugin::default()
         });
         let es: Vec<_> = (0..4)
             .map(|i| {

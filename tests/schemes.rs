@@ -1,11 +1,11 @@
-//! The time-stepping schemes: the seed scheme through `advance` is the spec's step bit for bit,
+//! The time-stepping schemes: the original scheme through `advance` is the spec's step bit for bit,
 //! the exact scheme converges as Δt shrinks, and the quasistatic scheme finds equilibrium and
 //! breaks springs one at a time.
 
 mod common;
 
 use bevy::math::Vec2;
-use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, seed_step_checked};
+use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, original_step_checked};
 use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
 use bevy_mudcrack::model::{PointArrays, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
@@ -40,7 +40,7 @@ fn strains(points: &PointArrays, springs: &SpringArrays) -> Vec<f32> {
 /// Positions and velocities (`[x, y]`) and rest lengths as bits, and the live flags.
 type StateBits = (Vec<[u32; 2]>, Vec<[u32; 2]>, Vec<u32>, Vec<bool>);
 
-/// The seed step written out from the model's spec, independently of the crate's passes: plain
+/// The original step written out from the model's spec, independently of the crate's passes: plain
 /// `f32` arithmetic on `[x, y]` pairs, in the order the spec states each operation, over the
 /// lattice's `springs()` in spring order.
 struct SpecStep {
@@ -149,7 +149,7 @@ fn state_bits(points: &PointArrays, springs: &SpringArrays) -> StateBits {
 
 #[test]
 fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
-    // The seed scheme with one substep, through `advance`, `seed_step_checked` and
+    // The original scheme with one substep, through `advance`, `original_step_checked` and
     // `Surface::step` with the plain kernel, against the spec's step written out above, bit for
     // bit after every step of a run that cracks. A mass other than 1 and a spacing other than
     // 1 make the order of Δt·F/m and the initial lengths matter.
@@ -172,7 +172,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
         spec.step(&params);
         let info = advance(&mut p1, &mut s1, &params, &mut ws1, &mut b1).unwrap();
         assert_eq!(info.substeps, 1);
-        seed_step_checked(&mut p2, &mut s2, &params, &mut ws2, &mut b2).unwrap();
+        original_step_checked(&mut p2, &mut s2, &params, &mut ws2, &mut b2).unwrap();
         surface.step();
         b3.extend_from_slice(surface.last_breaks());
         let expected = spec.bits();
@@ -182,7 +182,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
         );
         assert!(
             state_bits(&p2, &s2) == expected,
-            "seed_step_checked differs from the spec's step at step {n}"
+            "original_step_checked differs from the spec's step at step {n}"
         );
         assert!(
             state_bits(surface.points(), surface.springs()) == expected,
@@ -197,7 +197,7 @@ fn seed_scheme_through_advance_is_the_spec_step_bit_for_bit() {
     );
     for (name, broken, count) in [
         ("advance", &b1, s1.broken),
-        ("seed_step_checked", &b2, s2.broken),
+        ("original_step_checked", &b2, s2.broken),
         ("Surface::step", &b3, surface.springs().broken),
     ] {
         assert_eq!(broken, &spec.broken, "{name}: springs broken, in order");
@@ -349,7 +349,7 @@ fn quasistatic_chain_carries_the_exact_tension() {
 
 #[test]
 fn quasistatic_breaks_the_most_overstrained_spring_and_relaxes_the_rest() {
-    // Three springs in series, all far past their limits after one step. The seed scheme
+    // Three springs in series, all far past their limits after one step. The original scheme
     // breaks all three in its force pass; the quasistatic scheme breaks only the one with the
     // largest ε/ε_T, after which the chain is slack and the others survive.
     let positions = (0..4).map(|i| Vec2::new(i as f32, 0.0)).collect();

@@ -40,7 +40,7 @@ fn run_until_asleep(app: &mut App, e: Entity, limit: u64) -> Option<u64> {
 
 #[test]
 fn a_settled_surface_sleeps_and_stops_its_clock() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, settled());
     let every = SleepSettings::default().check_every;
     run_fixed_steps(&mut app, every);
@@ -62,7 +62,7 @@ fn a_settled_surface_sleeps_and_stops_its_clock() {
 
 #[test]
 fn wake_parameter_change_and_reset_wake_it() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let e = spawn(&mut app, settled());
     run_fixed_steps(&mut app, 32);
     assert!(asleep(&app, e));
@@ -103,7 +103,7 @@ fn wake_parameter_change_and_reset_wake_it() {
 
 #[test]
 fn a_drying_surface_sleeps_only_once_it_has_settled() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     let params = SimParams {
         shrink_rate: 0.05,
         ..SimParams::default()
@@ -155,9 +155,9 @@ fn log_settled(
 /// its rest lengths reach that fixed point.
 #[test]
 fn a_default_surface_falls_asleep_at_the_f32_fixed_point_of_its_shrink() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.init_resource::<Settled>()
-        .add_systems(FixedUpdate, log_settled.after(MudcrackSystems::Writeback));
+        .add_systems(FixedUpdate, log_settled.after(MudSystems::Writeback));
     let lattice = Lattice::grid(16, 16).build().unwrap();
     let params = SimParams::default();
     let e = app
@@ -195,7 +195,7 @@ fn a_default_surface_falls_asleep_at_the_f32_fixed_point_of_its_shrink() {
 
 #[test]
 fn sleeping_can_be_switched_off() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.world_mut().resource_mut::<SleepSettings>().enabled = false;
     let e = spawn(&mut app, settled());
     run_fixed_steps(&mut app, 100);

@@ -712,7 +712,7 @@ fn pinned_surface() -> Surface {
 // --- the plugin ---
 
 fn app() -> App {
-    headless_app(MudcrackPlugin::default())
+    headless_app(MudPlugin::default())
 }
 
 fn spawn(app: &mut App, lattice: Lattice, params: SimParams) -> Entity {
@@ -959,7 +959,7 @@ fn bad_ron_names_the_problem() {
 }
 
 fn asset_app(root: &str) -> App {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.add_plugins((
         AssetPlugin {
             file_path: root.to_string(),
@@ -1063,7 +1063,7 @@ fn a_preset_file_with_a_bad_value_fails_to_load_and_names_the_field() {
 
 #[test]
 fn the_presets_plugin_without_an_asset_server_only_warns() {
-    let mut app = headless_app(MudcrackPlugin::default());
+    let mut app = headless_app(MudPlugin::default());
     app.add_plugins(MudParamsPlugin);
     run_fixed_steps(&mut app, 3);
     assert!(!app.world().contains_resource::<Assets<MudParams>>());

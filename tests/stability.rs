@@ -56,7 +56,7 @@ fn strain_error(a: &Surface, b: &Surface, eps_t: f32) -> f32 {
 
 #[test]
 fn stiffness_ratio_of_a_million() {
-    // k in [1e-3, 1e3]: the seed step at Δt = 0.1 is far past the stiff springs' stable step
+    // k in [1e-3, 1e3]: the original step at Δt = 0.1 is far past the stiff springs' stable step
     // and is refused; auto substeps and the quasistatic scheme stay finite and agree.
     let lattice = Lattice::grid(8, 8).build().unwrap();
     let params = SimParams {
@@ -101,7 +101,7 @@ fn ten_times_the_stable_step_is_refused_but_auto_substeps_are_stable_and_right()
         dt: 10.0 * crit,
         ..stiff
     };
-    // Seed scheme, one substep: stopped and reported, state untouched.
+    // Original scheme, one substep: stopped and reported, state untouched.
     let mut seed = Surface::new(lattice.clone(), params.clone()).unwrap();
     let start = seed.points().clone();
     let err = seed.try_step().unwrap_err();
@@ -197,7 +197,7 @@ fn alpha_of_one_percent() {
 #[test]
 fn shrink_steps_of_one_and_more() {
     let lattice = Lattice::grid(5, 5).build().unwrap();
-    // s·Δt = 1: the seed step lands exactly on αL0 and stays there.
+    // s·Δt = 1: the original step lands exactly on αL0 and stays there.
     let params = SimParams {
         shrink_rate: 10.0,
         ..base()
@@ -212,7 +212,7 @@ fn shrink_steps_of_one_and_more() {
     {
         assert!((l - t).abs() < 1e-6);
     }
-    // s·Δt = 3: the explicit shrink diverges, so the seed scheme refuses it and says what to
+    // s·Δt = 3: the explicit shrink diverges, so the original scheme refuses it and says what to
     // do; with auto substeps (s·h ≤ 1) and with the exact scheme it is fine.
     let params = SimParams {
         shrink_rate: 30.0,
@@ -460,7 +460,7 @@ fn free_fragments(s: &Surface) -> usize {
 
 #[test]
 fn check_state_catches_a_blown_up_seed_step() {
-    // The plain seed step has no guard: at 10× the stable step its state blows up, and
+    // The plain original step has no guard: at 10× the stable step its state blows up, and
     // `check_state` reports it (positions may be non-finite by then).
     let lattice = Lattice::grid(6, 6).build().unwrap();
     let params = SimParams {

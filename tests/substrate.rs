@@ -309,7 +309,7 @@ fn a_snapshot_keeps_the_tethers() {
 
 #[test]
 fn the_mud_preset_draws_clean_cracks() {
-    // The seed model's pattern on the same jittered torus is a third crack, a tenth of it in
+    // The original model's pattern on the same jittered torus is a third crack, a tenth of it in
     // specks; the mud preset's is thin lines around a few large cells, with no specks.
     let grid = || {
         Lattice::grid(32, 32)

@@ -16,7 +16,7 @@ use bevy_mudcrack::bake::{
 use bevy_mudcrack::plugin::SleepSettings;
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::{
-    BakedColours, BakedCrackMaps, BakedImages, CrackGrowthMaterial, baked_decal, growth_material,
+    BakedColors, BakedCrackMaps, BakedImages, CrackGrowthMaterial, baked_decal, growth_material,
 };
 
 use super::{Args, PATCHES, PatchCorners, Surfaces};
@@ -50,8 +50,8 @@ pub fn spawn(
         512
     };
     let (maps, patch, size) = bake_patch(lattice, p.spacing, params, pixels, &mut images)?;
-    let colours = BakedColours::default();
-    let mut growth = growth_material(&maps, colours);
+    let colors = BakedColors::default();
+    let mut growth = growth_material(&maps, colors);
     let Some(kind) = args.quad else {
         // The baked copy of the small patch, beside it, growing from the start.
         growth.extension.time = 0.0;
@@ -165,7 +165,7 @@ pub fn bake_patch(
         ..BakeSettings::square(pixels)
     };
     let maps = bake(&input, &settings)?;
-    let baked = BakedImages::from_maps(&maps, BakedColours::default())?.add_to(images);
+    let baked = BakedImages::from_maps(&maps, BakedColors::default())?.add_to(images);
     info!(
         "drying_mud: baked patch simulated in {} steps ({:.2} s), baked to {pixels}² in {:.2} s",
         surface.steps,

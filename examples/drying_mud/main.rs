@@ -67,7 +67,7 @@ struct Args {
     progress: u64,
     /// Instead of the patches, one large baked patch (the small patch's bake at
     /// --quad-pixels²): `growth` (a quad with the crate's growth material), `textured` (a quad
-    /// with a plain StandardMaterial and the same colour texture), to compare their frame
+    /// with a plain StandardMaterial and the same color texture), to compare their frame
     /// times, or `decal` (the bake as a Bevy forward decal on the ground).
     #[arg(long, value_enum)]
     quad: Option<baked_patch::QuadKind>,
@@ -183,7 +183,7 @@ fn main() -> AppExit {
         }),
         ..default()
     }))
-    .add_plugins((MudcrackPlugin::default(), MudRenderPlugin))
+    .add_plugins((MudPlugin::default(), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.55, 0.68, 0.82)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
@@ -206,7 +206,7 @@ fn main() -> AppExit {
         bevy_egui::EguiPlugin::default(),
         bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
         MudDiagnosticsPlugin,
-        bevy_mudcrack::ui::MudcrackUiPlugin,
+        bevy_mudcrack::ui::MudUiPlugin,
     ))
     // The panel goes on the main camera (see `setup`), not on the grazing view.
     .insert_resource(bevy_egui::EguiGlobalSettings {

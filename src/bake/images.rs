@@ -2,7 +2,7 @@
 //! costs one textured quad at run time, lit by Bevy's PBR like any other mesh.
 //!
 //! [`BakedImages::from_maps`] turns [`CrackMaps`] into an albedo (plates and crack floor in
-//! their colours), a tangent-space normal map, a parallax depth map and the opening map of the
+//! their colors), a tangent-space normal map, a parallax depth map and the opening map of the
 //! growth material ([`CrackGrowthMaterial`](crate::render::CrackGrowthMaterial)); [`baked_material`]
 //! puts them on a `StandardMaterial`. [`BakeWhenAsleep`](crate::bake::BakeWhenAsleep) does it
 //! for a live surface (the bake's ECS side, in `bake::plugin`): once the surface falls asleep
@@ -22,16 +22,23 @@ use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 
 use super::{BakeError, CrackMaps, CrackOpening};
 
-/// Colours of a baked patch's albedo.
+/// The old name of [`BakedColors`].
+#[deprecated(
+    since = "0.5.0",
+    note = "renamed `BakedColors` (Bevy's spelling); removed in 0.6"
+)]
+pub type BakedColours = BakedColors;
+
+/// Colors of a baked patch's albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BakedColours {
-    /// The plates' colour.
+pub struct BakedColors {
+    /// The plates' color.
     pub plate: Color,
-    /// The crack floor's colour.
+    /// The crack floor's color.
     pub crack: Color,
 }
 
-impl Default for BakedColours {
+impl Default for BakedColors {
     fn default() -> Self {
         Self {
             plate: Color::srgb(0.55, 0.41, 0.28),
@@ -48,7 +55,7 @@ pub const CRACK_FLOOR_OCCLUSION: f32 = 0.2;
 /// `width × height`.
 #[derive(Clone, Debug)]
 pub struct BakedImages {
-    /// Plates and cracks in their colours, outside the mud transparent.
+    /// Plates and cracks in their colors, outside the mud transparent.
     pub albedo: Image,
     /// Tangent-space normals of the height map.
     pub normal: Image,
@@ -71,9 +78,9 @@ pub struct BakedImages {
 pub(crate) const IMAGE_BYTES_PER_PIXEL: u64 = 8 + 2 + 16 + 21;
 
 impl BakedImages {
-    /// The images of `maps`, coloured with `colours`. Fails when the maps' lengths do not fit
+    /// The images of `maps`, colored with `colors`. Fails when the maps' lengths do not fit
     /// their size ([`CrackMaps::check`]) or the memory for the images cannot be had.
-    pub fn from_maps(maps: &CrackMaps, colours: BakedColours) -> Result<Self, BakeError> {
+    pub fn from_maps(maps: &CrackMaps, colors: BakedColors) -> Result<Self, BakeError> {
         maps.check()?;
         let size = Extent3d {
             width: maps.width,
@@ -82,8 +89,8 @@ impl BakedImages {
         };
         let usage = RenderAssetUsages::default();
         let (plate, crack) = (
-            colours.plate.to_linear().to_f32_array(),
-            colours.crack.to_linear().to_f32_array(),
+            colors.plate.to_linear().to_f32_array(),
+            colors.crack.to_linear().to_f32_array(),
         );
         let pixels = maps.crack.len();
         let mut albedo = bytes(pixels, 4, "albedo")?;
@@ -225,7 +232,7 @@ mod tests {
             period: None,
         };
         let maps = bake(&input, &BakeSettings::square(32)).unwrap();
-        let images = BakedImages::from_maps(&maps, BakedColours::default()).unwrap();
+        let images = BakedImages::from_maps(&maps, BakedColors::default()).unwrap();
         for image in [&images.albedo, &images.normal] {
             assert_eq!(image.width(), 32);
             assert_eq!(image.data.as_ref().unwrap().len(), 32 * 32 * 4);

@@ -25,7 +25,7 @@ use bevy::math::Vec2;
 use bevy::tasks::futures_lite::future::{block_on, poll_once};
 use bevy::tasks::{AsyncComputeTaskPool, Task, TaskPool};
 
-use super::images::{BakedColours, BakedImages, IMAGE_BYTES_PER_PIXEL};
+use super::images::{BakedColors, BakedImages, IMAGE_BYTES_PER_PIXEL};
 use super::input::BreakTimes;
 use super::{BakeError, BakeInput, BakeSettings, bake};
 use crate::model::Lattice;
@@ -124,8 +124,8 @@ fn copy_of<T: Clone>(values: &[T], what: &'static str) -> Result<Vec<T>, BakeErr
 pub struct BakeWhenAsleep {
     /// What to bake.
     pub settings: BakeSettings,
-    /// The albedo's colours.
-    pub colours: BakedColours,
+    /// The albedo's colors.
+    pub colors: BakedColors,
 }
 
 /// Why the bake that [`BakeWhenAsleep`] asked for failed (a setting refused, out of
@@ -141,7 +141,7 @@ struct BakeJob {
     alive: Vec<bool>,
     times: Option<Vec<f32>>,
     settings: BakeSettings,
-    colours: BakedColours,
+    colors: BakedColors,
 }
 
 impl BakeJob {
@@ -175,7 +175,7 @@ impl BakeJob {
                 None => None,
             },
             settings: settings.clone(),
-            colours: request.colours,
+            colors: request.colors,
         })
     }
 
@@ -189,7 +189,7 @@ impl BakeJob {
             period: self.lattice.period(),
         };
         let images = bake(&input, &self.settings)
-            .and_then(|maps| BakedImages::from_maps(&maps, self.colours));
+            .and_then(|maps| BakedImages::from_maps(&maps, self.colors));
         BakeOutput {
             images,
             #[cfg(test)]
@@ -460,7 +460,7 @@ mod tests {
         assert_eq!(decal.base.base_color_texture, Some(baked.albedo.clone()));
         assert_eq!(decal.base.alpha_mode, bevy::material::AlphaMode::Blend);
         assert_eq!(decal.extension.depth_fade_factor, 0.5);
-        let growth = growth_material(&baked, BakedColours::default());
+        let growth = growth_material(&baked, BakedColors::default());
         assert_eq!(growth.base.depth_map, None, "no parallax under the growth");
         assert_eq!(growth.extension.opening, baked.opening);
         assert_eq!(growth.extension.end(), 2.5 * 1.25);
@@ -522,7 +522,7 @@ mod tests {
             period: None,
         };
         let maps = bake(&input, &BakeSettings::square(32)).unwrap();
-        let expected = BakedImages::from_maps(&maps, BakedColours::default()).unwrap();
+        let expected = BakedImages::from_maps(&maps, BakedColors::default()).unwrap();
         let handles = app.world().get::<BakedCrackMaps>(e).unwrap();
         let images = app.world().resource::<Assets<Image>>();
         let albedo = images.get(&handles.albedo).unwrap();

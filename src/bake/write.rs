@@ -1,5 +1,5 @@
 //! Writing [`CrackMaps`] as PNG files (feature `bake`): 8-bit gray for the mask, 16-bit gray
-//! for height, distance, break time and cell ids, RGB8 for normals and cell colours.
+//! for height, distance, break time and cell ids, RGB8 for normals and cell colors.
 
 use std::fmt;
 use std::fs::File;
@@ -53,8 +53,8 @@ pub const NEVER: u16 = u16::MAX;
 
 /// Writes every map of `maps` into `dir` (made if missing), in this order: `mask.png`
 /// (crack coverage, 8-bit gray, 255 = all crack), `height.png` (16-bit gray, height /
-/// `height_scale`), `normal.png` (RGB8), `cells.png` (RGB8, a colour per cell from
-/// [`cell_colour`], black for crack), `cell_ids.png` (16-bit gray ids, only when
+/// `height_scale`), `normal.png` (RGB8), `cells.png` (RGB8, a color per cell from
+/// [`cell_color`], black for crack), `cell_ids.png` (16-bit gray ids, only when
 /// `cell_count ≤ 65535`), `distance.png` (16-bit gray, distance / [`CrackMaps::max_distance`],
 /// 65535 where infinite) and, with break times, `break_time.png` (16-bit gray,
 /// round(t / `last_break_time` · 65534), 65535 where never).
@@ -105,9 +105,9 @@ pub fn write_maps(maps: &CrackMaps, dir: &Path) -> Result<Vec<WrittenMap>, Write
         maps.normals.as_flattened(),
         ExtendedColorType::Rgb8,
     )?;
-    let colours: Vec<u8> = maps.cells.iter().flat_map(|&id| cell_colour(id)).collect();
-    put("cells", &colours, ExtendedColorType::Rgb8)?;
-    drop(colours);
+    let colors: Vec<u8> = maps.cells.iter().flat_map(|&id| cell_color(id)).collect();
+    put("cells", &colors, ExtendedColorType::Rgb8)?;
+    drop(colors);
     if maps.cell_count <= u16::MAX as u32 {
         let ids = to_u16_bytes(maps.cells.iter().map(|&id| id as u16));
         put("cell_ids", &ids, ExtendedColorType::L16)?;
@@ -140,9 +140,18 @@ pub fn write_maps(maps: &CrackMaps, dir: &Path) -> Result<Vec<WrittenMap>, Write
     Ok(written)
 }
 
-/// The colour of cell `id` in `cells.png`: black for 0 (crack), else each channel in 48..=255
-/// from a hash of the id, the same in every bake.
+/// The old name of [`cell_color`].
+#[deprecated(
+    since = "0.5.0",
+    note = "renamed `cell_color` (Bevy's spelling); removed in 0.6"
+)]
 pub fn cell_colour(id: u32) -> [u8; 3] {
+    cell_color(id)
+}
+
+/// The color of cell `id` in `cells.png`: black for 0 (crack), else each channel in 48..=255
+/// from a hash of the id, the same in every bake.
+pub fn cell_color(id: u32) -> [u8; 3] {
     if id == 0 {
         return [0; 3];
     }

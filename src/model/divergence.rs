@@ -20,7 +20,7 @@ pub enum DivergenceCause {
         /// Substep over stable step, `h/Δt_crit`.
         ratio: f32,
     },
-    /// The seed scheme's explicit shrink with `s·h ≥ 2`, which diverges: refused before it was
+    /// The original scheme's explicit shrink with `s·h ≥ 2`, which diverges: refused before it was
     /// taken.
     UnstableShrink {
         /// `s·h`.
@@ -197,7 +197,7 @@ pub fn num(x: f64) -> String {
 
 /// The substeps a step of a dynamic scheme uses, or why it must be refused before it is taken:
 /// [`DivergenceCause::UnstableStep`] when the (sub)step fails the stability condition even for
-/// the power-iteration estimate of λ_max ([`StableStep::unstable`]), and, for the seed scheme,
+/// the power-iteration estimate of λ_max ([`StableStep::unstable`]), and, for the original scheme,
 /// [`DivergenceCause::UnstableShrink`] when `s·h ≥ 2`. The quasistatic scheme is never refused.
 ///
 /// `stable` is the stable step of the current state ([`stable_step`]). Cheap: no pass over the

@@ -193,8 +193,7 @@ pub fn energy_bound(springs: &SpringArrays) -> f64 {
 }
 
 /// Checks the state against a known `bound` on the kinetic energy; see [`check_state`].
-#[doc(hidden)]
-pub fn check_state_with_bound(
+pub(crate) fn check_state_with_bound(
     points: &PointArrays,
     springs: &SpringArrays,
     bound: f64,
@@ -245,8 +244,7 @@ fn live_rest_lengths_fine(springs: &SpringArrays) -> bool {
 /// [`FastGrid::kinetic_energy`](super::fast::FastGrid::kinetic_energy)): only the rest lengths
 /// are left to check, and when every spring shares `uniform_rest`, only that one value. Looks
 /// at every point and spring, to name what failed, only when something did.
-#[doc(hidden)]
-pub fn check_measured_state(
+pub(crate) fn check_measured_state(
     points: &PointArrays,
     springs: &SpringArrays,
     bound: f64,
@@ -317,9 +315,9 @@ fn check_state_slowly(
 /// within [`energy_bound`]. Costs one pass over points and two over springs, with no square
 /// root and no allocation.
 ///
-/// It only looks: after a plain seed step (`Surface::step` with the seed scheme, or the
+/// It only looks: after a plain original step (`Surface::step` with the original scheme, or the
 /// plugin's three passes) that failed this check, positions **may already be non-finite**.
-/// [`seed_step_checked`](crate::model::schemes::seed_step_checked) and
+/// [`original_step_checked`](crate::model::schemes::original_step_checked) and
 /// [`advance`](crate::model::schemes::advance) check the new state before handing it over and
 /// restore the last good one, so no NaN ever reaches positions through them.
 ///

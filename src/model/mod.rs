@@ -46,7 +46,7 @@ pub use params::{
     Substrate, ValueRange,
 };
 #[doc(hidden)]
-pub use schemes::{SchemeWorkspace, seed_step_checked};
+pub use schemes::{SchemeWorkspace, original_step_checked};
 pub use schemes::{Shrink, StepInfo, advance};
 pub use settle::SettleCheck;
 pub use shapes::{AlphaMask, Polygon};

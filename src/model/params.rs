@@ -252,7 +252,7 @@ pub struct SimParams {
     pub scheme: Scheme,
     /// Substeps per step (default 1).
     pub substeps: Substeps,
-    /// Implementation of the seed scheme's step (default [`Kernel::Fast`] where it applies).
+    /// Implementation of the original scheme's step (default [`Kernel::Fast`] where it applies).
     pub kernel: Kernel,
     /// Quasistatic scheme: most relaxations one call of the step runs (default
     /// [`DEFAULT_RELAXATION_BUDGET`], at least 1). An avalanche that needs more goes on at the

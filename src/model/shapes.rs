@@ -118,7 +118,7 @@ impl AlphaMask {
         })
     }
 
-    /// The alpha channel of `image` (any colour type; no alpha reads as opaque), top row
+    /// The alpha channel of `image` (any color type; no alpha reads as opaque), top row
     /// first, as the `image` crate stores it. The mask's size (a byte per pixel) is checked
     /// against [`default_max_lattice_bytes`] and allocated fallibly, so a huge picture gives an
     /// error, not an abort.

@@ -12,7 +12,7 @@
 //! springs counted on the diagonal and again for each free neighbour: at most 12·k_max/m on the
 //! triangular lattice) and sharpens the estimate by power iteration on K/m, with the compressive
 //! part of the geometric stiffness clamped at zero so the matrix is positive semi-definite and
-//! never below the true one. The explicit shrink of the seed scheme adds its own limit: it is
+//! never below the true one. The explicit shrink of the original scheme adds its own limit: it is
 //! monotone only for `s·Δt ≤ 1` and unstable past 2.
 //!
 //! Whether a step must be refused is decided in [`divergence`](super::divergence), whether a
@@ -27,14 +27,11 @@ use super::state::{PointArrays, SpringArrays};
 pub const SAFETY: f32 = 0.9;
 /// Power-iteration estimates are raised by this factor (the Rayleigh quotient approaches λ_max
 /// from below) and never exceed the Gershgorin bound.
-#[doc(hidden)]
-pub const POWER_MARGIN: f32 = 1.05;
+pub(crate) const POWER_MARGIN: f32 = 1.05;
 /// Power iterations of a cold start (from a fixed pseudo-random vector).
-#[doc(hidden)]
-pub const POWER_ITERATIONS: usize = 60;
+pub(crate) const POWER_ITERATIONS: usize = 60;
 /// The kinetic energy bound is this many times the most energy the exact dynamics can hold.
-#[doc(hidden)]
-pub const ENERGY_FACTOR: f64 = 100.0;
+pub(crate) const ENERGY_FACTOR: f64 = 100.0;
 /// Most substeps `Substeps::Auto` will use for one step ([`MAX_SUBSTEPS`](super::params::MAX_SUBSTEPS)):
 /// a step that would need more is refused as unstable.
 pub const MAX_AUTO_SUBSTEPS: u32 = super::params::MAX_SUBSTEPS;
@@ -46,7 +43,7 @@ pub struct StableStep {
     /// Gershgorin bound on λ_max(K/m): the largest over free points of
     /// (Σ k of its live springs + Σ k of those whose other end is free) / m.
     pub lambda_bound: f32,
-    /// The estimate used: the power-iteration value times [`POWER_MARGIN`], capped at
+    /// The estimate used: the power-iteration value times `POWER_MARGIN`, capped at
     /// `lambda_bound`. Zero when no live spring touches a free point.
     pub lambda_max: f32,
     /// The power-iteration Rayleigh quotient itself: a lower estimate of λ_max (0 when no
@@ -63,11 +60,11 @@ pub struct StableStep {
     /// The largest stable Δt for one unsplit step: `√(2(1+μ)/μ)/√λ_max` (infinite when
     /// `lambda_max` is 0).
     pub dt_crit: f32,
-    /// Largest Δt for which the seed scheme's explicit shrink is monotone, `1/s` (infinite when
+    /// Largest Δt for which the original scheme's explicit shrink is monotone, `1/s` (infinite when
     /// s = 0 or for the schemes with the exact shrink).
     pub dt_shrink: f32,
     /// Substeps `Substeps::Auto` uses: the fewest n with `Δt/n ≤ SAFETY·Δt_crit(μ^(1/n))`
-    /// (and, for the seed scheme, `s·Δt/n ≤ 1`); 1 for the quasistatic scheme.
+    /// (and, for the original scheme, `s·Δt/n ≤ 1`); 1 for the quasistatic scheme.
     pub auto_substeps: u32,
 }
 
@@ -117,8 +114,7 @@ pub fn step_damping(params: &SimParams) -> f32 {
 /// Scratch vectors for the power iteration, kept between calls so a warm start costs no
 /// allocation.
 #[derive(Clone, Debug, Default)]
-#[doc(hidden)]
-pub struct PowerScratch {
+pub(crate) struct PowerScratch {
     /// The current estimate of the top eigenvector (empty before the first call).
     pub(crate) v: Vec<DVec2>,
     w: Vec<DVec2>,
@@ -148,8 +144,7 @@ pub fn stable_step(points: &PointArrays, springs: &SpringArrays, params: &SimPar
 
 /// [`stable_step`] with reusable scratch vectors and a chosen number of power iterations;
 /// starts from the vector left in `scratch` when its length matches the point count.
-#[doc(hidden)]
-pub fn stable_step_with(
+pub(crate) fn stable_step_with(
     points: &PointArrays,
     springs: &SpringArrays,
     params: &SimParams,

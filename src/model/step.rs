@@ -1,4 +1,4 @@
-//! The three passes of one step of the seed scheme, exactly as the model specifies them.
+//! The three passes of one step of the original scheme, exactly as the model specifies them.
 //!
 //! 1. [`accumulate_forces`]: each live spring of length ℓ and rest length L has strain
 //!    ε = (ℓ − L)/L. If ε ≥ ε_T the spring dies (and is never simulated again); otherwise the

@@ -37,7 +37,7 @@ pub(crate) fn fast_grid<'a>(
     slot.as_mut()
 }
 
-/// `true` when the parameters ask for the fast kernel and it can run them: the seed scheme with
+/// `true` when the parameters ask for the fast kernel and it can run them: the original scheme with
 /// one substep and no substrate (on a grid lattice).
 pub(crate) fn fast_applies(params: &SimParams) -> bool {
     params.kernel == Kernel::Fast
@@ -263,15 +263,14 @@ impl Surface {
         Ok(())
     }
 
-    /// Advances one step of the seed scheme: forces (and breaking), shrink, integrate, with
+    /// Advances one step of the original scheme: forces (and breaking), shrink, integrate, with
     /// the [`Kernel`] the parameters choose, on the calling thread.
     pub fn step(&mut self) {
         self.step_with(&Sequential);
     }
 
     /// Like [`Surface::step`], running the fast kernel's bands on `executor`.
-    #[doc(hidden)]
-    pub fn step_with(&mut self, executor: &impl BandExecutor) {
+    pub(crate) fn step_with(&mut self, executor: &impl BandExecutor) {
         self.step_with_bands(executor, 1);
     }
 
@@ -326,7 +325,7 @@ impl Surface {
     /// clock advances; on divergence the state stays the last good one, the surface stops
     /// (every later step does nothing until [`Surface::reset`]) and the error is returned.
     ///
-    /// With the seed scheme and one substep the new state is bit for bit that of the plain
+    /// With the original scheme and one substep the new state is bit for bit that of the plain
     /// passes ([`super::params::Kernel::Plain`]).
     pub fn try_step(&mut self) -> Result<super::schemes::StepInfo, super::divergence::Divergence> {
         if let Some(d) = &self.divergence {

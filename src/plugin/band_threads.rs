@@ -13,7 +13,7 @@ use crate::model::fast::BandPool;
 /// [`PARALLEL_SPRINGS`](super::PARALLEL_SPRINGS) springs on the fast kernel) between them.
 /// Results are bit-identical either way.
 ///
-/// Set it with [`MudcrackPlugin::with_band_threads`](super::MudcrackPlugin::with_band_threads);
+/// Set it with [`MudPlugin::with_band_threads`](super::MudPlugin::with_band_threads);
 /// the plugin also keeps the choice it made as a resource (with the thread count it got), which
 /// [`BandThreads::threads`] reads.
 #[derive(Resource, Reflect, Debug, Clone, PartialEq)]
@@ -51,7 +51,7 @@ impl BandThreads {
     }
 }
 
-/// The plugin's own band threads, when [`MudcrackPlugin::band_threads`](super::MudcrackPlugin)
+/// The plugin's own band threads, when [`MudPlugin::band_threads`](super::MudPlugin)
 /// asks for them.
 #[derive(Resource, Debug)]
 pub(crate) struct BandWorkers(pub BandPool);

@@ -10,7 +10,7 @@ use bevy::reflect::std_traits::ReflectDefault;
 
 /// Most time the simulation may take per frame, over every surface and every run of the
 /// plugin's schedule in that frame (a resource, initialised from
-/// [`MudcrackPlugin::max_time_per_frame`](super::MudcrackPlugin::max_time_per_frame); change it
+/// [`MudPlugin::max_time_per_frame`](super::MudPlugin::max_time_per_frame); change it
 /// at any time).
 ///
 /// Each surface's step is whole and its result does not depend on when it is taken: a surface

@@ -577,7 +577,7 @@ impl SurfaceControl {
     }
 
     /// `true` if the surface took a step in the current tick (between
-    /// [`MudcrackSystems::Prepare`](super::MudcrackSystems::Prepare) and the next tick).
+    /// [`MudSystems::Prepare`](super::MudSystems::Prepare) and the next tick).
     pub fn stepped_this_tick(&self) -> bool {
         self.stepping
     }

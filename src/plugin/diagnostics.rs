@@ -11,8 +11,8 @@ use super::components::{MudSurface, SurfaceSprings};
 use super::totals::SimulationTotals;
 
 /// Records, once per frame (in `Last`), the simulation's rates and spring counts as Bevy
-/// diagnostics, from the [`SimulationTotals`] that [`MudcrackPlugin`](super::MudcrackPlugin)
-/// keeps in whatever schedule it runs in. Add it beside `MudcrackPlugin` (without it, a warning
+/// diagnostics, from the [`SimulationTotals`] that [`MudPlugin`](super::MudPlugin)
+/// keeps in whatever schedule it runs in. Add it beside `MudPlugin` (without it, a warning
 /// says so and the figures stay at zero).
 ///
 /// Read them from `DiagnosticsStore` by the paths below, e.g.
@@ -66,10 +66,10 @@ impl Plugin for MudDiagnosticsPlugin {
 
     // Once every plugin is added, so that the order they were added in does not matter.
     fn finish(&self, app: &mut App) {
-        if !app.is_plugin_added::<super::MudcrackPlugin>() {
+        if !app.is_plugin_added::<super::MudPlugin>() {
             bevy::log::warn!(
-                "MudDiagnosticsPlugin measures what MudcrackPlugin simulates, and the app has no \
-                 MudcrackPlugin: add it (bevy_mudcrack::MudcrackPlugin), or the figures stay at zero"
+                "MudDiagnosticsPlugin measures what MudPlugin simulates, and the app has no \
+                 MudPlugin: add it (bevy_mudcrack::MudPlugin), or the figures stay at zero"
             );
         }
     }

@@ -12,13 +12,13 @@ use crate::model::{Scheme, SimParams, Substeps};
 pub const PARALLEL_SPRINGS: usize = 32_768;
 
 /// `true` when the surface's step goes through [`advance`](crate::model::advance) (every
-/// scheme and substep setting but the seed scheme with one substep, which runs the three
+/// scheme and substep setting but the original scheme with one substep, which runs the three
 /// passes).
 pub(crate) fn uses_advance(params: &SimParams) -> bool {
     params.scheme != Scheme::Original || params.substeps != Substeps::Fixed(1)
 }
 
-/// `true` when the surface's seed step runs the fast kernel (asked for, and on a grid).
+/// `true` when the surface's original step runs the fast kernel (asked for, and on a grid).
 pub(crate) fn runs_fast(surface: &MudSurface) -> bool {
     fast_applies(&surface.params) && surface.lattice.grid_rows().is_some()
 }

@@ -10,7 +10,7 @@ use crate::model::{ParamError, StopReason};
 
 /// A spring broke: play a sound, spawn dust.
 ///
-/// Sent once per broken spring, in the [`MudcrackSystems::Writeback`](super::MudcrackSystems::Writeback)
+/// Sent once per broken spring, in the [`MudSystems::Writeback`](super::MudSystems::Writeback)
 /// set of the step in which it broke. Read it with a `MessageReader<SpringBroken>`.
 #[derive(Message, Reflect, Debug, Clone, Copy, PartialEq)]
 #[reflect(Debug, PartialEq)]
@@ -92,7 +92,7 @@ pub struct SurfaceWoke {
 /// A surface was stopped, for whatever reason ([`StopReason`]: divergence, a state that no
 /// longer fits its lattice, no memory for its state, invalid parameters with no valid ones to
 /// keep). Sent once per stop, in the
-/// [`MudcrackSystems::Writeback`](super::MudcrackSystems::Writeback) set of the tick it stopped;
+/// [`MudSystems::Writeback`](super::MudSystems::Writeback) set of the tick it stopped;
 /// the surface takes no step until reset ([`SurfaceControl::reset`](super::SurfaceControl::reset))
 /// or given new parameters.
 #[derive(Message, Reflect, Debug, Clone, PartialEq)]

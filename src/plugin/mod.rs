@@ -44,23 +44,23 @@ pub use messages::{
     CracksFormed, ParamsRefused, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceStopped,
     SurfaceWoke,
 };
-pub use sets::MudcrackSystems;
+pub use sets::MudSystems;
 pub use sleep::SleepSettings;
 pub use totals::SimulationTotals;
 
-/// The schedule [`MudcrackPlugin`] runs in, for plugins that place systems beside it.
+/// The schedule [`MudPlugin`] runs in, for plugins that place systems beside it.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
-pub struct MudcrackSchedule(pub Interned<dyn ScheduleLabel>);
+pub struct MudSchedule(pub Interned<dyn ScheduleLabel>);
 
 /// Simulates every [`MudSurface`] in the world, one model step per run of its schedule.
 ///
 /// Works under `MinimalPlugins` (no window, no renderer). By default the systems run in
 /// [`FixedUpdate`], so a surface advances one step of its own Δt per tick of Bevy's fixed clock
 /// (64 Hz unless changed) whatever the frame rate. Each tick runs three systems, one per
-/// [`MudcrackSystems`] set (prepare, step, writeback), chained without sync points, so a game
+/// [`MudSystems`] set (prepare, step, writeback), chained without sync points, so a game
 /// can place its own systems between them.
 #[derive(Debug, Clone)]
-pub struct MudcrackPlugin {
+pub struct MudPlugin {
     /// The schedule the simulation runs in (default [`FixedUpdate`]).
     pub schedule: Interned<dyn ScheduleLabel>,
     /// Which threads split large surfaces (default [`BandThreads::ComputePool`]).
@@ -71,7 +71,15 @@ pub struct MudcrackPlugin {
     pub max_time_per_frame: Option<Duration>,
 }
 
-impl Default for MudcrackPlugin {
+/// The old name of [`MudPlugin`] (one prefix, `Mud`, for the crate's types).
+#[deprecated(since = "0.5.0", note = "renamed `MudPlugin`; removed in 0.6")]
+pub type MudcrackPlugin = MudPlugin;
+
+/// The old name of [`MudSystems`].
+#[deprecated(since = "0.5.0", note = "renamed `MudSystems`; removed in 0.6")]
+pub type MudcrackSystems = MudSystems;
+
+impl Default for MudPlugin {
     fn default() -> Self {
         Self {
             schedule: FixedUpdate.intern(),
@@ -81,7 +89,7 @@ impl Default for MudcrackPlugin {
     }
 }
 
-impl MudcrackPlugin {
+impl MudPlugin {
     /// The plugin with its systems in `schedule` instead of [`FixedUpdate`].
     pub fn in_schedule(schedule: impl ScheduleLabel) -> Self {
         Self {
@@ -107,7 +115,7 @@ impl MudcrackPlugin {
     }
 }
 
-impl Plugin for MudcrackPlugin {
+impl Plugin for MudPlugin {
     fn build(&self, app: &mut App) {
         let band_threads = band_threads::start(&self.band_threads, app);
         register_types(app);
@@ -118,7 +126,7 @@ impl Plugin for MudcrackPlugin {
             .add_message::<SurfaceSettled>()
             .add_message::<SurfaceWoke>()
             .insert_resource(band_threads)
-            .insert_resource(MudcrackSchedule(self.schedule))
+            .insert_resource(MudSchedule(self.schedule))
             .init_resource::<SleepSettings>()
             .init_resource::<SimulationTotals>()
             .insert_resource(StepBudget {
@@ -127,14 +135,9 @@ impl Plugin for MudcrackPlugin {
             .init_resource::<BudgetTracker>();
         app.configure_sets(
             self.schedule,
-            (
-                MudcrackSystems::Prepare,
-                MudcrackSystems::Step,
-                MudcrackSystems::Writeback,
-            )
-                .chain_ignore_deferred(),
+            (MudSystems::Prepare, MudSystems::Step, MudSystems::Writeback).chain_ignore_deferred(),
         );
-        app.add_systems(self.schedule, simulate.in_set(MudcrackSystems::Step));
+        app.add_systems(self.schedule, simulate.in_set(MudSystems::Step));
     }
 }
 

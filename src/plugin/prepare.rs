@@ -331,7 +331,7 @@ fn prepare(
     }
     if reset.is_some() || new_params {
         // New state or parameters: forget cached figures and any step under way, run again,
-        // and refuse up front a seed step that is certainly unstable (the other schemes check
+        // and refuse up front an original step that is certainly unstable (the other schemes check
         // every step).
         workspace.applied_generation = Some(surface.generation);
         workspace.applied_params = Some(surface.params.clone());

@@ -16,12 +16,12 @@ use bevy::ecs::schedule::SystemSet;
 /// # fn react() {}
 /// # let mut app = App::new();
 /// app.add_systems(FixedUpdate, (
-///     steer.in_set(MudcrackSystems::Prepare),   // its requests apply this tick
-///     react.in_set(MudcrackSystems::Writeback), // sees this tick's state and messages
+///     steer.in_set(MudSystems::Prepare),   // its requests apply this tick
+///     react.in_set(MudSystems::Writeback), // sees this tick's state and messages
 /// ));
 /// ```
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum MudcrackSystems {
+pub enum MudSystems {
     /// Before the tick: pause, single-step and reset requests, parameter changes and edits of
     /// the state arrays made here apply this tick.
     Prepare,

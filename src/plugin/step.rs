@@ -133,7 +133,7 @@ fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor) {
 }
 
 /// The step itself: the checked step of [`advance`] for every scheme and substep setting but
-/// the seed scheme with one substep, which runs fused on the fast kernel or as the three plain
+/// the original scheme with one substep, which runs fused on the fast kernel or as the three plain
 /// passes. Records the springs that broke and their midpoints.
 fn take_step(
     surface: &MudSurface,
@@ -170,7 +170,7 @@ fn take_step(
     }));
 }
 
-/// Steps between two full checks (finite state and the energy bound) of a seed-scheme surface
+/// Steps between two full checks (finite state and the energy bound) of an original-scheme surface
 /// on the plain kernel; in between, every step checks that positions and velocities are finite.
 /// The fast kernel's surfaces have theirs every [`ENERGY_EVERY`](crate::model::fast::ENERGY_EVERY)
 /// steps, when it measures their kinetic energy.
@@ -188,7 +188,7 @@ enum FullCheck {
     Scan,
 }
 
-/// Stops a seed-scheme surface whose state turned non-finite or whose energy passed its bound,
+/// Stops an original-scheme surface whose state turned non-finite or whose energy passed its bound,
 /// taking the step back before anything else can read the bad state. (The other schemes check
 /// their own steps in [`advance`].)
 fn check_seed_step(
@@ -214,7 +214,7 @@ fn check_seed_step(
     health.stop = Some(divergence.into());
 }
 
-/// What is wrong with the state a seed step just left, if anything: a non-finite position or
+/// What is wrong with the state an original step just left, if anything: a non-finite position or
 /// velocity (every step), or the full check when one is due.
 fn seed_step_fault(
     workspace: &SurfaceWorkspace,
@@ -255,7 +255,7 @@ fn seed_step_fault(
     }
 }
 
-/// Takes a diverged seed step back whole: positions, rest lengths, alive flags and the broken
+/// Takes a diverged original step back whole: positions, rest lengths, alive flags and the broken
 /// count as before it; velocities as before it on the plain kernel, zero on the fast one (see
 /// [`SurfaceHealth`]). The step's breaks are dropped, so no message goes out for them.
 fn undo_seed_step(

@@ -8,7 +8,7 @@ use bevy::reflect::Reflect;
 use bevy::reflect::std_traits::ReflectDefault;
 
 /// What the simulation did since the app started, over every surface (a resource kept by
-/// [`MudcrackPlugin`](super::MudcrackPlugin); [`MudDiagnosticsPlugin`](super::MudDiagnosticsPlugin)
+/// [`MudPlugin`](super::MudPlugin); [`MudDiagnosticsPlugin`](super::MudDiagnosticsPlugin)
 /// turns it into rates).
 #[derive(Resource, Reflect, Debug, Clone, Default, PartialEq)]
 #[reflect(Resource, Default, Debug, PartialEq)]

@@ -294,7 +294,7 @@ impl BufferLimits {
     }
 }
 
-/// The look uniform of a surface with `style`, lattice spacing `spacing` and mud base colour
+/// The look uniform of a surface with `style`, lattice spacing `spacing` and mud base color
 /// `mud_color` (the deferred path tints the floor relative to it).
 pub(super) fn uniform(style: &MudStyle, spacing: f32, mud_color: Color) -> MudUniform {
     let style = style.finite();

@@ -10,7 +10,7 @@ use bevy::reflect::Reflect;
 use bevy::render::render_resource::AsBindGroup;
 use bevy::shader::ShaderRef;
 
-use crate::bake::images::{BakedColours, BakedCrackMaps, baked_material};
+use crate::bake::images::{BakedColors, BakedCrackMaps, baked_material};
 
 /// The shader, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER: &str = "embedded://bevy_mudcrack/render/growth.wgsl";
@@ -26,7 +26,7 @@ pub type CrackGrowthMaterial = ExtendedMaterial<StandardMaterial, CrackGrowth>;
 /// `time` from 0 to [`CrackGrowth::end`] to replay how the pattern formed.
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
 pub struct CrackGrowth {
-    /// The colour a crack pixel has before it opens (the plates' colour), linear.
+    /// The color a crack pixel has before it opens (the plates' color), linear.
     #[uniform(100)]
     pub plate_color: LinearRgba,
     /// The growth's clock, in the simulated seconds of the baked surface.
@@ -86,9 +86,9 @@ impl MaterialExtension for CrackGrowth {
 
 /// The baked patch as a [`CrackGrowthMaterial`], fully grown: the matte
 /// [`baked_material`] (without parallax) and its [`CrackGrowth`].
-pub fn growth_material(maps: &BakedCrackMaps, colours: BakedColours) -> CrackGrowthMaterial {
+pub fn growth_material(maps: &BakedCrackMaps, colors: BakedColors) -> CrackGrowthMaterial {
     ExtendedMaterial {
         base: baked_material(maps, 0.0),
-        extension: CrackGrowth::new(maps, colours.plate),
+        extension: CrackGrowth::new(maps, colors.plate),
     }
 }

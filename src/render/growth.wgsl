@@ -3,7 +3,7 @@
 // The StandardMaterial part carries the bake's albedo (plates and crack floor) and normal map.
 // The extension adds the opening map (per texel: break time, widening share) and the time of
 // the growth: a texel shows its baked crack once time >= break + share * widening; before
-// that it is drawn as plate (the plate colour, the surface's own normal, no occlusion).
+// that it is drawn as plate (the plate color, the surface's own normal, no occlusion).
 
 #import bevy_pbr::{
     pbr_fragment::pbr_input_from_standard_material,

@@ -1,11 +1,11 @@
 // bevy_mudcrack: what the layers' shaders share: the look uniform, the vertex attribute of the
-// layer meshes, the noise that varies the mud's brightness and the layers' colours.
+// layer meshes, the noise that varies the mud's brightness and the layers' colors.
 #define_import_path bevy_mudcrack::look
 
 struct MudUniform {
     mud_color: vec4<f32>,
     floor_color: vec4<f32>,
-    // x: mud thickness, y: spring line half width, z: point half size, w: colour variation
+    // x: mud thickness, y: spring line half width, z: point half size, w: color variation
     sizes: vec4<f32>,
     // x: lattice spacing, y: crack-rim darkening, z: roughness, w: rim curl height
     extra: vec4<f32>,
@@ -101,7 +101,7 @@ fn corner_bary(corner: u32) -> vec3<f32> {
     return vec3<f32>(0.0, 0.0, 1.0);
 }
 
-// How much a plate's colour is kept near its rims (1 inside, down to 1 - darkening at an edge
+// How much a plate's color is kept near its rims (1 inside, down to 1 - darkening at an edge
 // whose neighbour broke): `bary` is the fragment's barycentric coordinates, `open` the open
 // edges (opposite each corner).
 fn rim_shade(bary: vec3<f32>, open: vec3<f32>, darkening: f32) -> f32 {
@@ -110,7 +110,7 @@ fn rim_shade(bary: vec3<f32>, open: vec3<f32>, darkening: f32) -> f32 {
     return 1.0 - darkening * rim;
 }
 
-// A spring's colour by its strain ratio: blue (slack) -> green -> yellow -> red (about to break).
+// A spring's color by its strain ratio: blue (slack) -> green -> yellow -> red (about to break).
 fn strain_color(r: f32) -> vec3<f32> {
     let t = clamp(r, 0.0, 1.0);
     if t < 0.5 {
@@ -119,7 +119,7 @@ fn strain_color(r: f32) -> vec3<f32> {
     return mix(vec3<f32>(1.0, 0.9, 0.1), vec3<f32>(1.0, 0.05, 0.02), (t - 0.5) * 2.0);
 }
 
-// A point's colour: white free, black fixed (`fixed` 1).
+// A point's color: white free, black fixed (`fixed` 1).
 fn point_color(fixed: f32) -> vec4<f32> {
     return select(vec4<f32>(0.95, 0.95, 0.95, 1.0), vec4<f32>(0.1, 0.1, 0.1, 1.0), fixed > 0.5);
 }

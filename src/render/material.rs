@@ -22,7 +22,7 @@ use super::mesh::{ATTRIBUTE_MUD_VERTEX, ATTRIBUTE_POINT_VERTEX, ATTRIBUTE_SPRING
 const SHADER: &str = "embedded://bevy_mudcrack/render/mud.wgsl";
 const PLATES_SHADER: &str = "embedded://bevy_mudcrack/render/plates.wgsl";
 
-/// Colours and sizes, as the shader reads them.
+/// Colors and sizes, as the shader reads them.
 #[derive(ShaderType, Debug, Clone, Copy, PartialEq)]
 pub(crate) struct MudUniform {
     pub mud_color: Vec4,
@@ -66,13 +66,13 @@ pub(crate) use layer_material_struct;
 layer_material_struct!(
     /// The unlit material of a surface's springs and points layers: its look and the storage
     /// buffers the vertex shader reads (point positions and spring flags, ends, rest lengths and
-    /// breaking strains, from which it colours each spring by ε/ε_T). Every layer material binds
+    /// breaking strains, from which it colors each spring by ε/ε_T). Every layer material binds
     /// the same buffers at the same numbers (see `lattice.wgsl`); a buffer no drawn layer reads is
     /// a 16-byte empty one. Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
     MudMaterial
 );
 
-/// The material of a surface's mud layer: a [`StandardMaterial`] (its base colour, colour
+/// The material of a surface's mud layer: a [`StandardMaterial`] (its base color, color
 /// texture, roughness, normal map, ... as a game sets them, see
 /// [`MudBaseMaterial`](super::MudBaseMaterial)) drawn through Bevy's PBR, so the mud gets every
 /// light, casts and receives shadows and is in the prepass; [`MudPlates`] places the triangles
@@ -152,7 +152,7 @@ impl MaterialExtension for MudPlates {
         _key: MaterialExtensionKey<Self>,
     ) -> Result<(), SpecializedMeshPipelineError> {
         layer_vertex_layout(descriptor, layout)?;
-        // The vertex stage makes UVs, tangents and a colour (the look, for the prepass and
+        // The vertex stage makes UVs, tangents and a color (the look, for the prepass and
         // deferred fragment stages) that the mesh does not carry: the StandardMaterial's
         // fragment code reads them under these definitions.
         let defs = [

@@ -22,7 +22,7 @@ use super::{MudMaterial, MudPlatesMaterial, MudRenderState};
 const SHADER_2D: &str = "embedded://bevy_mudcrack/render/mud2d.wgsl";
 
 layer_material_struct!(
-    /// The material of a surface's layers in 2D ([`MudDraw2d`]): unlit, the mud coloured by
+    /// The material of a surface's layers in 2D ([`MudDraw2d`]): unlit, the mud colored by
     /// [`MudStyle`](super::MudStyle) (brightness variation, rim darkening, crack floor), the
     /// springs by ε/ε_T. Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per surface.
     MudMaterial2d

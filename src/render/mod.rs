@@ -2,7 +2,7 @@
 //!
 //! [`MudRenderPlugin`] gives every [`MudSurface`] entity three child entities, one per layer
 //! ([`MudLayers`]): the **mud** (the lattice's triangles, each drawn while its three springs
-//! live, over a dark crack floor), the **springs** (each live spring as a thin quad coloured by
+//! live, over a dark crack floor), the **springs** (each live spring as a thin quad colored by
 //! ε/ε_T) and the **points**. Each layer is one mesh and one draw; a mesh vertex is one `u32`
 //! naming its element and corner, and the vertex shader reads the point positions and the
 //! springs' flags (and for the springs layer rest lengths and breaking strains) from storage
@@ -35,7 +35,7 @@
 //! The mud layer is drawn through Bevy's PBR ([`MudPlatesMaterial`], an extension of
 //! `StandardMaterial`): it is lit by every light of the scene, casts and receives shadows, and is
 //! in the prepass (SSAO, TAA, depth of field) and deferred rendering like any `StandardMaterial`
-//! mesh. [`MudBaseMaterial`] gives it a `StandardMaterial` of the game's own (a colour texture,
+//! mesh. [`MudBaseMaterial`] gives it a `StandardMaterial` of the game's own (a color texture,
 //! a normal map, roughness); without one it is made from [`MudStyle`]. The springs and points
 //! layers are unlit debugging views ([`MudMaterial`]). These layers show in any `Camera3d`
 //! (perspective or orthographic, which also gives a flat top-down view). For a `Camera2d`, put
@@ -66,8 +66,10 @@ use bevy::ecs::prelude::*;
 use bevy::pbr::MaterialPlugin;
 use bevy::render::{ExtractSchedule, RenderApp};
 
+#[allow(deprecated)]
+pub use crate::bake::images::BakedColours;
 pub use crate::bake::images::{
-    BakedColours, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION, baked_decal, baked_material,
+    BakedColors, BakedCrackMaps, BakedImages, CRACK_FLOOR_OCCLUSION, baked_decal, baked_material,
 };
 // The bake's ECS side lives in `bake` (it draws nothing); its types stay here too, for games that
 // name them through `render`.
@@ -84,10 +86,10 @@ use style::warn_about_non_finite_styles;
 pub use style::{MudBaseMaterial, MudLayers, MudStyle};
 use upload::upload_surfaces;
 
-/// Draws every [`MudSurface`]; add it beside [`MudcrackPlugin`](crate::MudcrackPlugin) in an app
+/// Draws every [`MudSurface`]; add it beside [`MudPlugin`](crate::MudPlugin) in an app
 /// with Bevy's render plugins (`DefaultPlugins`).
 ///
-/// Surfaces without [`MudLayers`] get the default (mud only); a [`MudStyle`] sets their colours.
+/// Surfaces without [`MudLayers`] get the default (mud only); a [`MudStyle`] sets their colors.
 /// Without a renderer (e.g. under `MinimalPlugins`) the plugin only attaches the layer
 /// entities and builds the meshes of the layers that are on, which nothing draws.
 #[derive(Debug, Clone, Copy, Default)]

@@ -1,7 +1,7 @@
 // bevy_mudcrack: the debugging layers of a surface (springs and points), unlit.
 //
 // Each vertex is one packed u32 (see look.wgsl) placed from the storage buffers (lattice.wgsl);
-// the strain ratio ε/ε_T that colours a spring is computed there. The surface lies in the
+// the strain ratio ε/ε_T that colors a spring is computed there. The surface lies in the
 // entity's local XY plane, +Z up. (The mud layer is drawn by `plates.wgsl`, through Bevy's PBR.)
 
 #import bevy_pbr::{

@@ -3,7 +3,7 @@
 // The vertex stage places the mud's triangles from the point positions in a storage buffer
 // (culling those of broken triangles), the side walls under the plates' open edges and the
 // crack floor at the initial positions, for every pass: the main pass, the prepass (depth,
-// normals, motion vectors, deferred) and the shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base colour and
+// normals, motion vectors, deferred) and the shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base color and
 // texture, roughness, normal map, ...) and varies them the way mud varies before Bevy lights
 // it. UVs are the initial local coordinates (x, -y) in the surface's units (scale them with
 // `StandardMaterial::uv_transform`); the tangent is local +X.
@@ -54,7 +54,7 @@ struct PlateOutput {
 }
 
 // The deferred and prepass fragment stages are the StandardMaterial's: they see the look
-// through the vertex colour (base colour times brightness; the floor's colour over the base's).
+// through the vertex color (base color times brightness; the floor's color over the base's).
 fn vertex_tint(kind: u32, value: f32) -> vec4<f32> {
     if kind == KIND_FLOOR {
         return vec4<f32>(look.floor_color.rgb / max(look.mud_color.rgb, vec3<f32>(1e-3)) * value, 1.0);
@@ -159,7 +159,7 @@ fn fragment(in: PlateOutput, @builtin(front_facing) is_front: bool) -> FragmentO
     var pbr_input = pbr_input_from_standard_material(bevy_in, is_front);
     let base = pbr_input.material.base_color;
     if in.kind == KIND_FLOOR {
-        // The crack floor: its own colour, fully rough, no normal map.
+        // The crack floor: its own color, fully rough, no normal map.
         pbr_input.material.base_color = vec4<f32>(look.floor_color.rgb * in.value, base.a);
         pbr_input.material.perceptual_roughness = 1.0;
         pbr_input.N = normalize(pbr_input.world_normal);

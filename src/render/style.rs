@@ -17,7 +17,7 @@ use bevy::reflect::std_traits::ReflectDefault;
 pub struct MudLayers {
     /// The mud: live triangles over the crack floor.
     pub mud: bool,
-    /// Every live spring as a thin line coloured by its strain over its breaking strain
+    /// Every live spring as a thin line colored by its strain over its breaking strain
     /// (blue slack, green, yellow, red about to break). A debugging view.
     pub springs: bool,
     /// Every point as a small square (white free, black fixed). A debugging view.
@@ -39,9 +39,9 @@ impl Default for MudLayers {
 #[derive(Component, Reflect, Debug, Clone, Copy, PartialEq)]
 #[reflect(Component, Default, Debug, PartialEq)]
 pub struct MudStyle {
-    /// Base colour of the dried mud.
+    /// Base color of the dried mud.
     pub mud_color: Color,
-    /// Colour of the crack floor, seen through open cracks.
+    /// Color of the crack floor, seen through open cracks.
     pub floor_color: Color,
     /// How much brightness varies across the mud (blotches, grain, per triangle); 0 = flat.
     pub variation: f32,
@@ -103,7 +103,7 @@ impl MudStyle {
         style
     }
 
-    /// Every number of the style with its field name (the colours are not among them).
+    /// Every number of the style with its field name (the colors are not among them).
     pub(super) fn numbers_mut(&mut self) -> [(&'static str, &mut f32); 7] {
         [
             ("variation", &mut self.variation),
@@ -133,7 +133,7 @@ pub(super) fn warn_about_non_finite_styles(styles: Query<(Entity, &MudStyle), Ch
     }
 }
 
-/// The `StandardMaterial` a surface's mud layer is drawn with: its base colour and colour
+/// The `StandardMaterial` a surface's mud layer is drawn with: its base color and color
 /// texture, roughness, normal map, reflectance, ... as on any mesh (UVs are the points' initial
 /// local coordinates (x, −y) in the surface's units: scale them with `uv_transform`). Optional:
 /// without it the mud is a matte material of [`MudStyle::mud_color`] and

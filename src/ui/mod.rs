@@ -1,6 +1,6 @@
 //! An egui control panel for every surface (feature `egui`).
 //!
-//! [`MudcrackUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters, the
+//! [`MudUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters, the
 //! time-stepping scheme, substeps and kernel, and the seed (applied through
 //! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), play/pause,
 //! single step and reset buttons, the [`MudLayers`] toggles, and live figures from the
@@ -30,9 +30,18 @@ use crate::render::MudLayers;
 /// plugin is added ([`Plugin::finish`]), it logs an error naming the missing ones and adds no
 /// panel.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct MudcrackUiPlugin;
+pub struct MudUiPlugin;
 
-impl MudcrackUiPlugin {
+/// The old name of [`MudUiPlugin`] (one prefix, `Mud`, for the crate's types).
+#[deprecated(since = "0.5.0", note = "renamed `MudUiPlugin`; removed in 0.6")]
+pub type MudcrackUiPlugin = MudUiPlugin;
+
+/// The old name of [`MudUiPlugin`], as a value (`app.add_plugins(MudcrackUiPlugin)`).
+#[deprecated(since = "0.5.0", note = "renamed `MudUiPlugin`; removed in 0.6")]
+#[allow(non_upper_case_globals)]
+pub const MudcrackUiPlugin: MudUiPlugin = MudUiPlugin;
+
+impl MudUiPlugin {
     /// The plugins the panel needs that `app` lacks, by name (empty: none is missing).
     pub fn missing_plugins(app: &App) -> Vec<&'static str> {
         let mut missing = Vec::new();
@@ -52,7 +61,7 @@ impl MudcrackUiPlugin {
     }
 }
 
-impl Plugin for MudcrackUiPlugin {
+impl Plugin for MudUiPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<MudSurfaceLabel>();
     }
@@ -63,7 +72,7 @@ impl Plugin for MudcrackUiPlugin {
         let missing = Self::missing_plugins(app);
         if !missing.is_empty() {
             bevy::log::error!(
-                "MudcrackUiPlugin needs {}: add them to the app; the mud panel is off",
+                "MudUiPlugin needs {}: add them to the app; the mud panel is off",
                 missing.join(", ")
             );
             return;
@@ -324,7 +333,7 @@ mod tests {
     use bevy::app::App;
     use bevy::diagnostic::{DiagnosticsPlugin, FrameTimeDiagnosticsPlugin};
 
-    use super::MudcrackUiPlugin;
+    use super::MudUiPlugin;
     use crate::plugin::MudDiagnosticsPlugin;
 
     /// The game adds what the panel reads after the panel: no duplicate-plugin panic, and the
@@ -333,7 +342,7 @@ mod tests {
     fn the_panel_adds_no_plugin_of_its_own_and_names_the_missing_ones() {
         let mut app = App::new();
         app.add_plugins(bevy::MinimalPlugins)
-            .add_plugins(MudcrackUiPlugin)
+            .add_plugins(MudUiPlugin)
             .add_plugins((
                 DiagnosticsPlugin,
                 FrameTimeDiagnosticsPlugin::default(),
@@ -341,10 +350,10 @@ mod tests {
             ));
         app.finish();
         assert_eq!(
-            MudcrackUiPlugin::missing_plugins(&app),
+            MudUiPlugin::missing_plugins(&app),
             ["bevy_egui::EguiPlugin"]
         );
         let bare = App::new();
-        assert_eq!(MudcrackUiPlugin::missing_plugins(&bare).len(), 4);
+        assert_eq!(MudUiPlugin::missing_plugins(&bare).len(), 4);
     }
 }

@@ -1,4 +1,4 @@
-//! The fast seed step for grid lattices and shapes cut from them: the same model, streamed row
+//! The fast original step for grid lattices and shapes cut from them: the same model, streamed row
 //! by row.
 //!
 //! On a grid every spring of one row and orientation joins two contiguous runs of points (see

@@ -1,7 +1,7 @@
 //! The exact scheme: damping per second and the exact shrink.
 //!
-//! Per substep of length h: the seed scheme's force pass (with its breaking rule), then
-//! `L ← αL0 + (L − αL0)·e^(−s·h)` (stable and monotone for any s·h), then the seed scheme's
+//! Per substep of length h: the original scheme's force pass (with its breaking rule), then
+//! `L ← αL0 + (L − αL0)·e^(−s·h)` (stable and monotone for any s·h), then the original scheme's
 //! integration with μ = e^(−γh). The damping rate γ and the shrink no longer depend on the
 //! step, so results converge as Δt shrinks.
 

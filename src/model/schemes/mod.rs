@@ -1,4 +1,4 @@
-//! Time-stepping schemes: the seed step, the Δt-invariant exact scheme and the quasistatic one,
+//! Time-stepping schemes: the original step, the Δt-invariant exact scheme and the quasistatic one,
 //! each with substeps and a health check that keeps NaN out of the positions.
 //!
 //! [`advance`] takes one full step of Δt for whichever [`Scheme`] and
@@ -17,9 +17,9 @@
 //!
 //! A step of a dynamic scheme that is certainly unstable (it fails the stability condition
 //! even for the power-iteration estimate of λ_max, see
-//! [`StableStep::unstable`](crate::model::stability::StableStep::unstable)), or a seed step whose
+//! [`StableStep::unstable`](crate::model::stability::StableStep::unstable)), or an original step whose
 //! explicit shrink has `s·h ≥ 2`, is refused before it is taken. Otherwise the state is saved
-//! into the [`SchemeWorkspace`] and, after the step, [`check_state_with_bound`] looks at the new
+//! into the [`SchemeWorkspace`] and, after the step, `check_state_with_bound` looks at the new
 //! state. A failed check restores the saved state
 //! (positions, velocities, rest lengths, and springs that broke during the step) and returns a
 //! [`Divergence`], so the caller never sees a non-finite position.
@@ -45,11 +45,9 @@ use super::step;
 use super::substrate::tether_forces;
 
 /// Steps between two refreshes of the cached stable step and energy bound.
-#[doc(hidden)]
-pub const REFRESH_STEPS: u32 = 64;
+pub(crate) const REFRESH_STEPS: u32 = 64;
 /// Power iterations of a warm refresh of the stable step.
-#[doc(hidden)]
-pub const WARM_POWER_ITERATIONS: usize = 20;
+pub(crate) const WARM_POWER_ITERATIONS: usize = 20;
 
 /// What one [`advance`] did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -83,7 +81,7 @@ pub struct StepInfo {
 /// arithmetic: the sleep check asks it whether one more step would still change a rest length.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shrink {
-    /// The seed scheme's explicit update `L ← L + rate·(αL0 − L)`.
+    /// The original scheme's explicit update `L ← L + rate·(αL0 − L)`.
     Explicit {
         /// `s·h` for a substep of length h: the fraction of `αL0 − L` a substep takes.
         rate: f32,
@@ -391,12 +389,12 @@ pub fn advance(
     Ok(info)
 }
 
-/// The seed step (whatever `params.scheme` says, with `params.substeps`) with the health check
+/// The original step (whatever `params.scheme` says, with `params.substeps`) with the health check
 /// of [`advance`]: on `Err` the state is restored to the one before the step, so no NaN is ever
 /// written into positions. With one substep the state it leaves is bit for bit that of
 /// `step::accumulate_forces`, `step::shrink_rest_lengths`, `step::integrate`.
 #[doc(hidden)]
-pub fn seed_step_checked(
+pub fn original_step_checked(
     points: &mut PointArrays,
     springs: &mut SpringArrays,
     params: &SimParams,
