@@ -83,14 +83,14 @@ pub struct MudSurface {
     /// (`MudSurface::from_snapshot`); taken by the hook.
     #[reflect(ignore)]
     #[serde(skip)]
-    pub(crate) restore: Option<Box<dyn CarriedState>>,
+    pub(crate) restore: Option<Box<dyn PendingRestore>>,
 }
 
 /// A saved state a [`MudSurface`] carries into its insert hook (a snapshot's, see
 /// `MudSurface::from_snapshot`), which puts it into the entity's state components in place of a
 /// fresh state. The plugin only knows this trait, so that it does not depend on the snapshot
 /// format.
-pub(crate) trait CarriedState: std::fmt::Debug + Send + Sync {
+pub(crate) trait PendingRestore: std::fmt::Debug + Send + Sync {
     /// Puts the state into `entity`'s components (`generation` is the inserted surface's);
     /// `false` when it cannot, and the hook builds a fresh state instead.
     fn restore_into(
@@ -101,10 +101,10 @@ pub(crate) trait CarriedState: std::fmt::Debug + Send + Sync {
     ) -> bool;
 
     /// A copy, for a cloned [`MudSurface`].
-    fn clone_box(&self) -> Box<dyn CarriedState>;
+    fn clone_box(&self) -> Box<dyn PendingRestore>;
 }
 
-impl Clone for Box<dyn CarriedState> {
+impl Clone for Box<dyn PendingRestore> {
     fn clone(&self) -> Self {
         self.clone_box()
     }

@@ -31,7 +31,7 @@ pub(crate) use band_threads::BandWorkers;
 pub(crate) use budget::BudgetTracker;
 pub use budget::StepBudget;
 #[cfg(feature = "serialize")]
-pub(crate) use components::CarriedState;
+pub(crate) use components::PendingRestore;
 pub use components::{
     IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
     SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,

@@ -11,7 +11,7 @@ use bevy::ecs::world::{DeferredWorld, World};
 use bevy::log::warn;
 
 use super::{EcsState, ParamsApplied, ResetRequest, Restored, SnapshotError, SurfaceSnapshot};
-use crate::plugin::CarriedState;
+use crate::plugin::PendingRestore;
 use crate::plugin::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
     SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
@@ -112,7 +112,7 @@ impl MudSurface {
 /// The insert hook's part for a [`MudSurface::from_snapshot`]: puts the saved state into the
 /// entity's components. `false` when the snapshot cannot be restored (the hook then builds a
 /// fresh state).
-impl CarriedState for SurfaceSnapshot {
+impl PendingRestore for SurfaceSnapshot {
     fn restore_into(
         self: Box<Self>,
         world: &mut DeferredWorld,
@@ -122,7 +122,7 @@ impl CarriedState for SurfaceSnapshot {
         restore_into(*self, world, entity, generation)
     }
 
-    fn clone_box(&self) -> Box<dyn CarriedState> {
+    fn clone_box(&self) -> Box<dyn PendingRestore> {
         Box::new(self.clone())
     }
 }
