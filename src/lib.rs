@@ -1,6 +1,21 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+/// Declares an internal item `pub` with the `unstable` feature (for this crate's own tests,
+/// benches and tools) and `pub(crate)` without it.
+macro_rules! unstable_pub {
+    ($(#[$meta:meta])* $kind:ident $($item:tt)*) => {
+        $(#[$meta])*
+        #[cfg(feature = "unstable")]
+        pub $kind $($item)*
+
+        $(#[$meta])*
+        #[cfg(not(feature = "unstable"))]
+        #[allow(dead_code, unused_imports)]
+        pub(crate) $kind $($item)*
+    };
+}
+
 pub mod bake;
 pub mod headless;
 pub mod model;

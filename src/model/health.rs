@@ -317,7 +317,7 @@ fn check_state_slowly(
 ///
 /// It only looks: after a plain original step (`Surface::step` with the original scheme, or the
 /// plugin's three passes) that failed this check, positions **may already be non-finite**.
-/// [`original_step_checked`](crate::model::schemes::original_step_checked) and
+/// `original_step_checked` and
 /// [`advance`](crate::model::schemes::advance) check the new state before handing it over and
 /// restore the last good one, so no NaN ever reaches positions through them.
 ///

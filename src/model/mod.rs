@@ -3,7 +3,7 @@
 //! Everything the simulation needs lives here so it can be tested and benchmarked without an
 //! [`App`](bevy::app::App): a [`Lattice`] describes where the points and springs are, a
 //! [`SimParams`] holds the model parameters, and a [`Surface`] owns the struct-of-arrays state
-//! ([`PointArrays`], [`SpringArrays`]) that the passes in [`step`] advance.
+//! ([`PointArrays`], [`SpringArrays`]) that the passes in `step` advance.
 //!
 //! Layers, each using only those above it in this list: `periodic` (the minimum image);
 //! `grid_rows` (a grid's rows as runs of columns, for the fast kernel); `lattice` and `params`; `shapes`
@@ -15,10 +15,11 @@
 pub mod analysis;
 pub mod divergence;
 pub mod grid_rows;
-// The fast kernel's internals (its workspace, band executors and threads): public for the
-// crate's tests and benchmarks, not part of the API.
-#[doc(hidden)]
-pub mod fast;
+unstable_pub! {
+    /// The fast kernel's internals (its workspace, band executors and threads): public only with
+    /// the `unstable` feature, for the crate's tests and benchmarks.
+    mod fast;
+}
 pub mod health;
 pub mod lattice;
 pub mod params;
@@ -28,7 +29,11 @@ mod settle;
 pub mod shapes;
 pub mod stability;
 mod state;
-pub mod step;
+unstable_pub! {
+    /// The three passes of the original step as the model specifies them: public only with the
+    /// `unstable` feature (a game steps a [`Surface`] or the plugin).
+    mod step;
+}
 pub mod substrate;
 pub mod surface;
 pub(crate) mod union_find;
@@ -45,8 +50,10 @@ pub use params::{
     DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
     Substrate, ValueRange,
 };
-#[doc(hidden)]
-pub use schemes::{SchemeWorkspace, original_step_checked};
+pub use schemes::SchemeWorkspace;
+unstable_pub! {
+    use schemes::original_step_checked;
+}
 pub use schemes::{Shrink, StepInfo, advance};
 pub use settle::SettleCheck;
 pub use shapes::{AlphaMask, Polygon};

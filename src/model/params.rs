@@ -185,10 +185,10 @@ pub enum Scheme {
 )]
 #[reflect(Default, Debug, PartialEq)]
 pub enum Kernel {
-    /// The three passes of [`step`](super::step) exactly as written: forces scattered spring by
+    /// The three passes of `step` exactly as written: forces scattered spring by
     /// spring in spring order, then shrink, then integrate. Works on every lattice.
     Plain,
-    /// The same model streamed row by row over a grid lattice ([`fast`](super::fast)), the
+    /// The same model streamed row by row over a grid lattice (`fast`), the
     /// shrink fused into the force pass, rows split across threads; bit-identical at any thread
     /// count, but with its own summation order. Custom meshes and the other schemes fall back to
     /// [`Kernel::Plain`].

@@ -274,44 +274,45 @@ impl Surface {
         self.step_with_bands(executor, 1);
     }
 
-    /// Like [`Surface::step_with`], the fast kernel's rows split into `bands` bands (the result
-    /// does not depend on it).
-    #[doc(hidden)]
-    pub fn step_with_bands(&mut self, executor: &impl BandExecutor, bands: usize) {
-        if self.divergence.is_some() || self.state_error().is_some() {
-            // Stopped by a checked step that diverged, or arrays that no longer fit the
-            // lattice: stays put until reset.
-            return;
+    unstable_pub! {
+        /// Like [`Surface::step_with`], the fast kernel's rows split into `bands` bands (the result
+        /// does not depend on it).
+        fn step_with_bands(&mut self, executor: &impl BandExecutor, bands: usize) {
+            if self.divergence.is_some() || self.state_error().is_some() {
+                // Stopped by a checked step that diverged, or arrays that no longer fit the
+                // lattice: stays put until reset.
+                return;
+            }
+            if !matches!(self.params.scheme, super::params::Scheme::Original)
+                || self.params.substeps != super::params::Substeps::Fixed(1)
+            {
+                // Other schemes and substep settings take the checked step; a surface that
+                // diverged stays where it was (see `Surface::divergence`).
+                let _ = self.try_step();
+                return;
+            }
+            self.last_breaks.clear();
+            if let Some(fast) = fast_grid(&mut self.fast, &self.lattice, &self.params, bands) {
+                fast.step(
+                    &mut self.points,
+                    &mut self.springs,
+                    &self.params,
+                    &mut self.last_breaks,
+                    executor,
+                );
+            } else {
+                step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
+                substrate::tether_forces(
+                    &mut self.points,
+                    &self.params.substrate,
+                    self.springs.period,
+                );
+                step::shrink_rest_lengths(&mut self.springs, &self.params);
+                step::integrate(&mut self.points, &self.params);
+            }
+            self.steps = self.steps.saturating_add(1);
+            self.time += self.params.dt as f64;
         }
-        if !matches!(self.params.scheme, super::params::Scheme::Original)
-            || self.params.substeps != super::params::Substeps::Fixed(1)
-        {
-            // Other schemes and substep settings take the checked step; a surface that
-            // diverged stays where it was (see `Surface::divergence`).
-            let _ = self.try_step();
-            return;
-        }
-        self.last_breaks.clear();
-        if let Some(fast) = fast_grid(&mut self.fast, &self.lattice, &self.params, bands) {
-            fast.step(
-                &mut self.points,
-                &mut self.springs,
-                &self.params,
-                &mut self.last_breaks,
-                executor,
-            );
-        } else {
-            step::accumulate_forces(&mut self.points, &mut self.springs, &mut self.last_breaks);
-            substrate::tether_forces(
-                &mut self.points,
-                &self.params.substrate,
-                self.springs.period,
-            );
-            step::shrink_rest_lengths(&mut self.springs, &self.params);
-            step::integrate(&mut self.points, &self.params);
-        }
-        self.steps = self.steps.saturating_add(1);
-        self.time += self.params.dt as f64;
     }
 
     /// Advances `n` steps.
@@ -366,16 +367,18 @@ impl Surface {
         super::health::check_shapes(&self.lattice, &self.points, &self.springs).err()
     }
 
-    /// The fast kernel's workspace, once a step made it (for the crate's tests).
-    #[doc(hidden)]
-    pub fn fast_workspace(&self) -> Option<&FastGrid> {
-        self.fast.as_ref()
+    unstable_pub! {
+        /// The fast kernel's workspace, once a step made it (for the crate's tests).
+        fn fast_workspace(&self) -> Option<&FastGrid> {
+            self.fast.as_ref()
+        }
     }
 
-    /// The other schemes' workspace (for the crate's tests).
-    #[doc(hidden)]
-    pub fn scheme_workspace(&self) -> &super::schemes::SchemeWorkspace {
-        &self.workspace
+    unstable_pub! {
+        /// The other schemes' workspace (for the crate's tests).
+        fn scheme_workspace(&self) -> &super::schemes::SchemeWorkspace {
+            &self.workspace
+        }
     }
 
     /// Why the surface stopped, if a checked step diverged.

@@ -244,33 +244,34 @@ fn rebuild_state(mut world: DeferredWorld, context: HookContext) {
     world.commands().entity(entity).try_remove::<Sleeping>();
 }
 
-/// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and
-/// second position buffer, the other schemes' saved state and solver). Made and resized by the
-/// plugin; nothing in it is part of the surface's state.
-#[doc(hidden)]
-#[derive(Component, Debug, Clone, Default)]
-pub struct SurfaceWorkspace {
-    pub(crate) fast: Option<FastGrid>,
-    pub(crate) scheme: SchemeWorkspace,
-    /// State before the current plain-kernel step, to put back if it diverges.
-    pub(crate) last_good: SavedState,
-    /// The surface's kinetic energy bound ([`energy_bound`](crate::model::health::energy_bound)),
-    /// which only changes with its parameters; computed at its first full health check.
-    pub(crate) energy_bound: Option<f64>,
-    /// The [`MudSurface`] parameter generation last applied to the state (`None`: never).
-    pub(crate) applied_generation: Option<u64>,
-    /// The parameters of that generation, to tell an edit in place (through reflection) from
-    /// no change, and to put them back when the edit is rejected.
-    pub(crate) applied_params: Option<SimParams>,
-    /// The health the plugin last gave the surface, to put back one written from outside (an
-    /// insert, reflection); `None` after a rebuild or a restore: the next tick takes the
-    /// current one as its own.
-    pub(crate) own_health: Option<SurfaceHealth>,
-    /// `true` while a step is still under way: a quasistatic avalanche that used up its
-    /// budget of relaxations goes on at the next tick, and the clock waits for it.
-    pub(crate) step_unfinished: bool,
-    /// Measured cost of the surface's last step, for the plugin's time budget.
-    pub(crate) last_step_cost: std::time::Duration,
+unstable_pub! {
+    /// Scratch state the step kernels keep between passes and steps (the fast kernel's tensions and
+    /// second position buffer, the other schemes' saved state and solver). Made and resized by the
+    /// plugin; nothing in it is part of the surface's state.
+    #[derive(Component, Debug, Clone, Default)]
+    struct SurfaceWorkspace {
+        pub(crate) fast: Option<FastGrid>,
+        pub(crate) scheme: SchemeWorkspace,
+        /// State before the current plain-kernel step, to put back if it diverges.
+        pub(crate) last_good: SavedState,
+        /// The surface's kinetic energy bound ([`energy_bound`](crate::model::health::energy_bound)),
+        /// which only changes with its parameters; computed at its first full health check.
+        pub(crate) energy_bound: Option<f64>,
+        /// The [`MudSurface`] parameter generation last applied to the state (`None`: never).
+        pub(crate) applied_generation: Option<u64>,
+        /// The parameters of that generation, to tell an edit in place (through reflection) from
+        /// no change, and to put them back when the edit is rejected.
+        pub(crate) applied_params: Option<SimParams>,
+        /// The health the plugin last gave the surface, to put back one written from outside (an
+        /// insert, reflection); `None` after a rebuild or a restore: the next tick takes the
+        /// current one as its own.
+        pub(crate) own_health: Option<SurfaceHealth>,
+        /// `true` while a step is still under way: a quasistatic avalanche that used up its
+        /// budget of relaxations goes on at the next tick, and the clock waits for it.
+        pub(crate) step_unfinished: bool,
+        /// Measured cost of the surface's last step, for the plugin's time budget.
+        pub(crate) last_step_cost: std::time::Duration,
+    }
 }
 
 /// What a plain-kernel step changes in place, saved before it so a diverged step can be taken

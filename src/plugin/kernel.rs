@@ -31,12 +31,13 @@ pub(crate) fn fast_workspace<'a>(
     workspace.fast.as_ref().filter(|_| runs_fast(surface))
 }
 
-/// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band: the first on the calling
-/// thread, which needs no wake-up, the others on the pool's threads (the calling thread helps
-/// with them once its own is done).
-#[doc(hidden)]
-#[derive(Clone, Copy)]
-pub struct TaskPoolExecutor<'a>(pub &'a TaskPool);
+unstable_pub! {
+    /// Runs fast-kernel bands on a Bevy [`TaskPool`], one task per band: the first on the calling
+    /// thread, which needs no wake-up, the others on the pool's threads (the calling thread helps
+    /// with them once its own is done).
+    #[derive(Clone, Copy)]
+    struct TaskPoolExecutor<'a>(pub &'a TaskPool);
+}
 
 impl BandExecutor for TaskPoolExecutor<'_> {
     fn run_all<J: BandJob>(&self, jobs: impl Iterator<Item = J>) {

@@ -34,12 +34,16 @@ pub use budget::StepBudget;
 pub(crate) use components::PendingRestore;
 pub use components::{
     IndexOutOfRange, MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl,
-    SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings, SurfaceWorkspace,
+    SurfaceHealth, SurfaceLattice, SurfacePoints, SurfaceSprings,
 };
+unstable_pub! {
+    use components::SurfaceWorkspace;
+}
 pub use diagnostics::MudDiagnosticsPlugin;
 pub use kernel::PARALLEL_SPRINGS;
-#[doc(hidden)]
-pub use kernel::TaskPoolExecutor;
+unstable_pub! {
+    use kernel::TaskPoolExecutor;
+}
 pub use messages::{
     CracksFormed, ParamsRefused, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceStopped,
     SurfaceWoke,

@@ -83,6 +83,7 @@ pub fn position_bits(points: &bevy_mudcrack::model::PointArrays) -> Vec<[u32; 2]
 #[allow(dead_code)]
 pub struct ScopedThreads(pub std::sync::atomic::AtomicUsize);
 
+#[cfg(feature = "unstable")]
 impl bevy_mudcrack::model::fast::BandExecutor for ScopedThreads {
     fn run_all<J: bevy_mudcrack::model::fast::BandJob>(&self, jobs: impl Iterator<Item = J>) {
         std::thread::scope(|s| {

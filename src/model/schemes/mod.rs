@@ -5,7 +5,7 @@
 //! [`Substeps`](crate::model::Substeps) the
 //! parameters name:
 //!
-//! - [`Scheme::Original`]: the model's own step ([`step`]'s three passes). With
+//! - [`Scheme::Original`]: the model's own step (`step`'s three passes). With
 //!   `n` substeps each pass runs with Δt/n and damping μ^(1/n) per substep, so the damping over
 //!   a full step stays μ. With one substep it is bit for bit the same as `Surface::step`.
 //! - [`Scheme::Exact`]: the same force and integration passes with μ = e^(−γh) per substep of
@@ -112,7 +112,7 @@ impl Shrink {
     }
 
     /// The rest length `rest` (target `target`) after one substep, bit for bit as
-    /// [`step::shrink_rest_lengths`] or [`exact::shrink_exact`] leaves it.
+    /// `step::shrink_rest_lengths` or [`exact::shrink_exact`] leaves it.
     pub fn apply(self, rest: f32, target: f32) -> f32 {
         match self {
             Self::Explicit { rate } => rest + rate * (target - rest),
@@ -134,7 +134,6 @@ impl Shrink {
 /// One workspace belongs to one surface. Call [`SchemeWorkspace::clear`] after resetting the
 /// surface or replacing its arrays from outside.
 #[derive(Clone, Debug, Default)]
-#[doc(hidden)]
 pub struct SchemeWorkspace {
     saved_positions: Vec<Vec2>,
     saved_velocities: Vec<Vec2>,
@@ -210,7 +209,7 @@ impl SchemeWorkspace {
         self.bound = None;
     }
 
-    /// The stable step of the current state, cached for [`REFRESH_STEPS`] steps (or until Δt,
+    /// The stable step of the current state, cached for `REFRESH_STEPS` steps (or until Δt,
     /// μ, s, the mass, the scheme or the array sizes change); refreshes warm-start the power
     /// iteration.
     pub fn stable_step(
@@ -389,26 +388,27 @@ pub fn advance(
     Ok(info)
 }
 
-/// The original step (whatever `params.scheme` says, with `params.substeps`) with the health check
-/// of [`advance`]: on `Err` the state is restored to the one before the step, so no NaN is ever
-/// written into positions. With one substep the state it leaves is bit for bit that of
-/// `step::accumulate_forces`, `step::shrink_rest_lengths`, `step::integrate`.
-#[doc(hidden)]
-pub fn original_step_checked(
-    points: &mut PointArrays,
-    springs: &mut SpringArrays,
-    params: &SimParams,
-    workspace: &mut SchemeWorkspace,
-    broken: &mut Vec<u32>,
-) -> Result<StepInfo, Divergence> {
-    if matches!(params.scheme, Scheme::Original) {
-        advance(points, springs, params, workspace, broken)
-    } else {
-        let seed = SimParams {
-            scheme: Scheme::Original,
-            ..params.clone()
-        };
-        advance(points, springs, &seed, workspace, broken)
+unstable_pub! {
+    /// The original step (whatever `params.scheme` says, with `params.substeps`) with the health check
+    /// of [`advance`]: on `Err` the state is restored to the one before the step, so no NaN is ever
+    /// written into positions. With one substep the state it leaves is bit for bit that of
+    /// `step::accumulate_forces`, `step::shrink_rest_lengths`, `step::integrate`.
+    fn original_step_checked(
+        points: &mut PointArrays,
+        springs: &mut SpringArrays,
+        params: &SimParams,
+        workspace: &mut SchemeWorkspace,
+        broken: &mut Vec<u32>,
+    ) -> Result<StepInfo, Divergence> {
+        if matches!(params.scheme, Scheme::Original) {
+            advance(points, springs, params, workspace, broken)
+        } else {
+            let seed = SimParams {
+                scheme: Scheme::Original,
+                ..params.clone()
+            };
+            advance(points, springs, &seed, workspace, broken)
+        }
     }
 }
 
