@@ -266,6 +266,9 @@ unstable_pub! {
         /// insert, reflection); `None` after a rebuild or a restore: the next tick takes the
         /// current one as its own.
         pub(crate) own_health: Option<SurfaceHealth>,
+        /// When the plugin's own step last wrote the spring arrays, to tell a write from outside
+        /// (reflection, a game's system) from the step's (which changes them every step).
+        pub(crate) own_springs_write: Option<bevy::ecs::change_detection::Tick>,
         /// `true` while a step is still under way: a quasistatic avalanche that used up its
         /// budget of relaxations goes on at the next tick, and the clock waits for it.
         pub(crate) step_unfinished: bool,

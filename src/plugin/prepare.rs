@@ -256,10 +256,13 @@ fn prepare(
     }
     adopt_restored_params(&surface, &mut workspace);
     guard_health(entity, &mut health, &workspace);
-    let outside_springs = springs.is_changed();
+    // The plugin's step changes the springs every step: only a write after it (reflection
+    // writes the arrays whole, a game's system) counts as one from outside.
+    let outside_springs =
+        springs.is_changed() && workspace.own_springs_write != Some(springs.last_changed());
     if outside_springs {
-        // Written from outside (reflection writes the arrays whole): the fast kernel checks
-        // its rest lengths again, and the ends are checked against the lattice below.
+        // Written from outside: the fast kernel checks its rest lengths again, and the ends are
+        // checked against the lattice below.
         springs.bypass_change_detection().rest_edited = true;
     }
     if surface.is_changed() && edited_in_place(&surface, &workspace) {

@@ -1,7 +1,7 @@
 //! The second stage of a tick: every surface that steps this tick takes its whole step, and a
 //! step that diverged is taken back.
 
-use bevy::ecs::change_detection::{DetectChangesMut, Mut};
+use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Mut};
 use bevy::ecs::query::{QueryItem, Without};
 use bevy::ecs::system::{Query, Res, SystemParam};
 use bevy::math::Vec2;
@@ -104,7 +104,8 @@ fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor) {
         return;
     }
     let started = Instant::now();
-    let (points, springs) = (points.arrays_mut(), springs.arrays_mut());
+    let springs_written = &mut springs;
+    let (points, springs) = (points.arrays_mut(), springs_written.arrays_mut());
     let (breaks, workspace) = (&mut *breaks, &mut *workspace);
     take_step(
         surface,
@@ -130,6 +131,7 @@ fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor) {
         }
     }
     workspace.last_step_cost = started.elapsed();
+    workspace.own_springs_write = Some(springs_written.last_changed());
 }
 
 /// The step itself: the checked step of [`advance`] for every scheme and substep setting but
