@@ -18,7 +18,7 @@ hold. The sidecar file also gives "probes": screen-space squares of ground regio
 patches (left out of the shares above): "rock_shadow" (in the rock's shadow) and "sunlit" in
 the large patch, "lantern_near" (under the lantern) and "lantern_far" in the medium patch. The
 brightness of the mud in a probe is the mean luma of its brightest 40% of pixels (a probe is
-about half plate and half crack, so these are the plates, however they are lit). It requires
+about half cell and half crack, so these are the cells, however they are lit). It requires
 shadow <= MAX_SHADOW_RATIO x sunlit and near >= MIN_LANTERN_RATIO x far: the mud takes the
 scene's shadows and point lights. With --light the probes must be there. Standard library only: the PNG
 is decoded with zlib (8-bit RGB or RGBA, not interlaced, as Bevy's screenshots are).
@@ -30,7 +30,7 @@ import sys
 import zlib
 
 # Luma (0-255, Rec. 709 weights on sRGB values) of a mud pixel at least / a crack pixel at most.
-# Measured on the example's screenshots: lit mud 100-170 (plate rims next to a crack, darkened
+# Measured on the example's screenshots: lit mud 100-170 (cell rims next to a crack, darkened
 # on purpose, down to about 60), the live crack floor 30-39, the baked patch's crack floor 40-49
 # (its normal map lights the crack walls), mud in the rock's shadow 55-58, the ground around the
 # patches 70-95. The ground falls in neither class, so a patch that is not drawn cannot pass as
@@ -132,7 +132,7 @@ def lumas(rows, bpp, width, height, poly):
     return [p[5] for p in pixels(rows, bpp, width, height, poly)]
 
 
-def plate_brightness(values):
+def cell_brightness(values):
     """Mean of the brightest 40% of the values (None if there are too few)."""
     if len(values) < 100:
         return None
@@ -144,7 +144,7 @@ def check_light(rows, bpp, width, height, probes, required):
     """The light measurements; True when they hold (or the file has none and none is required)."""
     if not probes and not required:
         return True
-    b = {name: plate_brightness(lumas(rows, bpp, width, height, q)) for name, q in probes.items()}
+    b = {name: cell_brightness(lumas(rows, bpp, width, height, q)) for name, q in probes.items()}
     ok = True
     for dark, bright, limit, what in [
         ("rock_shadow", "sunlit", MAX_SHADOW_RATIO, "at most"),

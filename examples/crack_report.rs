@@ -743,10 +743,10 @@ fn plot_patterns(dir: &Path, results: &[Vec<Run>]) -> Result<(), Box<dyn std::er
             for x in 0..side {
                 let i = (y * side + x) as usize;
                 let crack = maps.crack[i];
-                let plate = maps.plate[i];
-                // Plates in clay brown, cracks dark, outside white.
+                let cell = maps.cell_coverage[i];
+                // Cells in clay brown, cracks dark, outside white.
                 let mix = |a: f32, b: f32, c: f32| {
-                    (a * plate + b * crack + c * (1.0 - plate - crack).max(0.0)) as u8
+                    (a * cell + b * crack + c * (1.0 - cell - crack).max(0.0)) as u8
                 };
                 let color = RGBColor(
                     mix(176.0, 40.0, 255.0),

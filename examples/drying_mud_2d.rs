@@ -73,9 +73,13 @@ fn main() -> AppExit {
     .add_systems(Startup, setup)
     .add_systems(Update, (keys, frame_limit));
     if args.frames.is_some() {
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
-            1.0 / args.sim_fps.max(1.0),
-        )));
+        let frame = Duration::from_secs_f64(1.0 / args.sim_fps.max(1.0));
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(frame));
+        // Bevy clamps a frame's game time to `max_delta` (250 ms); a scripted run keeps the
+        // frames it asks for, so a picture test can simulate seconds in few rendered frames.
+        let mut time = app.world_mut().resource_mut::<Time<Virtual>>();
+        let max_delta = time.max_delta().max(frame);
+        time.set_max_delta(max_delta);
     }
     app.run()
 }

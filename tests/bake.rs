@@ -132,10 +132,10 @@ fn one_broken_spring_opens_its_two_triangles() {
         "crack area {area}, expected {}",
         2.0 * triangle
     );
-    // The rest of the plate is one cell, joined around the hole.
+    // The rest of the cell is one cell, joined around the hole.
     assert_eq!(maps.cell_count, 1);
     assert!(maps.cells.iter().all(|&c| c <= 1));
-    // The crack is the only place at distance 0 and its pixels have no plate.
+    // The crack is the only place at distance 0 and its pixels have no cell.
     let crack_pixels = maps.distance.iter().filter(|&&d| d == 0.0).count();
     let pixel = maps.pixel_size();
     let expected = 2.0 * triangle / (pixel.x * pixel.y) as f64;
@@ -146,7 +146,7 @@ fn one_broken_spring_opens_its_two_triangles() {
 }
 
 /// The straight crack: a 5×5 square lattice cut along the column of squares 2..3, the right
-/// side moved 1 to the right, so the crack is the band x ∈ [2, 4] and the plates are
+/// side moved 1 to the right, so the crack is the band x ∈ [2, 4] and the cells are
 /// x ∈ [0, 2] and [4, 5]; 10×8 pixels of 0.5 over [0, 5]×[0, 4].
 fn straight_crack() -> (Squares, Vec<bool>, Vec<Vec2>, Vec<f32>) {
     let sq = Squares::new(5, 5, false);
@@ -200,8 +200,8 @@ fn a_straight_crack_is_exactly_its_band() {
     for y in 0..8 {
         let row: Vec<f32> = (0..w).map(|x| maps.crack[(y * w + x) as usize]).collect();
         assert_eq!(row, [0., 0., 0., 0., 1., 1., 1., 1., 0., 0.], "row {y}");
-        let plate: Vec<f32> = (0..w).map(|x| maps.plate[(y * w + x) as usize]).collect();
-        assert_eq!(plate, [1., 1., 1., 1., 0., 0., 0., 0., 1., 1.], "row {y}");
+        let cell: Vec<f32> = (0..w).map(|x| maps.cell[(y * w + x) as usize]).collect();
+        assert_eq!(cell, [1., 1., 1., 1., 0., 0., 0., 0., 1., 1.], "row {y}");
     }
     // Two cells, the left one first (it holds triangle 0).
     assert_eq!(maps.cell_count, 2);
@@ -221,11 +221,11 @@ fn a_straight_crack_is_exactly_its_band() {
         );
     }
     assert_eq!(maps.max_distance(), 2.0);
-    // Height: the floor at 0, plates at 1 + 0.25·exp(−d).
-    let plate_at = |d: f32| 1.0 + 0.25 * (-d).exp();
+    // Height: the floor at 0, cells at 1 + 0.25·exp(−d).
+    let cell_at = |d: f32| 1.0 + 0.25 * (-d).exp();
     let row: Vec<f32> = (0..w).map(|x| maps.heights[x as usize]).collect();
     let expected = [2.0, 1.5, 1.0, 0.5, 0., 0., 0., 0., 0.5, 1.0]
-        .map(|d: f32| if d == 0.0 { 0.0 } else { plate_at(d) });
+        .map(|d: f32| if d == 0.0 { 0.0 } else { cell_at(d) });
     assert_eq!(row, expected);
     assert_eq!(maps.height_scale, 1.25);
     // Normals: flat (128, 128, 255) on the floor; elsewhere they lean away from the higher
@@ -238,7 +238,7 @@ fn a_straight_crack_is_exactly_its_band() {
     let [r, g, _] = maps.normals[8];
     assert!(r < 128 && g == 128, "{:?}", maps.normals[8]);
     // Break times: the bottom row of squares (image rows 6 and 7) holds the spring that broke
-    // at t = 1, in its lower triangle only; plates are never.
+    // at t = 1, in its lower triangle only; cells are never.
     let times = maps.break_time.as_ref().unwrap();
     assert_eq!(maps.last_break_time, Some(3.0));
     assert_eq!(column(times, w, 0), vec![f32::INFINITY; 8]);
@@ -257,9 +257,9 @@ fn a_straight_crack_is_exactly_its_band() {
 fn a_straight_crack_opens_along_its_middle_first_then_widens() {
     let (sq, alive, positions, times) = straight_crack();
     let maps = bake_straight_crack(&sq, &alive, &positions, Some(&times));
-    // Crack columns 4..=7 (centres 2.25 … 3.75) lie 0.5, 1, 1, 0.5 from the nearest plate
+    // Crack columns 4..=7 (centres 2.25 … 3.75) lie 0.5, 1, 1, 0.5 from the nearest cell
     // centre (1.75 or 4.25): the middle two open at the break, the edges after the widening.
-    let depth = maps.distance_to_plates().unwrap();
+    let depth = maps.distance_to_cells().unwrap();
     assert_eq!(&depth[..10], &[0., 0., 0., 0., 0.5, 1.0, 1.0, 0.5, 0., 0.]);
     let opening = CrackOpening::from_maps(&maps).unwrap();
     assert_eq!(opening.last_break, 3.0);
@@ -301,7 +301,7 @@ fn a_straight_crack_opens_along_its_middle_first_then_widens() {
 
 #[test]
 fn cell_ids_follow_the_lowest_triangle_index() {
-    // Cut two columns of squares: three plates, numbered left to right (triangle order).
+    // Cut two columns of squares: three cells, numbered left to right (triangle order).
     let sq = Squares::new(7, 3, false);
     let mut alive = vec![true; sq.lattice.spring_count()];
     sq.cut_column(&mut alive, 1);
@@ -374,7 +374,7 @@ fn a_periodic_crack_crosses_the_wrap_edge() {
             .collect();
         assert_eq!(d, [0., 0.5, 1.0, 1.5, 1.5, 1.0, 0.5, 0.], "row {y}");
     }
-    // One plate, joined to itself across the top and bottom edges.
+    // One cell, joined to itself across the top and bottom edges.
     assert_eq!(maps.cell_count, 1);
     // Every broken triangle once: the column of 8 unit half-squares.
     assert!(
@@ -531,14 +531,14 @@ fn bad_settings_and_inputs_are_refused_by_name() {
     );
     assert!(e.to_string().starts_with("curl = NaN is invalid"), "{e}");
     let e = err(BakeSettings {
-        plate_height: -1.0,
+        cell_height: -1.0,
         ..ok.clone()
     });
     assert!(
         matches!(
             e,
             BakeError::BadSetting {
-                name: "plate_height",
+                name: "cell_height",
                 ..
             }
         ),
@@ -664,7 +664,7 @@ fn the_mask_covers_the_broken_triangles_of_a_simulated_surface() {
         "mask {mask}, broken triangles {triangles}"
     );
     assert!(maps.cell_count >= 2, "{} cells", maps.cell_count);
-    // Every crack pixel has a break time no later than the last break, every plate pixel none.
+    // Every crack pixel has a break time no later than the last break, every cell pixel none.
     let last = maps.last_break_time.unwrap();
     let map = maps.break_time.as_ref().unwrap();
     for (i, &t) in map.iter().enumerate() {
@@ -722,7 +722,7 @@ mod files {
         let row: Vec<u16> = (0..10).map(|x| ids.get_pixel(x, 0).0[0]).collect();
         assert_eq!(row, [1, 1, 1, 1, 0, 0, 0, 0, 2, 2]);
         let height = open("height").into_luma16();
-        // The plate at distance 2: (1 + 0.25·e^−2) / 1.25 of full scale.
+        // The cell at distance 2: (1 + 0.25·e^−2) / 1.25 of full scale.
         let expected = ((1.0 + 0.25 * (-2.0f32).exp()) / 1.25 * 65535.0).round() as u16;
         assert_eq!(height.get_pixel(0, 0).0[0], expected);
         assert_eq!(height.get_pixel(5, 0).0[0], 0);
@@ -794,7 +794,7 @@ fn edited_maps_are_refused_not_read_out_of_range() {
     );
     let mut short = maps.clone();
     short.cells.truncate(100);
-    assert!(short.distance_to_plates().is_err(), "a short cell map");
+    assert!(short.distance_to_cells().is_err(), "a short cell map");
     let mut wide = maps.clone();
     wide.width = 17;
     assert!(

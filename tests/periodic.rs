@@ -317,13 +317,13 @@ fn a_crack_across_the_wrap_edge_is_baked_on_both_sides() {
         assert_eq!(column(x), 0.0, "column {x}");
     }
     assert_mask_matches_broken_area(&maps);
-    // Each row of pixels meets the crack once, at the wrap: on a torus its plate pixels lie
-    // between the two edges of one strip, the farthest half the plate's width from both.
+    // Each row of pixels meets the crack once, at the wrap: on a torus its cell pixels lie
+    // between the two edges of one strip, the farthest half the cell's width from both.
     let y = h / 2;
-    let plate_pixels = (0..w).filter(|&x| maps.cells[y * w + x] != 0).count();
+    let cell_pixels = (0..w).filter(|&x| maps.cells[y * w + x] != 0).count();
     let row = &maps.distance[y * w..(y + 1) * w];
     let farthest = row.iter().copied().fold(0.0, f32::max) / maps.pixel_size().x;
-    let half = plate_pixels as f32 / 2.0;
+    let half = cell_pixels as f32 / 2.0;
     // (The strip's width changes from row to row by up to half a triangle.)
     assert!(
         (farthest - half).abs() <= 3.0,

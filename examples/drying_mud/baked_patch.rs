@@ -158,8 +158,8 @@ pub fn bake_patch(
     let simulated = start.elapsed();
     let input = BakeInput::from_surface(&surface).with_break_times(times.as_slice());
     let settings = BakeSettings {
-        // Plates a third of a spacing thick, rims curled up by a tenth of one.
-        plate_height: 0.3 * spacing,
+        // Cells a third of a spacing thick, rims curled up by a tenth of one.
+        cell_height: 0.3 * spacing,
         curl: 0.1 * spacing,
         curl_width: 1.5 * spacing,
         ..BakeSettings::square(pixels)

@@ -20,8 +20,8 @@
 //! `--surfaces one` replaces the patches by one `--one-size`² surface (1000² by default) and
 //! `--surfaces none` leaves them out, to measure what a surface costs; the exit report gives each
 //! surface's GPU memory and the bytes it uploads in a frame. `--curl C` sets how far the
-//! plates' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat plates). A second
-//! view in the lower right corner shows the large patch at a grazing angle, where the plates'
+//! cells' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat cells). A second
+//! view in the lower right corner shows the large patch at a grazing angle, where the cells'
 //! side walls and curled rims catch the low sun; `--inset none` leaves it out.
 
 use std::path::PathBuf;
@@ -87,11 +87,11 @@ struct Args {
     /// Points per side of the surface with --surfaces one.
     #[arg(long, default_value_t = 1000)]
     one_size: usize,
-    /// How far the plates' rims curl up, in lattice spacings (`MudStyle::curl`; 0: flat).
+    /// How far the cells' rims curl up, in lattice spacings (`MudStyle::curl`; 0: flat).
     #[arg(long, default_value_t = MudStyle::default().curl)]
     curl: f32,
     /// A second view in the window's lower right corner: `grazing` (the large patch seen from
-    /// just above the ground, where the plates' relief shows) or `none`.
+    /// just above the ground, where the cells' relief shows) or `none`.
     #[arg(long, value_enum, default_value_t = Inset::Grazing)]
     inset: Inset,
 }
@@ -217,9 +217,13 @@ fn main() -> AppExit {
         app.insert_resource(bevy::pbr::DefaultOpaqueRendererMethod::deferred());
     }
     if args.frames.is_some() {
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
-            1.0 / args.sim_fps.max(1.0),
-        )));
+        let frame = Duration::from_secs_f64(1.0 / args.sim_fps.max(1.0));
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(frame));
+        // Bevy clamps a frame's game time to `max_delta` (250 ms); a scripted run keeps the
+        // frames it asks for, so a picture test can simulate seconds in few rendered frames.
+        let mut time = app.world_mut().resource_mut::<Time<Virtual>>();
+        let max_delta = time.max_delta().max(frame);
+        time.set_max_delta(max_delta);
     }
     app.run()
 }
@@ -465,7 +469,7 @@ fn insert_passes(camera: &mut EntityCommands, args: &Args) {
 }
 
 /// A camera just above the ground at the large patch's near edge, looking across it (about 8°
-/// down), drawn over the lower right corner of the window: the plates' side walls, curled rims
+/// down), drawn over the lower right corner of the window: the cells' side walls, curled rims
 /// and shadows.
 fn spawn_grazing_view<'a>(commands: &'a mut Commands, msaa: Msaa) -> EntityCommands<'a> {
     commands.spawn((

@@ -50,7 +50,7 @@ pub fn run(data: &[u8]) {
         ..BakeSettings::default()
     };
     if flags & 1 == 1 {
-        settings.plate_height = input.f32();
+        settings.cell_height = input.f32();
         settings.curl = input.f32();
         settings.curl_width = input.f32();
     }

@@ -23,13 +23,13 @@ impl CrackOpening {
     ///
     /// A pixel with crack coverage opens at the break time at its centre
     /// ([`CrackMaps::break_time`]) or, for an anti-aliased edge pixel whose centre lies on a
-    /// plate, at the earliest break time among its eight neighbours. Its share is one minus its
-    /// distance to the nearest plate ([`CrackMaps::distance_to_plates`]) over the largest such
+    /// cell, at the earliest break time among its eight neighbours. Its share is one minus its
+    /// distance to the nearest cell ([`CrackMaps::distance_to_cells`]) over the largest such
     /// distance of the bake.
     pub fn from_maps(maps: &CrackMaps) -> Result<Self, BakeError> {
         maps.check()?;
         let (w, h) = (maps.width as usize, maps.height as usize);
-        let depth = maps.distance_to_plates()?;
+        let depth = maps.distance_to_cells()?;
         let deepest = (0..w * h)
             .filter(|&i| maps.crack[i] > 0.0 && depth[i].is_finite())
             .map(|i| depth[i])

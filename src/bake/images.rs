@@ -1,7 +1,7 @@
 //! Baked crack maps as Bevy images, and a [`StandardMaterial`] that draws them: a patch that
 //! costs one textured quad at run time, lit by Bevy's PBR like any other mesh.
 //!
-//! [`BakedImages::from_maps`] turns [`CrackMaps`] into an albedo (plates and crack floor in
+//! [`BakedImages::from_maps`] turns [`CrackMaps`] into an albedo (cells and crack floor in
 //! their colors), a tangent-space normal map, a parallax depth map and the opening map of the
 //! growth material ([`CrackGrowthMaterial`](crate::render::CrackGrowthMaterial)); [`baked_material`]
 //! puts them on a `StandardMaterial`. [`BakeWhenAsleep`](crate::bake::BakeWhenAsleep) does it
@@ -32,8 +32,8 @@ pub type BakedColours = BakedColors;
 /// Colors of a baked patch's albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BakedColors {
-    /// The plates' color.
-    pub plate: Color,
+    /// The intact mud's color (the cells').
+    pub mud: Color,
     /// The crack floor's color.
     pub crack: Color,
 }
@@ -41,21 +41,21 @@ pub struct BakedColors {
 impl Default for BakedColors {
     fn default() -> Self {
         Self {
-            plate: Color::srgb(0.55, 0.41, 0.28),
+            mud: Color::srgb(0.55, 0.41, 0.28),
             crack: Color::srgb(0.16, 0.11, 0.07),
         }
     }
 }
 
-/// The ambient light that reaches the floor of a crack, as a share of what reaches a plate.
+/// The ambient light that reaches the floor of a crack, as a share of what reaches a cell.
 pub const CRACK_FLOOR_OCCLUSION: f32 = 0.2;
 
 /// The images of one bake: albedo (sRGB), normals (linear, +Y up the image as Bevy expects),
-/// parallax depth (0 at the plates' top, 1 at the crack floor) and crack opening times, each
+/// parallax depth (0 at the cells' top, 1 at the crack floor) and crack opening times, each
 /// `width × height`.
 #[derive(Clone, Debug)]
 pub struct BakedImages {
-    /// Plates and cracks in their colors, outside the mud transparent.
+    /// Cells and cracks in their colors, outside the mud transparent.
     pub albedo: Image,
     /// Tangent-space normals of the height map.
     pub normal: Image,
@@ -74,7 +74,7 @@ pub struct BakedImages {
 
 /// Bytes [`BakedImages::from_maps`] allocates per pixel: the albedo and normal images (4 + 4),
 /// depth and occlusion (1 + 1), the opening map and its image (8 + 8), and the distance to the
-/// plates it is computed from (its mask, scratch and output: 1 + 8 + 8 + 4).
+/// cells it is computed from (its mask, scratch and output: 1 + 8 + 8 + 4).
 pub(crate) const IMAGE_BYTES_PER_PIXEL: u64 = 8 + 2 + 16 + 21;
 
 impl BakedImages {
@@ -88,17 +88,17 @@ impl BakedImages {
             depth_or_array_layers: 1,
         };
         let usage = RenderAssetUsages::default();
-        let (plate, crack) = (
-            colors.plate.to_linear().to_f32_array(),
+        let (mud, crack) = (
+            colors.mud.to_linear().to_f32_array(),
             colors.crack.to_linear().to_f32_array(),
         );
         let pixels = maps.crack.len();
         let mut albedo = bytes(pixels, 4, "albedo")?;
-        for (&c, &p) in maps.crack.iter().zip(&maps.plate) {
+        for (&c, &p) in maps.crack.iter().zip(&maps.cell_coverage) {
             let covered = (c + p).min(1.0);
             let mix = |i: usize| {
                 if covered > 0.0 {
-                    (plate[i] * p + crack[i] * c) / covered
+                    (mud[i] * p + crack[i] * c) / covered
                 } else {
                     0.0
                 }
@@ -241,11 +241,11 @@ mod tests {
         assert_eq!(depth.len(), 32 * 32);
         let occlusion = images.occlusion.data.as_ref().unwrap();
         assert_eq!(occlusion.len(), 32 * 32);
-        // Full plates stand at least 1 of 1.25 (plates plus curl): 0.2 + 0.8 · 0.8 of the
+        // Full cells stand at least 1 of 1.25 (cells plus curl): 0.2 + 0.8 · 0.8 of the
         // light or more; crack pixels are checked below.
         for (i, &o) in occlusion.iter().enumerate() {
-            if maps.plate[i] == 1.0 {
-                assert!(o >= 214, "plate pixel {i}: {o}");
+            if maps.cell_coverage[i] == 1.0 {
+                assert!(o >= 214, "cell pixel {i}: {o}");
             }
         }
         // The opening map: two little-endian f32 per texel, as CrackOpening computes them.
@@ -256,10 +256,10 @@ mod tests {
             let at = |k: usize| f32::from_le_bytes(bytes[8 * i + 4 * k..][..4].try_into().unwrap());
             assert_eq!([at(0), at(1)], *p, "texel {i}");
         }
-        // Crack pixels are deep, plate pixels near the top; alpha follows the coverage.
+        // Crack pixels are deep, cell pixels near the top; alpha follows the coverage.
         let albedo = images.albedo.data.as_ref().unwrap();
         for i in 0..32 * 32 {
-            let covered = (maps.crack[i] + maps.plate[i]).min(1.0);
+            let covered = (maps.crack[i] + maps.cell_coverage[i]).min(1.0);
             assert_eq!(
                 albedo[4 * i + 3],
                 (covered * 255.0).round() as u8,

@@ -1,4 +1,4 @@
-//! The height map (plates, their curled rims, the crack floor) and the tangent-space normal
+//! The height map (cells, their curled rims, the crack floor) and the tangent-space normal
 //! map derived from it.
 
 use super::error::{BakeError, filled};
@@ -6,28 +6,28 @@ use super::error::{BakeError, filled};
 /// The height profile of a bake.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Profile {
-    pub plate_height: f32,
+    pub cell_height: f32,
     pub curl: f32,
     pub curl_width: f32,
 }
 
-/// Height of each pixel: its plate coverage times the plate's height there,
-/// `plate_height + curl · exp(−d / curl_width)` at distance `d` from the nearest crack pixel;
+/// Height of each pixel: its cell coverage times the cell's height there,
+/// `cell_height + curl · exp(−d / curl_width)` at distance `d` from the nearest crack pixel;
 /// the crack floor (and anything no triangle covers) is at 0.
 pub(crate) fn heights(
-    plate: &[f32],
+    cell: &[f32],
     distance: &[f32],
     profile: Profile,
 ) -> Result<Vec<f32>, BakeError> {
-    let mut out = filled(plate.len(), 0.0f32, "height map")?;
-    for ((h, &f), &d) in out.iter_mut().zip(plate).zip(distance) {
+    let mut out = filled(cell.len(), 0.0f32, "height map")?;
+    for ((h, &f), &d) in out.iter_mut().zip(cell).zip(distance) {
         if f > 0.0 {
             let rim = if profile.curl > 0.0 {
                 profile.curl * (-d / profile.curl_width).exp()
             } else {
                 0.0
             };
-            *h = f * (profile.plate_height + rim);
+            *h = f * (profile.cell_height + rim);
         }
     }
     Ok(out)

@@ -3,10 +3,10 @@
 //! when the lattice is periodic.
 //!
 //! A triangle is *intact* while its three springs are alive: the intact triangles, drawn at the
-//! points' current positions, are the plates. A *broken* triangle (any dead spring) is crack:
-//! its area, less what intact triangles cover, is the gap between plates. What no triangle
+//! points' current positions, are the cells. A *broken* triangle (any dead spring) is crack:
+//! its area, less what intact triangles cover, is the gap between cells. What no triangle
 //! covers is *outside* the mud (the half-triangle notches along a grid's left and right edges,
-//! or where a free rim pulled away): neither plate nor crack. See docs/bake.md.
+//! or where a free rim pulled away): neither cell nor crack. See docs/bake.md.
 //!
 //! ```
 //! use bevy_mudcrack::bake::{BakeInput, BakeSettings, BreakTimes, bake};
@@ -80,11 +80,11 @@ pub struct CrackMaps {
     /// Crack coverage of each pixel, 0..=1: the fraction of its samples that a broken triangle
     /// covers and no intact one does (the anti-aliased crack mask).
     pub crack: Vec<f32>,
-    /// Plate coverage of each pixel, 0..=1: the fraction of its samples an intact triangle
-    /// covers. `1 − crack − plate` is outside the mud.
-    pub plate: Vec<f32>,
-    /// Height of each pixel: the crack floor at 0, plates at `plate_height`, their rims curled
-    /// up by up to `curl` (see [`BakeSettings`]), weighted by the plate coverage.
+    /// Cell coverage of each pixel, 0..=1: the fraction of its samples an intact triangle
+    /// covers. `1 − crack − cell_coverage` is outside the mud.
+    pub cell_coverage: Vec<f32>,
+    /// Height of each pixel: the crack floor at 0, cells at `cell_height`, their rims curled
+    /// up by up to `curl` (see [`BakeSettings`]), weighted by the cell coverage.
     pub heights: Vec<f32>,
     /// Tangent-space normal of the height field (+X right, +Y up the image, +Z out of the
     /// surface), encoded as RGB8 `round((n + 1) / 2 · 255)`: flat is `[128, 128, 255]`.
@@ -99,12 +99,12 @@ pub struct CrackMaps {
     /// broken triangle covers and no intact one does.
     pub distance: Vec<f32>,
     /// When the crack at each crack pixel opened: the earliest break time of the dead springs
-    /// of the broken triangles at its centre. `f32::INFINITY` on plates, outside, and where those
+    /// of the broken triangles at its centre. `f32::INFINITY` on cells, outside, and where those
     /// springs have no recorded time. `None` when the input has no break times.
     pub break_time: Option<Vec<f32>>,
     /// The latest finite break time of the input's springs (`None`: none broke, or no times).
     pub last_break_time: Option<f32>,
-    /// The largest possible height, `plate_height + curl`.
+    /// The largest possible height, `cell_height + curl`.
     pub height_scale: f32,
     /// Total area of the broken triangles at the points' current positions (once each, not
     /// clipped to the region).
@@ -115,7 +115,7 @@ impl CrackMaps {
     /// Checks that the size is one a bake can have (1..=[`MAX_BAKE_SIZE`] a side) and that every
     /// map has `width × height` entries (the fields are public, so maps
     /// edited after the bake may not): what reads the maps pixel by pixel
-    /// ([`CrackOpening::from_maps`], [`CrackMaps::distance_to_plates`], the PNG writer and the
+    /// ([`CrackOpening::from_maps`], [`CrackMaps::distance_to_cells`], the PNG writer and the
     /// render feature's images) checks this first and refuses maps that fail it.
     pub fn check(&self) -> Result<(), BakeError> {
         let size_ok = |n: u32| (1..=MAX_BAKE_SIZE).contains(&n);
@@ -128,7 +128,7 @@ impl CrackMaps {
         let expected = self.width as u64 * self.height as u64;
         let lengths = [
             ("crack", self.crack.len()),
-            ("plate", self.plate.len()),
+            ("cell_coverage", self.cell_coverage.len()),
             ("heights", self.heights.len()),
             ("normals", self.normals.len()),
             ("cells", self.cells.len()),
@@ -174,11 +174,17 @@ impl CrackMaps {
         SeamMetric::measure(&self.heights, self.width as usize, self.height as usize)
     }
 
-    /// Distance from each pixel centre to the nearest plate pixel centre (a pixel whose centre
-    /// an intact triangle covers): the depth of a crack pixel into its crack, 0 on plates,
-    /// `f32::INFINITY` everywhere when there is no plate. Computed on demand (one distance
-    /// transform); the growth material orders the widening of cracks by it.
+    /// The old name of [`distance_to_cells`](Self::distance_to_cells).
+    #[deprecated(since = "0.5.0", note = "renamed `distance_to_cells`; removed in 0.6")]
     pub fn distance_to_plates(&self) -> Result<Vec<f32>, BakeError> {
+        self.distance_to_cells()
+    }
+
+    /// Distance from each pixel centre to the nearest cell pixel centre (a pixel whose centre
+    /// an intact triangle covers): the depth of a crack pixel into its crack, 0 on cells,
+    /// `f32::INFINITY` everywhere when there is no cell. Computed on demand (one distance
+    /// transform); the growth material orders the widening of cracks by it.
+    pub fn distance_to_cells(&self) -> Result<Vec<f32>, BakeError> {
         self.check()?;
         let pixel = self.pixel_size();
         distance::distance_transform(
@@ -244,11 +250,11 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
     let per_pixel = (samples * samples) as f32;
     let pixels = width as usize * height as usize;
     let mut crack = filled(pixels, 0.0f32, "crack mask")?;
-    let mut plate = filled(pixels, 0.0f32, "plate coverage")?;
+    let mut coverage = filled(pixels, 0.0f32, "cell coverage")?;
     for i in 0..pixels {
         let (on, off) = (cover.intact[i], cover.broken[i]);
         crack[i] = (off & !on).count_ones() as f32 / per_pixel;
-        plate[i] = on.count_ones() as f32 / per_pixel;
+        coverage[i] = on.count_ones() as f32 / per_pixel;
     }
     let is_crack = |i: usize| cover.centre_broken[i] && cover.cells[i] == 0;
     let pixel = region.size() / Vec2::new(width as f32, height as f32);
@@ -261,11 +267,11 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         wrap,
     )?;
     let profile = maps::Profile {
-        plate_height: settings.plate_height,
+        cell_height: settings.cell_height,
         curl: settings.curl,
         curl_width: settings.curl_width,
     };
-    let heights = maps::heights(&plate, &distance, profile)?;
+    let heights = maps::heights(&coverage, &distance, profile)?;
     let normals = maps::normals(
         &heights,
         width as usize,
@@ -294,7 +300,7 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         region,
         period: input.period,
         crack,
-        plate,
+        cell_coverage: coverage,
         heights,
         normals,
         cells: cover.cells,
@@ -302,7 +308,7 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         distance,
         break_time,
         last_break_time,
-        height_scale: settings.plate_height + settings.curl,
+        height_scale: settings.cell_height + settings.curl,
         broken_area: cover.broken_area,
     })
 }

@@ -15,7 +15,7 @@ pub const DEFAULT_MAX_COPIES: u32 = 1024;
 
 /// Bytes [`bake`](super::bake) allocates per pixel, every buffer counted as if all were alive
 /// at once: the coverage (two sample masks, cell id, centre flag, break time: 13), crack and
-/// plate coverage (8), the distance transform's mask, scratch and output (1 + 8 + 8 + 4), the
+/// cell coverage (8), the distance transform's mask, scratch and output (1 + 8 + 8 + 4), the
 /// distance, height and normal maps (4 + 4 + 3).
 const BYTES_PER_PIXEL: u64 = 13 + 8 + 21 + 11;
 /// Bytes per triangle: its intact flag, break time, and the cell labelling's forest, labels
@@ -39,9 +39,9 @@ pub struct BakeSettings {
     /// ([`Lattice::bounds`](crate::model::Lattice::bounds)), or `[0, period)` for a tileable
     /// bake. Pixel row 0 is the rectangle's top (largest y), column 0 its left (smallest x).
     pub region: Option<Rect>,
-    /// Height of a plate's flat top above the crack floor (which is at 0), ≥ 0.
-    pub plate_height: f32,
-    /// Extra height of a plate's rim where it meets a crack, ≥ 0 (0: flat plates). The rim
+    /// Height of a cell's flat top above the crack floor (which is at 0), ≥ 0.
+    pub cell_height: f32,
+    /// Extra height of a cell's rim where it meets a crack, ≥ 0 (0: flat cells). The rim
     /// rises by `curl · exp(−d / curl_width)` at distance `d` from the nearest crack pixel.
     pub curl: f32,
     /// Distance over which the rim's curl falls off by a factor e, > 0.
@@ -59,7 +59,7 @@ pub struct BakeSettings {
 }
 
 impl BakeSettings {
-    /// Square maps of `size`×`size` pixels with the default profile: plates 1 high, a rim
+    /// Square maps of `size`×`size` pixels with the default profile: cells 1 high, a rim
     /// curl of 0.25 that falls off over 1 lattice unit, 4×4 samples per pixel.
     pub fn square(size: u32) -> Self {
         Self {
@@ -82,7 +82,7 @@ impl BakeSettings {
         if !(1..=4).contains(&self.supersampling) {
             return Err(BakeError::Supersampling(self.supersampling));
         }
-        for (name, value) in [("plate_height", self.plate_height), ("curl", self.curl)] {
+        for (name, value) in [("cell_height", self.cell_height), ("curl", self.curl)] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(BakeError::BadSetting {
                     name,
@@ -206,14 +206,14 @@ fn check_region(region: Rect) -> Result<(), BakeError> {
 }
 
 impl Default for BakeSettings {
-    /// 1024×1024 pixels, plates 1 high, rim curl 0.25 over 1 lattice unit, 4×4 samples, at
+    /// 1024×1024 pixels, cells 1 high, rim curl 0.25 over 1 lattice unit, 4×4 samples, at
     /// most [`DEFAULT_MAX_COPIES`] copies of a triangle, the crate's memory limit.
     fn default() -> Self {
         Self {
             width: 1024,
             height: 1024,
             region: None,
-            plate_height: 1.0,
+            cell_height: 1.0,
             curl: 0.25,
             curl_width: 1.0,
             supersampling: 4,

@@ -9,7 +9,7 @@ use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderBuffer;
 
 use super::material::MudUniform;
-use super::material::{MudMaterial, MudPlates};
+use super::material::{MudCells, MudMaterial};
 #[cfg(feature = "render2d")]
 use super::material2d::MudMaterial2d;
 use super::mesh;
@@ -86,8 +86,8 @@ impl LayerBuffers {
     }
 
     /// The mud's material extension, reading these buffers.
-    pub(super) fn plates(&self, look: MudUniform) -> MudPlates {
-        layer_material!(MudPlates, look, self)
+    pub(super) fn cells(&self, look: MudUniform) -> MudCells {
+        layer_material!(MudCells, look, self)
     }
 
     /// The layers' 2D material, reading these buffers.

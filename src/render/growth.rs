@@ -22,13 +22,13 @@ pub type CrackGrowthMaterial = ExtendedMaterial<StandardMaterial, CrackGrowth>;
 
 /// The growth part of a [`CrackGrowthMaterial`]: a pixel shows its baked crack once `time`
 /// reaches its break time plus its share of `widening` (see
-/// [`CrackOpening`](crate::bake::CrackOpening)); until then it is drawn as plate. Animate
+/// [`CrackOpening`](crate::bake::CrackOpening)); until then it is drawn as cell. Animate
 /// `time` from 0 to [`CrackGrowth::end`] to replay how the pattern formed.
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
 pub struct CrackGrowth {
-    /// The color a crack pixel has before it opens (the plates' color), linear.
+    /// The color a crack pixel has before it opens (the cells' color), linear.
     #[uniform(100)]
-    pub plate_color: LinearRgba,
+    pub mud_color: LinearRgba,
     /// The growth's clock, in the simulated seconds of the baked surface.
     #[uniform(100)]
     pub time: f32,
@@ -46,14 +46,14 @@ pub struct CrackGrowth {
 impl CrackGrowth {
     /// The growth of `maps`, complete (`time` = [`CrackGrowth::end`]), widening over a quarter
     /// of the time the cracks took to form (one second if they all formed at once).
-    pub fn new(maps: &BakedCrackMaps, plate_color: Color) -> Self {
+    pub fn new(maps: &BakedCrackMaps, mud_color: Color) -> Self {
         let widening = if maps.last_break > 0.0 {
             0.25 * maps.last_break
         } else {
             1.0
         };
         let mut growth = Self {
-            plate_color: plate_color.to_linear(),
+            mud_color: mud_color.to_linear(),
             time: 0.0,
             widening,
             opening: maps.opening.clone(),
@@ -89,6 +89,6 @@ impl MaterialExtension for CrackGrowth {
 pub fn growth_material(maps: &BakedCrackMaps, colors: BakedColors) -> CrackGrowthMaterial {
     ExtendedMaterial {
         base: baked_material(maps, 0.0),
-        extension: CrackGrowth::new(maps, colors.plate),
+        extension: CrackGrowth::new(maps, colors.mud),
     }
 }

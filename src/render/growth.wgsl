@@ -1,9 +1,9 @@
 // bevy_mudcrack: a baked crack patch through Bevy's PBR, its cracks revealed over time.
 //
-// The StandardMaterial part carries the bake's albedo (plates and crack floor) and normal map.
+// The StandardMaterial part carries the bake's albedo (cells and crack floor) and normal map.
 // The extension adds the opening map (per texel: break time, widening share) and the time of
 // the growth: a texel shows its baked crack once time >= break + share * widening; before
-// that it is drawn as plate (the plate color, the surface's own normal, no occlusion).
+// that it is drawn as cell (the cell color, the surface's own normal, no occlusion).
 
 #import bevy_pbr::{
     pbr_fragment::pbr_input_from_standard_material,
@@ -23,7 +23,7 @@
 #endif
 
 struct CrackGrowth {
-    plate_color: vec4<f32>,
+    mud_color: vec4<f32>,
     time: f32,
     widening: f32,
 }
@@ -51,7 +51,7 @@ fn fragment(
     let open = 1.0;
 #endif
     let base = pbr_input.material.base_color;
-    pbr_input.material.base_color = vec4<f32>(mix(growth.plate_color.rgb, base.rgb, open), base.a);
+    pbr_input.material.base_color = vec4<f32>(mix(growth.mud_color.rgb, base.rgb, open), base.a);
     pbr_input.N = normalize(mix(pbr_input.world_normal, pbr_input.N, open));
     pbr_input.diffuse_occlusion = mix(vec3<f32>(1.0), pbr_input.diffuse_occlusion, open);
     pbr_input.specular_occlusion = mix(1.0, pbr_input.specular_occlusion, open);

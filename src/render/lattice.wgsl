@@ -40,7 +40,7 @@ fn mud_point(p: u32, mark: u32) -> vec3<f32> {
     return vec3<f32>(positions[p], look.sizes.x + look.extra.w * rim);
 }
 
-// What a mud-mesh vertex names: its point (the floor's and the plates'), its triangle (NONE on
+// What a mud-mesh vertex names: its point (the floor's and the cells'), its triangle (NONE on
 // the floor), its corner (0 to 2 of a triangle, 0 to 5 of a wall) and kind.
 struct Corner {
     point: u32,
@@ -79,9 +79,9 @@ struct Placed {
     initial: vec2<f32>,
     local: vec3<f32>,
     alive: bool,
-    // 1 for each edge (opposite corner i) that borders a crack (see `open_edges`): a plate rim.
+    // 1 for each edge (opposite corner i) that borders a crack (see `open_edges`): a cell rim.
     open: vec3<f32>,
-    // The triangle's normal in local space (+Z for the floor and flat plates).
+    // The triangle's normal in local space (+Z for the floor and flat cells).
     normal: vec3<f32>,
 }
 
@@ -92,7 +92,7 @@ fn open_edges(m: vec3<u32>) -> vec3<f32> {
     return select(vec3<f32>(0.0), vec3<f32>(1.0), crack.yzx & crack.zxy);
 }
 
-// Corner `k` (0 to 5: two triangles) of the quad under the plate edge from `a` to `b`, whose
+// Corner `k` (0 to 5: two triangles) of the quad under the cell edge from `a` to `b`, whose
 // ends are on top and drop to the floor: (a top, b top, b floor), (a top, b floor, a floor).
 fn wall_corner(a: vec3<f32>, b: vec3<f32>, k: u32) -> vec3<f32> {
     let at_b = k == 1u || k == 2u || k == 4u;

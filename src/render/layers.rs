@@ -19,7 +19,7 @@ use super::buffers::{
     buffer_needed, filled_buffer, gpu_buffer, uniform,
 };
 use super::draw2d::MudDraw2d;
-use super::material::{MudMaterial, MudPlatesMaterial};
+use super::material::{MudCellsMaterial, MudMaterial};
 use super::state::MudRenderState;
 use super::style::{MudBaseMaterial, MudLayers, MudStyle, base_material};
 use super::{bounds, mesh};
@@ -153,7 +153,7 @@ pub(super) type NewSurface<'a> = (
 #[derive(SystemParam)]
 pub(super) struct LayerMaterials<'w> {
     pub(super) debug: ResMut<'w, Assets<MudMaterial>>,
-    pub(super) plates: ResMut<'w, Assets<MudPlatesMaterial>>,
+    pub(super) cells: ResMut<'w, Assets<MudCellsMaterial>>,
 }
 
 /// Gives each new surface its material and its three layer entities, with no mesh and no
@@ -174,9 +174,9 @@ pub(super) fn attach_render_state(
         let look = uniform(&style, spacing, base.base_color);
         let layer_buffers = LayerBuffers::new(empty);
         let material = materials.debug.add(layer_buffers.debug_material(look));
-        let plates = materials.plates.add(MudPlatesMaterial {
+        let cells = materials.cells.add(MudCellsMaterial {
             base,
-            extension: layer_buffers.plates(look),
+            extension: layer_buffers.cells(look),
         });
         let ids = [0, 1, 2].map(|i| {
             let mut layer = commands.spawn((
@@ -188,7 +188,7 @@ pub(super) fn attach_render_state(
                 ChildOf(entity),
             ));
             if i == 0 {
-                layer.insert(MeshMaterial3d(plates.clone()));
+                layer.insert(MeshMaterial3d(cells.clone()));
             } else {
                 layer.insert(MeshMaterial3d(material.clone()));
             }
@@ -199,7 +199,7 @@ pub(super) fn attach_render_state(
         e.try_insert((
             MudRenderState {
                 material,
-                plates,
+                cells,
                 buffers: layer_buffers,
                 layers: ids,
                 meshes: [None, None, None],
@@ -329,8 +329,8 @@ pub(super) fn sync_layers(
             if let Some(mut m) = materials.debug.get_mut(&state.material) {
                 *m = slots.debug_material(m.look);
             }
-            if let Some(mut m) = materials.plates.get_mut(&state.plates) {
-                m.extension = slots.plates(m.extension.look);
+            if let Some(mut m) = materials.cells.get_mut(&state.cells) {
+                m.extension = slots.cells(m.extension.look);
             }
         }
     }
@@ -380,7 +380,7 @@ pub(super) fn sync_style(
         if let Some(mut m) = materials.debug.get_mut(&state.material) {
             m.look = look;
         }
-        if let Some(mut m) = materials.plates.get_mut(&state.plates) {
+        if let Some(mut m) = materials.cells.get_mut(&state.cells) {
             m.base = base;
             m.extension.look = look;
         }

@@ -13,7 +13,7 @@ struct MudUniform {
 
 // Each vertex of a layer's mesh is one packed u32 (see src/render/mesh.rs, `MudVertex`):
 //   mud:     triangle << 4 | corner (0 to 2), point << 4 | 3 for the crack floor, or
-//            triangle << 4 | 4 + corner (0 to 5) for the side wall under a plate's rim
+//            triangle << 4 | 4 + corner (0 to 5) for the side wall under a cell's rim
 //   springs: spring << 3 | corner (0 to 5)
 //   points:  point << 4 | fixed << 3 | corner (0 to 5)
 // Everything else comes from the storage buffers.
@@ -89,9 +89,9 @@ fn brightness(look: MudUniform, kind: u32, p: vec2<f32>, triangle: u32) -> f32 {
         return 0.75 + 0.5 * big * look.sizes.w + 0.2 * (fine - 0.5);
     }
     let tri = hash11(triangle);
-    let plate = 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
-    // A side wall is the plate's broken face: a little darker than its top.
-    return select(plate, 0.8 * plate, kind == KIND_WALL);
+    let cell = 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
+    // A side wall is the cell's broken face: a little darker than its top.
+    return select(cell, 0.8 * cell, kind == KIND_WALL);
 }
 
 // Barycentric coordinate of corner `corner` (the mud and floor triangles).
@@ -101,7 +101,7 @@ fn corner_bary(corner: u32) -> vec3<f32> {
     return vec3<f32>(0.0, 0.0, 1.0);
 }
 
-// How much a plate's color is kept near its rims (1 inside, down to 1 - darkening at an edge
+// How much a cell's color is kept near its rims (1 inside, down to 1 - darkening at an edge
 // whose neighbour broke): `bary` is the fragment's barycentric coordinates, `open` the open
 // edges (opposite each corner).
 fn rim_shade(bary: vec3<f32>, open: vec3<f32>, darkening: f32) -> f32 {

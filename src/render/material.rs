@@ -1,4 +1,4 @@
-//! The materials of a surface's layers: [`MudPlatesMaterial`] (Bevy's PBR) for the mud, the
+//! The materials of a surface's layers: [`MudCellsMaterial`] (Bevy's PBR) for the mud, the
 //! unlit [`MudMaterial`] for the springs and points debugging views.
 
 use bevy::asset::{Asset, Handle};
@@ -20,7 +20,7 @@ use super::mesh::{ATTRIBUTE_MUD_VERTEX, ATTRIBUTE_POINT_VERTEX, ATTRIBUTE_SPRING
 
 /// The shaders, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER: &str = "embedded://bevy_mudcrack/render/mud.wgsl";
-const PLATES_SHADER: &str = "embedded://bevy_mudcrack/render/plates.wgsl";
+const CELLS_SHADER: &str = "embedded://bevy_mudcrack/render/cells.wgsl";
 
 /// Colors and sizes, as the shader reads them.
 #[derive(ShaderType, Debug, Clone, Copy, PartialEq)]
@@ -75,17 +75,31 @@ layer_material_struct!(
 /// The material of a surface's mud layer: a [`StandardMaterial`] (its base color, color
 /// texture, roughness, normal map, ... as a game sets them, see
 /// [`MudBaseMaterial`](super::MudBaseMaterial)) drawn through Bevy's PBR, so the mud gets every
-/// light, casts and receives shadows and is in the prepass; [`MudPlates`] places the triangles
+/// light, casts and receives shadows and is in the prepass; [`MudCells`] places the triangles
 /// from the simulation and varies the look.
-pub type MudPlatesMaterial = ExtendedMaterial<StandardMaterial, MudPlates>;
+pub type MudCellsMaterial = ExtendedMaterial<StandardMaterial, MudCells>;
 
 layer_material_struct!(
-    /// The mud layer's part of [`MudPlatesMaterial`]: the look and the storage buffers its vertex
+    /// The mud layer's part of [`MudCellsMaterial`]: the look and the storage buffers its vertex
     /// stage reads (point positions, spring flags, initial positions, the triangle table, the
     /// rim marks). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
     /// surface.
-    MudPlates
+    MudCells
 );
+
+/// The old name of [`MudCellsMaterial`].
+#[deprecated(
+    since = "0.5.0",
+    note = "renamed `MudCellsMaterial` (the intact regions are cells everywhere); removed in 0.6"
+)]
+pub type MudPlatesMaterial = MudCellsMaterial;
+
+/// The old name of [`MudCells`].
+#[deprecated(
+    since = "0.5.0",
+    note = "renamed `MudCells` (the intact regions are cells everywhere); removed in 0.6"
+)]
+pub type MudPlates = MudCells;
 
 /// Which layer a mesh draws, told by its vertex attribute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,21 +142,21 @@ pub(crate) fn layer_vertex_layout(
     Ok(())
 }
 
-impl MaterialExtension for MudPlates {
+impl MaterialExtension for MudCells {
     fn vertex_shader() -> ShaderRef {
-        PLATES_SHADER.into()
+        CELLS_SHADER.into()
     }
 
     fn fragment_shader() -> ShaderRef {
-        PLATES_SHADER.into()
+        CELLS_SHADER.into()
     }
 
     fn prepass_vertex_shader() -> ShaderRef {
-        PLATES_SHADER.into()
+        CELLS_SHADER.into()
     }
 
     fn deferred_vertex_shader() -> ShaderRef {
-        PLATES_SHADER.into()
+        CELLS_SHADER.into()
     }
 
     fn specialize(

@@ -16,7 +16,7 @@ use bevy::sprite_render::{Material2d, Material2dKey, MeshMaterial2d};
 
 use super::draw2d::MudDraw2d;
 use super::material::{MudUniform, layer_material_struct, layer_vertex_layout};
-use super::{MudMaterial, MudPlatesMaterial, MudRenderState};
+use super::{MudCellsMaterial, MudMaterial, MudRenderState};
 
 /// The 2D shader, embedded in the crate by [`MudRenderPlugin`](super::MudRenderPlugin).
 const SHADER_2D: &str = "embedded://bevy_mudcrack/render/mud2d.wgsl";
@@ -76,7 +76,7 @@ pub(crate) fn attach_2d_materials(
                 .entity(layer)
                 .try_remove::<(
                     MeshMaterial3d<MudMaterial>,
-                    MeshMaterial3d<MudPlatesMaterial>,
+                    MeshMaterial3d<MudCellsMaterial>,
                 )>()
                 .try_insert(MeshMaterial2d(material.clone()));
         }

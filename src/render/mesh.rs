@@ -14,7 +14,7 @@ use crate::model::Lattice;
 pub(crate) const NONE: u32 = u32::MAX;
 /// The corner code of a crack-floor vertex in the mud mesh.
 const FLOOR_CORNER: u32 = 3;
-/// The corner code of a plate side wall's first vertex in the mud mesh (six codes follow).
+/// The corner code of a cell side wall's first vertex in the mud mesh (six codes follow).
 const WALL_CORNER: u32 = 4;
 /// `u32`s per triangle in [`triangle_table`].
 pub(crate) const TABLE_WORDS: u64 = 6;
@@ -23,7 +23,7 @@ pub(crate) const TABLE_WORDS: u64 = 6;
 pub(crate) const VERTEX_BYTES: u64 = 4;
 
 /// Mud vertex: `triangle << 4 | corner` (corner 0 to 2), `point << 4 | 3` for the crack floor,
-/// or `triangle << 4 | 4 + corner` (corner 0 to 5) for the side wall under a plate's rim. See
+/// or `triangle << 4 | 4 + corner` (corner 0 to 5) for the side wall under a cell's rim. See
 /// `lattice.wgsl`.
 pub(crate) const ATTRIBUTE_MUD_VERTEX: MeshVertexAttribute =
     MeshVertexAttribute::new("MudcrackMudVertex", 2_718_281_828, VertexFormat::Uint32);
@@ -41,7 +41,7 @@ pub(crate) enum MudVertex {
     /// A crack-floor vertex at point `point`'s initial position.
     Floor { point: u32 },
     /// Corner `corner` (0 to 5) of the side wall under triangle `triangle`'s open edge (a quad
-    /// from the plate's top down to the floor).
+    /// from the cell's top down to the floor).
     Wall { triangle: u32, corner: u32 },
     /// Corner `corner` (0 to 5) of spring `spring`'s quad.
     Spring { spring: u32, corner: u32 },
@@ -133,7 +133,7 @@ pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
 }
 
 /// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then a side
-/// wall per triangle (drawn under the first of its edges that borders a crack, from the plate's
+/// wall per triangle (drawn under the first of its edges that borders a crack, from the cell's
 /// top down to the floor), then the crack floor (static, at the initial positions). The mud comes
 /// first so that the depth test rejects the floor under it before it is shaded (a software
 /// rasteriser pays per shaded pixel).
@@ -146,10 +146,10 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     let mut vertices = Vec::with_capacity(mud_vertex_count(lattice));
     let drawn =
         || (tris.iter().enumerate()).filter(|(_, corners)| !crosses_wrap(lattice, &corners[..]));
-    // Every drawn triangle's plate corners, then every drawn triangle's wall corners.
-    let plate: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Mud { triangle, corner };
+    // Every drawn triangle's cell corners, then every drawn triangle's wall corners.
+    let cell: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Mud { triangle, corner };
     let wall: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Wall { triangle, corner };
-    for (corners, vertex) in [(3, plate), (6, wall)] {
+    for (corners, vertex) in [(3, cell), (6, wall)] {
         for (t, _) in drawn() {
             vertices.extend((0..corners).map(|corner| vertex(t as u32, corner).pack()));
         }

@@ -32,7 +32,7 @@
 //! The layers inherit the surface's `Visibility`, get its `RenderLayers`, and carry an `Aabb`
 //! that holds everything they draw, so frustum culling skips a surface off screen.
 //!
-//! The mud layer is drawn through Bevy's PBR ([`MudPlatesMaterial`], an extension of
+//! The mud layer is drawn through Bevy's PBR ([`MudCellsMaterial`], an extension of
 //! `StandardMaterial`): it is lit by every light of the scene, casts and receives shadows, and is
 //! in the prepass (SSAO, TAA, depth of field) and deferred rendering like any `StandardMaterial`
 //! mesh. [`MudBaseMaterial`] gives it a `StandardMaterial` of the game's own (a color texture,
@@ -77,7 +77,9 @@ pub use crate::bake::{BakeFailed, BakeWhenAsleep, SpringBreakTimes};
 pub use draw2d::MudDraw2d;
 pub use growth::{CrackGrowth, CrackGrowthMaterial, growth_material};
 use layers::*;
-pub use material::{MudMaterial, MudPlates, MudPlatesMaterial};
+pub use material::{MudCells, MudCellsMaterial, MudMaterial};
+#[allow(deprecated)]
+pub use material::{MudPlates, MudPlatesMaterial};
 #[cfg(feature = "render2d")]
 pub use material2d::MudMaterial2d;
 pub use sight::SimulateWhileSeen;
@@ -100,7 +102,7 @@ impl Plugin for MudRenderPlugin {
         bevy::shader::load_shader_library!(app, "look.wgsl");
         bevy::shader::load_shader_library!(app, "lattice.wgsl");
         embedded_asset!(app, "mud.wgsl");
-        embedded_asset!(app, "plates.wgsl");
+        embedded_asset!(app, "cells.wgsl");
         embedded_asset!(app, "growth.wgsl");
         embedded_asset!(app, "rims.wgsl");
         app.register_type::<MudLayers>()
@@ -109,7 +111,7 @@ impl Plugin for MudRenderPlugin {
             .register_type::<MudDraw2d>()
             .add_plugins((
                 MaterialPlugin::<MudMaterial>::default(),
-                MaterialPlugin::<MudPlatesMaterial>::default(),
+                MaterialPlugin::<MudCellsMaterial>::default(),
                 MaterialPlugin::<CrackGrowthMaterial>::default(),
             ));
         #[cfg(feature = "render2d")]
@@ -187,7 +189,7 @@ pub(crate) fn main_world_app() -> App {
         .init_asset::<Mesh>()
         .init_asset::<ShaderBuffer>()
         .init_asset::<MudMaterial>()
-        .init_asset::<MudPlatesMaterial>()
+        .init_asset::<MudCellsMaterial>()
         .init_asset::<bevy::image::Image>();
     #[cfg(feature = "render2d")]
     app.init_asset::<MudMaterial2d>();

@@ -2,7 +2,7 @@
 //
 // Each vertex is one packed u32 (see look.wgsl) placed from the storage buffers (lattice.wgsl);
 // the strain ratio ε/ε_T that colors a spring is computed there. The surface lies in the
-// entity's local XY plane, +Z up. (The mud layer is drawn by `plates.wgsl`, through Bevy's PBR.)
+// entity's local XY plane, +Z up. (The mud layer is drawn by `cells.wgsl`, through Bevy's PBR.)
 
 #import bevy_pbr::{
     mesh_functions,

@@ -25,7 +25,7 @@ fn vertex(v: Vertex) -> VertexOutput {
 #ifdef MUD_LAYER
     let placed = place_mud(v.id);
     local = placed.local;
-    // Seen from above, a plate's side wall covers nothing.
+    // Seen from above, a cell's side wall covers nothing.
     alive = placed.alive && placed.corner.kind != KIND_WALL;
     out.kind = placed.corner.kind;
     out.value = brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle);

@@ -1,6 +1,6 @@
 //! The pass that marks, on the GPU, the points on the rim of a crack (`rims.wgsl`): one byte per
 //! point, written in a frame in which a surface's spring flags were uploaded, before any camera
-//! draws. The mud's vertex stage reads a corner's byte to curl a rim, to find a plate's open
+//! draws. The mud's vertex stage reads a corner's byte to curl a rim, to find a cell's open
 //! edges (their side walls and darkened rims) and so costs one read per corner instead of a
 //! search of the springs at each point; the CPU does no work per spring.
 

@@ -4,8 +4,8 @@
 //
 // One invocation per triangle of the table (corners, then the spring opposite each corner; see
 // src/render/mesh.rs, `triangle_table`). A triangle with a broken spring marks both ends of that
-// spring RIM (the plate's rim curls up there) and all three of its corners CRACK (an edge of a
-// plate between two CRACK corners borders the crack: its side wall is drawn and its rim
+// spring RIM (the cell's rim curls up there) and all three of its corners CRACK (an edge of a
+// cell between two CRACK corners borders the crack: its side wall is drawn and its rim
 // darkened). The marks are one byte per point, cleared before the pass.
 
 #import bevy_mudcrack::look::{byte_of, MARK_RIM, MARK_CRACK}

@@ -8,7 +8,7 @@ use bevy::math::Rect;
 use bevy::mesh::Mesh;
 
 use super::buffers::{Counts, LayerBuffers, LayerSizes};
-use super::material::{MudMaterial, MudPlatesMaterial};
+use super::material::{MudCellsMaterial, MudMaterial};
 use super::style::MudLayers;
 use crate::model::Lattice;
 
@@ -26,7 +26,7 @@ pub struct MudRenderState {
     /// The springs' and points' material.
     pub(super) material: Handle<MudMaterial>,
     /// The mud's material.
-    pub(super) plates: Handle<MudPlatesMaterial>,
+    pub(super) cells: Handle<MudCellsMaterial>,
     /// The storage buffers the drawn layers read.
     pub(super) buffers: LayerBuffers,
     pub(super) layers: [Entity; 3],
@@ -50,8 +50,14 @@ impl MudRenderState {
     }
 
     /// The material of the surface's mud layer.
-    pub fn plates_material(&self) -> &Handle<MudPlatesMaterial> {
-        &self.plates
+    pub fn cells_material(&self) -> &Handle<MudCellsMaterial> {
+        &self.cells
+    }
+
+    /// The old name of [`cells_material`](Self::cells_material).
+    #[deprecated(since = "0.5.0", note = "renamed `cells_material`; removed in 0.6")]
+    pub fn plates_material(&self) -> &Handle<MudCellsMaterial> {
+        self.cells_material()
     }
 
     /// The child entities drawing the mud, springs and points layers.

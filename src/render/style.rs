@@ -45,7 +45,7 @@ pub struct MudStyle {
     pub floor_color: Color,
     /// How much brightness varies across the mud (blotches, grain, per triangle); 0 = flat.
     pub variation: f32,
-    /// How much plate rims next to an open crack are darkened, 0 to 1.
+    /// How much cell rims next to an open crack are darkened, 0 to 1.
     pub rim_darkening: f32,
     /// Height of the mud above the crack floor, in lattice spacings.
     pub thickness: f32,
@@ -55,8 +55,8 @@ pub struct MudStyle {
     pub point_size: f32,
     /// Perceptual roughness of the mud, 0 to 1.
     pub roughness: f32,
-    /// How far plate rims curl up as they dry, in lattice spacings above the plate (0: flat
-    /// plates). A point of the mud rises by it once one of its springs broke; the mud's
+    /// How far cell rims curl up as they dry, in lattice spacings above the cell (0: flat
+    /// cells). A point of the mud rises by it once one of its springs broke; the mud's
     /// normals follow the tilted triangles, so a low sun draws the rims.
     pub curl: f32,
 }

@@ -210,7 +210,7 @@ fn a_surface_drawn_in_2d_has_2d_meshes_and_material_and_goes_back_to_3d() {
         assert!(world.get::<MeshMaterial3d<MudMaterial>>(layer).is_none());
         assert!(
             world
-                .get::<MeshMaterial3d<MudPlatesMaterial>>(layer)
+                .get::<MeshMaterial3d<MudCellsMaterial>>(layer)
                 .is_none()
         );
     }
@@ -239,7 +239,7 @@ fn a_surface_drawn_in_2d_has_2d_meshes_and_material_and_goes_back_to_3d() {
     assert!(world.get::<Mesh3d>(again[0]).is_some());
     assert!(
         world
-            .get::<MeshMaterial3d<MudPlatesMaterial>>(again[0])
+            .get::<MeshMaterial3d<MudCellsMaterial>>(again[0])
             .is_some()
     );
     assert!(
@@ -255,9 +255,9 @@ fn a_base_material_reaches_the_mud_and_its_removal_restores_the_style() {
     let mut app = render_app();
     let e = spawn(&mut app, grid(6, 5), MudLayers::default());
     let base_color = |app: &App| {
-        let plates = app.world().resource::<Assets<MudPlatesMaterial>>();
-        let handle = state(app, e).plates_material().clone();
-        plates.get(&handle).unwrap().base.base_color
+        let cells = app.world().resource::<Assets<MudCellsMaterial>>();
+        let handle = state(app, e).cells_material().clone();
+        cells.get(&handle).unwrap().base.base_color
     };
     assert_eq!(base_color(&app), MudStyle::default().mud_color);
     let red = Color::srgb(0.8, 0.1, 0.1);
@@ -341,8 +341,8 @@ fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
     let b = &s.buffers;
     assert_eq!(m.ends, b.empty);
     assert_eq!(m.positions, *b.get(BufferKind::Positions));
-    let plates = app.world().resource::<Assets<MudPlatesMaterial>>();
-    let p = plates.get(s.plates_material()).unwrap();
+    let cells = app.world().resource::<Assets<MudCellsMaterial>>();
+    let p = cells.get(s.cells_material()).unwrap();
     assert_ne!(p.extension.triangles, b.empty);
     assert_eq!(p.extension.triangles, *b.get(BufferKind::Triangles));
     assert_eq!(p.extension.alive, *b.get(BufferKind::Alive));
@@ -350,7 +350,7 @@ fn the_default_mud_layer_has_only_its_mesh_and_buffers() {
     // The mud layer draws with the PBR material, the others with the debugging one.
     assert!(
         app.world()
-            .get::<MeshMaterial3d<MudPlatesMaterial>>(mud)
+            .get::<MeshMaterial3d<MudCellsMaterial>>(mud)
             .is_some()
     );
     assert!(

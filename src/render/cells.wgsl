@@ -1,7 +1,7 @@
 // bevy_mudcrack: the mud layer through Bevy's PBR (an extension of StandardMaterial).
 //
 // The vertex stage places the mud's triangles from the point positions in a storage buffer
-// (culling those of broken triangles), the side walls under the plates' open edges and the
+// (culling those of broken triangles), the side walls under the cells' open edges and the
 // crack floor at the initial positions, for every pass: the main pass, the prepass (depth,
 // normals, motion vectors, deferred) and the shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base color and
 // texture, roughness, normal map, ...) and varies them the way mud varies before Bevy lights
@@ -27,7 +27,7 @@
 #endif
 
 // The main pass's vertex output: Bevy's forward one, and what the look needs.
-struct PlateOutput {
+struct CellOutput {
     @builtin(position) position: vec4<f32>,
     @location(0) world_position: vec4<f32>,
     @location(1) world_normal: vec3<f32>,
@@ -103,8 +103,8 @@ fn vertex(v: Vertex) -> VertexOutput {
 }
 #else
 @vertex
-fn vertex(v: Vertex) -> PlateOutput {
-    var out: PlateOutput;
+fn vertex(v: Vertex) -> CellOutput {
+    var out: CellOutput;
     let placed = place_mud(v.id);
     let world_from_local = mesh_functions::get_world_from_local(v.instance_index);
     out.world_position = mesh_functions::mesh_position_local_to_world(world_from_local, vec4<f32>(placed.local, 1.0));
@@ -136,7 +136,7 @@ fn vertex(v: Vertex) -> PlateOutput {
 }
 
 @fragment
-fn fragment(in: PlateOutput, @builtin(front_facing) is_front: bool) -> FragmentOutput {
+fn fragment(in: CellOutput, @builtin(front_facing) is_front: bool) -> FragmentOutput {
     var bevy_in: VertexOutput;
     bevy_in.position = in.position;
     bevy_in.world_position = in.world_position;
@@ -164,7 +164,7 @@ fn fragment(in: PlateOutput, @builtin(front_facing) is_front: bool) -> FragmentO
         pbr_input.material.perceptual_roughness = 1.0;
         pbr_input.N = normalize(pbr_input.world_normal);
     } else {
-        // Darken the rims of plates next to an open crack (the edge curls and shades itself);
+        // Darken the rims of cells next to an open crack (the edge curls and shades itself);
         // a side wall is shaded by its own normal.
         let rim = select(rim_shade(in.bary, in.open, look.extra.y), 1.0, in.kind == KIND_WALL);
         let shade = in.value * rim;
