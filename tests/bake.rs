@@ -200,7 +200,9 @@ fn a_straight_crack_is_exactly_its_band() {
     for y in 0..8 {
         let row: Vec<f32> = (0..w).map(|x| maps.crack[(y * w + x) as usize]).collect();
         assert_eq!(row, [0., 0., 0., 0., 1., 1., 1., 1., 0., 0.], "row {y}");
-        let cell: Vec<f32> = (0..w).map(|x| maps.cell_coverage[(y * w + x) as usize]).collect();
+        let cell: Vec<f32> = (0..w)
+            .map(|x| maps.cell_coverage[(y * w + x) as usize])
+            .collect();
         assert_eq!(cell, [1., 1., 1., 1., 0., 0., 0., 0., 1., 1.], "row {y}");
     }
     // Two cells, the left one first (it holds triangle 0).
