@@ -16,7 +16,7 @@ use std::time::Instant;
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
-use bevy_mudcrack::model::{Scheme, Substeps, Substrate, stable_step};
+use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substeps, Substrate, stable_step};
 use bevy_mudcrack::plugin::{BandThreads, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
@@ -92,6 +92,11 @@ struct Cli {
     /// Quasistatic scheme: relative force residual at which a relaxation stops.
     #[arg(long, default_value_t = 1e-6)]
     tolerance: f32,
+    /// Quasistatic scheme: relax only this many lattice hops around each break
+    /// (`EquilibriumSolver::Local`), the whole surface once an avalanche has run; 0 relaxes the
+    /// whole surface after every break (`EquilibriumSolver::Global`).
+    #[arg(long, default_value_t = 0)]
+    window_radius: u32,
     /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the original scheme's damping
     /// at this Δt).
     #[arg(long)]
@@ -288,6 +293,10 @@ fn main() -> ExitCode {
     let params = SimParams {
         scheme: cli.scheme(),
         substeps: cli.substeps,
+        solver: match cli.window_radius {
+            0 => EquilibriumSolver::Global,
+            radius => EquilibriumSolver::Local { radius },
+        },
         substrate: Substrate {
             stiffness: cli.substrate_stiffness,
             slip_force: cli.slip_force,
@@ -415,6 +424,12 @@ fn main() -> ExitCode {
         SchemeArg::Exact => "exact",
         SchemeArg::Quasistatic => "quasistatic",
     });
+    json["solver"] = serde_json::json!(if cli.window_radius == 0 {
+        "global"
+    } else {
+        "local"
+    });
+    json["window_radius"] = serde_json::json!(cli.window_radius);
     json["substeps"] = match cli.substeps {
         Substeps::Fixed(n) => serde_json::json!(n),
         Substeps::Auto => serde_json::json!("auto"),

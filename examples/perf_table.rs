@@ -3,8 +3,10 @@
 //!
 //! ```text
 //! cargo build --release --no-default-features --examples
-//! target/release/examples/perf_table [--quick]
+//! target/release/examples/perf_table [--quick] [--game | --executors | --shapes | --mud]
 //! ```
+//!
+//! `--mud` times the mud preset with the global and the local equilibrium solver (one core).
 //!
 //! The throughput rows run the headless example (`headless`, next to this program) with the
 //! foundation flags and read its `wall_seconds`, one process per run: Bevy's compute pool is
@@ -180,6 +182,7 @@ fn main() {
     let only_game = std::env::args().any(|a| a == "--game");
     let only_executors = std::env::args().any(|a| a == "--executors");
     let only_shapes = std::env::args().any(|a| a == "--shapes");
+    let only_mud = std::env::args().any(|a| a == "--mud");
     let (repeats, steps_small, steps_large) = if quick { (2, 200, 20) } else { (3, 1000, 1000) };
     let mut rows = Vec::new();
     let mut row = |name: String, value: f64, target: &str| {
@@ -197,6 +200,11 @@ fn main() {
     }
     if only_shapes {
         shape_rows(repeats, steps_small, &mut row);
+        print_table(rows);
+        return;
+    }
+    if only_mud {
+        mud_rows(quick, &mut row);
         print_table(rows);
         return;
     }
@@ -416,6 +424,59 @@ fn main() {
 
 /// The model alone, stepping one surface in 2 bands on each executor: one thread, the plugin's
 /// dedicated threads (a rayon pool) and a Bevy task pool, idle and with one core busy.
+/// The mud preset (`SimParams::MUD`, 300 steps on a periodic grid jittered by 0.1, seed 1) on
+/// one core with the global and the local equilibrium solver: seconds at each size, the
+/// speed-up, and the exponent of time against the point count between the smallest and the
+/// largest size. Each run once (they take seconds to minutes).
+fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
+    use bevy_mudcrack::model::EquilibriumSolver;
+    let sizes: &[usize] = if quick { &[32, 48] } else { &[64, 128] };
+    let solvers = [
+        ("global", EquilibriumSolver::Global),
+        ("local (radius 16)", EquilibriumSolver::Local { radius: 16 }),
+    ];
+    let mut times = vec![Vec::new(); solvers.len()];
+    for &n in sizes {
+        let lattice = Lattice::grid(n, n)
+            .periodic()
+            .jitter(0.1, 1)
+            .build()
+            .expect("a periodic grid");
+        for (k, (name, solver)) in solvers.iter().enumerate() {
+            let params = SimParams {
+                solver: *solver,
+                ..SimParams::MUD
+            };
+            let mut surface = Surface::new(lattice.clone(), params).expect("the mud preset");
+            let start = Instant::now();
+            surface.run(300);
+            let t = start.elapsed().as_secs_f64();
+            times[k].push(t);
+            row(format!("mud preset {n}², {name} solver, s"), t, "");
+            row(
+                format!("mud preset {n}², {name} solver, broken springs"),
+                surface.springs().broken as f64,
+                "",
+            );
+        }
+        let last = times[0].len() - 1;
+        row(
+            format!("mud preset {n}², local ÷ global speed-up"),
+            times[0][last] / times[1][last],
+            "",
+        );
+    }
+    let (a, b) = (sizes[0] as f64, sizes[sizes.len() - 1] as f64);
+    for (k, (name, _)) in solvers.iter().enumerate() {
+        let exponent = (times[k][times[k].len() - 1] / times[k][0]).ln() / (b * b / (a * a)).ln();
+        row(
+            format!("mud preset, {name} solver, exponent of time against points"),
+            exponent,
+            "≤ 1.2",
+        );
+    }
+}
+
 fn executor_rows(repeats: usize, steps: u64, row: &mut impl FnMut(String, f64, &str)) {
     let dedicated = bevy_mudcrack::model::fast::BandPool::new(2).expect("dedicated threads");
     let pool = bevy::tasks::TaskPoolBuilder::new().num_threads(2).build();

@@ -28,8 +28,9 @@ pub mod snapshot;
 pub mod ui;
 
 pub use model::{
-    AlphaMask, FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError, ParamError, Polygon,
-    Scheme, SimParams, StateError, StopReason, Substeps, Surface, SurfaceError, ValueRange,
+    AlphaMask, EquilibriumSolver, FixedPoints, Kernel, Lattice, LatticeBuilder, LatticeError,
+    ParamError, Polygon, Scheme, SimParams, StateError, StopReason, Substeps, Surface,
+    SurfaceError, ValueRange,
 };
 pub use plugin::{
     BandThreads, CracksFormed, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,

@@ -6,7 +6,7 @@
 
 use bevy::prelude::*;
 use bevy_mudcrack::headless::{headless_app, run_fixed_steps};
-use bevy_mudcrack::model::{Kernel, Scheme, Substeps, Substrate};
+use bevy_mudcrack::model::{EquilibriumSolver, Kernel, Scheme, Substeps, Substrate};
 use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::{LatticeError, ValueRange};
 use proptest::prelude::*;
@@ -66,6 +66,14 @@ fn any_substeps() -> impl Strategy<Value = Substeps> {
     ]
 }
 
+fn any_solver() -> impl Strategy<Value = EquilibriumSolver> {
+    prop_oneof![
+        Just(EquilibriumSolver::Global),
+        prop_oneof![0u32..4, Just(1024), Just(1025), Just(u32::MAX)]
+            .prop_map(|radius| EquilibriumSolver::Local { radius }),
+    ]
+}
+
 prop_compose! {
     fn any_params()(
         v in proptest::collection::vec(any_value(), 10),
@@ -74,6 +82,7 @@ prop_compose! {
         substeps in any_substeps(),
         plain in any::<bool>(),
         budget in 0u32..4,
+        solver in any_solver(),
     ) -> SimParams {
         SimParams {
             alpha: v[0],
@@ -93,6 +102,7 @@ prop_compose! {
                 slip_force: if plain { 1.0 } else { f32::INFINITY },
                 detach_distance: f32::INFINITY,
             },
+            solver,
         }
     }
 }
@@ -125,6 +135,10 @@ fn within_documented_ranges(p: &SimParams) -> bool {
     };
     let ks = p.substrate.stiffness;
     let substrate = ks.is_finite() && ks >= 0.0;
+    let solver = match p.solver {
+        EquilibriumSolver::Global => true,
+        EquilibriumSolver::Local { radius } => (1..=1024).contains(&radius),
+    };
     finite
         && p.alpha > 0.0
         && p.alpha <= 1.0
@@ -140,6 +154,7 @@ fn within_documented_ranges(p: &SimParams) -> bool {
         && scheme
         && substeps
         && substrate
+        && solver
         && p.relaxation_budget >= 1
 }
 

@@ -6,7 +6,7 @@ mod common;
 
 use bevy::math::Vec2;
 use bevy_mudcrack::model::schemes::{SchemeWorkspace, advance, original_step_checked};
-use bevy_mudcrack::model::{Kernel, Scheme, Substeps};
+use bevy_mudcrack::model::{EquilibriumSolver, Kernel, Scheme, Substeps};
 use bevy_mudcrack::model::{PointArrays, SpringArrays};
 use bevy_mudcrack::{FixedPoints, Lattice, SimParams, Surface, ValueRange};
 
@@ -485,20 +485,29 @@ static ALLOCATOR: counting::Counter = counting::Counter;
 #[test]
 fn advance_does_not_allocate_in_steady_state() {
     let lattice = Lattice::grid(10, 10).build().unwrap();
-    for (scheme, substeps) in [
-        (Scheme::Original, Substeps::Fixed(1)),
-        (Scheme::Original, Substeps::Auto),
+    let quasistatic = Scheme::Quasistatic { tolerance: 1e-6 };
+    let local = EquilibriumSolver::Local { radius: 2 };
+    for (scheme, substeps, solver) in [
+        (
+            Scheme::Original,
+            Substeps::Fixed(1),
+            EquilibriumSolver::Global,
+        ),
+        (Scheme::Original, Substeps::Auto, EquilibriumSolver::Global),
         (
             Scheme::Exact {
                 damping_per_second: 0.5,
             },
             Substeps::Fixed(3),
+            EquilibriumSolver::Global,
         ),
-        (Scheme::Quasistatic { tolerance: 1e-6 }, Substeps::Fixed(1)),
+        (quasistatic, Substeps::Fixed(1), EquilibriumSolver::Global),
+        (quasistatic, Substeps::Fixed(1), local),
     ] {
         let params = SimParams {
             scheme,
             substeps,
+            solver,
             alpha: 0.85,
             breaking_strain: ValueRange::new(0.05, 0.1),
             dt: 0.4,
@@ -517,6 +526,9 @@ fn advance_does_not_allocate_in_steady_state() {
         }
         counting::COUNTING.with(|c| c.set(false));
         let count = counting::COUNT.with(|n| n.get());
-        assert_eq!(count, 0, "{scheme:?} {substeps:?} allocated {count} times");
+        assert_eq!(
+            count, 0,
+            "{scheme:?} {substeps:?} {solver:?} allocated {count} times"
+        );
     }
 }

@@ -333,7 +333,7 @@ fn the_header_is_documented_as_written() {
     assert_eq!(&bytes[..8], b"MUDCRACK");
     assert_eq!(MAGIC, *b"MUDCRACK");
     assert_eq!(u16::from_le_bytes([bytes[8], bytes[9]]), FORMAT_VERSION);
-    assert_eq!(FORMAT_VERSION, 2);
+    assert_eq!(FORMAT_VERSION, 3);
     assert_eq!(&bytes[10..12], &[0, 0]);
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
     assert_eq!(len as usize, bytes.len() - HEADER_LEN);
@@ -551,10 +551,12 @@ fn every_single_bit_flip_is_caught_by_what_it_hit() {
             let e = SurfaceSnapshot::from_bytes(&b).expect_err("a flipped bit is caught");
             let ok = match byte {
                 0..8 => e == SnapshotError::NotASnapshot,
+                // An older version read from a newer file leaves the newer extension over.
                 8..10 => matches!(
                     e,
                     SnapshotError::FutureVersion { .. }
                         | SnapshotError::Corrupt(Corruption::Header(_))
+                        | SnapshotError::Corrupt(Corruption::TrailingBytes(_))
                 ),
                 10..12 => e == SnapshotError::Corrupt(Corruption::Header("reserved field not 0")),
                 12..20 => matches!(
@@ -671,14 +673,14 @@ fn a_snapshot_sits_inside_another_serde_format() {
     assert!(e.to_string().contains("alpha"), "{e}");
 }
 
-/// The format of version 2, pinned: a snapshot written by this build is byte for byte the one
+/// The format of version 3, pinned: a snapshot written by this build is byte for byte the one
 /// in tests/data, and that file still loads. A change to the payload's layout (or to what the
 /// seed draws) fails here: give it a new format version, and keep reading the older ones.
 #[test]
-fn the_version_2_format_is_pinned() {
+fn the_version_3_format_is_pinned() {
     let surface = pinned_surface();
     let bytes = surface.snapshot().to_bytes();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v2.bin");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v3.bin");
     if std::env::var_os("MUDCRACK_BLESS").is_some() {
         std::fs::write(path, &bytes).unwrap();
     }
@@ -686,6 +688,19 @@ fn the_version_2_format_is_pinned() {
     assert_eq!(bytes, pinned, "the snapshot format changed");
     let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&pinned).unwrap()).unwrap();
     assert_same_surface(&loaded, &surface);
+}
+
+/// Version 2 files (written by 0.4 and 0.5, before the local solver) still load, to the same
+/// surface with the global solver.
+#[test]
+fn version_2_files_still_load() {
+    let surface = pinned_surface();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v2.bin");
+    let old = std::fs::read(path).unwrap();
+    assert_eq!(u16::from_le_bytes([old[8], old[9]]), 2);
+    let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&old).unwrap()).unwrap();
+    assert_same_surface(&loaded, &surface);
+    assert_eq!(loaded.params(), surface.params());
 }
 
 /// Version 1 files (written by 0.3 and earlier, before the substrate) still load, to the same

@@ -52,7 +52,8 @@ pub fn run(data: &[u8]) {
     };
     match mode % 4 {
         0 => load(rest),
-        1 | 2 => load(&with_header(rest, FORMAT_VERSION)),
+        1 => load(&with_header(rest, 2)),
+        2 => load(&with_header(rest, FORMAT_VERSION)),
         _ => load(&with_header(rest, 1)),
     }
 }

@@ -47,8 +47,8 @@ pub use lattice::{
     default_max_lattice_bytes, state_bytes,
 };
 pub use params::{
-    DEFAULT_RELAXATION_BUDGET, Kernel, MAX_SUBSTEPS, ParamError, Scheme, SimParams, Substeps,
-    Substrate, ValueRange,
+    DEFAULT_RELAXATION_BUDGET, EquilibriumSolver, Kernel, MAX_SUBSTEPS, MAX_WINDOW_RADIUS,
+    ParamError, Scheme, SimParams, Substeps, Substrate, ValueRange,
 };
 pub use schemes::SchemeWorkspace;
 unstable_pub! {

@@ -196,6 +196,25 @@ pub enum Kernel {
     Fast,
 }
 
+/// How the quasistatic scheme relaxes the surface after each break.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+#[reflect(Default, Debug, PartialEq)]
+pub enum EquilibriumSolver {
+    /// Every relaxation covers the whole surface: each break costs the size of the surface.
+    #[default]
+    Global,
+    /// After a break only the points within `radius` lattice hops of it move (the rest held
+    /// still); once no spring is over its limit the whole surface is relaxed, and breaking goes
+    /// on if that finds more. A break costs the size of its window: about 3·radius² points.
+    Local {
+        /// Hops from the broken spring's ends, in `1..=`[`MAX_WINDOW_RADIUS`].
+        radius: u32,
+    },
+}
+
+/// Largest [`EquilibriumSolver::Local`] radius.
+pub const MAX_WINDOW_RADIUS: u32 = 1024;
+
 /// How many substeps each step is split into.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(Default, Debug, PartialEq)]
@@ -263,6 +282,8 @@ pub struct SimParams {
     /// specified). With a substrate the plain passes run (not the fast kernel); the quasistatic
     /// scheme adds the tethers to the energy it minimises.
     pub substrate: Substrate,
+    /// Quasistatic scheme: how each break is relaxed (default [`EquilibriumSolver::Global`]).
+    pub solver: EquilibriumSolver,
 }
 
 /// Most substeps a step may be split into, fixed or automatic: a step that needs more is refused
@@ -288,6 +309,7 @@ impl SimParams {
         kernel: Kernel::Fast,
         relaxation_budget: DEFAULT_RELAXATION_BUDGET,
         substrate: Substrate::NONE,
+        solver: EquilibriumSolver::Global,
     };
 
     /// The realistic preset: cracks like drying mud (clean lines, cells tens of spacings
@@ -409,6 +431,14 @@ impl SimParams {
             Scheme::Quasistatic { tolerance } => {
                 check("scheme.tolerance", tolerance, tolerance > 0.0, "> 0")?
             }
+        }
+        if let EquilibriumSolver::Local { radius } = self.solver {
+            check(
+                "solver.radius",
+                radius as f32,
+                (1..=MAX_WINDOW_RADIUS).contains(&radius),
+                "in 1..=1024 (MAX_WINDOW_RADIUS)",
+            )?;
         }
         if let Substeps::Fixed(n) = self.substeps {
             check(

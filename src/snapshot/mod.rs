@@ -213,7 +213,7 @@ impl SurfaceSnapshot {
         if self.steps > MAX_STEPS || self.fast_steps.is_some_and(|s| s > MAX_STEPS) {
             return inconsistent("clock.steps: past 2^62 steps");
         }
-        match self.carried.check(self.points.len(), &self.params) {
+        match (self.carried).check(self.points.len(), self.springs.len(), &self.params) {
             Ok(()) => Ok(()),
             Err(what) => inconsistent(what),
         }
@@ -331,17 +331,40 @@ impl fmt::Debug for SurfaceSnapshot {
 
 impl serde::Serialize for SurfaceSnapshot {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let payload = (format::Payload::from(self), format::Extension::from(self));
+        let extension = format::Extension::from(self);
+        let payload = (format::Payload::from(self), &extension, &extension.v3);
         serde::Serialize::serialize(&payload, serializer)
     }
 }
 
 impl<'de> serde::Deserialize<'de> for SurfaceSnapshot {
+    /// Reads the triple [`Serialize`](serde::Serialize) writes; in self-describing formats also
+    /// the pair of 0.5 and earlier (payload and version-2 extension), as the global solver.
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let (payload, extension) =
-            <(format::Payload, format::Extension) as serde::Deserialize>::deserialize(
-                deserializer,
-            )?;
+        struct Parts;
+        impl<'de> serde::de::Visitor<'de> for Parts {
+            type Value = (format::Payload, format::Extension);
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a snapshot's payload and extensions")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Self::Value, A::Error> {
+                use serde::de::Error;
+                let payload = seq
+                    .next_element()?
+                    .ok_or_else(|| A::Error::invalid_length(0, &self))?;
+                let mut extension: format::Extension = seq
+                    .next_element()?
+                    .ok_or_else(|| A::Error::invalid_length(1, &self))?;
+                if let Some(v3) = seq.next_element()? {
+                    extension.v3 = v3;
+                }
+                Ok((payload, extension))
+            }
+        }
+        let (payload, extension) = deserializer.deserialize_tuple(3, Parts)?;
         payload
             .into_snapshot(extension, default_max_lattice_bytes())
             .map_err(serde::de::Error::custom)

@@ -3,7 +3,7 @@
 
 use bevy::math::DVec2;
 
-use super::super::params::{MAX_SUBSTEPS, Scheme, SimParams};
+use super::super::params::{EquilibriumSolver, MAX_SUBSTEPS, Scheme, SimParams};
 use super::super::stability::{self, StableStep};
 use super::super::state::{PointArrays, SpringArrays};
 use super::{SchemeWorkspace, StableKey, quasistatic};
@@ -30,12 +30,23 @@ impl CarriedState {
     /// Why the state cannot belong to a surface of `points` points with `params`: a vector of
     /// another length, or a count that a step could not have left (which could make a later
     /// step run for ever).
-    pub fn check(&self, points: usize, params: &SimParams) -> Result<(), &'static str> {
+    pub fn check(
+        &self,
+        points: usize,
+        springs: usize,
+        params: &SimParams,
+    ) -> Result<(), &'static str> {
         if let Some(pending) = self.pending {
             let quasistatic = matches!(params.scheme, Scheme::Quasistatic { .. });
             let substeps = stability::substeps_of(params, None);
             if !quasistatic || !(1..=substeps).contains(&pending.substeps_left) {
                 return Err("scheme.pending: not a step of these parameters");
+            }
+            if let Some(spring) = pending.window_around {
+                let local = matches!(params.solver, EquilibriumSolver::Local { .. });
+                if !local || !pending.in_avalanche || spring as usize >= springs {
+                    return Err("scheme.pending: a window around no spring of a local solver");
+                }
             }
         }
         if let Some((stable, _)) = self.stable

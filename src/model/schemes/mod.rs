@@ -28,6 +28,7 @@
 mod carried;
 pub mod exact;
 pub mod quasistatic;
+mod window;
 
 #[cfg(feature = "serialize")]
 pub(crate) use carried::CarriedState;

@@ -20,7 +20,8 @@ mod columns;
 mod lattice;
 
 use crate::model::{
-    Kernel, PointArrays, Scheme, SimParams, SpringArrays, Substeps, Substrate, ValueRange,
+    EquilibriumSolver, Kernel, PointArrays, Scheme, SimParams, SpringArrays, Substeps, Substrate,
+    ValueRange,
 };
 use columns::{
     Bits, Column, Exact as _, collected, draws_checksum, dvec2s, inconsistent, invalid, same_bits,
@@ -32,12 +33,13 @@ use lattice::LatticeWire;
 pub const MAGIC: [u8; 8] = *b"MUDCRACK";
 /// The format version [`SurfaceSnapshot::to_bytes`] writes, and the newest one
 /// [`SurfaceSnapshot::from_bytes`] reads.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 /// Bytes of the header: magic (8), version (2), reserved (2), payload length (8), CRC-32 (4).
 pub const HEADER_LEN: usize = 24;
 
 /// The payload of format version 1, in postcard's encoding (fields in this order; see
-/// `docs/snapshot-format.md`); version 2 follows it with an [`Extension`]. Any change to it, or
+/// `docs/snapshot-format.md`); version 2 follows it with an [`Extension`], version 3 with an
+/// [`Extension`] and an [`Extension3`]. Any change to it, or
 /// to the serde layout of [`ParamsV1`] and [`StableStep`], is a new format version.
 #[derive(Serialize, Deserialize)]
 pub(super) struct Payload {
@@ -73,6 +75,17 @@ pub(super) struct Extension {
     /// `None`: no tethers made yet.
     anchors: Option<Vec<[f32; 2]>>,
     tethered: Option<Bits>,
+    /// Read and written after the version-2 fields (format version 3).
+    #[serde(skip)]
+    pub(super) v3: Extension3,
+}
+
+/// What format version 3 adds after version 2's extension: the quasistatic scheme's solver and
+/// the window a local solver's avalanche under way relaxes next.
+#[derive(Serialize, Deserialize, Default)]
+pub(super) struct Extension3 {
+    solver: EquilibriumSolver,
+    window_around: Option<u32>,
 }
 
 /// [`Substrate`] with its infinite limits as `None`, so that formats without infinities (JSON)
@@ -111,6 +124,10 @@ impl From<&SurfaceSnapshot> for Extension {
             substrate: SubstrateWire::of(&s.params.substrate),
             anchors: made.then(|| points.anchors.iter().map(|p| p.to_array()).collect()),
             tethered: made.then(|| Bits::of(&points.tethered)),
+            v3: Extension3 {
+                solver: s.params.solver,
+                window_around: s.carried.pending.and_then(|p| p.window_around),
+            },
         }
     }
 }
@@ -166,6 +183,7 @@ impl ParamsV1 {
             kernel: self.kernel,
             relaxation_budget: self.relaxation_budget,
             substrate,
+            solver: EquilibriumSolver::Global,
         }
     }
 }
@@ -259,7 +277,10 @@ impl Payload {
         max_bytes: u64,
     ) -> Result<SurfaceSnapshot, SnapshotError> {
         let lattice = self.lattice.build(self.positions.len(), max_bytes)?;
-        let params = (self.params).with(SubstrateWire::substrate(extension.substrate));
+        let params = SimParams {
+            solver: extension.v3.solver,
+            ..(self.params).with(SubstrateWire::substrate(extension.substrate))
+        };
         params
             .validate()
             .map_err(|e| invalid(InvalidSnapshot::Params(e)))?;
@@ -355,6 +376,7 @@ impl Payload {
             pending: scheme.pending.map(|(substeps_left, in_avalanche)| Pending {
                 substeps_left,
                 in_avalanche,
+                window_around: extension.v3.window_around,
             }),
             stable: scheme.stable,
             power: dvec2s(scheme.power),
@@ -387,7 +409,9 @@ pub(super) fn encode(payload: &Payload, extension: &Extension) -> Vec<u8> {
     bytes.resize(HEADER_LEN, 0);
     // Postcard writes any payload into a growing vector: every sequence has a known length.
     let bytes = postcard::to_extend(payload, bytes).expect("postcard writes every payload");
-    let mut bytes = postcard::to_extend(extension, bytes).expect("postcard writes every payload");
+    let bytes = postcard::to_extend(extension, bytes).expect("postcard writes every payload");
+    let mut bytes =
+        postcard::to_extend(&extension.v3, bytes).expect("postcard writes every payload");
     let len = (bytes.len() - HEADER_LEN) as u64;
     let crc = crc32fast::hash(&bytes[HEADER_LEN..]);
     bytes[12..20].copy_from_slice(&len.to_le_bytes());
@@ -447,14 +471,25 @@ pub(super) fn decode(bytes: &[u8]) -> Result<(Payload, Extension), SnapshotError
         Ok(read) => read,
         Err(e) => return corrupt(Corruption::Payload(e.to_string())),
     };
-    // Version 1 ends with the payload; version 2 adds the extension.
-    let (extension, rest) = if version >= 2 {
+    // Version 1 ends with the payload; version 2 adds the extension, version 3 its own.
+    let (mut extension, rest) = if version >= 2 {
         match postcard::take_from_bytes::<Extension>(rest) {
             Ok(read) => read,
             Err(e) => return corrupt(Corruption::Payload(e.to_string())),
         }
     } else {
         (Extension::default(), rest)
+    };
+    let rest = if version >= 3 {
+        match postcard::take_from_bytes::<Extension3>(rest) {
+            Ok((v3, rest)) => {
+                extension.v3 = v3;
+                rest
+            }
+            Err(e) => return corrupt(Corruption::Payload(e.to_string())),
+        }
+    } else {
+        rest
     };
     match rest {
         [] => Ok((payload, extension)),

@@ -1,0 +1,136 @@
+//! The quasistatic scheme's local solver (`EquilibriumSolver::Local`): a window as large as the
+//! surface breaks what the global solver breaks; smaller windows give the same patterns within
+//! the spread between seeds; results do not depend on how the relaxations are split over calls;
+//! a bad radius is refused by name.
+
+use bevy_mudcrack::model::analysis::CrackStats;
+use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substrate};
+use bevy_mudcrack::{Lattice, SimParams, Surface, ValueRange};
+
+/// The mud preset with stronger adhesion (k/k_s = 100), so that a small torus holds several
+/// cells.
+fn mud(seed: u64, solver: EquilibriumSolver) -> SimParams {
+    SimParams {
+        seed,
+        solver,
+        substrate: Substrate {
+            stiffness: 0.01,
+            ..Substrate::NONE
+        },
+        ..SimParams::MUD
+    }
+}
+
+fn torus(size: usize, seed: u64) -> Lattice {
+    Lattice::grid(size, size)
+        .periodic()
+        .jitter(0.1, seed)
+        .build()
+        .unwrap()
+}
+
+fn dried(size: usize, params: SimParams, steps: u64) -> Surface {
+    let mut surface = Surface::new(torus(size, params.seed), params).unwrap();
+    surface.run(steps);
+    assert!(surface.divergence().is_none(), "{:?}", surface.divergence());
+    surface
+}
+
+/// `n` complete steps (a step whose avalanche ran out of relaxations goes on at the next call).
+fn run_complete(surface: &mut Surface, n: u64) {
+    let mut done = 0;
+    while done < n {
+        done += u64::from(surface.try_step().unwrap().complete);
+    }
+}
+
+fn broken_springs(surface: &Surface) -> Vec<usize> {
+    let alive = &surface.springs().alive;
+    (0..alive.len()).filter(|&i| !alive[i]).collect()
+}
+
+#[test]
+fn a_window_covering_the_surface_breaks_what_the_global_solver_breaks() {
+    for seed in [1, 2] {
+        let tight = |solver| SimParams {
+            scheme: Scheme::Quasistatic { tolerance: 1e-7 },
+            ..mud(seed, solver)
+        };
+        let global = dried(24, tight(EquilibriumSolver::Global), 150);
+        let local = dried(24, tight(EquilibriumSolver::Local { radius: 100 }), 150);
+        let broken = broken_springs(&global);
+        assert!(broken.len() > 20, "seed {seed}: {} broken", broken.len());
+        assert_eq!(broken_springs(&local), broken, "seed {seed}");
+    }
+}
+
+#[test]
+fn the_result_does_not_depend_on_the_relaxation_budget() {
+    let params = |budget| SimParams {
+        relaxation_budget: budget,
+        ..mud(3, EquilibriumSolver::Local { radius: 6 })
+    };
+    let run = |budget| {
+        let params = params(budget);
+        let mut surface = Surface::new(torus(24, params.seed), params).unwrap();
+        run_complete(&mut surface, 120);
+        surface
+    };
+    let (all_at_once, one_by_one) = (run(10_000), run(1));
+    assert!(all_at_once.springs().broken > 20);
+    assert_eq!(all_at_once.springs().alive, one_by_one.springs().alive);
+    let bits = |s: &Surface| {
+        (s.points().positions.iter())
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&all_at_once), bits(&one_by_one));
+}
+
+/// The patterns of small windows against the global solver on the same seeds: broken springs
+/// and cells within the spread between seeds.
+#[test]
+fn small_windows_give_the_global_solvers_patterns() {
+    let seeds = [1, 2, 3, 4];
+    let measure = |solver| {
+        seeds.map(|seed| {
+            let surface = dried(32, mud(seed, solver), 150);
+            let stats = CrackStats::measure(surface.lattice(), &surface.springs().alive).unwrap();
+            (surface.springs().broken as f64, stats.cells as f64)
+        })
+    };
+    let global = measure(EquilibriumSolver::Global);
+    let local = measure(EquilibriumSolver::Local { radius: 12 });
+    let mean_sd = |v: [f64; 4]| {
+        let mean = v.iter().sum::<f64>() / 4.0;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3.0;
+        (mean, var.sqrt())
+    };
+    for (name, pick) in [("broken", 0), ("cells", 1)] {
+        let of = |r: &[(f64, f64); 4]| r.map(|(b, c)| if pick == 0 { b } else { c });
+        let ((g, g_sd), (l, _)) = (mean_sd(of(&global)), mean_sd(of(&local)));
+        assert!(
+            (l - g).abs() <= g_sd.max(0.05 * g),
+            "{name}: local {l} against global {g} ± {g_sd} ({global:?} / {local:?})"
+        );
+    }
+}
+
+#[test]
+fn a_radius_out_of_range_is_refused_by_name() {
+    for radius in [0, 1025] {
+        let params = SimParams {
+            solver: EquilibriumSolver::Local { radius },
+            ..SimParams::MUD
+        };
+        let e = params.validate().unwrap_err();
+        assert!(e.to_string().contains("solver.radius"), "{e}");
+        assert!(Surface::new(torus(8, 1), params).is_err());
+    }
+    let fine = SimParams {
+        solver: EquilibriumSolver::Local { radius: 1024 },
+        stiffness: ValueRange::constant(1.0),
+        ..SimParams::MUD
+    };
+    assert!(fine.validate().is_ok());
+}
