@@ -694,23 +694,21 @@ fn the_version_3_format_is_pinned() {
 /// surface with the global solver.
 #[test]
 fn version_2_files_still_load() {
-    let surface = pinned_surface();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v2.bin");
-    let old = std::fs::read(path).unwrap();
-    assert_eq!(u16::from_le_bytes([old[8], old[9]]), 2);
-    let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&old).unwrap()).unwrap();
-    assert_same_surface(&loaded, &surface);
-    assert_eq!(loaded.params(), surface.params());
+    assert_old_version_loads(2, "/tests/data/snapshot-v2.bin");
 }
 
 /// Version 1 files (written by 0.3 and earlier, before the substrate) still load, to the same
 /// surface with no substrate.
 #[test]
 fn version_1_files_still_load() {
+    assert_old_version_loads(1, "/tests/data/snapshot-v1.bin");
+}
+
+/// The pinned file of an older `version` loads to the pinned surface and its parameters.
+fn assert_old_version_loads(version: u16, file: &str) {
     let surface = pinned_surface();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/snapshot-v1.bin");
-    let old = std::fs::read(path).unwrap();
-    assert_eq!(u16::from_le_bytes([old[8], old[9]]), 1);
+    let old = std::fs::read(format!("{}{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    assert_eq!(u16::from_le_bytes([old[8], old[9]]), version);
     let loaded = Surface::from_snapshot(SurfaceSnapshot::from_bytes(&old).unwrap()).unwrap();
     assert_same_surface(&loaded, &surface);
     assert_eq!(loaded.params(), surface.params());

@@ -848,7 +848,8 @@ pub fn steps(
             .over
             .reserve(springs.len().saturating_sub(relax.over.len()));
     }
-    let free = points.fixed.iter().filter(|&&f| !f).count();
+    // The local solver's windows stop at the whole surface's residual norm (see `window_scale`).
+    let free = radius.map_or(0, |_| points.fixed.iter().filter(|&&f| !f).count());
     let mut at = pending.take().unwrap_or(Pending {
         substeps_left: n,
         in_avalanche: false,
@@ -889,7 +890,7 @@ pub fn steps(
                 }
                 _ => None,
             };
-            let (scale, shift) = match window.as_ref() {
+            let (mut scale, shift) = match window.as_ref() {
                 None => (
                     residual_scale(points, springs, params),
                     1e-9 * mean_live_stiffness(springs),
@@ -912,13 +913,14 @@ pub fn steps(
             if let (Some(w), Some(seed), Some(mut grown)) = (window.as_mut(), seed, radius) {
                 loop {
                     let (rim, count) = relax.halo_residual(springs, &points.fixed, tethers, w);
-                    let unit = window_scale(w, springs, params, free).0 / (free as f64).sqrt();
+                    let unit = scale / (free as f64).sqrt();
                     if count == 0 || rim <= GROW_AT * tolerance * unit * (count as f64).sqrt() {
                         break;
                     }
                     grown = grown.saturating_mul(2);
                     w.gather(&relax.adjacency, springs, seed as usize, grown);
-                    let (scale, shift) = window_scale(w, springs, params, free);
+                    let shift;
+                    (scale, shift) = window_scale(w, springs, params, free);
                     let again = relax.relax(
                         springs,
                         &points.fixed,
