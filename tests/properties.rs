@@ -12,7 +12,7 @@ use bevy_mudcrack::{LatticeError, ValueRange};
 use proptest::prelude::*;
 
 /// Every name [`SimParams::validate`] may blame.
-const FIELDS: [&str; 17] = [
+const FIELDS: [&str; 18] = [
     "alpha",
     "damping",
     "shrink_rate",
@@ -30,6 +30,7 @@ const FIELDS: [&str; 17] = [
     "substrate.stiffness",
     "substrate.slip_force",
     "substrate.detach_distance",
+    "solver.radius",
 ];
 
 /// Any f32 a game might pass: ordinary values, edge values and garbage.
