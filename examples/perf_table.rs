@@ -427,10 +427,16 @@ fn main() {
 /// The mud preset (`SimParams::MUD`, 300 steps on a periodic grid jittered by 0.1, seed 1) on
 /// one core with the global and the local equilibrium solver: seconds at each size, the
 /// speed-up, and the exponent of time against the point count between the smallest and the
-/// largest size. Each run once (they take seconds to minutes).
+/// largest size each solver ran. The global solver runs the two smaller sizes only (200² takes
+/// it about ten minutes). Each run once (they take seconds to minutes).
 fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
     use bevy_mudcrack::model::EquilibriumSolver;
-    let sizes: &[usize] = if quick { &[32, 48] } else { &[64, 128] };
+    let sizes: &[usize] = if quick {
+        &[32, 48, 64]
+    } else {
+        &[64, 128, 200]
+    };
+    let global_sizes = &sizes[..2];
     let solvers = [
         ("global", EquilibriumSolver::Global),
         ("local (radius 16)", EquilibriumSolver::Local { radius: 16 }),
@@ -443,6 +449,9 @@ fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
             .build()
             .expect("a periodic grid");
         for (k, (name, solver)) in solvers.iter().enumerate() {
+            if k == 0 && !global_sizes.contains(&n) {
+                continue;
+            }
             let params = SimParams {
                 solver: *solver,
                 ..SimParams::MUD
@@ -451,7 +460,7 @@ fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
             let start = Instant::now();
             surface.run(300);
             let t = start.elapsed().as_secs_f64();
-            times[k].push(t);
+            times[k].push((n, t));
             row(format!("mud preset {n}², {name} solver, s"), t, "");
             row(
                 format!("mud preset {n}², {name} solver, broken springs"),
@@ -459,18 +468,26 @@ fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
                 "",
             );
         }
-        let last = times[0].len() - 1;
-        row(
-            format!("mud preset {n}², local ÷ global speed-up"),
-            times[0][last] / times[1][last],
-            "",
-        );
+        if let (Some(&(g, global)), Some(&(l, local))) = (times[0].last(), times[1].last())
+            && g == n
+            && l == n
+        {
+            row(
+                format!("mud preset {n}², local ÷ global speed-up"),
+                global / local,
+                "",
+            );
+        }
     }
-    let (a, b) = (sizes[0] as f64, sizes[sizes.len() - 1] as f64);
     for (k, (name, _)) in solvers.iter().enumerate() {
-        let exponent = (times[k][times[k].len() - 1] / times[k][0]).ln() / (b * b / (a * a)).ln();
+        let (&(a, ta), &(b, tb)) = (&times[k][0], &times[k][times[k].len() - 1]);
+        let (a, b) = (a as f64, b as f64);
+        let exponent = (tb / ta).ln() / (b * b / (a * a)).ln();
         row(
-            format!("mud preset, {name} solver, exponent of time against points"),
+            format!(
+                "mud preset, {name} solver, exponent of time against points ({}² to {}²)",
+                a, b
+            ),
             exponent,
             "≤ 1.2",
         );

@@ -1,8 +1,10 @@
 //! The quasistatic scheme's local solver (`EquilibriumSolver::Local`): a window as large as the
 //! surface breaks what the global solver breaks; smaller windows give the same patterns within
-//! the spread between seeds; results do not depend on how the relaxations are split over calls;
+//! the spread between seeds; its predictor reaches the global solver's equilibrium with a
+//! fraction of the work; results do not depend on how the relaxations are split over calls;
 //! a bad radius is refused by name.
 
+use bevy::math::Vec2;
 use bevy_mudcrack::model::analysis::CrackStats;
 use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substrate};
 use bevy_mudcrack::{Lattice, SimParams, Surface, ValueRange};
@@ -114,6 +116,68 @@ fn small_windows_give_the_global_solvers_patterns() {
             "{name}: local {l} against global {g} ± {g_sd} ({global:?} / {local:?})"
         );
     }
+}
+
+/// A torus cut into four cells by hand (the springs between quadrants killed) that cannot break
+/// further: each step is one shrink and one relaxation. The local solver starts that
+/// relaxation from its predictor (displacements scaled with the shrink), the global one from
+/// the last equilibrium; both must reach the same equilibrium, the local one with far fewer
+/// conjugate-gradient iterations.
+#[test]
+fn the_predictor_reaches_the_same_equilibrium_with_less_work() {
+    let run = |solver| {
+        let params = SimParams {
+            scheme: Scheme::Quasistatic { tolerance: 1e-6 },
+            breaking_strain: ValueRange::constant(10.0),
+            ..mud(5, solver)
+        };
+        let lattice = torus(32, params.seed);
+        let mut surface = Surface::new(lattice, params).unwrap();
+        let positions = surface.points().positions.clone();
+        let (lo, hi) = positions
+            .iter()
+            .fold((positions[0], positions[0]), |(lo, hi), p| {
+                (lo.min(*p), hi.max(*p))
+            });
+        let middle = (lo + hi) / 2.0;
+        let quadrant = |i: u32| {
+            let p = positions[i as usize];
+            (p.x < middle.x, p.y < middle.y)
+        };
+        let ends = surface.springs().ends.clone();
+        for (s, [a, b]) in ends.into_iter().enumerate() {
+            if quadrant(a) != quadrant(b) {
+                surface.kill(s).unwrap();
+            }
+        }
+        let mut cg = 0;
+        for _ in 0..60 {
+            let info = surface.try_step().unwrap();
+            assert!(
+                info.complete && info.converged && info.breaks == 0,
+                "{info:?}"
+            );
+            cg += info.linear_iterations;
+        }
+        (surface, cg)
+    };
+    let (global, global_cg) = run(EquilibriumSolver::Global);
+    let (local, local_cg) = run(EquilibriumSolver::Local { radius: 4 });
+    let largest = |a: &[Vec2], b: &[Vec2]| {
+        (a.iter().zip(b))
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0f32, f32::max)
+    };
+    // The cells have shrunk away from each other (the rim points by more than half a spacing),
+    // to the same place with either solver.
+    let moved = largest(&global.points().positions, torus(32, 5).positions());
+    assert!(moved > 0.3, "the cells moved {moved} spacings at most");
+    let gap = largest(&global.points().positions, &local.points().positions);
+    assert!(gap < 1e-4, "the equilibria differ by {gap} spacings");
+    assert!(
+        2 * local_cg < global_cg,
+        "predicted: {local_cg} iterations, from the last equilibrium: {global_cg}"
+    );
 }
 
 #[test]

@@ -20,12 +20,18 @@
 //! # The local solver
 //! With [`EquilibriumSolver::Local`] the relaxation after a break covers only a window: the
 //! points within `radius` lattice hops of the broken spring, with the ring of points just
-//! outside held still (see `window.rs`). When the force left on that ring is above ten times the
-//! tolerance the window doubles its radius and relaxes again. The spring to break next is looked
-//! for among the window's springs and those over their limit at the last look, which gives the
-//! same choice as a look at every spring, since no other spring's ends moved. Once nothing is
-//! over its limit the whole surface is relaxed, and the avalanche goes on if that finds more.
-//! A window covering the whole surface breaks what the global solver breaks.
+//! outside held still (see `window.rs`), copied into arrays of its own so that its loops run over
+//! contiguous memory. When the force left on that ring is above 100 times the tolerance
+//! the window doubles its radius and relaxes again. The spring to break next is looked for among
+//! the window's springs and those over their limit at the last look, which gives the same choice
+//! as a look at every spring, since no other spring's ends moved. Once nothing is over its limit
+//! the whole surface is relaxed, and the avalanche goes on if that finds more. A window covering
+//! the whole surface breaks what the global solver breaks.
+//!
+//! After each shrink the local solver predicts the new equilibrium before relaxing: with the
+//! breaks fixed and small strains, the displacement of every tethered point from its anchor grows
+//! in proportion to the shrink, so it scales them by the shrink's growth; the relaxation then only
+//! corrects the geometric (rotation) terms.
 //!
 //! # The substrate
 //! With a [`Substrate`], each tethered free point adds
@@ -49,13 +55,17 @@ use super::super::state::{PointArrays, SpringArrays};
 use super::super::substrate::ensure_tethers;
 use super::StepInfo;
 use super::exact::shrink_exact;
-use super::window::{Adjacency, Window};
+use super::window::{Adjacency, CompactWindow, Window};
 
 /// Most Newton iterations of one relaxation.
 pub const MAX_NEWTON: u32 = 200;
 /// A local solver's window grows while the force left on its held rim is above this many times
 /// the tolerance (per rim point, relative to the window's force scale).
 const GROW_AT: f64 = 100.0;
+
+/// The local solver's predictor scales displacements by at most this much in one substep (the
+/// first shrink of a surface at rest has no displacement to scale).
+const MAX_PREDICTION: f64 = 4.0;
 
 /// Most halvings of one line search.
 const MAX_HALVINGS: u32 = 30;
@@ -99,21 +109,37 @@ pub struct Relaxer {
     q: Vec<DVec2>,
     trial: Vec<DVec2>,
     g_trial: Vec<DVec2>,
-    diag: Vec<DVec2>,
-    dir: Vec<DVec2>,
-    k_along: Vec<f64>,
-    k_perp: Vec<f64>,
+    /// The Jacobi preconditioner, 1/diagonal, zero where a point is held (fixed or halo).
+    inv_diag: Vec<DVec2>,
+    /// Each point's own term of the tangent: the diagonal shift plus its tether's stiffness.
+    own: Vec<f64>,
+    /// Per spring, its 2×2 block of the tangent, `k·eeᵀ + k⊥·(I − eeᵀ)`, as (xx, xy, yy); zero
+    /// for dead springs.
+    blocks: Vec<[f64; 3]>,
     /// The local solver's spring rows and current window.
     adjacency: Adjacency,
     window: Window,
+    /// The window copied into arrays of its own, and the relaxer that runs over them.
+    compact: CompactWindow,
+    window_relax: Option<Box<Relaxer>>,
     /// The springs over their limit at the last look (see `most_overstrained`), and whether
     /// that list still holds (no point moved since but by this solver).
     over: Vec<u32>,
     over_valid: bool,
 }
 
+/// When a relaxation stops, and its regularisation: the residual's scale (see
+/// [`residual_scale`]), the relative tolerance, and the diagonal shift that keeps fragments
+/// without a fixed point solvable.
+#[derive(Clone, Copy, Debug)]
+struct Stop {
+    scale: f64,
+    tolerance: f64,
+    shift: f64,
+}
+
 /// What one relaxation did.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RelaxInfo {
     /// Newton iterations.
     pub iterations: u32,
@@ -123,6 +149,28 @@ pub struct RelaxInfo {
     pub residual: f64,
     /// Whether the residual reached the tolerance.
     pub converged: bool,
+}
+
+impl Default for RelaxInfo {
+    /// No relaxation yet: nothing run, nothing left unconverged.
+    fn default() -> Self {
+        Self {
+            iterations: 0,
+            linear_iterations: 0,
+            residual: 0.0,
+            converged: true,
+        }
+    }
+}
+
+impl RelaxInfo {
+    /// Adds the work of a relaxation run after this one; its result is the later one's.
+    fn then(&mut self, later: RelaxInfo) {
+        self.iterations += later.iterations;
+        self.linear_iterations += later.linear_iterations;
+        self.residual = later.residual;
+        self.converged = later.converged;
+    }
 }
 
 /// The denominator of the relative residual, `k̄ · L̄0 · ε̄ · √N_free` (see the module docs).
@@ -141,16 +189,17 @@ pub fn residual_scale(points: &PointArrays, springs: &SpringArrays, params: &Sim
     k * l0 * e * free.sqrt()
 }
 
-/// [`residual_scale`] and the diagonal shift of a window: the stiffness, length and strain
-/// scales from the window's own springs (so that a window costs its size), over the `free`
-/// points of the whole surface, so that a window stops at the residual norm the whole
-/// surface's relaxation stops at.
-fn window_scale(
+/// The [`Stop`] of a window at `tolerance`: [`residual_scale`] and the diagonal shift from the
+/// stiffness, length and strain scales of the window's own springs (so that a window costs its
+/// size), over the `free` points of the whole surface, so that a window stops at the residual
+/// norm the whole surface's relaxation stops at.
+fn window_stop(
     window: &Window,
     springs: &SpringArrays,
     params: &SimParams,
     free: usize,
-) -> (f64, f64) {
+    tolerance: f64,
+) -> Stop {
     let (mut k, mut l0, mut e) = (0.0f64, 0.0f64, 0.0f64);
     for &i in &window.springs {
         let i = i as usize;
@@ -164,7 +213,11 @@ fn window_scale(
     };
     let alpha = params.alpha as f64;
     let e = e.min((1.0 - alpha) / alpha).max(1e-3);
-    (k * l0 * e * (free.max(1) as f64).sqrt(), 1e-9 * k)
+    Stop {
+        scale: k * l0 * e * (free.max(1) as f64).sqrt(),
+        tolerance,
+        shift: 1e-9 * k,
+    }
 }
 
 /// `d` reduced to its minimum image when the plane repeats every `period`.
@@ -304,18 +357,19 @@ impl Relaxer {
             &self.q,
             &self.trial,
             &self.g_trial,
-            &self.diag,
-            &self.dir,
+            &self.inv_diag,
         ]
         .into_iter()
         .map(heap_bytes)
         .sum();
         points
             + heap_bytes(&self.written)
-            + heap_bytes(&self.k_along)
-            + heap_bytes(&self.k_perp)
+            + heap_bytes(&self.own)
+            + heap_bytes(&self.blocks)
             + self.adjacency.heap_bytes()
             + self.window.heap_bytes()
+            + self.compact.heap_bytes()
+            + self.window_relax.as_ref().map_or(0, |r| r.heap_bytes())
             + heap_bytes(&self.over)
     }
 
@@ -370,6 +424,11 @@ impl Relaxer {
                 }
             }
         }
+        self.resize_work(n);
+    }
+
+    /// Sizes the work vectors for `n` points.
+    fn resize_work(&mut self, n: usize) {
         for v in [
             &mut self.g,
             &mut self.s,
@@ -379,10 +438,74 @@ impl Relaxer {
             &mut self.q,
             &mut self.trial,
             &mut self.g_trial,
-            &mut self.diag,
+            &mut self.inv_diag,
         ] {
             v.resize(n, DVec2::ZERO);
         }
+        self.own.resize(n, 0.0);
+    }
+
+    /// Makes room for windows of up to `points` points and `springs` springs of a lattice of
+    /// `lattice_points` (the compact arrays and the window's relaxer), so that later steps do
+    /// not allocate.
+    fn reserve_windows(&mut self, lattice_points: usize, points: usize, springs: usize) {
+        self.compact.reserve(lattice_points, points, springs);
+        let local = self.window_relax.get_or_insert_default();
+        for v in [
+            &mut local.x,
+            &mut local.g,
+            &mut local.s,
+            &mut local.r,
+            &mut local.z,
+            &mut local.p,
+            &mut local.q,
+            &mut local.trial,
+            &mut local.g_trial,
+            &mut local.inv_diag,
+        ] {
+            v.reserve(points.saturating_sub(v.len()));
+        }
+        local.own.reserve(points.saturating_sub(local.own.len()));
+        local
+            .blocks
+            .reserve(springs.saturating_sub(local.blocks.len()));
+    }
+
+    /// Relaxes the points of `window`, its halo held still, in the window's own arrays (see
+    /// [`CompactWindow`]), and copies them back.
+    fn relax_window(
+        &mut self,
+        window: &Window,
+        points: &PointArrays,
+        springs: &SpringArrays,
+        tethers: Option<Tethers>,
+        stop: Stop,
+    ) -> RelaxInfo {
+        self.compact.copy(window, points, springs);
+        let mut local = self.window_relax.take().unwrap_or_default();
+        let n = window.points.len();
+        local.x.clear();
+        local
+            .x
+            .extend(window.points.iter().map(|&i| self.x[i as usize]));
+        local.resize_work(n);
+        let c = &self.compact;
+        let tethers = tethers.map(|t| Tethers {
+            stiffness: t.stiffness,
+            anchors: &c.anchors,
+            tethered: &c.tethered,
+            period: t.period,
+        });
+        let region = Region::All {
+            points: n,
+            springs: c.springs.len(),
+        };
+        let info = local.relax(&c.springs, &c.fixed, tethers, stop, region);
+        for (k, &i) in window.points[..window.inner].iter().enumerate() {
+            self.x[i as usize] = local.x[k];
+        }
+        self.window_relax = Some(local);
+        info
     }
 
     /// Writes the f64 positions back (free points), zeroes velocities and forces.
@@ -398,7 +521,8 @@ impl Relaxer {
         self.valid = true;
     }
 
-    /// Tangent stiffness (clamped) at `x`, with Jacobi diagonal; `shift` on the diagonal.
+    /// Tangent stiffness (clamped) at `x`, with its Jacobi preconditioner; `shift` on the
+    /// diagonal.
     fn tangent(
         &mut self,
         springs: &SpringArrays,
@@ -407,24 +531,21 @@ impl Relaxer {
         shift: f64,
         region: Region,
     ) {
-        let s = springs.len();
-        self.dir.resize(s, DVec2::ZERO);
-        self.k_along.resize(s, 0.0);
-        self.k_perp.resize(s, 0.0);
-        let diag = &mut self.diag;
-        region.each_point(|i| diag[i] = DVec2::splat(shift));
-        if let Some(t) = tethers {
-            region.each_inner(|i| {
-                if t.tethered[i] {
-                    diag[i] += DVec2::splat(t.stiffness);
-                }
-            });
-        }
-        let (x, dir, k_along, k_perp) =
-            (&self.x, &mut self.dir, &mut self.k_along, &mut self.k_perp);
+        self.blocks.resize(springs.len(), [0.0; 3]);
+        // The diagonal is summed in `inv_diag` and inverted at the end.
+        let (own, diag) = (&mut self.own, &mut self.inv_diag);
+        region.each_point(|i| {
+            own[i] = shift;
+            if let Some(t) = tethers
+                && t.tethered[i]
+            {
+                own[i] += t.stiffness;
+            }
+            diag[i] = DVec2::splat(own[i]);
+        });
+        let (x, blocks) = (&self.x, &mut self.blocks);
         region.each_spring(|i| {
-            k_along[i] = 0.0;
-            k_perp[i] = 0.0;
+            blocks[i] = [0.0; 3];
             if !springs.alive[i] {
                 return;
             }
@@ -438,143 +559,143 @@ impl Relaxer {
             let e = d / l;
             let k = springs.stiffness[i] as f64;
             let kp = k * (1.0 - springs.rest_lengths[i] as f64 / l).max(0.0);
-            dir[i] = e;
-            k_along[i] = k;
-            k_perp[i] = kp;
-            let dd = DVec2::new(
-                k * e.x * e.x + kp * (1.0 - e.x * e.x),
-                k * e.y * e.y + kp * (1.0 - e.y * e.y),
-            );
+            let block = [
+                kp + (k - kp) * e.x * e.x,
+                (k - kp) * e.x * e.y,
+                kp + (k - kp) * e.y * e.y,
+            ];
+            blocks[i] = block;
+            let dd = DVec2::new(block[0], block[2]);
             diag[a] += dd;
             diag[b] += dd;
         });
         region.each_inner(|i| {
-            if fixed[i] {
-                diag[i] = DVec2::ONE;
-            }
+            diag[i] = if fixed[i] {
+                DVec2::ZERO
+            } else {
+                DVec2::ONE / diag[i]
+            };
         });
-        region.each_halo(|i| diag[i] = DVec2::ONE);
+        region.each_halo(|i| diag[i] = DVec2::ZERO);
     }
 
-    /// q = H p (free points only; p is zero on fixed points and on the halo).
-    fn hessian_times(
-        &mut self,
-        springs: &SpringArrays,
-        fixed: &[bool],
-        tethers: Option<Tethers>,
-        shift: f64,
-        region: Region,
-    ) {
-        let (p, q) = (&self.p, &mut self.q);
-        region.each_point(|i| q[i] = p[i] * shift);
-        if let Some(t) = tethers {
-            region.each_inner(|i| {
-                if t.tethered[i] {
-                    q[i] += p[i] * t.stiffness;
-                }
-            });
-        }
-        let (dir, k_along, k_perp) = (&self.dir, &self.k_along, &self.k_perp);
-        region.each_spring(|i| {
-            let k = k_along[i];
-            if k == 0.0 {
-                return;
+    /// q = H p over the region, and pᵀHp. `p` is zero where a point is held (fixed or halo),
+    /// where q is not used; with `beta`, p is first updated to z + βp (the conjugate-gradient
+    /// direction), in the same pass.
+    fn hessian_times(&mut self, springs: &SpringArrays, region: Region, beta: Option<f64>) -> f64 {
+        let (p, q, z, own) = (&mut self.p, &mut self.q, &self.z, &self.own);
+        let mut pq = -0.0;
+        region.each_point(|i| {
+            if let Some(beta) = beta {
+                p[i] = z[i] + p[i] * beta;
             }
+            q[i] = p[i] * own[i];
+            pq += q[i].dot(p[i]);
+        });
+        let blocks = &self.blocks;
+        region.each_spring(|i| {
             let [a, b] = springs.ends[i];
             let (a, b) = (a as usize, b as usize);
-            let e = dir[i];
+            let [xx, xy, yy] = blocks[i];
             let dv = p[b] - p[a];
-            let along = e * e.dot(dv);
-            let f = along * k + (dv - along) * k_perp[i];
+            let f = DVec2::new(xx * dv.x + xy * dv.y, xy * dv.x + yy * dv.y);
             q[b] += f;
             q[a] -= f;
+            pq += f.dot(dv);
         });
-        region.each_inner(|i| {
-            if fixed[i] {
-                q[i] = DVec2::ZERO;
-            }
-        });
-        region.each_halo(|i| q[i] = DVec2::ZERO);
+        pq
     }
 
     /// Solves H s = −g to ‖r‖ ≤ eta·‖g‖ by preconditioned CG; returns iterations.
-    #[allow(clippy::too_many_arguments)]
-    fn solve(
-        &mut self,
-        springs: &SpringArrays,
-        fixed: &[bool],
-        tethers: Option<Tethers>,
-        shift: f64,
-        eta: f64,
-        max: u32,
-        region: Region,
-    ) -> u32 {
-        let g_norm = region.dot(&self.g, &self.g).sqrt();
+    ///
+    /// Each iteration makes three passes: the direction and H p (with pᵀHp) in
+    /// `hessian_times`, then the step, the residual, the preconditioned residual and their
+    /// products in one pass over the points.
+    fn solve(&mut self, springs: &SpringArrays, eta: f64, max: u32, region: Region) -> u32 {
+        let mut rz = -0.0;
+        let mut g_norm = -0.0;
         {
-            let (s, r, z, p, g, diag) = (
+            let (s, r, z, p, g, inv) = (
                 &mut self.s,
                 &mut self.r,
                 &mut self.z,
                 &mut self.p,
                 &self.g,
-                &self.diag,
+                &self.inv_diag,
             );
             region.each_point(|i| {
                 s[i] = DVec2::ZERO;
                 r[i] = -g[i];
-                z[i] = r[i] / diag[i];
+                z[i] = r[i] * inv[i];
                 p[i] = z[i];
+                rz += r[i].dot(z[i]);
+                g_norm += g[i].dot(g[i]);
             });
         }
-        let mut rz = region.dot(&self.r, &self.z);
+        let g_norm = g_norm.sqrt();
+        let mut beta = None;
         let mut it = 0;
         while it < max {
             it += 1;
-            self.hessian_times(springs, fixed, tethers, shift, region);
-            let pq = region.dot(&self.p, &self.q);
+            let pq = self.hessian_times(springs, region, beta);
             if pq <= 0.0 || !pq.is_finite() {
                 break;
             }
             let a = rz / pq;
-            let (s, r, p, q) = (&mut self.s, &mut self.r, &self.p, &self.q);
+            let (s, r, z, p, q, inv) = (
+                &mut self.s,
+                &mut self.r,
+                &mut self.z,
+                &self.p,
+                &self.q,
+                &self.inv_diag,
+            );
+            let (mut rr, mut rz_new) = (-0.0, -0.0);
             region.each_point(|i| {
                 s[i] += p[i] * a;
-                r[i] -= q[i] * a;
+                // Held points keep a zero residual: H p is not used there.
+                if inv[i] != DVec2::ZERO {
+                    r[i] -= q[i] * a;
+                }
+                z[i] = r[i] * inv[i];
+                rr += r[i].dot(r[i]);
+                rz_new += r[i].dot(z[i]);
             });
-            if region.dot(&self.r, &self.r).sqrt() <= eta * g_norm {
+            if rr.sqrt() <= eta * g_norm {
                 break;
             }
-            let (z, r, diag) = (&mut self.z, &self.r, &self.diag);
-            region.each_point(|i| z[i] = r[i] / diag[i]);
-            let rz_new = region.dot(&self.r, &self.z);
-            let beta = rz_new / rz;
+            beta = Some(rz_new / rz);
             rz = rz_new;
-            let (p, z) = (&mut self.p, &self.z);
-            region.each_point(|i| p[i] = z[i] + p[i] * beta);
         }
         if region.dot(&self.s, &self.g) >= 0.0 {
             // No descent (should not happen with a PSD matrix): steepest descent instead.
-            let (s, g, diag) = (&mut self.s, &self.g, &self.diag);
-            region.each_point(|i| s[i] = -g[i] / diag[i]);
+            let (s, g, inv) = (&mut self.s, &self.g, &self.inv_diag);
+            region.each_point(|i| s[i] = -g[i] * inv[i]);
         }
         it
     }
 
-    /// Relaxes `self.x` over `region` to a residual ≤ `tolerance` (relative, over `scale`).
-    #[allow(clippy::too_many_arguments)]
+    /// Relaxes `self.x` over `region` until the residual relative to `stop.scale` is at most
+    /// `stop.tolerance`.
     fn relax(
         &mut self,
         springs: &SpringArrays,
         fixed: &[bool],
         tethers: Option<Tethers>,
-        scale: f64,
-        shift: f64,
-        tolerance: f64,
+        stop: Stop,
         region: Region,
     ) -> RelaxInfo {
+        let Stop {
+            scale,
+            tolerance,
+            shift,
+        } = stop;
         let free = region.free(fixed);
         let max_cg = 200 + 4 * free;
-        let mut info = RelaxInfo::default();
+        let mut info = RelaxInfo {
+            converged: false,
+            ..RelaxInfo::default()
+        };
         let mut energy = energy_gradient(&self.x, springs, fixed, tethers, &mut self.g, region);
         let mut g_norm = region.dot(&self.g, &self.g).sqrt();
         loop {
@@ -589,8 +710,7 @@ impl Relaxer {
             info.iterations += 1;
             self.tangent(springs, fixed, tethers, shift, region);
             let eta = (0.3 * tolerance / info.residual).clamp(1e-6, 0.1);
-            info.linear_iterations +=
-                self.solve(springs, fixed, tethers, shift, eta, max_cg, region);
+            info.linear_iterations += self.solve(springs, eta, max_cg, region);
             let slope = region.dot(&self.s, &self.g);
             let mut step = 1.0;
             let mut accepted = false;
@@ -709,6 +829,23 @@ impl Relaxer {
             count += 1;
         }
         (sum.sqrt(), count)
+    }
+
+    /// The local solver's predictor after a shrink: scales each tethered free point's
+    /// displacement from its anchor by `ratio`, the growth of the shrink that loads the
+    /// network. In small-strain elasticity with the breaks fixed, the equilibrium displacement
+    /// is proportional to the shrink, so this is the next equilibrium up to the geometric
+    /// (large-rotation) terms, and the relaxation after it has little left to do.
+    fn predict(&mut self, points: &PointArrays, period: Option<DVec2>, ratio: f64) {
+        for i in 0..self.x.len() {
+            if points.fixed[i] || !points.tethered[i] {
+                continue;
+            }
+            let anchor = points.anchors[i].as_dvec2();
+            let d = min_image_in(self.x[i] - anchor, period);
+            self.x[i] = anchor + d * ratio;
+        }
+        self.over_valid = false;
     }
 
     /// How far spring `i` is over its limit at `self.x` (ε/ε_T, infinite for ε_T = 0), if it is
@@ -839,16 +976,19 @@ pub fn steps(
         EquilibriumSolver::Global => None,
         EquilibriumSolver::Local { radius } => Some(radius),
     };
+    let compact_points = points.len() / 2;
     if radius.is_some() {
         relax.adjacency.update(points.len(), springs);
         // Room for the largest window and every spring over its limit, so that later steps do
         // not allocate.
         relax.window.reserve(points.len(), springs.len());
+        relax.reserve_windows(points.len(), compact_points, springs.len());
         relax
             .over
             .reserve(springs.len().saturating_sub(relax.over.len()));
     }
-    // The local solver's windows stop at the whole surface's residual norm (see `window_scale`).
+    // The local solver's windows stop at the whole surface's residual norm (see `window_stop`).
+    // Windows of up to half the surface relax in arrays of their own.
     let free = radius.map_or(0, |_| points.fixed.iter().filter(|&&f| !f).count());
     let mut at = pending.take().unwrap_or(Pending {
         substeps_left: n,
@@ -865,7 +1005,14 @@ pub fn steps(
             break true;
         }
         if !at.in_avalanche {
+            let before = shrink_amount(springs);
             shrink_exact(springs, factor);
+            if radius.is_some() && substrate.is_some() && before > 0.0 {
+                let ratio = shrink_amount(springs) / before;
+                if ratio.is_finite() && ratio > 0.0 {
+                    relax.predict(points, period, ratio.min(MAX_PREDICTION));
+                }
+            }
             at.in_avalanche = true;
             at.window_around = None;
         }
@@ -882,7 +1029,7 @@ pub fn steps(
             });
             // A window relaxes around the last break; the whole surface otherwise.
             let seed = at.window_around.filter(|&s| (s as usize) < springs.len());
-            let window = match (radius, seed) {
+            let mut window = match (radius, seed) {
                 (Some(radius), Some(seed)) => {
                     let mut window = std::mem::take(&mut relax.window);
                     window.gather(&relax.adjacency, springs, seed as usize, radius);
@@ -890,50 +1037,34 @@ pub fn steps(
                 }
                 _ => None,
             };
-            let (mut scale, shift) = match window.as_ref() {
-                None => (
-                    residual_scale(points, springs, params),
-                    1e-9 * mean_live_stiffness(springs),
-                ),
-                Some(window) => window_scale(window, springs, params, free),
-            };
-            let region = window.as_ref().map_or(all, Region::Window);
-            let mut r = relax.relax(
-                springs,
-                &points.fixed,
-                tethers,
-                scale,
-                shift,
-                tolerance,
-                region,
-            );
-            // A window whose held rim is left out of balance grows, until the rim balances or
-            // the window covers the surface.
-            let mut window = window;
-            if let (Some(w), Some(seed), Some(mut grown)) = (window.as_mut(), seed, radius) {
-                loop {
+            let mut r = RelaxInfo::default();
+            match (window.as_mut(), seed, radius) {
+                (Some(w), Some(seed), Some(mut grown)) => loop {
+                    let stop = window_stop(w, springs, params, free, tolerance);
+                    // Up to half the surface in arrays of its own; larger in place.
+                    let relaxed = if w.points.len() <= compact_points {
+                        relax.relax_window(w, points, springs, tethers, stop)
+                    } else {
+                        relax.relax(springs, &points.fixed, tethers, stop, Region::Window(w))
+                    };
+                    r.then(relaxed);
+                    // A window whose held rim is left out of balance grows, until the rim
+                    // balances or the window covers the surface.
                     let (rim, count) = relax.halo_residual(springs, &points.fixed, tethers, w);
-                    let unit = scale / (free as f64).sqrt();
+                    let unit = stop.scale / (free as f64).sqrt();
                     if count == 0 || rim <= GROW_AT * tolerance * unit * (count as f64).sqrt() {
                         break;
                     }
                     grown = grown.saturating_mul(2);
                     w.gather(&relax.adjacency, springs, seed as usize, grown);
-                    let shift;
-                    (scale, shift) = window_scale(w, springs, params, free);
-                    let again = relax.relax(
-                        springs,
-                        &points.fixed,
-                        tethers,
-                        scale,
-                        shift,
+                },
+                _ => {
+                    let stop = Stop {
+                        scale: residual_scale(points, springs, params),
                         tolerance,
-                        Region::Window(w),
-                    );
-                    r.iterations += again.iterations;
-                    r.linear_iterations += again.linear_iterations;
-                    r.residual = again.residual;
-                    r.converged = again.converged;
+                        shift: 1e-9 * mean_live_stiffness(springs),
+                    };
+                    r = relax.relax(springs, &points.fixed, tethers, stop, all);
                 }
             }
             let region = window.as_ref().map_or(all, Region::Window);
@@ -974,6 +1105,17 @@ pub fn steps(
     relax.store(points);
     info.residual = Some(worst as f32);
     complete
+}
+
+/// How much the live springs have shrunk, Σ (L0 − L): what loads the network.
+fn shrink_amount(springs: &SpringArrays) -> f64 {
+    let mut sum = 0.0f64;
+    for i in 0..springs.len() {
+        if springs.alive[i] {
+            sum += springs.initial_lengths[i] as f64 - springs.rest_lengths[i] as f64;
+        }
+    }
+    sum
 }
 
 /// Mean stiffness of the live springs (1 when none is alive).

@@ -7,7 +7,9 @@
 //! the window, not of the surface. The avalanche then ends with a relaxation of the whole surface,
 //! which corrects what the windows left out.
 
-use super::super::state::SpringArrays;
+use bevy::math::Vec2;
+
+use super::super::state::{PointArrays, SpringArrays};
 
 /// "Not visited" in [`Window`]'s hop counts.
 const UNSEEN: u32 = u32::MAX;
@@ -176,6 +178,102 @@ impl Window {
             + heap_bytes(&self.hops)
             + heap_bytes(&self.taken)
             + heap_bytes(&self.queue)
+    }
+}
+
+/// A window copied into arrays of its own, numbered `0..` in the order of [`Window::points`]
+/// (its points, then its halo): a relaxation then runs over contiguous arrays, as over a whole
+/// surface, instead of following index lists across the lattice's arrays.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct CompactWindow {
+    /// The window's live springs with their ends renumbered; only what a relaxation reads is
+    /// filled (ends, rest lengths, stiffness, alive, period).
+    pub(crate) springs: SpringArrays,
+    /// Held points: the window's fixed points and the whole halo.
+    pub(crate) fixed: Vec<bool>,
+    /// Tether anchors and which points are tied, per local point.
+    pub(crate) anchors: Vec<Vec2>,
+    pub(crate) tethered: Vec<bool>,
+    /// Per point of the lattice: its local number ([`UNSEEN`] outside the window).
+    local_of: Vec<u32>,
+}
+
+impl CompactWindow {
+    /// Copies `window` out of the lattice's arrays.
+    pub(crate) fn copy(&mut self, window: &Window, points: &PointArrays, springs: &SpringArrays) {
+        let n = points.len();
+        if self.local_of.len() != n {
+            self.local_of.clear();
+            self.local_of.resize(n, UNSEEN);
+        }
+        self.fixed.clear();
+        self.anchors.clear();
+        self.tethered.clear();
+        let tethers = points.anchors.len() == n && points.tethered.len() == n;
+        for (k, &i) in window.points.iter().enumerate() {
+            let i = i as usize;
+            self.local_of[i] = k as u32;
+            self.fixed.push(k >= window.inner || points.fixed[i]);
+            if tethers {
+                self.anchors.push(points.anchors[i]);
+                self.tethered.push(points.tethered[i]);
+            }
+        }
+        let local = &mut self.springs;
+        local.ends.clear();
+        local.rest_lengths.clear();
+        local.stiffness.clear();
+        local.alive.clear();
+        local.period = springs.period;
+        for &s in &window.springs {
+            let s = s as usize;
+            let [a, b] = springs.ends[s];
+            local
+                .ends
+                .push([self.local_of[a as usize], self.local_of[b as usize]]);
+            local.rest_lengths.push(springs.rest_lengths[s]);
+            local.stiffness.push(springs.stiffness[s]);
+            local.alive.push(springs.alive[s]);
+        }
+        for &i in &window.points {
+            self.local_of[i as usize] = UNSEEN;
+        }
+    }
+
+    /// Makes room for windows of up to `points` points and `springs` springs of a lattice of
+    /// `lattice_points`, so that copying them never allocates.
+    pub(crate) fn reserve(&mut self, lattice_points: usize, points: usize, springs: usize) {
+        for v in [&mut self.fixed, &mut self.tethered] {
+            v.reserve(points.saturating_sub(v.len()));
+        }
+        self.anchors
+            .reserve(points.saturating_sub(self.anchors.len()));
+        let local = &mut self.springs;
+        local.ends.reserve(springs.saturating_sub(local.ends.len()));
+        for v in [&mut local.rest_lengths, &mut local.stiffness] {
+            v.reserve(springs.saturating_sub(v.len()));
+        }
+        local
+            .alive
+            .reserve(springs.saturating_sub(local.alive.len()));
+        if self.local_of.len() != lattice_points {
+            self.local_of.clear();
+            self.local_of.resize(lattice_points, UNSEEN);
+        }
+    }
+
+    /// Bytes held on the heap.
+    pub(crate) fn heap_bytes(&self) -> u64 {
+        use crate::model::lattice::heap_bytes;
+        let s = &self.springs;
+        heap_bytes(&s.ends)
+            + heap_bytes(&s.rest_lengths)
+            + heap_bytes(&s.stiffness)
+            + heap_bytes(&s.alive)
+            + heap_bytes(&self.fixed)
+            + heap_bytes(&self.anchors)
+            + heap_bytes(&self.tethered)
+            + heap_bytes(&self.local_of)
     }
 }
 
