@@ -41,6 +41,8 @@
 //! (perspective or orthographic, which also gives a flat top-down view). For a `Camera2d`, put
 //! [`MudDraw2d`] on the surface (feature `render2d`): the same layers are then `Mesh2d`s drawn
 //! unlit through Bevy's 2D pipeline (`MudMaterial2d`).
+//!
+//! [`MudSurface`]: crate::plugin::MudSurface
 
 mod bounds;
 mod buffers;
@@ -94,6 +96,8 @@ use upload::upload_surfaces;
 /// Surfaces without [`MudLayers`] get the default (mud only); a [`MudStyle`] sets their colors.
 /// Without a renderer (e.g. under `MinimalPlugins`) the plugin only attaches the layer
 /// entities and builds the meshes of the layers that are on, which nothing draws.
+///
+/// [`MudSurface`]: crate::plugin::MudSurface
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MudRenderPlugin;
 

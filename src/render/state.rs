@@ -21,6 +21,9 @@ use crate::model::Lattice;
 /// them, one turned on builds them. A layer whose mesh or buffers would exceed the GPU's limits
 /// (`max_buffer_size`, `max_storage_buffer_binding_size`) is not drawn, and a warning says so
 /// once.
+///
+/// [`MudRenderPlugin`]: super::MudRenderPlugin
+/// [`MudSurface`]: crate::plugin::MudSurface
 #[derive(Component, Debug, Clone)]
 pub struct MudRenderState {
     /// The springs' and points' material.
@@ -87,6 +90,8 @@ impl MudRenderState {
     /// some camera or light sees it): the positions and the spring flags of the drawn layers,
     /// and the rest lengths and breaking strains while the springs layer is drawn. A sleeping,
     /// paused or unseen surface uploads nothing.
+    ///
+    /// [`MudRenderPlugin`]: super::MudRenderPlugin
     pub fn upload_bytes(&self) -> u64 {
         self.sizes.upload_bytes(self.drawn_flags())
     }
