@@ -1005,9 +1005,16 @@ pub fn steps(
             break true;
         }
         if !at.in_avalanche {
-            let before = shrink_amount(springs);
+            // Only the local solver predicts, and only on a substrate (its anchors are the
+            // reference the displacements are scaled from).
+            let predicts = radius.is_some() && substrate.is_some();
+            let before = if predicts {
+                shrink_amount(springs)
+            } else {
+                0.0
+            };
             shrink_exact(springs, factor);
-            if radius.is_some() && substrate.is_some() && before > 0.0 {
+            if predicts && before > 0.0 {
                 let ratio = shrink_amount(springs) / before;
                 if ratio.is_finite() && ratio > 0.0 {
                     relax.predict(points, period, ratio.min(MAX_PREDICTION));
