@@ -21,8 +21,14 @@ pub fn min_image(d: Vec2, period: Vec2) -> Vec2 {
 }
 
 /// [`min_image`] in double precision, for the solvers that work in `f64`.
+///
+/// Within a quarter period on both axes the rounding is zero and `d` comes back as it is, so
+/// most springs skip it (without SSE4.1, `round` is a library call).
 #[inline]
 pub fn min_image_f64(d: DVec2, period: DVec2) -> DVec2 {
+    if d.x.abs() < 0.25 * period.x && d.y.abs() < 0.25 * period.y {
+        return d;
+    }
     d - period * (d / period).round()
 }
 

@@ -229,10 +229,48 @@ fn min_image_in(d: DVec2, period: Option<DVec2>) -> DVec2 {
     }
 }
 
+/// Spring `i`'s ends and vector `x_b − x_a` (its minimum image when the plane repeats every
+/// `period`), if it is alive.
+#[inline(always)]
+fn live_spring(
+    springs: &SpringArrays,
+    x: &[DVec2],
+    i: usize,
+    period: Option<DVec2>,
+) -> Option<(usize, usize, DVec2)> {
+    if !springs.alive[i] {
+        return None;
+    }
+    let [a, b] = springs.ends[i];
+    let (a, b) = (a as usize, b as usize);
+    Some((a, b, min_image_in(x[b] - x[a], period)))
+}
+
 /// A spring's vector `d = x_b − x_a`, reduced to its minimum image on a periodic lattice.
 #[inline]
 fn wrapped(d: DVec2, springs: &SpringArrays) -> DVec2 {
     min_image_in(d, springs.period.map(|p| p.as_dvec2()))
+}
+
+/// Runs `$body` with `$points` and `$springs` bound to iterators over the indices of `$region`'s
+/// points and springs, one copy of the body for each kind of region. The solver's hot loops are
+/// written this way rather than as closures passed to a method like [`Region::each_point`]: a
+/// closure called from both of its arms is compiled as a function called once per index, with
+/// its sums kept in memory, which made the conjugate-gradient loops several times slower.
+macro_rules! over_region {
+    ($region:expr, |$points:ident, $springs:ident| $body:block) => {
+        match $region {
+            Region::All { points, springs } => {
+                let ($points, $springs) = (0..points, 0..springs);
+                $body
+            }
+            Region::Window(w) => {
+                let $points = w.points.iter().map(|&i| i as usize);
+                let $springs = w.springs.iter().map(|&i| i as usize);
+                $body
+            }
+        }
+    };
 }
 
 /// Where a relaxation works: the whole surface, or a [`Window`] with its halo held still.
@@ -272,20 +310,15 @@ impl Region<'_> {
         }
     }
 
-    /// The springs the relaxation sees (a window lists only live ones).
-    #[inline]
-    fn each_spring(self, mut f: impl FnMut(usize)) {
-        match self {
-            Region::All { springs, .. } => (0..springs).for_each(f),
-            Region::Window(w) => w.springs.iter().for_each(|&i| f(i as usize)),
-        }
-    }
-
     /// Σ a·b over the region's points.
     #[inline]
     fn dot(self, a: &[DVec2], b: &[DVec2]) -> f64 {
         let mut sum = -0.0;
-        self.each_point(|i| sum += a[i].dot(b[i]));
+        over_region!(self, |point_ids, _spring_ids| {
+            for i in point_ids {
+                sum += a[i].dot(b[i]);
+            }
+        });
         sum
     }
 
@@ -307,23 +340,25 @@ fn energy_gradient(
     g: &mut [DVec2],
     region: Region,
 ) -> f64 {
-    region.each_point(|i| g[i] = DVec2::ZERO);
+    let period = springs.period.map(|p| p.as_dvec2());
     let mut energy = 0.0;
-    region.each_spring(|i| {
-        if !springs.alive[i] {
-            return;
+    over_region!(region, |point_ids, spring_ids| {
+        for i in point_ids {
+            g[i] = DVec2::ZERO;
         }
-        let [a, b] = springs.ends[i];
-        let (a, b) = (a as usize, b as usize);
-        let d = wrapped(x[b] - x[a], springs);
-        let l = d.length();
-        let stretch = l - springs.rest_lengths[i] as f64;
-        let k = springs.stiffness[i] as f64;
-        energy += 0.5 * k * stretch * stretch;
-        if l > 0.0 {
-            let f = d * (k * stretch / l);
-            g[b] += f;
-            g[a] -= f;
+        for i in spring_ids {
+            let Some((a, b, d)) = live_spring(springs, x, i, period) else {
+                continue;
+            };
+            let l = d.length();
+            let stretch = l - springs.rest_lengths[i] as f64;
+            let k = springs.stiffness[i] as f64;
+            energy += 0.5 * k * stretch * stretch;
+            if l > 0.0 {
+                let f = d * (k * stretch / l);
+                g[b] += f;
+                g[a] -= f;
+            }
         }
     });
     if let Some(t) = tethers {
@@ -544,30 +579,30 @@ impl Relaxer {
             diag[i] = DVec2::splat(own[i]);
         });
         let (x, blocks) = (&self.x, &mut self.blocks);
-        region.each_spring(|i| {
-            blocks[i] = [0.0; 3];
-            if !springs.alive[i] {
-                return;
+        let period = springs.period.map(|p| p.as_dvec2());
+        over_region!(region, |_point_ids, spring_ids| {
+            for i in spring_ids {
+                blocks[i] = [0.0; 3];
+                let Some((a, b, d)) = live_spring(springs, x, i, period) else {
+                    continue;
+                };
+                let l = d.length();
+                if l <= 0.0 {
+                    continue;
+                }
+                let e = d / l;
+                let k = springs.stiffness[i] as f64;
+                let kp = k * (1.0 - springs.rest_lengths[i] as f64 / l).max(0.0);
+                let block = [
+                    kp + (k - kp) * e.x * e.x,
+                    (k - kp) * e.x * e.y,
+                    kp + (k - kp) * e.y * e.y,
+                ];
+                blocks[i] = block;
+                let dd = DVec2::new(block[0], block[2]);
+                diag[a] += dd;
+                diag[b] += dd;
             }
-            let [a, b] = springs.ends[i];
-            let (a, b) = (a as usize, b as usize);
-            let d = wrapped(x[b] - x[a], springs);
-            let l = d.length();
-            if l <= 0.0 {
-                return;
-            }
-            let e = d / l;
-            let k = springs.stiffness[i] as f64;
-            let kp = k * (1.0 - springs.rest_lengths[i] as f64 / l).max(0.0);
-            let block = [
-                kp + (k - kp) * e.x * e.x,
-                (k - kp) * e.x * e.y,
-                kp + (k - kp) * e.y * e.y,
-            ];
-            blocks[i] = block;
-            let dd = DVec2::new(block[0], block[2]);
-            diag[a] += dd;
-            diag[b] += dd;
         });
         region.each_inner(|i| {
             diag[i] = if fixed[i] {
@@ -584,24 +619,26 @@ impl Relaxer {
     /// direction), in the same pass.
     fn hessian_times(&mut self, springs: &SpringArrays, region: Region, beta: Option<f64>) -> f64 {
         let (p, q, z, own) = (&mut self.p, &mut self.q, &self.z, &self.own);
+        let (blocks, ends) = (&self.blocks, &springs.ends);
         let mut pq = -0.0;
-        region.each_point(|i| {
-            if let Some(beta) = beta {
-                p[i] = z[i] + p[i] * beta;
+        over_region!(region, |point_ids, spring_ids| {
+            for i in point_ids {
+                if let Some(beta) = beta {
+                    p[i] = z[i] + p[i] * beta;
+                }
+                q[i] = p[i] * own[i];
+                pq += q[i].dot(p[i]);
             }
-            q[i] = p[i] * own[i];
-            pq += q[i].dot(p[i]);
-        });
-        let blocks = &self.blocks;
-        region.each_spring(|i| {
-            let [a, b] = springs.ends[i];
-            let (a, b) = (a as usize, b as usize);
-            let [xx, xy, yy] = blocks[i];
-            let dv = p[b] - p[a];
-            let f = DVec2::new(xx * dv.x + xy * dv.y, xy * dv.x + yy * dv.y);
-            q[b] += f;
-            q[a] -= f;
-            pq += f.dot(dv);
+            for i in spring_ids {
+                let [a, b] = ends[i];
+                let (a, b) = (a as usize, b as usize);
+                let [xx, xy, yy] = blocks[i];
+                let dv = p[b] - p[a];
+                let f = DVec2::new(xx * dv.x + xy * dv.y, xy * dv.x + yy * dv.y);
+                q[b] += f;
+                q[a] -= f;
+                pq += f.dot(dv);
+            }
         });
         pq
     }
@@ -623,13 +660,15 @@ impl Relaxer {
                 &self.g,
                 &self.inv_diag,
             );
-            region.each_point(|i| {
-                s[i] = DVec2::ZERO;
-                r[i] = -g[i];
-                z[i] = r[i] * inv[i];
-                p[i] = z[i];
-                rz += r[i].dot(z[i]);
-                g_norm += g[i].dot(g[i]);
+            over_region!(region, |point_ids, _spring_ids| {
+                for i in point_ids {
+                    s[i] = DVec2::ZERO;
+                    r[i] = -g[i];
+                    z[i] = r[i] * inv[i];
+                    p[i] = z[i];
+                    rz += r[i].dot(z[i]);
+                    g_norm += g[i].dot(g[i]);
+                }
             });
         }
         let g_norm = g_norm.sqrt();
@@ -651,15 +690,17 @@ impl Relaxer {
                 &self.inv_diag,
             );
             let (mut rr, mut rz_new) = (-0.0, -0.0);
-            region.each_point(|i| {
-                s[i] += p[i] * a;
-                // Held points keep a zero residual: H p is not used there.
-                if inv[i] != DVec2::ZERO {
-                    r[i] -= q[i] * a;
+            over_region!(region, |point_ids, _spring_ids| {
+                for i in point_ids {
+                    s[i] += p[i] * a;
+                    // Held points keep a zero residual: H p is not used there.
+                    if inv[i] != DVec2::ZERO {
+                        r[i] -= q[i] * a;
+                    }
+                    z[i] = r[i] * inv[i];
+                    rr += r[i].dot(r[i]);
+                    rz_new += r[i].dot(z[i]);
                 }
-                z[i] = r[i] * inv[i];
-                rr += r[i].dot(r[i]);
-                rz_new += r[i].dot(z[i]);
             });
             if rr.sqrt() <= eta * g_norm {
                 break;
@@ -799,6 +840,7 @@ impl Relaxer {
         tethers: Option<Tethers>,
         window: &Window,
     ) -> (f64, usize) {
+        let period = springs.period.map(|p| p.as_dvec2());
         let (mut sum, mut count) = (0.0, 0);
         for &h in &window.points[window.inner..] {
             let h = h as usize;
@@ -808,16 +850,14 @@ impl Relaxer {
             let mut f = DVec2::ZERO;
             for &s in self.adjacency.of(h) {
                 let s = s as usize;
-                if !springs.alive[s] {
+                let Some((a, _, d)) = live_spring(springs, &self.x, s, period) else {
                     continue;
-                }
-                let [a, b] = springs.ends[s];
-                let d = wrapped(self.x[b as usize] - self.x[a as usize], springs);
+                };
                 let l = d.length();
                 if l > 0.0 {
                     let k = springs.stiffness[s] as f64;
                     let pull = d * (k * (l - springs.rest_lengths[s] as f64) / l);
-                    f += if a as usize == h { pull } else { -pull };
+                    f += if a == h { pull } else { -pull };
                 }
             }
             if let Some(t) = tethers
