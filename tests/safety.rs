@@ -349,6 +349,46 @@ fn a_diverged_step_is_taken_back_whole() {
 }
 
 #[test]
+fn a_relaxation_that_finds_no_equilibrium_stops_the_surface() {
+    // A tolerance far below f64 rounding: the first relaxation stops above it (its line search
+    // finds no lower energy), so the step is undone and the surface stops with that reason.
+    let quasistatic = |tolerance| SimParams {
+        scheme: Scheme::Quasistatic { tolerance },
+        ..quick(Kernel::Fast)
+    };
+    let mut app = app();
+    let e = spawn(&mut app, 12, 12, quasistatic(1e-30));
+    let positions = points(&app, e).positions.clone();
+    let rest_lengths = springs(&app, e).rest_lengths.clone();
+    run_fixed_steps(&mut app, 1);
+    let h = health(&app, e);
+    let reason = h.divergence().expect("stopped").to_string();
+    assert!(
+        reason.starts_with("the relaxation found no equilibrium: its force residual stopped at"),
+        "{reason}"
+    );
+    assert!(reason.contains("above the tolerance 1e-30"), "{reason}");
+    assert_eq!(steps(&app, e), 0, "the step did not count");
+    assert_eq!(points(&app, e).positions, positions);
+    assert_eq!(springs(&app, e).rest_lengths, rest_lengths);
+    assert_eq!(app.world().resource::<Log>().diverged.len(), 1);
+    // Stopped means stopped: later ticks leave it as it is.
+    run_fixed_steps(&mut app, 5);
+    assert_eq!(steps(&app, e), 0);
+
+    // At a tolerance f64 can reach, the same surface relaxes and runs on.
+    let mut app = self::app();
+    let e = spawn(&mut app, 12, 12, quasistatic(1e-9));
+    run_fixed_steps(&mut app, 5);
+    assert!(
+        health(&app, e).divergence().is_none(),
+        "{:?}",
+        health(&app, e)
+    );
+    assert_eq!(steps(&app, e), 5);
+}
+
+#[test]
 fn the_fast_kernel_honours_one_rest_length_edited_by_hand() {
     let mut app = app();
     let e = spawn(&mut app, 20, 20, SimParams::default());

@@ -47,6 +47,15 @@ pub enum DivergenceCause {
         /// The bound.
         bound: f64,
     },
+    /// A quasistatic relaxation stopped (Newton's iteration cap, or a line search that found no
+    /// lower energy) with its force residual above the tolerance: there is no equilibrium it
+    /// can reach, so the step is undone rather than its unbalanced state shown.
+    NoEquilibrium {
+        /// The relaxation's final relative force residual (NaN or infinite if it blew up).
+        residual: f32,
+        /// The scheme's tolerance.
+        tolerance: f32,
+    },
 }
 
 impl fmt::Display for DivergenceCause {
@@ -76,6 +85,15 @@ impl fmt::Display for DivergenceCause {
                 "the kinetic energy grew to {}, past the bound {}",
                 num(*energy),
                 num(*bound)
+            ),
+            Self::NoEquilibrium {
+                residual,
+                tolerance,
+            } => write!(
+                f,
+                "the relaxation found no equilibrium: its force residual stopped at {}, above the tolerance {}",
+                num(*residual as f64),
+                num(*tolerance as f64)
             ),
         }
     }
@@ -127,6 +145,9 @@ impl Divergence {
 
     /// What to change, in words.
     pub fn advice(&self) -> String {
+        if let DivergenceCause::NoEquilibrium { .. } = self.cause {
+            return "check positions, rest lengths or stiffnesses set from outside, and keep the tolerance above about 1e-12 (below it f64 rounding hides the residual)".to_string();
+        }
         let n = self.substeps.max(1);
         let h = self.dt / n as f32;
         let ratio = self.stable.ratio(self.dt, n);

@@ -35,7 +35,7 @@ pub(crate) use carried::CarriedState;
 
 use bevy::math::Vec2;
 
-use super::divergence::{self, Divergence};
+use super::divergence::{self, Divergence, DivergenceCause};
 use super::health::{self, check_state_with_bound};
 use super::params::{Scheme, SimParams};
 use super::stability::{
@@ -70,7 +70,8 @@ pub struct StepInfo {
     /// relaxations (see [`quasistatic::residual_scale`]).
     pub residual: Option<f32>,
     /// Quasistatic scheme: `false` when a relaxation stopped (iteration cap or a line search
-    /// that found no decrease) above the tolerance. The state stays finite and usable.
+    /// that found no decrease) above the tolerance. [`advance`] then undoes the step and returns
+    /// [`DivergenceCause::NoEquilibrium`], so a step it returns has it `true`.
     pub converged: bool,
     /// `false` when the step is not finished: a quasistatic avalanche used up
     /// [`SimParams::relaxation_budget`] and goes on at the next call of [`advance`]. The
@@ -380,7 +381,19 @@ pub fn advance(
     workspace.stable_age = workspace.stable_age.saturating_add(1);
     workspace.bound_age = workspace.bound_age.saturating_add(1);
     let bound = workspace.energy_bound(springs);
-    if let Err(cause) = check_state_with_bound(points, springs, bound) {
+    let unbalanced = match params.scheme {
+        Scheme::Quasistatic { tolerance } if !info.converged => {
+            Some(DivergenceCause::NoEquilibrium {
+                residual: info.residual.unwrap_or(f32::NAN),
+                tolerance,
+            })
+        }
+        _ => None,
+    };
+    if let Some(cause) = check_state_with_bound(points, springs, bound)
+        .err()
+        .or(unbalanced)
+    {
         workspace.restore(points, springs, broken, first_new);
         workspace.pending = None;
         return Err(Divergence::diagnose(cause, points, springs, params, n));
