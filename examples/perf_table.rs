@@ -427,14 +427,15 @@ fn main() {
 /// The mud preset (`SimParams::MUD`, 300 steps on a periodic grid jittered by 0.1, seed 1) on
 /// one core with the global and the local equilibrium solver: seconds at each size, the
 /// speed-up, and the exponent of time against the point count between the smallest and the
-/// largest size each solver ran. The global solver runs the two smaller sizes only (200² takes
-/// it about ten minutes). Each run once (they take seconds to minutes).
+/// largest size each solver ran, and for the local solver between each size and the next. The
+/// global solver runs the two smaller sizes only (200² takes it about ten minutes); the local
+/// one runs up to 1000² (minutes). Each run once.
 fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
     use bevy_mudcrack::model::EquilibriumSolver;
     let sizes: &[usize] = if quick {
         &[32, 48, 64]
     } else {
-        &[64, 128, 200]
+        &[64, 128, 200, 400, 1000]
     };
     let global_sizes = &sizes[..2];
     let solvers = [
@@ -479,17 +480,30 @@ fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
             );
         }
     }
+    // The exponent p of t ∝ N^p between two sizes (N = n²).
+    let exponent = |(a, ta): (usize, f64), (b, tb): (usize, f64)| {
+        (tb / ta).ln() / ((b * b) as f64 / (a * a) as f64).ln()
+    };
     for (k, (name, _)) in solvers.iter().enumerate() {
-        let (&(a, ta), &(b, tb)) = (&times[k][0], &times[k][times[k].len() - 1]);
-        let (a, b) = (a as f64, b as f64);
-        let exponent = (tb / ta).ln() / (b * b / (a * a)).ln();
+        let (first, last) = (times[k][0], times[k][times[k].len() - 1]);
         row(
             format!(
                 "mud preset, {name} solver, exponent of time against points ({}² to {}²)",
-                a, b
+                first.0, last.0
             ),
-            exponent,
+            exponent(first, last),
             "≤ 1.2",
+        );
+    }
+    let local = &times[1];
+    for pair in local.windows(2).skip(1) {
+        row(
+            format!(
+                "mud preset, local solver, exponent from {}² to {}²",
+                pair[0].0, pair[1].0
+            ),
+            exponent(pair[0], pair[1]),
+            "",
         );
     }
 }
