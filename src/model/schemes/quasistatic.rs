@@ -273,6 +273,31 @@ macro_rules! over_region {
     };
 }
 
+/// The per-point work vectors of a [`Relaxer`] (all but the positions `x`), borrowed as
+/// written (`work_vectors!(&mut self)`, `work_vectors!(&self)`): the one list that sizing,
+/// reserving and counting them go through.
+macro_rules! work_vectors {
+    (@each [$($borrow:tt)*] $r:ident) => {
+        [
+            $($borrow)* $r.g,
+            $($borrow)* $r.s,
+            $($borrow)* $r.r,
+            $($borrow)* $r.z,
+            $($borrow)* $r.p,
+            $($borrow)* $r.q,
+            $($borrow)* $r.trial,
+            $($borrow)* $r.g_trial,
+            $($borrow)* $r.inv_diag,
+        ]
+    };
+    (&mut $r:ident) => {
+        work_vectors!(@each [&mut] $r)
+    };
+    (&$r:ident) => {
+        work_vectors!(@each [&] $r)
+    };
+}
+
 /// Where a relaxation works: the whole surface, or a [`Window`] with its halo held still.
 ///
 /// Over the whole surface the loops run in index order, as they always have; over a window they
@@ -382,22 +407,8 @@ impl Relaxer {
     /// Bytes the solver's vectors hold on the heap.
     pub(crate) fn heap_bytes(&self) -> u64 {
         use crate::model::lattice::heap_bytes;
-        let points: u64 = [
-            &self.x,
-            &self.g,
-            &self.s,
-            &self.r,
-            &self.z,
-            &self.p,
-            &self.q,
-            &self.trial,
-            &self.g_trial,
-            &self.inv_diag,
-        ]
-        .into_iter()
-        .map(heap_bytes)
-        .sum();
-        points
+        let work: u64 = work_vectors!(&self).into_iter().map(heap_bytes).sum();
+        work + heap_bytes(&self.x)
             + heap_bytes(&self.written)
             + heap_bytes(&self.own)
             + heap_bytes(&self.blocks)
@@ -464,17 +475,7 @@ impl Relaxer {
 
     /// Sizes the work vectors for `n` points.
     fn resize_work(&mut self, n: usize) {
-        for v in [
-            &mut self.g,
-            &mut self.s,
-            &mut self.r,
-            &mut self.z,
-            &mut self.p,
-            &mut self.q,
-            &mut self.trial,
-            &mut self.g_trial,
-            &mut self.inv_diag,
-        ] {
+        for v in work_vectors!(&mut self) {
             v.resize(n, DVec2::ZERO);
         }
         self.own.resize(n, 0.0);
@@ -486,18 +487,8 @@ impl Relaxer {
     fn reserve_windows(&mut self, lattice_points: usize, points: usize, springs: usize) {
         self.compact.reserve(lattice_points, points, springs);
         let local = self.window_relax.get_or_insert_default();
-        for v in [
-            &mut local.x,
-            &mut local.g,
-            &mut local.s,
-            &mut local.r,
-            &mut local.z,
-            &mut local.p,
-            &mut local.q,
-            &mut local.trial,
-            &mut local.g_trial,
-            &mut local.inv_diag,
-        ] {
+        local.x.reserve(points.saturating_sub(local.x.len()));
+        for v in work_vectors!(&mut local) {
             v.reserve(points.saturating_sub(v.len()));
         }
         local.own.reserve(points.saturating_sub(local.own.len()));
