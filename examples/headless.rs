@@ -16,7 +16,9 @@ use std::time::Instant;
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
-use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substeps, Substrate, stable_step};
+use bevy_mudcrack::model::{
+    DEFAULT_RELAXATION_BUDGET, EquilibriumSolver, Scheme, Substeps, Substrate, stable_step,
+};
 use bevy_mudcrack::plugin::{BandThreads, SurfaceHealth};
 use bevy_mudcrack::prelude::*;
 use clap::{Parser, ValueEnum};
@@ -97,6 +99,11 @@ struct Cli {
     /// whole surface after every break (`EquilibriumSolver::Global`).
     #[arg(long, default_value_t = 0)]
     window_radius: u32,
+    /// Quasistatic scheme: most relaxations one tick runs (`SimParams::relaxation_budget`); an
+    /// avalanche that needs more goes on at the next tick, and its step completes (the JSON's
+    /// `steps` counts it) when it ends. 0: no limit, so every tick completes a step.
+    #[arg(long, default_value_t = DEFAULT_RELAXATION_BUDGET)]
+    relaxation_budget: u32,
     /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the original scheme's damping
     /// at this Δt).
     #[arg(long)]
@@ -297,6 +304,10 @@ fn main() -> ExitCode {
             0 => EquilibriumSolver::Global,
             radius => EquilibriumSolver::Local { radius },
         },
+        relaxation_budget: match cli.relaxation_budget {
+            0 => u32::MAX,
+            budget => budget,
+        },
         substrate: Substrate {
             stiffness: cli.substrate_stiffness,
             slip_force: cli.slip_force,
@@ -430,6 +441,7 @@ fn main() -> ExitCode {
         "local"
     });
     json["window_radius"] = serde_json::json!(cli.window_radius);
+    json["relaxation_budget"] = serde_json::json!(cli.relaxation_budget);
     json["substeps"] = match cli.substeps {
         Substeps::Fixed(n) => serde_json::json!(n),
         Substeps::Auto => serde_json::json!("auto"),

@@ -453,8 +453,12 @@ fn mud_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
             if k == 0 && !global_sizes.contains(&n) {
                 continue;
             }
+            // No relaxation budget: each call of `run` completes its step, so every size runs
+            // 300 whole steps (with the default budget a large surface's avalanches would carry
+            // over calls and fewer steps would complete).
             let params = SimParams {
                 solver: *solver,
+                relaxation_budget: u32::MAX,
                 ..SimParams::MUD
             };
             let mut surface = Surface::new(lattice.clone(), params).expect("the mud preset");
