@@ -246,10 +246,16 @@ fn live_spring(
     Some((a, b, min_image_in(x[b] - x[a], period)))
 }
 
+/// The lattice's period in f64, if it is periodic.
+#[inline]
+fn period_of(springs: &SpringArrays) -> Option<DVec2> {
+    springs.period.map(|p| p.as_dvec2())
+}
+
 /// A spring's vector `d = x_b − x_a`, reduced to its minimum image on a periodic lattice.
 #[inline]
 fn wrapped(d: DVec2, springs: &SpringArrays) -> DVec2 {
-    min_image_in(d, springs.period.map(|p| p.as_dvec2()))
+    min_image_in(d, period_of(springs))
 }
 
 /// Runs `$body` with `$points` and `$springs` bound to iterators over the indices of `$region`'s
@@ -365,7 +371,7 @@ fn energy_gradient(
     g: &mut [DVec2],
     region: Region,
 ) -> f64 {
-    let period = springs.period.map(|p| p.as_dvec2());
+    let period = period_of(springs);
     let mut energy = 0.0;
     over_region!(region, |point_ids, spring_ids| {
         for i in point_ids {
@@ -570,7 +576,7 @@ impl Relaxer {
             diag[i] = DVec2::splat(own[i]);
         });
         let (x, blocks) = (&self.x, &mut self.blocks);
-        let period = springs.period.map(|p| p.as_dvec2());
+        let period = period_of(springs);
         over_region!(region, |_point_ids, spring_ids| {
             for i in spring_ids {
                 blocks[i] = [0.0; 3];
@@ -831,7 +837,7 @@ impl Relaxer {
         tethers: Option<Tethers>,
         window: &Window,
     ) -> (f64, usize) {
-        let period = springs.period.map(|p| p.as_dvec2());
+        let period = period_of(springs);
         let (mut sum, mut count) = (0.0, 0);
         for &h in &window.points[window.inner..] {
             let h = h as usize;
@@ -999,7 +1005,7 @@ pub fn steps(
     if substrate.is_some() {
         ensure_tethers(points);
     }
-    let period = springs.period.map(|p| p.as_dvec2());
+    let period = period_of(springs);
     relax.load(points);
     let tolerance = tolerance as f64;
     let mut worst = 0.0f64;
