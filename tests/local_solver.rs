@@ -1,6 +1,6 @@
 //! The quasistatic scheme's local solver (`EquilibriumSolver::Local`): a window as large as the
-//! surface breaks what the global solver breaks; smaller windows give the same patterns within
-//! the spread between seeds; its predictor reaches the global solver's equilibrium with a
+//! surface breaks what the global solver breaks; smaller windows give the patterns of a tight
+//! global reference within the spread between seeds; its predictor reaches the global solver's equilibrium with a
 //! fraction of the work; results do not depend on how the relaxations are split over calls;
 //! a bad radius is refused by name.
 
@@ -89,33 +89,54 @@ fn the_result_does_not_depend_on_the_relaxation_budget() {
     assert_eq!(bits(&all_at_once), bits(&one_by_one));
 }
 
-/// The patterns of small windows against the global solver on the same seeds: broken springs
-/// and cells within the spread between seeds.
+/// Issue 28's item 2 at a size that fits CI: on 6 seeds, the local solver at the preset's
+/// tolerance against the global solver at a tight one (the reference). Each of five statistics
+/// (speck share, crack area fraction, mean cell area, junctions, T share) has its local mean
+/// within one seed-to-seed standard deviation of the reference's (`crack_report
+/// --solver-check` runs the same comparison at 128²). 32² has more points than the multigrid
+/// preconditioner's threshold (1,000), so the relaxations of the whole surface use it.
 #[test]
-fn small_windows_give_the_global_solvers_patterns() {
-    let seeds = [1, 2, 3, 4];
-    let measure = |solver| {
-        seeds.map(|seed| {
-            let surface = dried(32, mud(seed, solver), 150);
-            let stats = CrackStats::measure(surface.lattice(), &surface.springs().alive).unwrap();
-            (surface.springs().broken as f64, stats.cells as f64)
+fn the_local_solver_matches_a_tight_global_reference() {
+    const SEEDS: [u64; 6] = [1, 2, 3, 4, 5, 6];
+    let measure = |solver, tolerance| {
+        SEEDS.map(|seed| {
+            let params = SimParams {
+                scheme: Scheme::Quasistatic { tolerance },
+                ..mud(seed, solver)
+            };
+            let surface = dried(32, params, 150);
+            CrackStats::measure(surface.lattice(), &surface.springs().alive).unwrap()
         })
     };
-    let global = measure(EquilibriumSolver::Global);
-    let local = measure(EquilibriumSolver::Local { radius: 12 });
-    let mean_sd = |v: [f64; 4]| {
-        let mean = v.iter().sum::<f64>() / 4.0;
-        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3.0;
-        (mean, var.sqrt())
+    let reference = measure(EquilibriumSolver::Global, 1e-6);
+    let local = measure(EquilibriumSolver::Local { radius: 16 }, 1e-3);
+    type Stat = fn(&CrackStats) -> Option<f32>;
+    let stats: [(&str, Stat); 5] = [
+        ("speck share", |s| s.speck_share),
+        ("crack area fraction", |s| Some(s.crack_area_fraction)),
+        ("mean cell area", |s| s.mean_cell_area),
+        ("junctions", |s| Some(s.junctions.len() as f32)),
+        ("T share", |s| s.t_share),
+    ];
+    let mean_sd = |runs: &[CrackStats; 6], stat: Stat| {
+        let v: Vec<f64> = runs.iter().filter_map(stat).map(f64::from).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        (mean, var.sqrt(), v.len())
     };
-    for (name, pick) in [("broken", 0), ("cells", 1)] {
-        let of = |r: &[(f64, f64); 4]| r.map(|(b, c)| if pick == 0 { b } else { c });
-        let ((g, g_sd), (l, _)) = (mean_sd(of(&global)), mean_sd(of(&local)));
+    for (name, stat) in stats {
+        let (r, sd, n) = mean_sd(&reference, stat);
+        let (l, _, m) = mean_sd(&local, stat);
         assert!(
-            (l - g).abs() <= g_sd.max(0.05 * g),
-            "{name}: local {l} against global {g} ± {g_sd} ({global:?} / {local:?})"
+            n >= 4 && m >= 4,
+            "{name}: measured on {n} and {m} seeds only"
+        );
+        assert!(
+            (l - r).abs() <= sd,
+            "{name}: local {l} against the reference {r} ± {sd}"
         );
     }
+    assert!(reference.iter().all(|s| s.cells >= 2), "{reference:?}");
 }
 
 /// A torus cut into four cells by hand (the springs between quadrants killed) that cannot break

@@ -53,8 +53,9 @@ pub const FALLBACK_MAX_LATTICE_BYTES: u64 = 4 << 30;
 /// `(width, height)`, the fast kernel's too). `None` on overflow.
 ///
 /// Not counted: the other schemes' workspaces (allocated at their first step: about 90 bytes
-/// per point for the exact scheme and automatic substeps, 300 for the quasistatic scheme and
-/// about 60 more for its local solver's spring rows and window marks), the
+/// per point for the exact scheme and automatic substeps, 300 for the quasistatic scheme,
+/// about 60 more for its local solver's spring rows and window marks and about 200 more for its
+/// multigrid preconditioner, on surfaces of 1,500 points or more), the
 /// lists of springs broken in a step (4 bytes a break), and drawing (see the `render` module).
 pub fn state_bytes(
     points: usize,

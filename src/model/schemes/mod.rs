@@ -27,6 +27,7 @@
 #[cfg(feature = "serialize")]
 mod carried;
 pub mod exact;
+mod multigrid;
 pub mod quasistatic;
 mod window;
 

@@ -55,6 +55,7 @@ use super::super::state::{PointArrays, SpringArrays};
 use super::super::substrate::ensure_tethers;
 use super::StepInfo;
 use super::exact::shrink_exact;
+use super::multigrid::{Fine, Multigrid};
 use super::window::{Adjacency, CompactWindow, Window};
 
 /// Most Newton iterations of one relaxation.
@@ -66,6 +67,14 @@ const GROW_AT: f64 = 100.0;
 /// The local solver's predictor scales displacements by at most this much in one substep (the
 /// first shrink of a surface at rest has no displacement to scale).
 const MAX_PREDICTION: f64 = 4.0;
+
+/// A linear solve over the whole of a point set of at least this many points that Jacobi has not
+/// finished in [`JACOBI_FIRST`] iterations goes on with the multigrid preconditioner (see
+/// `multigrid.rs`).
+const MULTIGRID_POINTS: usize = 1000;
+/// Conjugate-gradient iterations with Jacobi before a solve turns to multigrid: an easy solve
+/// (a residual just above the tolerance) is over before multigrid's setup would pay.
+const JACOBI_FIRST: u32 = 16;
 
 /// Most halvings of one line search.
 const MAX_HALVINGS: u32 = 30;
@@ -126,6 +135,11 @@ pub struct Relaxer {
     /// that list still holds (no point moved since but by this solver).
     over: Vec<u32>,
     over_valid: bool,
+    /// The multigrid preconditioner; whether its aggregates were made in this relaxation (no
+    /// spring broke since) and whether its operators are those of the current tangent.
+    multigrid: Multigrid,
+    multigrid_aggregates: bool,
+    multigrid_current: bool,
 }
 
 /// When a relaxation stops, and its regularisation: the residual's scale (see
@@ -423,6 +437,7 @@ impl Relaxer {
             + self.compact.heap_bytes()
             + self.window_relax.as_ref().map_or(0, |r| r.heap_bytes())
             + heap_bytes(&self.over)
+            + self.multigrid.heap_bytes()
     }
 
     /// Forgets the warm start.
@@ -609,6 +624,37 @@ impl Relaxer {
             };
         });
         region.each_halo(|i| diag[i] = DVec2::ZERO);
+        self.multigrid_current = false;
+    }
+
+    /// Makes the multigrid preconditioner that of the current tangent: new aggregates once per
+    /// relaxation, new operators once per tangent.
+    fn prepare_multigrid(&mut self, springs: &SpringArrays) {
+        if self.multigrid_current {
+            return;
+        }
+        let inv = &self.inv_diag;
+        let held = |i: usize| inv[i] == DVec2::ZERO;
+        let fine = Fine {
+            ends: &springs.ends,
+            blocks: &self.blocks,
+            own: &self.own,
+            held: &held,
+        };
+        if self.multigrid_aggregates {
+            self.multigrid.update(fine);
+        } else {
+            self.multigrid.build(fine, self.inv_diag.len());
+            self.multigrid_aggregates = true;
+        }
+        self.multigrid_current = true;
+    }
+
+    /// z = M⁻¹ r with the multigrid preconditioner (made by `prepare_multigrid`), and rᵀz.
+    fn precondition_multigrid(&mut self, springs: &SpringArrays, region: Region) -> f64 {
+        self.multigrid
+            .apply(&springs.ends, &self.blocks, &self.r, &mut self.z);
+        region.dot(&self.r, &self.z)
     }
 
     /// q = H p over the region, and pᵀHp. `p` is zero where a point is held (fixed or halo),
@@ -644,7 +690,9 @@ impl Relaxer {
     ///
     /// Each iteration makes three passes: the direction and H p (with pᵀHp) in
     /// `hessian_times`, then the step, the residual, the preconditioned residual and their
-    /// products in one pass over the points.
+    /// products in one pass over the points. A large solve that Jacobi has not finished in
+    /// [`JACOBI_FIRST`] iterations restarts from where it is with multigrid, whose V-cycle then
+    /// gives the preconditioned residual.
     fn solve(&mut self, springs: &SpringArrays, eta: f64, max: u32, region: Region) -> u32 {
         let mut rz = -0.0;
         let mut g_norm = -0.0;
@@ -668,6 +716,11 @@ impl Relaxer {
                 }
             });
         }
+        let may_switch = match region {
+            Region::All { points, .. } => points >= MULTIGRID_POINTS,
+            Region::Window(_) => false,
+        };
+        let mut multigrid = false;
         let g_norm = g_norm.sqrt();
         let mut beta = None;
         let mut it = 0;
@@ -702,6 +755,16 @@ impl Relaxer {
             if rr.sqrt() <= eta * g_norm {
                 break;
             }
+            if multigrid {
+                rz_new = self.precondition_multigrid(springs, region);
+            } else if may_switch && it == JACOBI_FIRST {
+                // Restart from here with multigrid: the next direction is its z.
+                self.prepare_multigrid(springs);
+                multigrid = true;
+                rz = self.precondition_multigrid(springs, region);
+                beta = Some(0.0);
+                continue;
+            }
             beta = Some(rz_new / rz);
             rz = rz_new;
         }
@@ -729,6 +792,8 @@ impl Relaxer {
             shift,
         } = stop;
         let free = region.free(fixed);
+        // Springs broke since the last relaxation: the multigrid aggregates are made anew.
+        self.multigrid_aggregates = false;
         let max_cg = 200 + 4 * free;
         let mut info = RelaxInfo {
             converged: false,

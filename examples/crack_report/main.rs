@@ -46,7 +46,9 @@ use bevy_mudcrack::{Lattice, SimParams, Surface};
 use clap::Parser;
 use plotters::prelude::*;
 
-static FONT: &[u8] = include_bytes!("assets/DejaVuSans.ttf");
+mod solver_check;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Command-line flags.
 #[derive(Parser, Debug)]
@@ -82,6 +84,16 @@ struct Cli {
     /// A small, fast report (48², 2 seeds, 800 steps, sweep 48²).
     #[arg(long)]
     quick: bool,
+    /// Instead of the report: the local solver against the global one at a tight tolerance, on
+    /// the mud preset at this size (`--seeds` seeds), written to `DIR/solver_check.md`.
+    #[arg(long)]
+    solver_check: Option<usize>,
+    /// The tolerance of the solver check's reference (the global solver).
+    #[arg(long, default_value_t = 1e-6)]
+    reference_tolerance: f32,
+    /// The local solver's window radius in the solver check.
+    #[arg(long, default_value_t = 16)]
+    check_radius: u32,
 }
 
 /// One preset of the comparison.
@@ -186,11 +198,21 @@ struct Run {
 
 /// Runs `preset` on a `size`² grid for `steps` of the default Δt (see [`Preset::steps`]).
 fn run(preset: Preset, size: usize, seed: u64, steps: u64) -> Run {
+    run_with(preset, size, steps, preset_params(preset, seed))
+}
+
+/// The lattice `preset` runs on: a `size`² grid, jittered with `seed`; periodic with nothing
+/// fixed for the mud preset.
+fn preset_lattice(preset: Preset, size: usize, seed: u64) -> Lattice {
     let mut grid = Lattice::grid(size, size).jitter(preset.jitter, seed);
     if preset.mud {
         grid = grid.periodic().fixed(FixedPoints::None);
     }
-    let lattice = grid.build().expect("a valid grid");
+    grid.build().expect("a valid grid")
+}
+
+/// The parameters `preset` runs with on `seed`.
+fn preset_params(preset: Preset, seed: u64) -> SimParams {
     let base = if preset.mud {
         mud_params(seed)
     } else {
@@ -200,13 +222,18 @@ fn run(preset: Preset, size: usize, seed: u64, steps: u64) -> Run {
             ..SimParams::default()
         }
     };
-    let params = SimParams {
+    SimParams {
         substrate: Substrate {
             stiffness: preset.substrate_stiffness,
             ..Substrate::NONE
         },
         ..base
-    };
+    }
+}
+
+/// Runs `params` on `preset`'s lattice (see [`run`]).
+fn run_with(preset: Preset, size: usize, steps: u64, params: SimParams) -> Run {
+    let lattice = preset_lattice(preset, size, params.seed);
     let mut surface = Surface::new(lattice, params).expect("valid parameters");
     let start = Instant::now();
     surface.run(preset.steps(steps));
@@ -275,6 +302,9 @@ fn par_map<T: Sync, R: Send>(jobs: usize, items: &[T], f: impl Fn(&T) -> R + Syn
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cli = Cli::parse();
+    if let Some(size) = cli.solver_check {
+        return solver_check::run(&cli, size);
+    }
     if cli.quick {
         (cli.size, cli.seeds, cli.steps, cli.sweep_size) = (48, 2, 800, 48);
         (cli.mud_size, cli.mud_cycle_size) = (32, 32);
