@@ -31,15 +31,17 @@
 //!
 //! The realistic preset (`SimParams::MUD`: its stiffness, strengths ε_T ∈ [0.05, 0.055],
 //! α = 0.9, s = 0.005/s and substrate k_s = 0.001, on the same patch) has a block of its own
-//! against its own reference (the same physics, quasistatic at tolerance 1e-9 and Δt = 0.25):
-//! the preset as it is (quasistatic, Δt = 4, tolerance 1e-3) and the original scheme (μ = 0.9,
-//! Δt = 0.4) on the same physics. Its (a) strain error is over ε̄_T = 0.0525.
+//! against its own reference (the same physics, quasistatic at tolerance 1e-9 and Δt = 0.25,
+//! the global solver): the preset as it is (quasistatic, Δt = 4, tolerance 1e-3, the local
+//! solver), the same with the global solver, and the original scheme (μ = 0.9) at Δt ∈ {0.4,
+//! 0.1, 0.04} on the same physics, whose run times bracket the preset's. Its (a) strain error is
+//! over ε̄_T = 0.0525.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use bevy_mudcrack::model::{Scheme, Substeps};
+use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substeps};
 use bevy_mudcrack::{Lattice, SimParams, Surface, ValueRange};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -84,6 +86,8 @@ struct Case {
     damping: f32,
     scheme: Scheme,
     substeps: Substeps,
+    /// The quasistatic scheme's solver.
+    solver: EquilibriumSolver,
 }
 
 impl Case {
@@ -100,6 +104,7 @@ impl Case {
                 seed,
                 scheme: self.scheme,
                 substeps: self.substeps,
+                solver: self.solver,
                 relaxation_budget: u32::MAX,
                 ..SimParams::MUD
             };
@@ -153,6 +158,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
                 damping: mu,
                 scheme: Scheme::Original,
                 substeps: Substeps::Fixed(1),
+                solver: EquilibriumSolver::Global,
             });
         }
     }
@@ -168,6 +174,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
             damping: 0.9,
             scheme: exact,
             substeps: Substeps::Fixed(1),
+            solver: EquilibriumSolver::Global,
         });
     }
     for (substeps, name) in [(Substeps::Auto, "auto"), (Substeps::Fixed(4), "4")] {
@@ -179,6 +186,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
             damping: 0.9,
             scheme: exact,
             substeps,
+            solver: EquilibriumSolver::Global,
         });
     }
     for tolerance in [1e-2f32, 1e-3, 1e-4, 1e-5] {
@@ -190,6 +198,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
             damping: 0.9,
             scheme: Scheme::Quasistatic { tolerance },
             substeps: Substeps::Fixed(1),
+            solver: EquilibriumSolver::Global,
         });
     }
     rows.push(Case {
@@ -200,6 +209,7 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
         damping: 0.9,
         scheme: Scheme::Quasistatic { tolerance: 1e-4 },
         substeps: Substeps::Fixed(1),
+        solver: EquilibriumSolver::Global,
     });
     let reference = Case {
         physics: Physics::Patch,
@@ -209,32 +219,45 @@ fn cases() -> Vec<(Case, Vec<Case>)> {
         damping: 0.9,
         scheme: Scheme::Quasistatic { tolerance: 1e-9 },
         substeps: Substeps::Fixed(1),
+        solver: EquilibriumSolver::Global,
     };
     let mud_reference = Case {
         physics: Physics::Mud,
         label: "mud reference: quasistatic Δt=0.25 tol=1e-9".into(),
         ..reference.clone()
     };
-    let mud_rows = vec![
+    let preset = Case {
+        physics: Physics::Mud,
+        family: "mud preset",
+        label: "mud preset: quasistatic Δt=4 tol=1e-3, local solver".into(),
+        dt: SimParams::MUD.dt,
+        damping: 0.9,
+        scheme: SimParams::MUD.scheme,
+        substeps: Substeps::Fixed(1),
+        solver: SimParams::MUD.solver,
+    };
+    let mut mud_rows = vec![
+        preset.clone(),
         Case {
-            physics: Physics::Mud,
-            family: "mud preset",
-            label: "mud preset: quasistatic Δt=4 tol=1e-3".into(),
-            dt: SimParams::MUD.dt,
-            damping: 0.9,
-            scheme: SimParams::MUD.scheme,
-            substeps: Substeps::Fixed(1),
+            family: "mud preset, global solver",
+            label: "mud preset: quasistatic Δt=4 tol=1e-3, global solver".into(),
+            solver: EquilibriumSolver::Global,
+            ..preset
         },
-        Case {
+    ];
+    // The original scheme at several run times, for a comparison at equal run time.
+    for dt in [0.4f32, 0.1, 0.04] {
+        mud_rows.push(Case {
             physics: Physics::Mud,
             family: "mud physics, original scheme",
-            label: "mud physics: seed μ=0.9 Δt=0.4".into(),
-            dt: 0.4,
+            label: format!("mud physics: seed μ=0.9 Δt={dt}"),
+            dt,
             damping: 0.9,
             scheme: Scheme::Original,
             substeps: Substeps::Fixed(1),
-        },
-    ];
+            solver: EquilibriumSolver::Global,
+        });
+    }
     vec![(reference, rows), (mud_reference, mud_rows)]
 }
 
@@ -431,12 +454,15 @@ fn settings(case: &Case) -> (String, String, String) {
         Substeps::Fixed(n) => n.to_string(),
         Substeps::Auto => "auto".into(),
     };
-    let scheme = match case.scheme {
-        Scheme::Original => "seed",
-        Scheme::Exact { .. } => "exact",
-        Scheme::Quasistatic { .. } => "quasistatic",
+    let scheme = match (case.scheme, case.solver) {
+        (Scheme::Original, _) => "seed".into(),
+        (Scheme::Exact { .. }, _) => "exact".into(),
+        (Scheme::Quasistatic { .. }, EquilibriumSolver::Global) => "quasistatic".into(),
+        (Scheme::Quasistatic { .. }, EquilibriumSolver::Local { radius }) => {
+            format!("quasistatic, local r={radius}")
+        }
     };
-    (scheme.into(), damping, substeps)
+    (scheme, damping, substeps)
 }
 
 fn write_csv(dir: &std::path::Path, rows: &[Row]) -> std::io::Result<()> {
@@ -503,7 +529,7 @@ fn write_markdown(dir: &std::path::Path, rows: &[Row], seeds: usize) -> std::io:
     }
     writeln!(
         s,
-        "\n{SIZE}×{SIZE} rim-fixed patch, α = {ALPHA}, s = 0.01/s, k ∈ [0.5, 1.5], m = 1. (a): ε_T out of reach, max |ε − ε*|/ε̄_T at t = 20, 40, 100 s (ε̄_T = {MEAN_EPS_T}). (b), (c): ε_T ∈ [0.05, 0.1], {seeds} seeds, t = {HORIZON} s. Reference (*): quasistatic, tolerance 1e-9, Δt = 0.25. The last three rows: the realistic preset's physics (`SimParams::MUD`: k = 1, ε_T ∈ [0.05, 0.055], α = 0.9, s = 0.005/s, substrate k_s = 0.001) on the same patch, against the mud reference (the same physics, quasistatic, tolerance 1e-9, Δt = 0.25; (a) over ε̄_T = 0.0525). Run time: median over the {seeds} fracture runs, one thread. Generated by `cargo run --release --no-default-features --example error_report -- --out docs`."
+        "\n{SIZE}×{SIZE} rim-fixed patch, α = {ALPHA}, s = 0.01/s, k ∈ [0.5, 1.5], m = 1. (a): ε_T out of reach, max |ε − ε*|/ε̄_T at t = 20, 40, 100 s (ε̄_T = {MEAN_EPS_T}). (b), (c): ε_T ∈ [0.05, 0.1], {seeds} seeds, t = {HORIZON} s. Reference (*): quasistatic, tolerance 1e-9, Δt = 0.25. The last six rows: the realistic preset's physics (`SimParams::MUD`: k = 1, ε_T ∈ [0.05, 0.055], α = 0.9, s = 0.005/s, substrate k_s = 0.001) on the same patch, against the mud reference (the same physics, quasistatic with the global solver, tolerance 1e-9, Δt = 0.25; (a) over ε̄_T = 0.0525): the preset with its local solver and with the global one, and the original scheme at three Δt. Run time: median over the {seeds} fracture runs, one thread. Generated by `cargo run --release --no-default-features --example error_report -- --out docs`."
     )
     .expect("write");
     std::fs::write(dir.join("error_vs_runtime.md"), s)
@@ -540,6 +566,8 @@ fn plot(dir: &std::path::Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
         RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
     ];
     type Metric = fn(&Row) -> f64;
     let metrics: [(&str, Metric); 3] = [

@@ -321,9 +321,11 @@ impl SimParams {
     /// disorder and isolated breaks) and a narrow strength range ε_T in [0.05, 0.055], so that a
     /// crack, once started, runs. Meant for a lattice jittered by about 0.1 spacings
     /// ([`LatticeBuilder::jitter`](super::LatticeBuilder::jitter)), periodic or with a free
-    /// rim. Each break costs a relaxation of the whole surface, so a surface takes far longer
-    /// to dry than with the defaults (`docs/model.md` gives the cost): bake with it, or let the
-    /// relaxation budget spread it over frames.
+    /// rim. The local solver (radius 16) relaxes around each break: the same patterns as
+    /// relaxing the whole surface each time, within the spread between seeds, at a fraction of
+    /// the cost. A surface still takes far longer to dry than with the defaults
+    /// (`docs/model.md` gives the cost): bake with it, or let the relaxation budget spread it
+    /// over frames.
     pub const MUD: Self = Self {
         dt: 4.0,
         stiffness: ValueRange::constant(1.0),
@@ -333,6 +335,7 @@ impl SimParams {
             stiffness: 0.001,
             ..Substrate::NONE
         },
+        solver: EquilibriumSolver::Local { radius: 16 },
         ..Self::DEFAULT
     };
 }

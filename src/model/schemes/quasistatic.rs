@@ -14,7 +14,8 @@
 //! (1e-9·k̄) that keeps fragments with no fixed point (three zero-energy modes) solvable. It is
 //! solved by Jacobi-preconditioned conjugate gradients to a relative accuracy tied to how far
 //! the residual is from the tolerance (inexact Newton), followed by a backtracking line search
-//! on the energy. The solve is warm-started from the last step's f64 positions (points moved
+//! on the energy. A solve over 1,000 points or more that Jacobi has not finished in 16
+//! iterations goes on with an aggregation multigrid preconditioner (see `multigrid.rs`). The solve is warm-started from the last step's f64 positions (points moved
 //! from outside are reloaded).
 //!
 //! # The local solver
