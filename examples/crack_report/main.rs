@@ -30,8 +30,11 @@
 //! drying and after the cycles.
 //!
 //! Runs go on `--jobs` threads (default: the machine's cores), each run on one. The whole report
-//! takes about 40 minutes on two cores, most of it the mud preset's 200² runs (each break relaxes
-//! the whole surface); `--mud-size 128` takes about 12.
+//! takes about 3 minutes on two cores (168 s), most of it the mud preset's 200² runs (about 18 s
+//! each).
+//!
+//! `--solver-check SIZE` runs instead the mud preset's local solver against the global one at a
+//! tight tolerance (see `solver_check.rs`): 8 seeds at 128² take about 15 minutes on two cores.
 //!
 //! `--quick` runs a small version (for CI: 48², 2 seeds, 800 steps; mud 32²).
 
@@ -68,7 +71,7 @@ struct Cli {
     /// Steps per run.
     #[arg(long, default_value_t = 3000)]
     steps: u64,
-    /// Points per side of the mud preset's surfaces (about 9 minutes of one core a seed at the
+    /// Points per side of the mud preset's surfaces (about 18 s of one core a seed at the
     /// default 200).
     #[arg(long, default_value_t = 200)]
     mud_size: usize,
