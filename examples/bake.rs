@@ -38,6 +38,10 @@ enum Preset {
     Quick,
     /// `assets/presets/clay.mudparams.ron`: stiffer, tougher clay with fewer, larger cells.
     Clay,
+    /// `SimParams::MUD`, the realistic preset: clean crack lines around cells tens of spacings
+    /// across, on a lattice jittered by 0.1 spacings (with the seed). Slower to dry: about a
+    /// minute of one core for 256² points.
+    Mud,
 }
 
 impl Preset {
@@ -63,6 +67,15 @@ impl Preset {
                 mass: 1.0,
                 ..SimParams::default()
             },
+            Self::Mud => SimParams::MUD,
+        }
+    }
+
+    /// How far the preset's lattice points are jittered, in spacings.
+    fn jitter(self) -> f32 {
+        match self {
+            Self::Mud => 0.1,
+            _ => 0.0,
         }
     }
 
@@ -72,6 +85,7 @@ impl Preset {
             Self::Default => "default",
             Self::Quick => "quick",
             Self::Clay => "clay",
+            Self::Mud => "mud",
         }
     }
 }
@@ -153,7 +167,8 @@ fn main() -> ExitCode {
         Lattice::grid(n, rows.max(MIN_PERIODIC_SIDE)).periodic()
     } else {
         Lattice::grid(n, n)
-    };
+    }
+    .jitter(cli.preset.jitter(), cli.seed);
     let mut surface = match builder
         .build()
         .map_err(SurfaceError::from)
