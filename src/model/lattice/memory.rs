@@ -54,8 +54,8 @@ pub const FALLBACK_MAX_LATTICE_BYTES: u64 = 4 << 30;
 ///
 /// Not counted: the other schemes' workspaces (allocated at their first step: about 90 bytes
 /// per point for the exact scheme and automatic substeps, 300 for the quasistatic scheme,
-/// about 60 more for its local solver's spring rows and window marks and about 200 more for its
-/// multigrid preconditioner, on surfaces of 1,500 points or more), the
+/// about 60 more for its local solver's spring rows and window marks and about 170 more for its
+/// multigrid preconditioner, on surfaces of 1,000 points or more), the
 /// lists of springs broken in a step (4 bytes a break), and drawing (see the `render` module).
 pub fn state_bytes(
     points: usize,
