@@ -32,8 +32,9 @@ const MAX_LEVELS: usize = 12;
 /// Damping of the block-Jacobi smoother.
 const OMEGA: f64 = 2.0 / 3.0;
 /// The coarse correction is scaled by this (over-correction): piecewise-constant aggregates
-/// make the coarse operator too stiff, and 1.8 took the fewest iterations of 1, 1.4, 1.8 and
-/// 2.2 in the iteration test below. Any value in (0, 2) keeps the cycle positive definite.
+/// make the coarse operator too stiff. Of 1, 1.4, 1.8 and 2.2, the iteration test below took
+/// 83, 69, 65 and 66 iterations at 128² and 78, 64, 65 and 69 at 256². The cycle stays positive
+/// definite for any value in (0, 2).
 const OVERCORRECTION: f64 = 1.8;
 
 /// A symmetric 2×2 block as (xx, xy, yy).
