@@ -233,12 +233,7 @@ impl Multigrid {
             .extend(fine.own[..points].iter().map(|&o| [o, 0.0, o]));
         self.ensure_level(0);
         let w = &mut self.work[0];
-        w.inv.clear();
-        w.inv.extend_from_slice(&self.fine_own);
-        for (s, &[a, b]) in fine.ends.iter().enumerate() {
-            add_block(&mut w.inv[a as usize], fine.blocks[s]);
-            add_block(&mut w.inv[b as usize], fine.blocks[s]);
-        }
+        diagonal(&mut w.inv, &self.fine_own, fine.ends, fine.blocks);
         for i in 0..points {
             w.inv[i] = if (fine.held)(i) {
                 [0.0; 3]
@@ -261,12 +256,7 @@ impl Multigrid {
         };
         sum_coarse(&self.maps[l], ends, blocks, own, &mut next);
         let w = &mut self.work[l + 1];
-        w.inv.clear();
-        w.inv.extend_from_slice(&next.own);
-        for (s, &[a, b]) in next.ends.iter().enumerate() {
-            add_block(&mut w.inv[a as usize], next.blocks[s]);
-            add_block(&mut w.inv[b as usize], next.blocks[s]);
-        }
+        diagonal(&mut w.inv, &next.own, &next.ends, &next.blocks);
         for b in &mut w.inv {
             *b = invert(*b);
         }
@@ -455,6 +445,16 @@ impl Multigrid {
         for i in 0..m / 2 {
             w.e[i] = DVec2::new(v[2 * i], v[2 * i + 1]);
         }
+    }
+}
+
+/// A level's diagonal blocks into `diag`: each node's own block plus the blocks of its springs.
+fn diagonal(diag: &mut Vec<Block>, own: &[Block], ends: &[[u32; 2]], blocks: &[Block]) {
+    diag.clear();
+    diag.extend_from_slice(own);
+    for (&[a, b], &block) in ends.iter().zip(blocks) {
+        add_block(&mut diag[a as usize], block);
+        add_block(&mut diag[b as usize], block);
     }
 }
 

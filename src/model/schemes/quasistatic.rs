@@ -15,8 +15,9 @@
 //! solved by Jacobi-preconditioned conjugate gradients to a relative accuracy tied to how far
 //! the residual is from the tolerance (inexact Newton), followed by a backtracking line search
 //! on the energy. A solve over 1,000 points or more that Jacobi has not finished in 16
-//! iterations goes on with an aggregation multigrid preconditioner (see `multigrid.rs`). The solve is warm-started from the last step's f64 positions (points moved
-//! from outside are reloaded).
+//! iterations goes on with an aggregation multigrid preconditioner (see `multigrid.rs`). The
+//! solve is warm-started from the last step's f64 positions (points moved from outside are
+//! reloaded).
 //!
 //! # The local solver
 //! With [`EquilibriumSolver::Local`] the relaxation after a break covers only a window: the
