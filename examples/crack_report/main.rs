@@ -305,15 +305,15 @@ fn par_map<T: Sync, R: Send>(jobs: usize, items: &[T], f: impl Fn(&T) -> R + Syn
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cli = Cli::parse();
+    if cli.jobs == 0 {
+        cli.jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+    }
     if let Some(size) = cli.solver_check {
         return solver_check::run(&cli, size);
     }
     if cli.quick {
         (cli.size, cli.seeds, cli.steps, cli.sweep_size) = (48, 2, 800, 48);
         (cli.mud_size, cli.mud_cycle_size) = (32, 32);
-    }
-    if cli.jobs == 0 {
-        cli.jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
     }
     std::fs::create_dir_all(&cli.out)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
