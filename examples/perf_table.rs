@@ -7,6 +7,7 @@
 //! ```
 //!
 //! `--mud` times the mud preset with the global and the local equilibrium solver (one core).
+//! `--game` ends with the mud preset live in a game app, tick by tick (median and worst).
 //!
 //! The throughput rows run the headless example (`headless`, next to this program) with the
 //! foundation flags and read its `wall_seconds`, one process per run: Bevy's compute pool is
@@ -209,6 +210,7 @@ fn main() {
         return;
     }
     game_rows(repeats, if quick { 200 } else { 2000 }, &mut row);
+    mud_game_rows(quick, &mut row);
     if only_game {
         print_table(rows);
         return;
@@ -672,6 +674,64 @@ fn per_game_update(app: &mut App, updates: u64) -> Duration {
         app.update();
     }
     start.elapsed() / updates as u32
+}
+
+/// What a live mud surface costs a game per tick: `SimParams::MUD` on a periodic grid jittered
+/// by 0.1 (128², 64² with `--quick`) in the game app, the plugin's default time bound on
+/// avalanches, timed update by update until 300 steps are complete: unpaced (a step per tick
+/// while the solver keeps up) and paced to dry in 20 s ([`DryingPace`]). Each time includes the
+/// empty app's update (tens of µs).
+fn mud_game_rows(quick: bool, row: &mut impl FnMut(String, f64, &str)) {
+    use bevy_mudcrack::plugin::{DryingPace, SurfaceClock};
+    let n = if quick { 64 } else { 128 };
+    let lattice = Lattice::grid(n, n)
+        .periodic()
+        .jitter(0.1, 1)
+        .build()
+        .expect("a periodic grid");
+    for (name, pace) in [
+        ("a step per tick", None),
+        (
+            "dried in 20 s",
+            Some(DryingPace::dried_in(20.0).expect("a valid pace")),
+        ),
+    ] {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, MudPlugin::default()))
+            .insert_resource(bevy::time::TimeUpdateStrategy::FixedTimesteps(1));
+        let mut surface = app
+            .world_mut()
+            .spawn(MudSurface::new(lattice.clone(), SimParams::MUD).expect("the mud preset"));
+        if let Some(pace) = pace {
+            surface.insert(pace);
+        }
+        let e = surface.id();
+        app.finish();
+        app.cleanup();
+        let mut ticks = Vec::new();
+        while app.world().get::<SurfaceClock>(e).map_or(300, |c| c.steps) < 300 {
+            let start = Instant::now();
+            app.update();
+            ticks.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        let total: f64 = ticks.iter().sum();
+        ticks.sort_by(f64::total_cmp);
+        let at = |q: f64| ticks[((ticks.len() - 1) as f64 * q).round() as usize];
+        let label = |what: &str| format!("mud preset {n}² live, {name}: {what}");
+        row(label("ticks to 300 steps"), ticks.len() as f64, "");
+        row(
+            label("median tick, ms"),
+            at(0.5),
+            if n == 128 { "≤ 0.5" } else { "" },
+        );
+        row(label("99th percentile tick, ms"), at(0.99), "");
+        row(
+            label("worst tick, ms"),
+            at(1.0),
+            if n == 128 { "≤ 2" } else { "" },
+        );
+        row(label("all ticks, s"), total / 1e3, "");
+    }
 }
 
 /// What one fixed step of the plugin costs a game (multi-threaded executor) against the same

@@ -33,7 +33,7 @@ pub use model::{
     SurfaceError, ValueRange,
 };
 pub use plugin::{
-    BandThreads, CracksFormed, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,
+    BandThreads, CracksFormed, DryingPace, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,
     ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
     SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
     SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
@@ -53,10 +53,10 @@ pub mod prelude {
         StopReason, Substeps, Surface, SurfaceError, ValueRange,
     };
     pub use crate::plugin::{
-        BandThreads, CracksFormed, MudDiagnosticsPlugin, MudPlugin, MudSurface, MudSystems,
-        ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken, StepBudget,
-        SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth, SurfacePoints,
-        SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
+        BandThreads, CracksFormed, DryingPace, MudDiagnosticsPlugin, MudPlugin, MudSurface,
+        MudSystems, ParamsRefused, SimulationTotals, SleepSettings, Sleeping, SpringBroken,
+        StepBudget, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceDiverged, SurfaceHealth,
+        SurfacePoints, SurfaceSettled, SurfaceSprings, SurfaceStopped, SurfaceWoke,
     };
     #[allow(deprecated)]
     pub use crate::plugin::{MudcrackPlugin, MudcrackSystems};

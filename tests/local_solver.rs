@@ -1,13 +1,17 @@
 //! The quasistatic scheme's local solver (`EquilibriumSolver::Local`): a window as large as the
 //! surface breaks what the global solver breaks; smaller windows give the patterns of a tight
 //! global reference within the spread between seeds; its predictor reaches the global solver's equilibrium with a
-//! fraction of the work; results do not depend on how the relaxations are split over calls;
+//! fraction of the work; results do not depend on how the relaxations are split over calls (by
+//! a count or a deadline);
 //! a bad radius is refused by name.
 
 use bevy::math::Vec2;
+use bevy::platform::time::Instant;
 use bevy_mudcrack::model::analysis::CrackStats;
 use bevy_mudcrack::model::{EquilibriumSolver, Scheme, Substrate};
 use bevy_mudcrack::{Lattice, SimParams, Surface, ValueRange};
+
+mod common;
 
 /// The mud preset with stronger adhesion (k/k_s = 100), so that a small torus holds several
 /// cells.
@@ -81,12 +85,49 @@ fn the_result_does_not_depend_on_the_relaxation_budget() {
     let (all_at_once, one_by_one) = (run(10_000), run(1));
     assert!(all_at_once.springs().broken > 20);
     assert_eq!(all_at_once.springs().alive, one_by_one.springs().alive);
-    let bits = |s: &Surface| {
-        (s.points().positions.iter())
-            .map(|p| p.to_array().map(f32::to_bits))
-            .collect::<Vec<_>>()
+    assert_eq!(
+        common::position_bits(all_at_once.points()),
+        common::position_bits(one_by_one.points())
+    );
+}
+
+/// A deadline already passed lets each call run one relaxation, as a budget of one does: the
+/// step goes on over calls and ends in the state of one run whole, bit for bit.
+#[test]
+fn a_deadline_splits_the_avalanche_without_changing_the_result() {
+    let params = SimParams {
+        relaxation_budget: u32::MAX,
+        ..mud(3, EquilibriumSolver::Local { radius: 6 })
     };
-    assert_eq!(bits(&all_at_once), bits(&one_by_one));
+    let run = |deadline: Option<Instant>| {
+        let mut surface = Surface::new(torus(24, params.seed), params.clone()).unwrap();
+        surface.set_deadline(deadline);
+        let (mut calls, mut most) = (0u32, 0u32);
+        while surface.steps < 120 {
+            let info = surface.try_step().unwrap();
+            most = most.max(info.relaxations);
+            calls += 1;
+        }
+        (surface, calls, most)
+    };
+    let (whole, whole_calls, most) = run(None);
+    let (split, calls, split_most) = run(Some(Instant::now()));
+    assert!(whole.springs().broken > 20);
+    assert!(
+        most > 1,
+        "some step ran an avalanche of several relaxations"
+    );
+    assert_eq!(whole_calls, 120);
+    assert_eq!(
+        split_most, 1,
+        "a passed deadline runs one relaxation per call"
+    );
+    assert!(calls > whole_calls + 20, "{calls} calls");
+    assert_eq!(whole.springs().alive, split.springs().alive);
+    assert_eq!(
+        common::position_bits(whole.points()),
+        common::position_bits(split.points())
+    );
 }
 
 /// Issue 28's item 2 at a size that fits CI: on 6 seeds, the local solver at the preset's

@@ -142,7 +142,18 @@ fn the_plugin_runs_each_scheme_as_the_model_does() {
             Surface::new(Lattice::grid(16, 16).build().unwrap(), params.clone()).unwrap();
         // Past the first breaks (near step 160 with the default parameters), so the alive
         // flags compared are not all `true`.
-        run_fixed_steps(&mut app, STEPS);
+        // Ticks until the clock reads STEPS: a quasistatic avalanche longer than the plugin's
+        // time bound per tick (`StepBudget::avalanche_time_per_tick`) takes several.
+        let mut ticks = 0;
+        while steps(&app, e) < STEPS {
+            run_fixed_steps(&mut app, 1);
+            ticks += 1;
+            assert!(
+                ticks <= 100 * STEPS,
+                "{:?}: the clock stopped",
+                params.scheme
+            );
+        }
         for _ in 0..STEPS {
             model.try_step().unwrap();
         }

@@ -315,6 +315,14 @@ impl Surface {
         }
     }
 
+    /// Bounds the time a quasistatic step spends relaxing in one [`Surface::try_step`]: none
+    /// but the call's first relaxation starts after `deadline` (`None`, the default: only
+    /// [`SimParams::relaxation_budget`](super::SimParams::relaxation_budget) bounds them). A
+    /// step cut short goes on at the next call and ends as it would have uncut, bit for bit.
+    pub fn set_deadline(&mut self, deadline: Option<bevy::platform::time::Instant>) {
+        self.workspace.set_deadline(deadline);
+    }
+
     /// Advances `n` steps.
     pub fn run(&mut self, n: u64) {
         for _ in 0..n {

@@ -17,11 +17,34 @@ use bevy::reflect::std_traits::ReflectDefault;
 /// that does not fit in what is left of the budget keeps its step for a later tick, and the
 /// next tick starts with the first surface that waited, so every surface gets its turn. Each
 /// frame's first run steps at least one surface, so the simulation always moves on.
-#[derive(Resource, Reflect, Debug, Clone, Default, PartialEq)]
+///
+/// A quasistatic surface's step (an avalanche of breaks, each followed by a relaxation) is
+/// bounded by time too: it starts no relaxation after [`StepBudget::avalanche_time_per_tick`]
+/// has passed since its step began, and goes on from there at the next tick. Its clock waits
+/// for the step to end, which is the same, bit for bit, however many ticks it took.
+#[derive(Resource, Reflect, Debug, Clone, PartialEq)]
 #[reflect(Resource, Default, Debug, PartialEq)]
 pub struct StepBudget {
     /// `None` (the default): no bound; every surface steps every tick.
     pub max_time_per_frame: Option<Duration>,
+    /// Most time a quasistatic surface's step spends relaxing per tick before it waits for the
+    /// next (default [`DEFAULT_AVALANCHE_TIME`]; `None`: only
+    /// [`SimParams::relaxation_budget`](crate::model::SimParams::relaxation_budget) bounds
+    /// it). At least one relaxation runs per tick, so a tick can overrun it by one
+    /// relaxation's time.
+    pub avalanche_time_per_tick: Option<Duration>,
+}
+
+/// Default [`StepBudget::avalanche_time_per_tick`]: one millisecond per surface and tick.
+pub const DEFAULT_AVALANCHE_TIME: Duration = Duration::from_millis(1);
+
+impl Default for StepBudget {
+    fn default() -> Self {
+        Self {
+            max_time_per_frame: None,
+            avalanche_time_per_tick: Some(DEFAULT_AVALANCHE_TIME),
+        }
+    }
 }
 
 /// What the budget has spent this frame, where the round robin stands, and per-surface cost

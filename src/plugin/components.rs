@@ -614,6 +614,11 @@ impl SurfaceControl {
         self.stepping
     }
 
+    /// Whether this tick's step is a single-step request's (made while paused).
+    pub(crate) fn took_single_step(&self) -> bool {
+        self.took_single_step
+    }
+
     /// Puts off this tick's step to a later tick (the time budget ran out), handing back a
     /// single-step request it used.
     pub(crate) fn wait_for_next_tick(&mut self) {

@@ -10,6 +10,7 @@ mod components;
 mod diagnostics;
 mod kernel;
 mod messages;
+mod pace;
 mod prepare;
 mod reflect;
 mod sets;
@@ -29,7 +30,7 @@ use bevy::ecs::system::{NonSendMarker, ParamSet};
 pub use band_threads::BandThreads;
 pub(crate) use band_threads::BandWorkers;
 pub(crate) use budget::BudgetTracker;
-pub use budget::StepBudget;
+pub use budget::{DEFAULT_AVALANCHE_TIME, StepBudget};
 #[cfg(feature = "serialize")]
 pub(crate) use components::PendingRestore;
 pub use components::{
@@ -48,6 +49,7 @@ pub use messages::{
     CracksFormed, ParamsRefused, SpringBroken, SurfaceDiverged, SurfaceSettled, SurfaceStopped,
     SurfaceWoke,
 };
+pub use pace::{DRIED_SHARE, DryingPace};
 pub use sets::MudSystems;
 pub use sleep::SleepSettings;
 pub use totals::SimulationTotals;
@@ -73,6 +75,10 @@ pub struct MudPlugin {
     /// do not fit wait for a later tick, in turn, with unchanged results. The initial value of
     /// the [`StepBudget`] resource.
     pub max_time_per_frame: Option<Duration>,
+    /// Most time a quasistatic surface's avalanche takes per tick (default
+    /// [`DEFAULT_AVALANCHE_TIME`]; see [`StepBudget::avalanche_time_per_tick`]). The initial
+    /// value of that field.
+    pub avalanche_time_per_tick: Option<Duration>,
 }
 
 /// The old name of [`MudPlugin`] (one prefix, `Mud`, for the crate's types).
@@ -89,6 +95,7 @@ impl Default for MudPlugin {
             schedule: FixedUpdate.intern(),
             band_threads: BandThreads::ComputePool,
             max_time_per_frame: None,
+            avalanche_time_per_tick: Some(DEFAULT_AVALANCHE_TIME),
         }
     }
 }
@@ -106,6 +113,16 @@ impl MudPlugin {
     pub fn with_max_time_per_frame(self, budget: Duration) -> Self {
         Self {
             max_time_per_frame: Some(budget),
+            ..self
+        }
+    }
+
+    /// The plugin with each quasistatic avalanche bounded to `budget` per tick (`None`: by
+    /// [`SimParams::relaxation_budget`](crate::model::SimParams::relaxation_budget) alone; see
+    /// [`StepBudget::avalanche_time_per_tick`]).
+    pub fn with_avalanche_time_per_tick(self, budget: Option<Duration>) -> Self {
+        Self {
+            avalanche_time_per_tick: budget,
             ..self
         }
     }
@@ -135,6 +152,7 @@ impl Plugin for MudPlugin {
             .init_resource::<SimulationTotals>()
             .insert_resource(StepBudget {
                 max_time_per_frame: self.max_time_per_frame,
+                avalanche_time_per_tick: self.avalanche_time_per_tick,
             })
             .init_resource::<BudgetTracker>();
         app.configure_sets(
@@ -176,6 +194,7 @@ fn register_types(app: &mut App) {
         .register_type::<Sleeping>()
         .register_type::<SleepSettings>()
         .register_type::<StepBudget>()
+        .register_type::<DryingPace>()
         .register_type::<SimulationTotals>()
         .register_type::<BandThreads>()
         .register_type::<SpringBroken>()

@@ -16,6 +16,7 @@ use super::components::{
 };
 use super::kernel::{runs_fast, uses_advance};
 use super::messages::{ParamsRefused, SurfaceWoke};
+use super::pace::DryingPace;
 use super::sleep::SleepSettings;
 use crate::model::divergence::refuse_unstable_step;
 use crate::model::health::{StopReason, check_ends, check_shapes};
@@ -31,6 +32,7 @@ type PrepareData = (
     &'static mut SurfaceWorkspace,
     &'static mut SurfaceHealth,
     Entity,
+    Option<&'static mut DryingPace>,
 );
 
 /// What [`prepare_surfaces`] reads and writes of each sleeping surface.
@@ -73,6 +75,8 @@ pub(crate) struct Prepare<'w, 's> {
     budget: Res<'w, StepBudget>,
     tracker: ResMut<'w, BudgetTracker>,
     real_time: Res<'w, Time<Real>>,
+    /// The schedule's clock (the fixed clock in `FixedUpdate`), which paces surfaces.
+    time: Res<'w, Time>,
     woke: MessageWriter<'w, SurfaceWoke>,
     refused: MessageWriter<'w, ParamsRefused>,
     commands: Commands<'w, 's>,
@@ -94,8 +98,9 @@ impl Prepare<'_, '_> {
             (&mut self.woke, &mut self.refused),
             &mut self.commands,
         );
+        let tick_seconds = self.time.delta_secs_f64();
         for item in &mut self.surfaces {
-            prepare(item, &mut self.refused);
+            prepare(item, &mut self.refused, tick_seconds);
         }
         self.tracker
             .begin_frame_if_new(self.real_time.last_update());
@@ -104,7 +109,7 @@ impl Prepare<'_, '_> {
                 limit,
                 self.surfaces
                     .iter()
-                    .map(|(_, control, .., workspace, _, _)| {
+                    .map(|(_, control, .., workspace, _, _, _)| {
                         control.stepping.then_some(workspace.last_step_cost)
                     }),
             );
@@ -234,10 +239,12 @@ fn accept_edit(
     }
 }
 
-/// One awake surface's requests and parameter changes; sets whether it steps this tick.
+/// One awake surface's requests and parameter changes; sets whether it steps this tick (its
+/// [`DryingPace`], if any, moved on by `tick_seconds`).
 fn prepare(
     item: bevy::ecs::query::QueryItem<'_, '_, PrepareData>,
     refused: &mut MessageWriter<ParamsRefused>,
+    tick_seconds: f64,
 ) {
     let (
         mut surface,
@@ -249,6 +256,7 @@ fn prepare(
         mut workspace,
         mut health,
         entity,
+        pace,
     ) = item;
     if !breaks.springs.is_empty() {
         breaks.springs.clear();
@@ -366,6 +374,16 @@ fn prepare(
             fast.forget_uniform_rest();
         }
     }
-    let stepping = control.bypass_change_detection().begin_tick() && !health.is_stopped();
-    control.bypass_change_detection().stepping = stepping;
+    let control = control.bypass_change_detection();
+    let mut stepping = control.begin_tick() && !health.is_stopped();
+    if stepping
+        && !control.took_single_step()
+        && let Some(mut pace) = pace
+    {
+        let due =
+            (pace.bypass_change_detection()).advance(&surface.params, clock.time, tick_seconds);
+        // An avalanche under way goes on whatever the pace: its step is already taken.
+        stepping = due || workspace.step_unfinished;
+    }
+    control.stepping = stepping;
 }

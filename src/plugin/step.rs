@@ -7,7 +7,10 @@ use bevy::ecs::system::{Query, Res, SystemParam};
 use bevy::math::Vec2;
 use bevy::platform::time::Instant;
 
+use std::time::Duration;
+
 use super::BandWorkers;
+use super::budget::StepBudget;
 use super::components::{
     MudSurface, Sleeping, SurfaceBreaks, SurfaceClock, SurfaceControl, SurfaceHealth,
     SurfacePoints, SurfaceSprings, SurfaceWorkspace,
@@ -39,6 +42,7 @@ type StepData = (
 pub(crate) struct Step<'w, 's> {
     surfaces: Query<'w, 's, StepData, Without<Sleeping>>,
     band_threads: Option<Res<'w, BandWorkers>>,
+    budget: Res<'w, StepBudget>,
 }
 
 impl Step<'_, '_> {
@@ -57,6 +61,7 @@ impl Step<'_, '_> {
         let stepping = |item: &QueryItem<'_, '_, StepData>| item.1.stepping && !item.6.is_stopped();
         let small = |item: &QueryItem<'_, '_, StepData>| stepping(item) && !large(&item.3);
         let surfaces = &mut self.surfaces;
+        let avalanche = self.budget.avalanche_time_per_tick;
         // Handing work to the compute pool wakes its threads, which costs more than a step of
         // one small surface: only do it for several.
         if surfaces
@@ -67,20 +72,20 @@ impl Step<'_, '_> {
         {
             surfaces.par_iter_mut().for_each(|item| {
                 if small(&item) {
-                    step_one(item, &Executor::Inline);
+                    step_one(item, &Executor::Inline, avalanche);
                 }
             });
         } else {
             for item in surfaces.iter_mut() {
                 if small(&item) {
-                    step_one(item, &Executor::Inline);
+                    step_one(item, &Executor::Inline, avalanche);
                 }
             }
         }
         if let Some(executor) = parallel {
             for item in surfaces.iter_mut() {
                 if stepping(&item) && large(&item.3) {
-                    step_one(item, &executor);
+                    step_one(item, &executor, avalanche);
                 }
             }
         }
@@ -88,7 +93,8 @@ impl Step<'_, '_> {
 }
 
 /// One surface's step on `executor`, with its health check; records its cost for the budget.
-fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor) {
+/// A quasistatic step starts no relaxation once `avalanche` has passed since it began.
+fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor, avalanche: Option<Duration>) {
     let (
         surface,
         mut control,
@@ -104,6 +110,8 @@ fn step_one(item: QueryItem<'_, '_, StepData>, executor: &Executor) {
         return;
     }
     let started = Instant::now();
+    let deadline = avalanche.and_then(|budget| started.checked_add(budget));
+    workspace.scheme.set_deadline(deadline);
     let springs_written = &mut springs;
     let (points, springs) = (points.arrays_mut(), springs_written.arrays_mut());
     let (breaks, workspace) = (&mut *breaks, &mut *workspace);

@@ -28,6 +28,22 @@ pub fn quick(kernel: Kernel) -> SimParams {
     }
 }
 
+/// `SimParams::MUD` for small tori: stronger adhesion (k_s = 0.01, k/k_s = 100) so that a few
+/// dozen spacings hold several cells, windows of radius 6, and no bound on relaxations per call.
+#[allow(dead_code)]
+pub fn small_mud(seed: u64) -> SimParams {
+    SimParams {
+        seed,
+        solver: bevy_mudcrack::model::EquilibriumSolver::Local { radius: 6 },
+        substrate: bevy_mudcrack::model::Substrate {
+            stiffness: 0.01,
+            ..bevy_mudcrack::model::Substrate::NONE
+        },
+        relaxation_budget: u32::MAX,
+        ..SimParams::MUD
+    }
+}
+
 /// The smallest lattice with a spring: a fixed point at the origin, a free point at (1, 0),
 /// and one spring between them (rest length 1).
 #[allow(dead_code)]

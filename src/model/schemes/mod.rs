@@ -35,6 +35,7 @@ mod window;
 pub(crate) use carried::CarriedState;
 
 use bevy::math::Vec2;
+use bevy::platform::time::Instant;
 
 use super::divergence::{self, Divergence, DivergenceCause};
 use super::health::{self, check_state_with_bound};
@@ -75,7 +76,8 @@ pub struct StepInfo {
     /// [`DivergenceCause::NoEquilibrium`], so a step it returns has it `true`.
     pub converged: bool,
     /// `false` when the step is not finished: a quasistatic avalanche used up
-    /// [`SimParams::relaxation_budget`] and goes on at the next call of [`advance`]. The
+    /// [`SimParams::relaxation_budget`] or reached the workspace's deadline
+    /// ([`SchemeWorkspace::set_deadline`]) and goes on at the next call of [`advance`]. The
     /// surface's clock should only advance once the step is complete.
     pub complete: bool,
 }
@@ -151,6 +153,8 @@ pub struct SchemeWorkspace {
     pub(crate) relax: quasistatic::Relaxer,
     /// A quasistatic step still under way (see [`StepInfo::complete`]).
     pending: Option<quasistatic::Pending>,
+    /// See [`SchemeWorkspace::set_deadline`].
+    deadline: Option<Instant>,
 }
 
 /// What the cached stable step depends on besides the state.
@@ -182,6 +186,20 @@ impl StableKey {
 }
 
 impl SchemeWorkspace {
+    /// Sets the wall-clock time after which a quasistatic step starts no more relaxations in
+    /// [`advance`] (`None`, the default: only [`SimParams::relaxation_budget`] bounds them). A
+    /// step stopped by it goes on at the next call, as one stopped by the count does, and ends
+    /// bit for bit the same whatever the deadline; at least one relaxation runs per call. A
+    /// game sets it each frame to bound the time an avalanche takes from that frame.
+    pub fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    /// The deadline [`SchemeWorkspace::set_deadline`] set.
+    pub fn deadline(&self) -> Option<Instant> {
+        self.deadline
+    }
+
     /// Forgets cached figures, the solver's warm start and any step still under way (keeps the
     /// allocations).
     pub fn clear(&mut self) {
@@ -374,7 +392,10 @@ pub fn advance(
                 &mut workspace.relax,
                 broken,
                 &mut info,
-                params.relaxation_budget,
+                quasistatic::RelaxationBudget {
+                    relaxations: params.relaxation_budget,
+                    deadline: workspace.deadline,
+                },
                 &mut workspace.pending,
             );
         }

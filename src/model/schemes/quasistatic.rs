@@ -50,6 +50,7 @@
 //! strain of a fully shrunk spring held at its initial length).
 
 use bevy::math::{DVec2, Vec2};
+use bevy::platform::time::Instant;
 
 use super::super::params::{EquilibriumSolver, SimParams, Substrate};
 use super::super::periodic::min_image_f64;
@@ -1045,8 +1046,27 @@ pub fn shrink_factor(params: &SimParams, n: u32) -> f32 {
     (-params.shrink_rate * params.dt / n.max(1) as f32).exp()
 }
 
-/// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`, running at
-/// most `budget` relaxations (at least one).
+/// How many relaxations one call of [`steps`] may run: at most `relaxations`, and none that
+/// starts after `deadline`; at least one in any case, so that every call moves the step on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RelaxationBudget {
+    /// Most relaxations of the call (0 counts as 1).
+    pub relaxations: u32,
+    /// No relaxation but the call's first starts once the clock has passed this.
+    pub deadline: Option<Instant>,
+}
+
+impl RelaxationBudget {
+    /// `true` when a call that has run `ran` relaxations of `self.relaxations` may not run
+    /// another.
+    fn spent(&self, ran: u32) -> bool {
+        ran >= self.relaxations.max(1)
+            || (ran > 0 && self.deadline.is_some_and(|d| Instant::now() >= d))
+    }
+}
+
+/// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`, running the
+/// relaxations `budget` allows (at least one).
 ///
 /// Returns `true` when the step is complete. Otherwise `pending` says where it stopped (the
 /// state is the one after the last relaxation, written to `points`), and the next call goes on
@@ -1063,7 +1083,7 @@ pub fn steps(
     relax: &mut Relaxer,
     broken: &mut Vec<u32>,
     info: &mut StepInfo,
-    budget: u32,
+    budget: RelaxationBudget,
     pending: &mut Option<Pending>,
 ) -> bool {
     let n = n.max(1);
@@ -1099,7 +1119,7 @@ pub fn steps(
         in_avalanche: false,
         window_around: None,
     });
-    let mut left = budget.max(1);
+    let mut ran = 0u32;
     let all = Region::All {
         points: points.len(),
         springs: springs.len(),
@@ -1128,10 +1148,10 @@ pub fn steps(
             at.window_around = None;
         }
         loop {
-            if left == 0 {
+            if budget.spent(ran) {
                 break 'substeps false;
             }
-            left -= 1;
+            ran += 1;
             let tethers = substrate.map(|sub| Tethers {
                 stiffness: sub.stiffness as f64,
                 anchors: &points.anchors,
