@@ -91,43 +91,48 @@ fn the_result_does_not_depend_on_the_relaxation_budget() {
     );
 }
 
-/// A deadline already passed lets each call run one relaxation, as a budget of one does: the
-/// step goes on over calls and ends in the state of one run whole, bit for bit.
+/// A deadline already passed stops every call after one conjugate-gradient iteration, inside
+/// relaxations: the step goes on over calls and ends in the state of one run whole, bit for
+/// bit. With the local solver in compact windows (radius 6), in windows relaxed in place (one
+/// larger than half the surface) and with the global solver on a surface large enough for
+/// multigrid (1,156 points).
 #[test]
-fn a_deadline_splits_the_avalanche_without_changing_the_result() {
-    let params = SimParams {
-        relaxation_budget: u32::MAX,
-        ..mud(3, EquilibriumSolver::Local { radius: 6 })
-    };
-    let run = |deadline: Option<Instant>| {
-        let mut surface = Surface::new(torus(24, params.seed), params.clone()).unwrap();
-        surface.set_deadline(deadline);
-        let (mut calls, mut most) = (0u32, 0u32);
-        while surface.steps < 120 {
-            let info = surface.try_step().unwrap();
-            most = most.max(info.relaxations);
-            calls += 1;
-        }
-        (surface, calls, most)
-    };
-    let (whole, whole_calls, most) = run(None);
-    let (split, calls, split_most) = run(Some(Instant::now()));
-    assert!(whole.springs().broken > 20);
-    assert!(
-        most > 1,
-        "some step ran an avalanche of several relaxations"
-    );
-    assert_eq!(whole_calls, 120);
-    assert_eq!(
-        split_most, 1,
-        "a passed deadline runs one relaxation per call"
-    );
-    assert!(calls > whole_calls + 20, "{calls} calls");
-    assert_eq!(whole.springs().alive, split.springs().alive);
-    assert_eq!(
-        common::position_bits(whole.points()),
-        common::position_bits(split.points())
-    );
+fn a_deadline_splits_relaxations_without_changing_the_result() {
+    for (solver, size) in [
+        (EquilibriumSolver::Local { radius: 6 }, 24),
+        (EquilibriumSolver::Local { radius: 40 }, 24),
+        (EquilibriumSolver::Global, 34),
+    ] {
+        let params = SimParams {
+            relaxation_budget: u32::MAX,
+            ..mud(3, solver)
+        };
+        let run = |deadline: Option<Instant>| {
+            let mut surface = Surface::new(torus(size, params.seed), params.clone()).unwrap();
+            surface.set_deadline(deadline);
+            let (mut calls, mut relaxations) = (0u32, 0u32);
+            while surface.steps < 100 {
+                relaxations += surface.try_step().unwrap().relaxations;
+                calls += 1;
+            }
+            (surface, calls, relaxations)
+        };
+        let (whole, whole_calls, relaxations) = run(None);
+        let (split, calls, split_relaxations) = run(Some(Instant::now()));
+        assert!(whole.springs().broken > 20, "{solver:?}");
+        assert_eq!(whole_calls, 100);
+        assert_eq!(split_relaxations, relaxations, "{solver:?}");
+        assert!(
+            calls > 2 * relaxations,
+            "{solver:?}: {calls} calls for {relaxations} relaxations: relaxations were cut"
+        );
+        assert_eq!(whole.springs().alive, split.springs().alive, "{solver:?}");
+        assert_eq!(
+            common::position_bits(whole.points()),
+            common::position_bits(split.points()),
+            "{solver:?}"
+        );
+    }
 }
 
 /// Issue 28's item 2 at a size that fits CI: on 6 seeds, the local solver at the preset's

@@ -186,11 +186,14 @@ impl StableKey {
 }
 
 impl SchemeWorkspace {
-    /// Sets the wall-clock time after which a quasistatic step starts no more relaxations in
-    /// [`advance`] (`None`, the default: only [`SimParams::relaxation_budget`] bounds them). A
-    /// step stopped by it goes on at the next call, as one stopped by the count does, and ends
-    /// bit for bit the same whatever the deadline; at least one relaxation runs per call. A
-    /// game sets it each frame to bound the time an avalanche takes from that frame.
+    /// Sets the wall-clock time after which a quasistatic step stops in [`advance`] (`None`,
+    /// the default: only [`SimParams::relaxation_budget`] bounds it): before its next
+    /// relaxation, or inside one, before its next Newton step or conjugate-gradient iteration
+    /// (at least one of those runs per call). The step goes on at the next call, as one stopped
+    /// by the count does, and ends bit for bit the same whatever the deadline. A game sets it
+    /// each frame to bound the time an avalanche takes from that frame. (A snapshot taken while
+    /// a relaxation is interrupted restarts that relaxation from its current positions when
+    /// loaded: the same equilibrium within the tolerance, not the same bits.)
     pub fn set_deadline(&mut self, deadline: Option<Instant>) {
         self.deadline = deadline;
     }

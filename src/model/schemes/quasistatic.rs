@@ -143,6 +143,35 @@ pub struct Relaxer {
     multigrid: Multigrid,
     multigrid_aggregates: bool,
     multigrid_current: bool,
+    /// No CG iteration or Newton step but a call's first starts once the clock has passed this
+    /// (see [`RelaxationBudget::deadline`]); what an interrupted relaxation needs to go on is
+    /// kept in `resume`, and the window radius it had grown to in `resume_grown`.
+    deadline: Option<Instant>,
+    resume: Option<Resume>,
+    resume_grown: Option<u32>,
+}
+
+/// Where an interrupted relaxation stands: its work so far, the energy and force norm at its
+/// current iterate, and, when it stopped inside a linear solve, where that solve stands. The
+/// vectors (the iterate, the gradient, the CG vectors, the tangent) stay in the [`Relaxer`].
+#[derive(Clone, Copy, Debug)]
+struct Resume {
+    info: RelaxInfo,
+    energy: f64,
+    g_norm: f64,
+    solve: Option<SolveState>,
+}
+
+/// An interrupted conjugate-gradient solve: its iterations so far, rᵀz, the norm of the
+/// right-hand side, the forcing term, the next direction's β and whether it turned to multigrid.
+#[derive(Clone, Copy, Debug)]
+struct SolveState {
+    it: u32,
+    rz: f64,
+    g_norm: f64,
+    eta: f64,
+    beta: Option<f64>,
+    multigrid: bool,
 }
 
 /// When a relaxation stops, and its regularisation: the residual's scale (see
@@ -166,6 +195,8 @@ pub struct RelaxInfo {
     pub residual: f64,
     /// Whether the residual reached the tolerance.
     pub converged: bool,
+    /// Whether the deadline stopped it before the end (see [`Resume`]): not a result yet.
+    pub interrupted: bool,
 }
 
 impl Default for RelaxInfo {
@@ -176,6 +207,7 @@ impl Default for RelaxInfo {
             linear_iterations: 0,
             residual: 0.0,
             converged: true,
+            interrupted: false,
         }
     }
 }
@@ -187,6 +219,7 @@ impl RelaxInfo {
         self.linear_iterations += later.linear_iterations;
         self.residual = later.residual;
         self.converged = later.converged;
+        self.interrupted = later.interrupted;
     }
 }
 
@@ -447,6 +480,22 @@ impl Relaxer {
     pub fn invalidate(&mut self) {
         self.valid = false;
         self.over_valid = false;
+        self.forget_resume();
+    }
+
+    /// Drops an interrupted relaxation's state (the next relaxation starts afresh).
+    fn forget_resume(&mut self) {
+        self.resume = None;
+        self.resume_grown = None;
+        if let Some(local) = &mut self.window_relax {
+            local.resume = None;
+        }
+    }
+
+    /// `true` once the deadline has passed.
+    #[inline]
+    fn past_deadline(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// The f64 positions the next relaxation starts from, if it has a warm start: those it
@@ -486,12 +535,19 @@ impl Relaxer {
             self.x.clear();
             self.x.extend(points.positions.iter().map(|p| p.as_dvec2()));
             self.over_valid = false;
+            self.forget_resume();
         } else {
+            let mut moved = false;
             for i in 0..n {
                 if points.positions[i] != self.written[i] {
                     self.x[i] = points.positions[i].as_dvec2();
-                    self.over_valid = false;
+                    moved = true;
                 }
+            }
+            if moved {
+                // Points moved from outside: an interrupted relaxation starts again from there.
+                self.over_valid = false;
+                self.forget_resume();
             }
         }
         self.resize_work(n);
@@ -531,14 +587,18 @@ impl Relaxer {
         tethers: Option<Tethers>,
         stop: Stop,
     ) -> RelaxInfo {
-        self.compact.copy(window, points, springs);
         let mut local = self.window_relax.take().unwrap_or_default();
+        local.deadline = self.deadline;
         let n = window.points.len();
-        local.x.clear();
-        local
-            .x
-            .extend(window.points.iter().map(|&i| self.x[i as usize]));
-        local.resize_work(n);
+        // An interrupted relaxation goes on in the arrays it left (nothing changed since).
+        if local.resume.is_none() {
+            self.compact.copy(window, points, springs);
+            local.x.clear();
+            local
+                .x
+                .extend(window.points.iter().map(|&i| self.x[i as usize]));
+            local.resize_work(n);
+        }
         let c = &self.compact;
         let tethers = tethers.map(|t| Tethers {
             stiffness: t.stiffness,
@@ -696,10 +756,21 @@ impl Relaxer {
     /// products in one pass over the points. A large solve that Jacobi has not finished in
     /// [`JACOBI_FIRST`] iterations restarts from where it is with multigrid, whose V-cycle then
     /// gives the preconditioned residual.
-    fn solve(&mut self, springs: &SpringArrays, eta: f64, max: u32, region: Region) -> u32 {
+    ///
+    /// Once the deadline has passed it stops before its next iteration (after at least one in
+    /// this call) and returns `Err` with where it stands; given that back as `resume`, with the
+    /// vectors untouched, it goes on exactly as if it had not stopped.
+    fn solve(
+        &mut self,
+        springs: &SpringArrays,
+        eta: f64,
+        max: u32,
+        region: Region,
+        resume: Option<SolveState>,
+    ) -> Result<u32, SolveState> {
         let mut rz = -0.0;
         let mut g_norm = -0.0;
-        {
+        if resume.is_none() {
             let (s, r, z, p, g, inv) = (
                 &mut self.s,
                 &mut self.r,
@@ -723,11 +794,25 @@ impl Relaxer {
             Region::All { points, .. } => points >= MULTIGRID_POINTS,
             Region::Window(_) => false,
         };
-        let mut multigrid = false;
-        let g_norm = g_norm.sqrt();
-        let mut beta = None;
-        let mut it = 0;
+        let (mut multigrid, mut beta, mut it, g_norm) = match resume {
+            Some(state) => {
+                rz = state.rz;
+                (state.multigrid, state.beta, state.it, state.g_norm)
+            }
+            None => (false, None, 0, g_norm.sqrt()),
+        };
+        let first = it;
         while it < max {
+            if it > first && self.past_deadline() {
+                return Err(SolveState {
+                    it,
+                    rz,
+                    g_norm,
+                    eta,
+                    beta,
+                    multigrid,
+                });
+            }
             it += 1;
             let pq = self.hessian_times(springs, region, beta);
             if pq <= 0.0 || !pq.is_finite() {
@@ -776,7 +861,7 @@ impl Relaxer {
             let (s, g, inv) = (&mut self.s, &self.g, &self.inv_diag);
             region.each_point(|i| s[i] = -g[i] * inv[i]);
         }
-        it
+        Ok(it)
     }
 
     /// Relaxes `self.x` over `region` until the residual relative to `stop.scale` is at most
@@ -795,28 +880,67 @@ impl Relaxer {
             shift,
         } = stop;
         let free = region.free(fixed);
-        // Springs broke since the last relaxation: the multigrid aggregates are made anew.
-        self.multigrid_aggregates = false;
         let max_cg = 200 + 4 * free;
-        let mut info = RelaxInfo {
-            converged: false,
-            ..RelaxInfo::default()
+        let (mut info, mut energy, mut g_norm, mut in_solve) = match self.resume.take() {
+            // Interrupted by the deadline: on from where it stopped, its vectors as it left them.
+            Some(resume) => (resume.info, resume.energy, resume.g_norm, resume.solve),
+            None => {
+                // Springs broke since the last relaxation: the multigrid aggregates are made anew.
+                self.multigrid_aggregates = false;
+                let info = RelaxInfo {
+                    converged: false,
+                    ..RelaxInfo::default()
+                };
+                let energy = energy_gradient(&self.x, springs, fixed, tethers, &mut self.g, region);
+                (info, energy, region.dot(&self.g, &self.g).sqrt(), None)
+            }
         };
-        let mut energy = energy_gradient(&self.x, springs, fixed, tethers, &mut self.g, region);
-        let mut g_norm = region.dot(&self.g, &self.g).sqrt();
+        let mut stepped = false;
         loop {
-            info.residual = g_norm / scale;
-            if info.residual <= tolerance || !info.residual.is_finite() {
-                info.converged = info.residual <= tolerance;
-                return info;
+            if in_solve.is_none() {
+                info.residual = g_norm / scale;
+                if info.residual <= tolerance || !info.residual.is_finite() {
+                    info.converged = info.residual <= tolerance;
+                    return info;
+                }
+                if info.iterations >= MAX_NEWTON {
+                    return info;
+                }
+                if stepped && self.past_deadline() {
+                    self.resume = Some(Resume {
+                        info,
+                        energy,
+                        g_norm,
+                        solve: None,
+                    });
+                    return RelaxInfo {
+                        interrupted: true,
+                        ..info
+                    };
+                }
+                info.iterations += 1;
+                self.tangent(springs, fixed, tethers, shift, region);
             }
-            if info.iterations >= MAX_NEWTON {
-                return info;
+            let eta = match in_solve {
+                Some(state) => state.eta,
+                None => (0.3 * tolerance / info.residual).clamp(1e-6, 0.1),
+            };
+            match self.solve(springs, eta, max_cg, region, in_solve.take()) {
+                Ok(iterations) => info.linear_iterations += iterations,
+                Err(state) => {
+                    self.resume = Some(Resume {
+                        info,
+                        energy,
+                        g_norm,
+                        solve: Some(state),
+                    });
+                    return RelaxInfo {
+                        interrupted: true,
+                        ..info
+                    };
+                }
             }
-            info.iterations += 1;
-            self.tangent(springs, fixed, tethers, shift, region);
-            let eta = (0.3 * tolerance / info.residual).clamp(1e-6, 0.1);
-            info.linear_iterations += self.solve(springs, eta, max_cg, region);
+            stepped = true;
             let slope = region.dot(&self.s, &self.g);
             let mut step = 1.0;
             let mut accepted = false;
@@ -1046,13 +1170,15 @@ pub fn shrink_factor(params: &SimParams, n: u32) -> f32 {
     (-params.shrink_rate * params.dt / n.max(1) as f32).exp()
 }
 
-/// How many relaxations one call of [`steps`] may run: at most `relaxations`, and none that
-/// starts after `deadline`; at least one in any case, so that every call moves the step on.
+/// How much work one call of [`steps`] may do: at most `relaxations` relaxations, and nothing
+/// after `deadline` but one conjugate-gradient iteration, so that every call moves the step on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RelaxationBudget {
     /// Most relaxations of the call (0 counts as 1).
     pub relaxations: u32,
-    /// No relaxation but the call's first starts once the clock has passed this.
+    /// Once the clock has passed this, the call stops before its next relaxation, Newton step
+    /// or conjugate-gradient iteration (having run at least one of the last), keeping what the
+    /// interrupted relaxation needs to go on at the next call exactly as if it had not stopped.
     pub deadline: Option<Instant>,
 }
 
@@ -1094,6 +1220,11 @@ pub fn steps(
     }
     let period = period_of(springs);
     relax.load(points);
+    if pending.is_none() {
+        // A new step: nothing interrupted to go on with.
+        relax.forget_resume();
+    }
+    relax.deadline = budget.deadline;
     let tolerance = tolerance as f64;
     let mut worst = 0.0f64;
     let radius = match params.solver {
@@ -1160,43 +1291,72 @@ pub fn steps(
             });
             // A window relaxes around the last break; the whole surface otherwise.
             let seed = at.window_around.filter(|&s| (s as usize) < springs.len());
+            // A relaxation the deadline interrupted goes on in the window it had grown to.
+            let resumed_radius = relax.resume_grown.take();
             let mut window = match (radius, seed) {
                 (Some(radius), Some(seed)) => {
                     let mut window = std::mem::take(&mut relax.window);
-                    window.gather(&relax.adjacency, springs, seed as usize, radius);
+                    // An interrupted relaxation's window is the one kept from the last call.
+                    if resumed_radius.is_none() {
+                        window.gather(&relax.adjacency, springs, seed as usize, radius);
+                    }
                     Some(window)
                 }
                 _ => None,
             };
+            // The work of the relaxations that ended (an interrupted one reports it all when
+            // it ends).
             let mut r = RelaxInfo::default();
+            let mut interrupted = false;
             match (window.as_mut(), seed, radius) {
-                (Some(w), Some(seed), Some(mut grown)) => loop {
-                    let stop = window_stop(w, springs, params, free, tolerance);
-                    // Up to half the surface in arrays of its own; larger in place.
-                    let relaxed = if w.points.len() <= compact_points {
-                        relax.relax_window(w, points, springs, tethers, stop)
-                    } else {
-                        relax.relax(springs, &points.fixed, tethers, stop, Region::Window(w))
-                    };
-                    r.then(relaxed);
-                    // A window whose held rim is left out of balance grows, until the rim
-                    // balances or the window covers the surface.
-                    let (rim, count) = relax.halo_residual(springs, &points.fixed, tethers, w);
-                    let unit = stop.scale / (free as f64).sqrt();
-                    if count == 0 || rim <= GROW_AT * tolerance * unit * (count as f64).sqrt() {
-                        break;
+                (Some(w), Some(seed), Some(radius)) => {
+                    let mut grown = resumed_radius.unwrap_or(radius);
+                    loop {
+                        let stop = window_stop(w, springs, params, free, tolerance);
+                        // Up to half the surface in arrays of its own; larger in place.
+                        let relaxed = if w.points.len() <= compact_points {
+                            relax.relax_window(w, points, springs, tethers, stop)
+                        } else {
+                            relax.relax(springs, &points.fixed, tethers, stop, Region::Window(w))
+                        };
+                        if relaxed.interrupted {
+                            relax.resume_grown = Some(grown);
+                            interrupted = true;
+                            break;
+                        }
+                        r.then(relaxed);
+                        // A window whose held rim is left out of balance grows, until the rim
+                        // balances or the window covers the surface.
+                        let (rim, count) = relax.halo_residual(springs, &points.fixed, tethers, w);
+                        let unit = stop.scale / (free as f64).sqrt();
+                        if count == 0 || rim <= GROW_AT * tolerance * unit * (count as f64).sqrt() {
+                            break;
+                        }
+                        grown = grown.saturating_mul(2);
+                        w.gather(&relax.adjacency, springs, seed as usize, grown);
                     }
-                    grown = grown.saturating_mul(2);
-                    w.gather(&relax.adjacency, springs, seed as usize, grown);
-                },
+                }
                 _ => {
                     let stop = Stop {
                         scale: residual_scale(points, springs, params),
                         tolerance,
                         shift: 1e-9 * mean_live_stiffness(springs),
                     };
-                    r = relax.relax(springs, &points.fixed, tethers, stop, all);
+                    let relaxed = relax.relax(springs, &points.fixed, tethers, stop, all);
+                    interrupted = relaxed.interrupted;
+                    if !interrupted {
+                        r = relaxed;
+                    }
                 }
+            }
+            if interrupted {
+                // The deadline passed inside a relaxation: it goes on at the next call.
+                info.iterations += r.iterations;
+                info.linear_iterations += r.linear_iterations;
+                if let Some(window) = window {
+                    relax.window = window;
+                }
+                break 'substeps false;
             }
             let region = window.as_ref().map_or(all, Region::Window);
             info.relaxations += 1;
