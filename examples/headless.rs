@@ -11,7 +11,7 @@
 //! rename them. A bad flag or value prints one line on stderr and exits with code 2.
 
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
@@ -104,6 +104,12 @@ struct Cli {
     /// `steps` counts it) when it ends. 0: no limit, so every tick completes a step.
     #[arg(long, default_value_t = DEFAULT_RELAXATION_BUDGET)]
     relaxation_budget: u32,
+    /// Quasistatic scheme: the plugin's time bound per tick on an avalanche, in milliseconds
+    /// (`StepBudget::avalanche_time_per_tick`): past it a step stops between two iterations of
+    /// its solver and goes on at the next tick. 0 (the default): none, so that ticks and steps
+    /// depend on the relaxation budget alone, not on the machine's speed.
+    #[arg(long, default_value_t = 0.0, value_parser = non_negative_ms)]
+    avalanche_ms: f64,
     /// Exact scheme: damping rate γ per second (default −ln(μ)/Δt, the original scheme's damping
     /// at this Δt).
     #[arg(long)]
@@ -205,6 +211,16 @@ fn parse_substeps(text: &str) -> Result<Substeps, String> {
     match text.parse::<u32>() {
         Ok(n) if n >= 1 => Ok(Substeps::Fixed(n)),
         _ => Err(format!("`{text}` is not a count >= 1 or `auto`")),
+    }
+}
+
+/// A time in milliseconds: finite and at least 0, and at most an hour.
+fn non_negative_ms(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(ms) if (0.0..=3.6e6).contains(&ms) => Ok(ms),
+        _ => Err(format!(
+            "`{text}` is not a time in milliseconds from 0 to 3600000"
+        )),
     }
 }
 
@@ -357,7 +373,11 @@ fn main() -> ExitCode {
         }
         BandThreadsArg::Pool => BandThreads::ComputePool,
     };
-    let plugin = MudPlugin::default().with_band_threads(band_threads);
+    let avalanche =
+        (cli.avalanche_ms > 0.0).then(|| Duration::from_secs_f64(cli.avalanche_ms / 1e3));
+    let plugin = MudPlugin::default()
+        .with_band_threads(band_threads)
+        .with_avalanche_time_per_tick(avalanche);
     let mut app = headless_app_with_threads(plugin, threads);
     let surface = app.world_mut().spawn(bundle).id();
     // The stable step of the surface as spawned, and whether its steps are certainly unstable.
@@ -442,6 +462,7 @@ fn main() -> ExitCode {
     });
     json["window_radius"] = serde_json::json!(cli.window_radius);
     json["relaxation_budget"] = serde_json::json!(cli.relaxation_budget);
+    json["avalanche_ms"] = serde_json::json!(cli.avalanche_ms);
     json["substeps"] = match cli.substeps {
         Substeps::Fixed(n) => serde_json::json!(n),
         Substeps::Auto => serde_json::json!("auto"),

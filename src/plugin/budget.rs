@@ -19,9 +19,10 @@ use bevy::reflect::std_traits::ReflectDefault;
 /// frame's first run steps at least one surface, so the simulation always moves on.
 ///
 /// A quasistatic surface's step (an avalanche of breaks, each followed by a relaxation) is
-/// bounded by time too: it starts no relaxation after [`StepBudget::avalanche_time_per_tick`]
-/// has passed since its step began, and goes on from there at the next tick. Its clock waits
-/// for the step to end, which is the same, bit for bit, however many ticks it took.
+/// bounded by time too: once [`StepBudget::avalanche_time_per_tick`] has passed since its step
+/// began in the tick, it stops before its next relaxation, Newton step or conjugate-gradient
+/// iteration, and goes on from there at the next tick. Its clock waits for the step to end,
+/// which is the same, bit for bit, however many ticks it took.
 #[derive(Resource, Reflect, Debug, Clone, PartialEq)]
 #[reflect(Resource, Default, Debug, PartialEq)]
 pub struct StepBudget {
@@ -30,8 +31,9 @@ pub struct StepBudget {
     /// Most time a quasistatic surface's step spends relaxing per tick before it waits for the
     /// next (default [`DEFAULT_AVALANCHE_TIME`]; `None`: only
     /// [`SimParams::relaxation_budget`](crate::model::SimParams::relaxation_budget) bounds
-    /// it). At least one relaxation runs per tick, so a tick can overrun it by one
-    /// relaxation's time.
+    /// it). At least one conjugate-gradient iteration runs per tick, and the parts of a
+    /// relaxation between iterations (the tangent, the multigrid setup, a line search, a window
+    /// gathered) are not cut, so a tick can overrun it by those.
     pub avalanche_time_per_tick: Option<Duration>,
 }
 
