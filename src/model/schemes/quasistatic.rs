@@ -195,7 +195,8 @@ pub struct RelaxInfo {
     pub residual: f64,
     /// Whether the residual reached the tolerance.
     pub converged: bool,
-    /// Whether the deadline stopped it before the end (see [`Resume`]): not a result yet.
+    /// Whether the deadline stopped it before the end (it goes on at the next call): not a
+    /// result yet.
     pub interrupted: bool,
 }
 
