@@ -358,9 +358,21 @@ fn a_relaxation_that_finds_no_equilibrium_stops_the_surface() {
     };
     let mut app = app();
     let e = spawn(&mut app, 12, 12, quasistatic(1e-30));
-    let positions = points(&app, e).positions.clone();
-    let rest_lengths = springs(&app, e).rest_lengths.clone();
-    run_fixed_steps(&mut app, 1);
+    // The plugin cuts a relaxation after 1 ms of a tick (`StepBudget::avalanche_time_per_tick`):
+    // this one reaches Newton's iteration cap some ticks later, and the tick it stops in is
+    // undone, back to the state that tick began with.
+    let mut ticks = 0;
+    let (mut positions, mut rest_lengths);
+    loop {
+        positions = points(&app, e).positions.clone();
+        rest_lengths = springs(&app, e).rest_lengths.clone();
+        run_fixed_steps(&mut app, 1);
+        ticks += 1;
+        assert!(ticks < 100_000, "the surface never stopped");
+        if health(&app, e).divergence().is_some() {
+            break;
+        }
+    }
     let h = health(&app, e);
     let reason = h.divergence().expect("stopped").to_string();
     assert!(
@@ -379,13 +391,17 @@ fn a_relaxation_that_finds_no_equilibrium_stops_the_surface() {
     // At a tolerance f64 can reach, the same surface relaxes and runs on.
     let mut app = self::app();
     let e = spawn(&mut app, 12, 12, quasistatic(1e-9));
-    run_fixed_steps(&mut app, 5);
-    assert!(
-        health(&app, e).divergence().is_none(),
-        "{:?}",
-        health(&app, e)
-    );
-    assert_eq!(steps(&app, e), 5);
+    let mut ticks = 0;
+    while steps(&app, e) < 5 {
+        run_fixed_steps(&mut app, 1);
+        ticks += 1;
+        assert!(ticks < 100_000, "the surface stopped stepping");
+        assert!(
+            health(&app, e).divergence().is_none(),
+            "{:?}",
+            health(&app, e)
+        );
+    }
 }
 
 #[test]

@@ -794,6 +794,10 @@ fn the_plugin_continues_bit_for_bit_on_each_kernel_and_scheme() {
 
 #[test]
 fn the_plugin_carries_a_quasistatic_avalanche_over() {
+    // Avalanches cut by the relaxation count alone, between relaxations: a snapshot taken while
+    // the time bound has cut a relaxation restarts that relaxation (the same equilibrium, not
+    // the same bits; see `SchemeWorkspace::set_deadline`).
+    let app = || headless_app(MudPlugin::default().with_avalanche_time_per_tick(None));
     let mut first = app();
     let a = spawn(&mut first, grid(16, 14), quasistatic(1));
     // Tick until a tick breaks a spring without finishing its step (the clock waits).

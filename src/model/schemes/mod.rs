@@ -72,7 +72,8 @@ pub struct StepInfo {
     /// relaxations (see [`quasistatic::residual_scale`]).
     pub residual: Option<f32>,
     /// Quasistatic scheme: `false` when a relaxation stopped (iteration cap or a line search
-    /// that found no decrease) above the tolerance. [`advance`] then undoes the step and returns
+    /// that found no decrease) above the tolerance. [`advance`] then undoes the call (for a step
+    /// carried over several calls, back to where this call began) and returns
     /// [`DivergenceCause::NoEquilibrium`], so a step it returns has it `true`.
     pub converged: bool,
     /// `false` when the step is not finished: a quasistatic avalanche used up
