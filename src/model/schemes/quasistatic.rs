@@ -496,7 +496,7 @@ impl Relaxer {
     /// `true` once the deadline has passed.
     #[inline]
     fn past_deadline(&self) -> bool {
-        self.deadline.is_some_and(|d| Instant::now() >= d)
+        passed(self.deadline)
     }
 
     /// The f64 positions the next relaxation starts from, if it has a warm start: those it
@@ -1187,9 +1187,14 @@ impl RelaxationBudget {
     /// `true` when a call that has run `ran` relaxations of `self.relaxations` may not run
     /// another.
     fn spent(&self, ran: u32) -> bool {
-        ran >= self.relaxations.max(1)
-            || (ran > 0 && self.deadline.is_some_and(|d| Instant::now() >= d))
+        ran >= self.relaxations.max(1) || (ran > 0 && passed(self.deadline))
     }
+}
+
+/// `true` when there is a deadline and the clock has passed it.
+#[inline]
+fn passed(deadline: Option<Instant>) -> bool {
+    deadline.is_some_and(|d| Instant::now() >= d)
 }
 
 /// `n` substeps of Δt/n of the quasistatic scheme at the given relative `tolerance`, running the
