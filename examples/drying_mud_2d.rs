@@ -1,7 +1,9 @@
 //! Mud drying and cracking in a 2D game: a `Camera2d` and two surfaces drawn as `Mesh2d`s
 //! (`MudDraw2d`), the same lattice and seed side by side: on the left the mud with its cracks,
 //! on the right the springs colored by strain over breaking strain (blue slack, green, yellow,
-//! red about to break), as the write-up's own SFML program drew them.
+//! red about to break), as the write-up's own SFML program drew them. Both run the realistic mud
+//! preset (`SimParams::MUD` on a lattice jittered by 0.1 spacings), dried in `--dried-in`
+//! seconds of game time (20 by default); `--model seed` gives them the seed model.
 //!
 //! ```text
 //! cargo run --release --example drying_mud_2d --features render2d
@@ -23,8 +25,12 @@ use bevy_mudcrack::prelude::*;
 use bevy_mudcrack::render::MudDraw2d;
 use clap::Parser;
 
+#[path = "common/model.rs"]
+mod model;
 #[path = "common/picture.rs"]
 mod picture;
+
+use model::{Model, mud_plugin};
 
 #[derive(Parser, Debug, Resource, Clone)]
 #[command(about = "Drying mud in a 2D scene: the mud and its springs side by side")]
@@ -41,7 +47,17 @@ struct Args {
     /// Points per side of each surface.
     #[arg(long, default_value_t = 100)]
     size: usize,
+    /// The surfaces' model: `mud` (`SimParams::MUD` on a lattice jittered by 0.1 spacings,
+    /// dried in `--dried-in` seconds of game time) or `seed` (the seed model's defaults).
+    #[arg(long, value_enum, default_value_t = Model::Mud)]
+    model: Model,
+    /// Game seconds the mud takes to dry (`DryingPace::dried_in`).
+    #[arg(long, default_value_t = 20.0)]
+    dried_in: f32,
 }
+
+/// The surfaces' seed (impurities and jitter).
+const SEED: u64 = 11;
 
 /// Window pixels per lattice spacing, whatever --size.
 const SURFACE_PIXELS: f32 = 560.0;
@@ -66,7 +82,7 @@ fn main() -> AppExit {
         }),
         ..default()
     }))
-    .add_plugins((MudPlugin::default(), MudRenderPlugin))
+    .add_plugins((mud_plugin(args.frames.is_some()), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.19)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
@@ -104,20 +120,20 @@ fn setup(mut commands: Commands, args: Res<Args>) -> Result {
         ),
     ];
     for (x, layers) in views {
-        let lattice = Lattice::grid(n, n).spacing(spacing).build()?;
-        let surface = MudSurface::new(
-            lattice,
-            SimParams {
-                seed: 11,
-                ..default()
-            },
-        )?;
+        let lattice = Lattice::grid(n, n)
+            .spacing(spacing)
+            .jitter(args.model.jitter(), SEED)
+            .build()?;
+        let surface = MudSurface::new(lattice, args.model.params(SEED))?;
         let mut e = commands.spawn((
             surface,
             MudDraw2d,
             layers,
             Transform::from_translation((Vec2::new(x, 0.0) - 0.5 * extent).extend(0.0)),
         ));
+        if args.model == Model::Mud {
+            e.insert(DryingPace::dried_in(args.dried_in)?);
+        }
         if layers.mud {
             // Only the mud is checked by the picture test.
             e.insert(Extent(extent));

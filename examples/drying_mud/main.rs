@@ -5,7 +5,12 @@
 //! ```
 //!
 //! Drag with the left mouse button to orbit, with the right one to pan, scroll to zoom. Space
-//! pauses every patch, R resets them. With the `egui` feature a panel edits every parameter.
+//! pauses every patch, R resets them. With the `egui` feature a panel edits every parameter, and
+//! its Preset buttons switch a patch between the seed model and the mud preset.
+//!
+//! The large patch runs the realistic mud preset (`SimParams::MUD` on a lattice jittered by 0.1
+//! spacings), dried in `--dried-in` seconds of game time (20 by default) by a `DryingPace`;
+//! `--large-patch seed` gives it the seed model, as the other two patches have.
 //!
 //! Beside the small patch lies a baked copy of it (same lattice and seed, simulated to the end
 //! at startup and baked to images): one quad drawn by Bevy's PBR through the crate's growth
@@ -41,8 +46,12 @@ use bevy_mudcrack::render::{MudLayers, MudRenderPlugin, MudRenderState};
 use clap::Parser;
 
 mod baked_patch;
+#[path = "../common/model.rs"]
+mod model;
 #[path = "../common/picture.rs"]
 mod picture;
+
+use model::{Model, mud_plugin};
 
 #[derive(Parser, Debug, Resource, Clone)]
 #[command(about = "Patches of drying mud cracking in a 3D scene")]
@@ -94,6 +103,14 @@ struct Args {
     /// just above the ground, where the cells' relief shows) or `none`.
     #[arg(long, value_enum, default_value_t = Inset::Grazing)]
     inset: Inset,
+    /// The large patch's model: `mud` (`SimParams::MUD` on a lattice jittered by 0.1 spacings,
+    /// dried in `--dried-in` seconds of game time) or `seed` (the seed model's defaults). The
+    /// other patches run the seed model.
+    #[arg(long, value_enum, default_value_t = Model::Mud)]
+    large_patch: Model,
+    /// Game seconds the mud patch takes to dry (`DryingPace::dried_in`).
+    #[arg(long, default_value_t = 20.0)]
+    dried_in: f32,
 }
 
 /// The second view (`--inset`).
@@ -134,6 +151,8 @@ enum Passes {
 /// One patch of the scene: a grid, its spacing, its seed and where its centre lies.
 struct Patch {
     name: &'static str,
+    /// Whether `--large-patch` chooses its model (the seed model otherwise).
+    large: bool,
     size: (usize, usize),
     spacing: f32,
     seed: u64,
@@ -144,6 +163,7 @@ struct Patch {
 const PATCHES: [Patch; 3] = [
     Patch {
         name: "Large patch, 112 × 112",
+        large: true,
         size: (112, 112),
         spacing: 0.05,
         seed: 7,
@@ -152,6 +172,7 @@ const PATCHES: [Patch; 3] = [
     },
     Patch {
         name: "Medium patch, 72 × 64",
+        large: false,
         size: (72, 64),
         spacing: 0.05,
         seed: 21,
@@ -160,6 +181,7 @@ const PATCHES: [Patch; 3] = [
     },
     Patch {
         name: "Small patch, 40 × 40",
+        large: false,
         size: (40, 40),
         spacing: 0.05,
         seed: 3,
@@ -183,7 +205,7 @@ fn main() -> AppExit {
         }),
         ..default()
     }))
-    .add_plugins((MudPlugin::default(), MudRenderPlugin))
+    .add_plugins((mud_plugin(args.frames.is_some()), MudRenderPlugin))
     .insert_resource(ClearColor(Color::srgb(0.55, 0.68, 0.82)))
     .insert_resource(args.clone())
     .init_resource::<ExitState>()
@@ -316,6 +338,7 @@ fn setup(
     }
     let one = Patch {
         name: "One large surface",
+        large: false,
         size: (args.one_size, args.one_size),
         // About 4 m across, wherever its size.
         spacing: 4.0 / args.one_size.max(2) as f32,
@@ -330,10 +353,17 @@ fn setup(
     };
 
     for p in patches {
+        let model = if p.large {
+            args.large_patch
+        } else {
+            Model::Seed
+        };
         let lattice = Lattice::grid(p.size.0, p.size.1)
             .spacing(p.spacing)
             .fixed(FixedPoints::Rim)
+            .jitter(model.jitter(), p.seed)
             .build()?;
+        let params = model.params(p.seed);
         let ext = patch_extent(p);
         // Local XY onto the ground (local +Z up), then turn about the vertical and move the
         // patch's centre to `p.centre`.
@@ -341,13 +371,7 @@ fn setup(
         let centre_local = Vec3::new(ext.x * 0.5, ext.y * 0.5, 0.0);
         let translation = Vec3::new(p.centre.x, 0.01, p.centre.y) - rotation * centre_local;
         let mut e = commands.spawn((
-            MudSurface::new(
-                lattice,
-                SimParams {
-                    seed: p.seed,
-                    ..default()
-                },
-            )?,
+            MudSurface::new(lattice, params)?,
             Transform::from_translation(translation).with_rotation(rotation),
             MudLayers {
                 mud: args.layers.iter().any(|l| l == "mud"),
@@ -360,6 +384,9 @@ fn setup(
             },
             PatchCorners(ext),
         ));
+        if model == Model::Mud {
+            e.insert(DryingPace::dried_in(args.dried_in)?);
+        }
         #[cfg(feature = "egui")]
         e.insert(bevy_mudcrack::ui::MudSurfaceLabel(p.name.to_string()));
         #[cfg(not(feature = "egui"))]

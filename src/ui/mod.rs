@@ -2,7 +2,8 @@
 //!
 //! [`MudUiPlugin`] shows one window listing each [`MudSurface`]: its model parameters, the
 //! time-stepping scheme, substeps and kernel, and the seed (applied through
-//! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), play/pause,
+//! [`MudSurface::set_params`]; k, ε_T and the seed take effect at the next reset), buttons that
+//! set every parameter to a preset (the seed model or [`SimParams::MUD`]) and reset, play/pause,
 //! single step and reset buttons, the [`MudLayers`] toggles, and live figures from the
 //! [`MudDiagnosticsPlugin`] diagnostics.
 
@@ -315,6 +316,14 @@ fn surface_ui(
         );
     }
     ui.separator();
+    if let Some(preset) = preset_ui(ui, s.surface.params()) {
+        errors.retain(|(e, _)| *e != entity);
+        match s.surface.set_params(preset) {
+            // The preset's k and ε_T ranges apply at a reset.
+            Ok(()) => s.control.reset(),
+            Err(e) => errors.push((entity, e.to_string())),
+        }
+    }
     let mut params = s.surface.params().clone();
     if params_ui(ui, &mut params) {
         errors.retain(|(e, _)| *e != entity);
@@ -328,6 +337,31 @@ fn surface_ui(
     }
 }
 
+/// The presets a click away: the seed model and [`SimParams::MUD`].
+const PRESETS: [(&str, SimParams); 2] =
+    [("Seed model", SimParams::DEFAULT), ("Mud", SimParams::MUD)];
+
+/// A button per preset; the one clicked, with the surface's seed, to apply and reset with.
+fn preset_ui(ui: &mut egui::Ui, current: &SimParams) -> Option<SimParams> {
+    let mut chosen = None;
+    ui.horizontal(|ui| {
+        ui.label("Preset:");
+        for (name, preset) in PRESETS {
+            let params = SimParams {
+                seed: current.seed,
+                ..preset
+            };
+            let button = ui
+                .add_enabled(params != *current, egui::Button::new(name))
+                .on_hover_text("Sets every parameter to the preset's and resets the surface");
+            if button.clicked() {
+                chosen = Some(params);
+            }
+        }
+    });
+    chosen
+}
+
 #[cfg(test)]
 mod tests {
     use bevy::app::App;
@@ -335,6 +369,17 @@ mod tests {
 
     use super::MudUiPlugin;
     use crate::plugin::MudDiagnosticsPlugin;
+
+    /// The panel's presets are valid parameters, and the mud preset is one of them.
+    #[test]
+    fn the_presets_are_the_seed_model_and_the_mud_preset() {
+        use crate::model::SimParams;
+        for (name, preset) in super::PRESETS {
+            assert_eq!(preset.validate(), Ok(()), "{name}");
+        }
+        assert_eq!(super::PRESETS[0].1, SimParams::default());
+        assert_eq!(super::PRESETS[1].1, SimParams::MUD);
+    }
 
     /// The game adds what the panel reads after the panel: no duplicate-plugin panic, and the
     /// one it left out is named.
