@@ -265,3 +265,81 @@ fn a_radius_out_of_range_is_refused_by_name() {
     };
     assert!(fine.validate().is_ok());
 }
+
+/// The whole surface's force norm on its free points (springs and tethers, in f64 from the
+/// stored positions) over the bound the global solver stops at, `tolerance · residual_scale`.
+fn whole_residual_over_bound(surface: &Surface) -> f64 {
+    use bevy_mudcrack::model::periodic::separation;
+    use bevy_mudcrack::model::schemes::quasistatic::residual_scale;
+    let (points, springs, params) = (surface.points(), surface.springs(), surface.params());
+    let mut force = vec![bevy::math::DVec2::ZERO; points.len()];
+    for i in 0..springs.len() {
+        if !springs.alive[i] {
+            continue;
+        }
+        let [a, b] = springs.ends[i].map(|e| e as usize);
+        let d = separation(points.positions[a], points.positions[b], springs.period).as_dvec2();
+        let l = d.length();
+        let pull = d * (springs.stiffness[i] as f64 * (l - springs.rest_lengths[i] as f64) / l);
+        force[a] += pull;
+        force[b] -= pull;
+    }
+    let k_s = params.substrate.stiffness as f64;
+    let mut norm = 0.0;
+    for (i, &f) in force.iter().enumerate() {
+        if points.fixed[i] {
+            continue;
+        }
+        let mut f = f;
+        if points.tethered[i] {
+            f -=
+                separation(points.anchors[i], points.positions[i], springs.period).as_dvec2() * k_s;
+        }
+        norm += f.length_squared();
+    }
+    let Scheme::Quasistatic { tolerance } = params.scheme else {
+        unreachable!("a quasistatic surface")
+    };
+    norm.sqrt() / (tolerance as f64 * residual_scale(points, springs, params))
+}
+
+/// Once an avalanche's windows find nothing more to break, the local solver relaxes the points
+/// around all of them (a sweep, when that is under half the surface) instead of the whole
+/// surface, the rest of it having stayed balanced. With windows of radius 8 on a 96² torus
+/// sweeps happen; after every step the whole surface is balanced as a global relaxation leaves
+/// it (force norm within 1.5 times the global stop, which a sweep meets by its own stop and a
+/// rim held to half of it); and a deadline that cuts every relaxation, sweeps included, leaves
+/// the result bit for bit.
+#[test]
+fn sweeps_stand_for_relaxations_of_the_whole_surface() {
+    let params = SimParams {
+        relaxation_budget: u32::MAX,
+        ..mud(3, EquilibriumSolver::Local { radius: 8 })
+    };
+    let run = |deadline: Option<Instant>| {
+        let mut surface = Surface::new(torus(96, params.seed), params.clone()).unwrap();
+        surface.set_deadline(deadline);
+        let mut worst = 0.0f64;
+        while surface.steps < 40 {
+            if surface.try_step().unwrap().complete {
+                worst = worst.max(whole_residual_over_bound(&surface));
+            }
+        }
+        (surface, worst)
+    };
+    let (whole, worst) = run(None);
+    let (split, _) = run(Some(Instant::now()));
+    let sweeps = whole.scheme_workspace().quasistatic_sweeps();
+    assert!(whole.springs().broken > 20);
+    assert!(sweeps > 5, "{sweeps} sweeps");
+    assert!(
+        worst <= 1.5,
+        "force norm {worst} times the global stop after a step"
+    );
+    assert_eq!(split.scheme_workspace().quasistatic_sweeps(), sweeps);
+    assert_eq!(whole.springs().alive, split.springs().alive);
+    assert_eq!(
+        common::position_bits(whole.points()),
+        common::position_bits(split.points())
+    );
+}

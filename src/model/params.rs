@@ -204,8 +204,10 @@ pub enum EquilibriumSolver {
     #[default]
     Global,
     /// After a break only the points within `radius` lattice hops of it move (the rest held
-    /// still); once no spring is over its limit the whole surface is relaxed, and breaking goes
-    /// on if that finds more. A break costs the size of its window: about 3·radius² points.
+    /// still); once no spring is over its limit the points around all of the avalanche's
+    /// windows are relaxed (the whole surface when they are over half of it, or when that
+    /// leaves their rim out of balance), and breaking goes on if that finds more. A break costs
+    /// the size of its window: about 3·radius² points.
     Local {
         /// Hops from the broken spring's ends, in `1..=`[`MAX_WINDOW_RADIUS`].
         radius: u32,

@@ -214,6 +214,14 @@ impl SchemeWorkspace {
         self.relax.invalidate();
     }
 
+    unstable_pub! {
+        /// Local quasistatic solver: the sweeps around an avalanche's windows that stood for a
+        /// relaxation of the whole surface since the workspace was made (for the crate's tests).
+        fn quasistatic_sweeps(&self) -> u64 {
+            self.relax.sweeps()
+        }
+    }
+
     /// Bytes the workspace holds on the heap now (saved state, power iteration, solver).
     pub fn heap_bytes(&self) -> u64 {
         use crate::model::lattice::heap_bytes;

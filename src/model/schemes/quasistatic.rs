@@ -27,8 +27,13 @@
 //! the window doubles its radius and relaxes again. The spring to break next is looked for among
 //! the window's springs and those over their limit at the last look, which gives the same choice
 //! as a look at every spring, since no other spring's ends moved. Once nothing is over its limit
-//! the whole surface is relaxed, and the avalanche goes on if that finds more. A window covering
-//! the whole surface breaks what the global solver breaks.
+//! a sweep relaxes the points within four times the largest window radius of every spring the
+//! avalanche broke, with the ring just outside held still: the rest of the surface was balanced
+//! and has not moved since, so when the force left on that ring is at most half the norm the
+//! whole surface's relaxation stops at, the whole surface is balanced. A sweep of over half the
+//! surface, or one whose ring is out of balance, gives way to a relaxation of the whole surface.
+//! The avalanche goes on if either finds more to break. A window covering the whole surface
+//! breaks what the global solver breaks.
 //!
 //! After each shrink the local solver predicts the new equilibrium before relaxing: with the
 //! breaks fixed and small strains, the displacement of every tethered point from its anchor grows
@@ -78,6 +83,14 @@ const MULTIGRID_POINTS: usize = 1000;
 /// Conjugate-gradient iterations with Jacobi before a solve turns to multigrid: an easy solve
 /// (a residual just above the tolerance) is over before multigrid's setup would pay.
 const JACOBI_FIRST: u32 = 16;
+
+/// A sweep covers the points within this many times the avalanche's largest window radius of
+/// its broken springs: past their windows' held rims, where the force the windows left decays.
+const SWEEP_REACH: u32 = 4;
+/// A sweep stands for a relaxation of the whole surface when the force left on its held rim is
+/// at most this share of the force norm the whole surface's relaxation stops at (the rest of
+/// the surface was balanced and has not moved since); otherwise the whole surface relaxes.
+const SWEEP_RIM_SHARE: f64 = 0.5;
 
 /// Most halvings of one line search.
 const MAX_HALVINGS: u32 = 30;
@@ -138,6 +151,14 @@ pub struct Relaxer {
     /// that list still holds (no point moved since but by this solver).
     over: Vec<u32>,
     over_valid: bool,
+    /// The local solver's avalanche since the surface was last balanced as a whole: the springs
+    /// it broke (the seeds of its windows) and the largest radius one of its windows grew to.
+    /// When its windows find nothing more to break, a sweep relaxes the points around all of
+    /// them (see [`SWEEP_REACH`]) instead of the whole surface.
+    avalanche: Vec<u32>,
+    avalanche_reach: u32,
+    /// Sweeps that stood for a relaxation of the whole surface, since the solver was made.
+    sweeps: u64,
     /// The multigrid preconditioner; whether its aggregates were made in this relaxation (no
     /// spring broke since) and whether its operators are those of the current tangent.
     multigrid: Multigrid,
@@ -474,6 +495,7 @@ impl Relaxer {
             + self.compact.heap_bytes()
             + self.window_relax.as_ref().map_or(0, |r| r.heap_bytes())
             + heap_bytes(&self.over)
+            + heap_bytes(&self.avalanche)
             + self.multigrid.heap_bytes()
     }
 
@@ -488,9 +510,22 @@ impl Relaxer {
     fn forget_resume(&mut self) {
         self.resume = None;
         self.resume_grown = None;
+        self.forget_avalanche();
         if let Some(local) = &mut self.window_relax {
             local.resume = None;
         }
+    }
+
+    /// Forgets the avalanche's windows: the next relaxation with no window covers the whole
+    /// surface.
+    fn forget_avalanche(&mut self) {
+        self.avalanche.clear();
+        self.avalanche_reach = 0;
+    }
+
+    /// Sweeps that stood for a relaxation of the whole surface since the solver was made.
+    pub(crate) fn sweeps(&self) -> u64 {
+        self.sweeps
     }
 
     /// `true` once the deadline has passed.
@@ -526,6 +561,7 @@ impl Relaxer {
         self.written.clear();
         self.written.extend_from_slice(positions);
         self.valid = true;
+        self.forget_avalanche();
     }
 
     /// Loads f64 positions: keeps the warm start for points whose f32 position is the one this
@@ -1244,9 +1280,9 @@ pub fn steps(
         // not allocate.
         relax.window.reserve(points.len(), springs.len());
         relax.reserve_windows(points.len(), compact_points, springs.len());
-        relax
-            .over
-            .reserve(springs.len().saturating_sub(relax.over.len()));
+        for list in [&mut relax.over, &mut relax.avalanche] {
+            list.reserve(springs.len().saturating_sub(list.len()));
+        }
     }
     // The local solver's windows stop at the whole surface's residual norm (see `window_stop`).
     // Windows of up to half the surface relax in arrays of their own.
@@ -1283,6 +1319,8 @@ pub fn steps(
             }
             at.in_avalanche = true;
             at.window_around = None;
+            // The shrink moved every point's balance: the next relaxation covers the surface.
+            relax.forget_avalanche();
         }
         loop {
             if budget.spent(ran) {
@@ -1295,18 +1333,36 @@ pub fn steps(
                 tethered: &points.tethered,
                 period,
             });
-            // A window relaxes around the last break; the whole surface otherwise.
+            // A window relaxes around the last break; once the windows find nothing to break, a
+            // sweep around all of the avalanche's breaks; the whole surface otherwise.
             let seed = at.window_around.filter(|&s| (s as usize) < springs.len());
+            let sweep_radius = (radius.is_some() && seed.is_none() && !relax.avalanche.is_empty())
+                .then(|| SWEEP_REACH.saturating_mul(relax.avalanche_reach));
             // A relaxation the deadline interrupted goes on in the window it had grown to.
             let resumed_radius = relax.resume_grown.take();
-            let mut window = match (radius, seed) {
-                (Some(radius), Some(seed)) => {
+            let mut window = match (radius, seed, sweep_radius) {
+                (Some(radius), Some(seed), _) => {
                     let mut window = std::mem::take(&mut relax.window);
                     // An interrupted relaxation's window is the one kept from the last call.
                     if resumed_radius.is_none() {
                         window.gather(&relax.adjacency, springs, seed as usize, radius);
                     }
                     Some(window)
+                }
+                (Some(_), None, Some(sweep)) => {
+                    let mut window = std::mem::take(&mut relax.window);
+                    if resumed_radius.is_none() {
+                        window.gather_around(&relax.adjacency, springs, &relax.avalanche, sweep);
+                    }
+                    if window.points.len() <= compact_points {
+                        Some(window)
+                    } else {
+                        // Over half the surface: the whole surface relaxes instead, for about
+                        // the same cost and no rim to balance.
+                        relax.window = window;
+                        relax.forget_avalanche();
+                        None
+                    }
                 }
                 _ => None,
             };
@@ -1340,6 +1396,33 @@ pub fn steps(
                         }
                         grown = grown.saturating_mul(2);
                         w.gather(&relax.adjacency, springs, seed as usize, grown);
+                    }
+                    relax.avalanche_reach = relax.avalanche_reach.max(grown);
+                }
+                (Some(w), None, Some(_)) => {
+                    let stop = window_stop(w, springs, params, free, tolerance);
+                    let relaxed = relax.relax_window(w, points, springs, tethers, stop);
+                    if relaxed.interrupted {
+                        relax.resume_grown = sweep_radius;
+                        interrupted = true;
+                    } else {
+                        r = relaxed;
+                        // The rest of the surface was balanced and has not moved: with the
+                        // sweep's rim balanced too, so is the whole surface. If not, the whole
+                        // surface relaxes next.
+                        let (rim, _) = relax.halo_residual(springs, &points.fixed, tethers, w);
+                        let balanced = rim <= SWEEP_RIM_SHARE * tolerance * stop.scale;
+                        relax.forget_avalanche();
+                        relax.sweeps += u64::from(balanced);
+                        if !balanced {
+                            info.relaxations += 1;
+                            info.iterations += r.iterations;
+                            info.linear_iterations += r.linear_iterations;
+                            info.converged &= r.converged;
+                            worst = worst.max(r.residual);
+                            relax.window = std::mem::take(w);
+                            continue;
+                        }
                     }
                 }
                 _ => {
@@ -1384,8 +1467,12 @@ pub fn steps(
                     springs.broken += 1;
                     broken.push(i as u32);
                     at.window_around = radius.map(|_| i as u32);
+                    if radius.is_some() {
+                        relax.avalanche.push(i as u32);
+                    }
                 }
-                // After windows, the whole surface once more: it may find more to break.
+                // After windows, a sweep around them (or the whole surface) once more: it may
+                // find more to break.
                 None if at.window_around.is_some() => at.window_around = None,
                 None => break,
             }

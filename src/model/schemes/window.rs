@@ -96,12 +96,26 @@ impl Window {
         seed: usize,
         radius: u32,
     ) {
+        self.gather_around(adjacency, springs, &[seed as u32], radius);
+    }
+
+    /// As [`Window::gather`], around the ends of every spring of `seeds`: the points within
+    /// `radius` hops of any of them.
+    pub(crate) fn gather_around(
+        &mut self,
+        adjacency: &Adjacency,
+        springs: &SpringArrays,
+        seeds: &[u32],
+        radius: u32,
+    ) {
         self.reserve(adjacency.points, springs.len());
         self.queue.clear();
-        for end in springs.ends[seed] {
-            if self.hops[end as usize] == UNSEEN {
-                self.hops[end as usize] = 0;
-                self.queue.push(end);
+        for &seed in seeds {
+            for end in springs.ends[seed as usize] {
+                if self.hops[end as usize] == UNSEEN {
+                    self.hops[end as usize] = 0;
+                    self.queue.push(end);
+                }
             }
         }
         let mut head = 0;
@@ -322,6 +336,36 @@ mod tests {
         // ends themselves): 2 + 4 + 4 + 2 = 10 points.
         window.gather(&adjacency, &springs, middle, 1);
         assert_eq!(window.inner, 10);
+    }
+
+    #[test]
+    fn a_window_around_several_seeds_is_the_union_of_their_windows() {
+        let (points, springs) = arrays(40, 40);
+        let mut adjacency = Adjacency::default();
+        adjacency.update(points, &springs);
+        let seeds = [100u32, 1500, 2500];
+        let mut window = Window::default();
+        let mut inner = std::collections::BTreeSet::new();
+        let mut listed = std::collections::BTreeSet::new();
+        for &seed in &seeds {
+            window.gather(&adjacency, &springs, seed as usize, 3);
+            inner.extend(window.points[..window.inner].iter().copied());
+            listed.extend(window.springs.iter().copied());
+        }
+        window.gather_around(&adjacency, &springs, &seeds, 3);
+        let got: Vec<u32> = window.points[..window.inner].to_vec();
+        assert_eq!(got, inner.into_iter().collect::<Vec<_>>());
+        assert_eq!(window.springs, listed.into_iter().collect::<Vec<_>>());
+        // The halo is outside the window, and each of its points ends a listed spring.
+        for &h in &window.points[window.inner..] {
+            assert!(got.binary_search(&h).is_err());
+            assert!(
+                window
+                    .springs
+                    .iter()
+                    .any(|&s| springs.ends[s as usize].contains(&h))
+            );
+        }
     }
 
     #[test]
