@@ -33,7 +33,9 @@
 //! whole surface's relaxation stops at, the whole surface is balanced. A sweep of over half the
 //! surface, or one whose ring is out of balance, gives way to a relaxation of the whole surface.
 //! The avalanche goes on if either finds more to break. A window covering the whole surface
-//! breaks what the global solver breaks.
+//! breaks what the global solver breaks. (The sweep's seeds live in the solver, not in a
+//! snapshot: a surface loaded between an avalanche's last window and its sweep relaxes the
+//! whole surface instead.)
 //!
 //! After each shrink the local solver predicts the new equilibrium before relaxing: with the
 //! breaks fixed and small strains, the displacement of every tethered point from its anchor grows
