@@ -25,9 +25,10 @@
 //! 1), two seeds each.
 //!
 //! Wet/dry cycles: each preset on a `sweep-size`² grid (the mud preset on a `mud-cycle-size`²
-//! one), two seeds, dried, then 10 cycles of a third of the drying's steps wet and as many dry
-//! (cracks healing to half their strength): the T share and the junctions after the first
-//! drying and after the cycles.
+//! one), `cycle-seeds` seeds (2 by default), dried, then 10 cycles of a third of the drying's
+//! steps wet and as many dry (cracks healing to half their strength): the T share and the
+//! junctions after the first drying and after the cycles, and the change of the Y share with
+//! its standard error (binomial, the junctions of all seeds pooled).
 //!
 //! Runs go on `--jobs` threads (default: the machine's cores), each run on one. The whole report
 //! takes about 3 minutes on two cores (168 s), most of it the mud preset's 200² runs (about 18 s
@@ -78,6 +79,9 @@ struct Cli {
     /// Points per side of the mud preset's wet/dry cycle surfaces.
     #[arg(long, default_value_t = 64)]
     mud_cycle_size: usize,
+    /// Seeds 1..=cycle_seeds of the wet/dry cycle runs, per preset.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..))]
+    cycle_seeds: u64,
     /// Threads running the runs (0: the machine's cores).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
@@ -380,8 +384,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         })
         .collect();
+    let cycle_seeds = cli.cycle_seeds;
     let cycle_jobs: Vec<(usize, u64)> = (0..PRESETS.len())
-        .flat_map(|p| (1..=2).map(move |seed| (p, seed)))
+        .flat_map(|p| (1..=cycle_seeds).map(move |seed| (p, seed)))
         .collect();
     let cycle_counts = par_map(cli.jobs, &cycle_jobs, |&(p, seed)| {
         let preset = PRESETS[p];
@@ -389,7 +394,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let cycles: Vec<[CycleResult; 2]> = PRESETS
         .iter()
-        .zip(cycle_counts.chunks(2))
+        .zip(cycle_counts.chunks(cli.cycle_seeds as usize))
         .map(|(preset, seeds)| {
             let r = [0, 1].map(|i| {
                 let (junctions, t) = seeds
@@ -515,27 +520,34 @@ fn write_table(
     writeln!(
         s,
         "\n## Wet/dry cycles\n\n{0}×{0} grids ({3}×{3} periodic for the mud preset, Δt ten times \
-         longer for a tenth of the steps), seeds 1 and 2 together: dried {1} steps, then \
+         longer for a tenth of the steps), seeds 1 to {4} together: dried {1} steps, then \
          {CYCLES} cycles of {2} wet and {2} dry steps, cracks healing to half their strength \
          (target: the Y share at least 0.2 higher after the cycles than after the first \
-         drying).\n\n| preset | T share, first drying | T share, after {CYCLES} cycles | \
-         Y share change | junctions (first, after) |\n|---|---|---|---|---|",
+         drying). The change's standard error is binomial, the junctions of all seeds pooled: \
+         √(p₁(1 − p₁)/n₁ + p₂(1 − p₂)/n₂).\n\n| preset | T share, first drying | T share, \
+         after {CYCLES} cycles | Y share change ± standard error | junctions (first, after) \
+         |\n|---|---|---|---|---|",
         cli.sweep_size,
         cli.steps,
         cli.steps / 3,
-        cli.mud_cycle_size
+        cli.mud_cycle_size,
+        cli.cycle_seeds
     )
     .unwrap();
     for (preset, [first, after]) in PRESETS.iter().zip(cycles) {
         let f = |v: Option<f32>| v.map_or("–".into(), |v| format!("{v:.3}"));
-        let change = first.t_share.zip(after.t_share).map(|(a, b)| a - b);
+        let change = first.t_share.zip(after.t_share).map(|(a, b)| {
+            let var = |p: f32, n: usize| p * (1.0 - p) / n as f32;
+            let se = (var(a, first.junctions) + var(b, after.junctions)).sqrt();
+            format!("{:.3} ± {se:.3}", a - b)
+        });
         writeln!(
             s,
             "| {} | {} | {} | {} | {}, {} |",
             preset.name,
             f(first.t_share),
             f(after.t_share),
-            f(change),
+            change.unwrap_or_else(|| "–".into()),
             first.junctions,
             after.junctions
         )
@@ -579,7 +591,7 @@ fn write_table(
 /// Wet/dry cycles of the cycle experiment.
 const CYCLES: u32 = 10;
 
-/// T share and junction count over both seeds.
+/// T share and junction count over the cycle seeds.
 #[derive(Clone, Copy, Debug)]
 struct CycleResult {
     t_share: Option<f32>,
