@@ -394,7 +394,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let cycles: Vec<[CycleResult; 2]> = PRESETS
         .iter()
-        .zip(cycle_counts.chunks(cli.cycle_seeds as usize))
+        .zip(cycle_counts.chunks(cycle_seeds as usize))
         .map(|(preset, seeds)| {
             let r = [0, 1].map(|i| {
                 let (junctions, t) = seeds

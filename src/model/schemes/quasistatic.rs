@@ -1372,6 +1372,8 @@ pub fn steps(
             // it ends).
             let mut r = RelaxInfo::default();
             let mut interrupted = false;
+            // A sweep that left its rim out of balance: the whole surface relaxes next.
+            let mut sweep_unbalanced = false;
             match (window.as_mut(), seed, radius) {
                 (Some(w), Some(seed), Some(radius)) => {
                     let mut grown = resumed_radius.unwrap_or(radius);
@@ -1416,15 +1418,7 @@ pub fn steps(
                         let balanced = rim <= SWEEP_RIM_SHARE * tolerance * stop.scale;
                         relax.forget_avalanche();
                         relax.sweeps += u64::from(balanced);
-                        if !balanced {
-                            info.relaxations += 1;
-                            info.iterations += r.iterations;
-                            info.linear_iterations += r.linear_iterations;
-                            info.converged &= r.converged;
-                            worst = worst.max(r.residual);
-                            relax.window = std::mem::take(w);
-                            continue;
-                        }
+                        sweep_unbalanced = !balanced;
                     }
                 }
                 _ => {
@@ -1455,6 +1449,12 @@ pub fn steps(
             info.linear_iterations += r.linear_iterations;
             info.converged &= r.converged;
             worst = worst.max(r.residual);
+            if sweep_unbalanced {
+                if let Some(window) = window {
+                    relax.window = window;
+                }
+                continue;
+            }
             let settled =
                 substrate.is_some_and(|sub| relax.settle_tethers(points, sub, period, region));
             let most =
