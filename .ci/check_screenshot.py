@@ -38,17 +38,17 @@ import zlib
 MUD_LUMA = 100
 CRACK_LUMA = 50
 # Measured inside the patches: before the first cracks (40 frames, 3 s of game time) 99.9% mud
-# and 0.1% crack; with the seed model's pattern formed (360 frames, 24 s) about 50% mud and
-# 38-40% crack; the mud preset's few large cells (the 3D example's large patch after 20 s, the
-# 2D example after 24 s) 79% and 87% mud, 14% and 12% crack. The thresholds sit below those: a
-# patch must still be mostly intact mud and show crack pixels a hundred times the uncracked
-# level.
+# and 0.1% crack; the mud preset's few large cells (the 3D example's large patch after 20 s, the
+# 2D example after 24 s) 79% and 90% mud, 14% and 9% crack, now that a crack is drawn as wide as
+# it opened (whole triangles made it 14% and 12%). The thresholds sit below those: a patch must
+# still be mostly intact mud and show crack pixels fifty times the uncracked level.
 MIN_MUD = 0.40
-MIN_CRACK = 0.10
+MIN_CRACK = 0.05
 # Light measurements (see the docstring), measured under lavapipe: shadow / sunlit 0.42,
-# near / far 1.55. Unlit or shadowless mud gives 1.0 for both.
+# near / far 1.25 (1.53 when cells curled up at their rims by default: the far probe's sunlit
+# mud is brighter flat). Unlit or shadowless mud gives 1.0 for both.
 MAX_SHADOW_RATIO = 0.7
-MIN_LANTERN_RATIO = 1.25
+MIN_LANTERN_RATIO = 1.15
 
 
 def read_png(path):

@@ -13,6 +13,8 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use bevy_mudcrack::bake::surface_material;
+use bevy_mudcrack::crack_edges::{EdgeDrawing, edge_turns};
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
 use bevy_mudcrack::model::analysis::{CrackStats, JunctionKind};
@@ -168,6 +170,11 @@ struct Cli {
     /// `stats` object (see docs/analysis.md).
     #[arg(long)]
     stats: bool,
+    /// Add the turning angles along the final pattern's plate edges as an `edge_turns` object:
+    /// drawn as whole triangles (`triangles`, before 0.6) and as the pieces the mud layer draws
+    /// (`pieces`), see `crack_edges::edge_turns`.
+    #[arg(long)]
+    edge_turns: bool,
 }
 
 /// The `--band-threads` choices.
@@ -477,6 +484,33 @@ fn main() -> ExitCode {
             Ok(stats) => stats_json(&stats),
             Err(e) => serde_json::json!({ "error": e.to_string() }),
         };
+    }
+    if cli.edge_turns {
+        let surface = world.get::<MudSurface>(surface).expect("surface exists");
+        let lattice = surface.lattice();
+        let material = surface_material(springs, surface.params());
+        let turns = |drawing| {
+            let t = edge_turns(
+                lattice,
+                &points.positions,
+                &springs.alive,
+                drawing,
+                material,
+                cli.spacing,
+            );
+            serde_json::json!({
+                "nodes": t.nodes,
+                "mean_degrees": t.mean_degrees,
+                "sharp_share": t.sharp_share,
+                "length": t.length,
+                "degrees_per_spacing": t.degrees_per_spacing,
+                "histogram": t.histogram,
+            })
+        };
+        json["edge_turns"] = serde_json::json!({
+            "triangles": turns(EdgeDrawing::Triangles),
+            "pieces": turns(EdgeDrawing::Pieces),
+        });
     }
     // Divergence status: the plugin stops a surface whose state diverged (or whose step was
     // certainly unstable) and records why in its `SurfaceHealth`.

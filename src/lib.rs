@@ -17,6 +17,7 @@ macro_rules! unstable_pub {
 }
 
 pub mod bake;
+pub mod crack_edges;
 pub mod headless;
 pub mod model;
 pub mod plugin;

@@ -118,6 +118,8 @@ fn one_broken_spring_opens_its_two_triangles() {
         alive: &alive,
         break_times: None,
         period: None,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let maps = bake(&input, &settings(512, 512, None)).unwrap();
     let triangle = 3f64.sqrt() / 4.0;
@@ -180,6 +182,8 @@ fn bake_straight_crack(
         alive,
         break_times: times,
         period: None,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     bake(
         &input,
@@ -314,6 +318,8 @@ fn cell_ids_follow_the_lowest_triangle_index() {
         alive: &alive,
         break_times: None,
         period: None,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let maps = bake(&input, &settings(12, 4, None)).unwrap();
     assert_eq!(maps.cell_count, 3);
@@ -348,6 +354,8 @@ fn bake_periodic_crack(
         alive: &alive,
         break_times: None,
         period,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     bake(&input, settings)
 }
@@ -361,6 +369,8 @@ fn a_periodic_crack_crosses_the_wrap_edge() {
         alive: &alive,
         break_times: None,
         period: Some(Vec2::splat(4.0)),
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let maps = bake(&input, &settings(8, 8, None)).unwrap();
     assert_eq!(maps.region, Rect::new(0.0, 0.0, 4.0, 4.0));
@@ -443,6 +453,8 @@ fn a_tileable_bake_has_no_seam() {
         alive: &alive,
         break_times: None,
         period: Some(Vec2::splat(16.0)),
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let maps = bake(&input, &settings(128, 128, None)).unwrap();
     assert_eq!(maps.cell_count, 1);
@@ -492,6 +504,8 @@ fn bad_settings_and_inputs_are_refused_by_name() {
         alive: &alive,
         break_times: Some(&times),
         period: None,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let ok = settings(16, 16, None);
     let err = |s: BakeSettings| bake(&input, &s).unwrap_err();
@@ -659,11 +673,27 @@ fn the_mask_covers_the_broken_triangles_of_a_simulated_surface() {
     }
     assert!(surface.springs().broken > 0);
     let input = BakeInput::from_surface(&surface).with_break_times(times.as_slice());
-    let maps = bake(&input, &BakeSettings::square(512)).unwrap();
-    let (mask, triangles) = (maps.crack_area(), maps.broken_area);
+    // Drawn as whole triangles (the plates keep none of a broken spring), the mask is the broken
+    // triangles.
+    let whole = bake(&input.with_material(0.0), &BakeSettings::square(512)).unwrap();
+    let (mask, triangles) = (whole.crack_area(), whole.broken_area);
     assert!(
         (mask - triangles).abs() <= 0.1 * triangles,
         "mask {mask}, broken triangles {triangles}"
+    );
+    // As the live layer draws them, the plates keep their share of each broken spring: only
+    // the gaps the cracks opened are left, less than the broken triangles and most of them here
+    // (the seed model's cracks open wide).
+    assert!(
+        input.material > 0.5 && input.material < 1.0,
+        "{}",
+        input.material
+    );
+    let maps = bake(&input, &BakeSettings::square(512)).unwrap();
+    let gaps = maps.crack_area();
+    assert!(
+        gaps < 0.95 * mask && gaps > 0.3 * mask,
+        "gaps {gaps}, whole triangles {mask}"
     );
     assert!(maps.cell_count >= 2, "{} cells", maps.cell_count);
     // Every crack pixel has a break time no later than the last break, every cell pixel none.
@@ -694,6 +724,8 @@ mod files {
             alive: &alive,
             break_times: Some(&times),
             period: None,
+            // Whole triangles: the plates keep none of a broken spring.
+            material: 0.0,
         };
         let region = Rect::new(0.0, 0.0, 5.0, 4.0);
         let maps = bake(&input, &settings(10, 8, Some(region))).unwrap();
@@ -824,6 +856,8 @@ fn a_bake_over_its_memory_limit_is_refused_by_name() {
         alive: &alive,
         break_times: None,
         period: None,
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let small = settings(64, 64, None);
     let needed = small.bytes_needed(&input);

@@ -303,6 +303,8 @@ fn a_crack_across_the_wrap_edge_is_baked_on_both_sides() {
         alive: &alive,
         break_times: None,
         period: lattice.period(),
+        // Whole triangles: the plates keep none of a broken spring.
+        material: 0.0,
     };
     let maps = bake(&input, &BakeSettings::square(128)).unwrap();
     let (w, h) = (maps.width as usize, maps.height as usize);

@@ -27,7 +27,8 @@
 //! surface's GPU memory and the bytes it uploads in a frame. `--curl C` sets how far the
 //! cells' rims curl up (`MudStyle::curl`, in lattice spacings; 0 gives flat cells). A second
 //! view in the lower right corner shows the large patch at a grazing angle, where the cells'
-//! side walls and curled rims catch the low sun; `--inset none` leaves it out.
+//! side walls and curled rims catch the low sun; `--inset none` leaves it out. `--view close-up`
+//! starts the main camera close above a crack of the large patch.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -111,6 +112,19 @@ struct Args {
     /// Game seconds the mud patch takes to dry (`DryingPace::dried_in`).
     #[arg(long, default_value_t = 20.0)]
     dried_in: f32,
+    /// Where the main camera starts: `scene` (every patch from above the rock) or `close-up`
+    /// (a crack of the large patch from about half a metre, where the plates' edges show).
+    #[arg(long, value_enum, default_value_t = View::Scene)]
+    view: View,
+}
+
+/// The main camera's first place (`--view`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum View {
+    /// The whole scene.
+    Scene,
+    /// A close-up of the large patch.
+    CloseUp,
 }
 
 /// The second view (`--inset`).
@@ -311,11 +325,21 @@ fn setup(
         ..default()
     });
     spawn_rock_and_lantern(&mut commands, &mut meshes, &mut materials);
-    let orbit = Orbit {
-        target: Vec3::new(-0.4, 0.0, 0.9),
-        yaw: 0.0,
-        pitch: 1.0,
-        distance: 10.0,
+    let orbit = match args.view {
+        View::Scene => Orbit {
+            target: Vec3::new(-0.4, 0.0, 0.9),
+            yaw: 0.0,
+            pitch: 1.0,
+            distance: 10.0,
+        },
+        // Half a metre above the large patch, a little west of its centre, looking down
+        // steeply: about twelve lattice spacings across the view's height.
+        View::CloseUp => Orbit {
+            target: Vec3::new(PATCHES[0].centre.x - 0.6, 0.0, PATCHES[0].centre.y + 0.4),
+            yaw: 0.0,
+            pitch: 1.1,
+            distance: 0.9,
+        },
     };
     let msaa = match args.msaa {
         _ if args.passes == Passes::Deferred => Msaa::Off,

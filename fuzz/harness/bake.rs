@@ -86,6 +86,7 @@ pub fn run(data: &[u8]) {
         alive: &alive,
         break_times: None,
         period,
+        material: input.f32(),
     };
     if flags & 32 == 32 {
         bake_input = bake_input.with_break_times(&times);

@@ -1,12 +1,15 @@
-//! What covers each pixel: the coverage samples of intact and of broken triangles (one bit per
-//! sample), and at each pixel centre the cell of the intact triangle and the break time of the
-//! broken triangle found there.
+//! What covers each pixel: the coverage samples of the mud and of broken triangles (one bit per
+//! sample), and at each pixel centre the cell of the mud and the break time of the broken
+//! triangle found there. The mud is every intact triangle and the pieces broken triangles keep
+//! at their corners ([`crate::crack_edges`]), as the live mud layer draws them.
 
 use bevy::math::{Rect, Vec2};
 
 use super::error::{BakeError, filled};
 use super::input::BakeInput;
 use super::raster::{Grid, area, for_each_copy, for_each_span};
+use crate::crack_edges::outline::triangle_cracks;
+use crate::crack_edges::{CrackCrossings, PieceVertex, piece_slots};
 
 /// The rasterized triangles of one bake, one entry per pixel (row-major, row 0 at the top).
 pub(crate) struct Coverage {
@@ -30,6 +33,11 @@ pub(crate) struct Coverage {
 pub(crate) struct Triangles<'a> {
     /// Cell id of each triangle, 0 for a broken one.
     pub cell: &'a [u32],
+    /// Cell id of each point: the lowest of its intact triangles', 0 for a point with none
+    /// (its pieces are debris, drawn as crack).
+    pub point_cell: &'a [u32],
+    /// Where the cracks cross the broken springs.
+    pub crossings: &'a CrackCrossings,
     /// Earliest break time of each broken triangle's dead springs, when known.
     pub time: Option<&'a [f32]>,
 }
@@ -61,18 +69,17 @@ pub(crate) fn rasterize(
     let pixel_grid = Grid::new(region, width, height);
     let s = samples as usize;
     let w = width as usize;
-    for (t, corners) in input.lattice.triangles().iter().enumerate() {
-        let corners = corners.map(|i| input.positions[i as usize]);
-        let cell = triangles.cell[t];
-        let time = triangles.time.map_or(f32::INFINITY, |times| times[t]);
+    // Draws one triangle of mud (cell id `cell`) or of crack (`cell` 0, broken at `time`), at
+    // every periodic copy, and counts a crack triangle's area once.
+    let mut draw = |corners: [Vec2; 3], cell: u32, time: f32, count_area: bool| {
         let mut first = true;
-        let copies = for_each_copy(
+        for_each_copy(
             corners,
             input.period,
             region,
             max_copies.into(),
             |c: [Vec2; 3]| {
-                if cell == 0 && first {
+                if count_area && first {
                     out.broken_area += area(c) as f64;
                 }
                 first = false;
@@ -120,8 +127,39 @@ pub(crate) fn rasterize(
                     },
                 );
             },
+        )
+        .map_err(|copies| BakeError::TooManyCopies { copies, max_copies })
+    };
+    let lattice = input.lattice;
+    for (t, ids) in lattice.triangles().iter().enumerate() {
+        let cell = triangles.cell[t];
+        let time = triangles.time.map_or(f32::INFINITY, |times| times[t]);
+        if cell != 0 {
+            draw(ids.map(|i| input.positions[i as usize]), cell, time, false)?;
+            continue;
+        }
+        // A broken triangle: crack under it, and the pieces its corners keep on top.
+        let cracks = triangle_cracks(
+            lattice,
+            triangles.crossings,
+            input.positions,
+            lattice.positions(),
+            t,
+            input.material,
         );
-        copies.map_err(|copies| BakeError::TooManyCopies { copies, max_copies })?;
+        draw(cracks.corners, 0, time, true)?;
+        let opposite = crate::crack_edges::outline::opposite_springs(lattice, t);
+        let (slots, n) = piece_slots(opposite.map(|s| !input.alive[s as usize]));
+        for piece in &slots[..n] {
+            let corner = piece.iter().find_map(|v| match *v {
+                PieceVertex::Corner(i) => Some(ids[i as usize]),
+                PieceVertex::Edge { .. } => None,
+            });
+            let piece_cell = corner.map_or(0, |p| triangles.point_cell[p as usize]);
+            if piece_cell != 0 {
+                draw(piece.map(|v| cracks.place(v).0), piece_cell, time, false)?;
+            }
+        }
     }
     Ok(out)
 }

@@ -27,6 +27,8 @@ pub enum BakeError {
         /// The range it must be in, in words.
         allowed: &'static str,
     },
+    /// [`BakeInput::material`](super::BakeInput::material) is not finite or is negative.
+    BadMaterial(f32),
     /// The region to bake is not finite or has no area, or its size, its pixels' or its
     /// coverage samples' size (or their inverses) is not a positive finite `f32`.
     BadRegion(Rect),
@@ -114,6 +116,11 @@ impl fmt::Display for BakeError {
                 value,
                 allowed,
             } => write!(f, "{name} = {value} is invalid: it must be {allowed}"),
+            Self::BadMaterial(m) => write!(
+                f,
+                "the mud's length per unit of initial length is {m}: it must be finite and at \
+                 least 0"
+            ),
             Self::BadRegion(r) => write!(
                 f,
                 "bake region from {} to {} is invalid: it must be finite with a positive width and height, and pixels whose size f32 can hold",

@@ -230,6 +230,8 @@ mod tests {
             alive: &alive,
             break_times: None,
             period: None,
+            // Whole triangles: the plates keep none of a broken spring.
+            material: 0.0,
         };
         let maps = bake(&input, &BakeSettings::square(32)).unwrap();
         let images = BakedImages::from_maps(&maps, BakedColors::default()).unwrap();

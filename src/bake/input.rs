@@ -4,7 +4,24 @@
 use bevy::math::Vec2;
 
 use super::error::BakeError;
-use crate::model::{Lattice, Surface};
+use crate::crack_edges::material_length;
+use crate::model::{Lattice, SimParams, SpringArrays, Surface};
+
+/// The mud's length per unit of initial length of a surface with springs `springs` and
+/// parameters `params` ([`material_length`] from its first spring: every rest length shrinks
+/// alike).
+pub fn surface_material(springs: &SpringArrays, params: &SimParams) -> f32 {
+    let range = params.breaking_strain;
+    match (
+        springs.rest_lengths.first(),
+        springs.initial_lengths.first(),
+    ) {
+        (Some(&rest), Some(&initial)) => {
+            material_length(rest, initial, 0.5 * (range.min + range.max))
+        }
+        _ => 1.0,
+    }
+}
 
 /// A surface's state as the bake sees it: which springs are alive, where the points are now,
 /// and optionally when each spring broke and the period of a tileable lattice.
@@ -22,6 +39,11 @@ pub struct BakeInput<'a> {
     /// The period of a periodic lattice: a triangle is drawn with its corners at their minimum
     /// images and repeated every period, so the maps tile seamlessly. `None`: not periodic.
     pub period: Option<Vec2>,
+    /// The mud's length per unit of initial length ([`material_length`]): how much of each
+    /// broken spring the plates on its two sides keep, so a crack is as wide as it opened. 1 for
+    /// a surface that has not shrunk; 0 draws every triangle with a broken spring as crack, as
+    /// bakes did before 0.6.
+    pub material: f32,
 }
 
 impl<'a> BakeInput<'a> {
@@ -34,7 +56,13 @@ impl<'a> BakeInput<'a> {
             alive: &surface.springs.alive,
             break_times: None,
             period: surface.lattice().period(),
+            material: surface_material(&surface.springs, surface.params()),
         }
+    }
+
+    /// The same input with the mud's length `material` per unit of initial length.
+    pub fn with_material(self, material: f32) -> Self {
+        Self { material, ..self }
     }
 
     /// The same input with the break times of `times` (see [`BreakTimes`]).
@@ -54,7 +82,8 @@ impl<'a> BakeInput<'a> {
     }
 
     /// Checks the array lengths against the lattice, that every position is finite, every
-    /// break time ≥ 0 (or infinite) and the period finite and positive.
+    /// break time ≥ 0 (or infinite), the period finite and positive and the mud's length finite
+    /// and ≥ 0.
     pub fn validate(&self) -> Result<(), BakeError> {
         let (points, springs) = (self.lattice.point_count(), self.lattice.spring_count());
         let lengths = [
@@ -90,6 +119,9 @@ impl<'a> BakeInput<'a> {
             && !(p.is_finite() && p.x > 0.0 && p.y > 0.0)
         {
             return Err(BakeError::BadPeriod(p));
+        }
+        if !(self.material.is_finite() && self.material >= 0.0) {
+            return Err(BakeError::BadMaterial(self.material));
         }
         Ok(())
     }

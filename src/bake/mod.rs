@@ -54,13 +54,14 @@ use bevy::math::{Rect, Vec2};
 
 pub use error::BakeError;
 pub use growth::CrackOpening;
-pub use input::{BakeInput, BreakTimes};
+pub use input::{BakeInput, BreakTimes, surface_material};
 #[cfg(feature = "render")]
 pub use plugin::{BakeFailed, BakeWhenAsleep, SpringBreakTimes};
 pub use seam::SeamMetric;
 pub use settings::{BakeSettings, DEFAULT_MAX_COPIES, MAX_BAKE_SIZE};
 pub use simulate::{SimulationEnd, simulate_to_end};
 
+use crate::crack_edges::CrackCrossings;
 use error::filled;
 #[cfg(feature = "render")]
 pub(crate) use error::with_room;
@@ -233,8 +234,24 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
     };
     let (width, height) = (settings.width, settings.height);
     let samples = settings.supersampling;
+    // Each point's cell: the lowest id of its intact triangles (0: none, debris).
+    let mut point_cell = filled(lattice.point_count(), 0u32, "point cells")?;
+    for (ids, &c) in lattice.triangles().iter().zip(&cell) {
+        if c != 0 {
+            for &p in ids {
+                let at = &mut point_cell[p as usize];
+                if *at == 0 || c < *at {
+                    *at = c;
+                }
+            }
+        }
+    }
+    let mut crossings = CrackCrossings::new(lattice);
+    crossings.update(lattice, input.alive);
     let triangles = coverage::Triangles {
         cell: &cell,
+        point_cell: &point_cell,
+        crossings: &crossings,
         time: time.as_deref(),
     };
     let cover = coverage::rasterize(
@@ -245,7 +262,7 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         samples,
         settings.max_copies,
     )?;
-    drop((cell, time, intact));
+    drop((cell, time, intact, point_cell, crossings));
 
     let per_pixel = (samples * samples) as f32;
     let pixels = width as usize * height as usize;

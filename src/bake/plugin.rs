@@ -26,7 +26,7 @@ use bevy::tasks::futures_lite::future::{block_on, poll_once};
 use bevy::tasks::{AsyncComputeTaskPool, Task, TaskPool};
 
 use super::images::{BakedColors, BakedImages, IMAGE_BYTES_PER_PIXEL};
-use super::input::BreakTimes;
+use super::input::{BreakTimes, surface_material};
 use super::{BakeError, BakeInput, BakeSettings, bake};
 use crate::model::Lattice;
 use crate::plugin::{
@@ -140,6 +140,7 @@ struct BakeJob {
     positions: Vec<Vec2>,
     alive: Vec<bool>,
     times: Option<Vec<f32>>,
+    material: f32,
     settings: BakeSettings,
     colors: BakedColors,
 }
@@ -150,19 +151,21 @@ impl BakeJob {
     /// (nothing is allocated before).
     fn new(
         request: &BakeWhenAsleep,
-        lattice: &Arc<Lattice>,
+        surface: &MudSurface,
         points: &SurfacePoints,
         springs: &SurfaceSprings,
         times: Option<(&SpringBreakTimes, f32)>,
     ) -> Result<Self, BakeError> {
         let settings = &request.settings;
         settings.validate()?;
+        let lattice = surface.lattice();
         let live = BakeInput {
             lattice,
             positions: &points.positions,
             alive: &springs.alive,
             break_times: None,
             period: lattice.period(),
+            material: surface_material(springs, surface.params()),
         };
         check_memory(settings, &live)?;
         settings.check_against(&live)?;
@@ -174,6 +177,7 @@ impl BakeJob {
                 Some((t, now)) => t.for_bake(springs.alive.len(), now)?,
                 None => None,
             },
+            material: live.material,
             settings: settings.clone(),
             colors: request.colors,
         })
@@ -187,6 +191,7 @@ impl BakeJob {
             alive: &self.alive,
             break_times: self.times.as_deref(),
             period: self.lattice.period(),
+            material: self.material,
         };
         let images = bake(&input, &self.settings)
             .and_then(|maps| BakedImages::from_maps(&maps, self.colors));
@@ -273,7 +278,7 @@ pub(crate) fn start_bakes(
         let stamps = read_stamps(&request, &asleep, &surface, &points, &springs);
         let job = BakeJob::new(
             &request,
-            &surface.lattice,
+            &surface,
             &points,
             &springs,
             times.map(|t| (t, clock.time as f32)),
@@ -520,6 +525,10 @@ mod tests {
             alive: &alive,
             break_times: None,
             period: None,
+            material: surface_material(
+                app.world().get::<SurfaceSprings>(e).unwrap(),
+                surface.params(),
+            ),
         };
         let maps = bake(&input, &BakeSettings::square(32)).unwrap();
         let expected = BakedImages::from_maps(&maps, BakedColors::default()).unwrap();

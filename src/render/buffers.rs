@@ -38,6 +38,8 @@ impl Counts {
 pub(super) const LAYER_NAMES: [&str; 3] = ["mud", "springs", "points"];
 /// The size of the buffer bound in the place of one not in use (the smallest storage buffer).
 pub(super) const EMPTY_BUFFER_BYTES: u64 = 16;
+/// The size of the [`BufferKind::Drying`] buffer: one `vec4<f32>`.
+pub(super) const DRYING_BYTES: u64 = 16;
 
 /// A layer material (they bind the same buffers, see `lattice.wgsl`) with `look` and the
 /// buffers of a [`LayerBuffers`].
@@ -54,6 +56,8 @@ macro_rules! layer_material {
             rest_lengths: get(BufferKind::RestLengths),
             breaking_strains: get(BufferKind::BreakingStrains),
             marks: get(BufferKind::RimMarks),
+            crossings: get(BufferKind::Crossings),
+            drying: get(BufferKind::Drying),
         }
     }};
 }
@@ -97,8 +101,9 @@ impl LayerBuffers {
     }
 }
 
-/// The storage buffers the layers read. The first four are written every frame from the
-/// simulation's arrays as they are (no per-spring work on the CPU); the rest are built once.
+/// The storage buffers the layers read. Those [`BufferKind::is_per_frame`] names are written in
+/// frames the simulation changed them, the spring arrays as they are (no per-spring work on the
+/// CPU); the rest are built once.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum BufferKind {
     /// Point positions (every layer), 8 bytes a point.
@@ -118,22 +123,32 @@ pub(super) enum BufferKind {
     /// Which points are on a crack's rim (mud), one byte a point, written on the GPU by the
     /// rim pass ([`rims`]) whenever the spring flags are uploaded.
     RimMarks,
+    /// Where each broken spring's crack crosses it (mud), one byte a spring, from
+    /// [`CrackCrossings`](crate::crack_edges::CrackCrossings) whenever springs broke.
+    Crossings,
+    /// The mud's length per unit of initial length (mud: the cracks' gaps), 16 bytes.
+    Drying,
 }
 
 impl BufferKind {
     /// Whether the buffer is written from the simulation's arrays every frame they change (else
-    /// it is built once from the lattice).
+    /// it is built once from the lattice, or, for [`Self::Crossings`], written in the frames
+    /// springs broke).
     pub(super) fn is_per_frame(self) -> bool {
         matches!(
             self,
-            Self::Positions | Self::Alive | Self::RestLengths | Self::BreakingStrains
+            Self::Positions
+                | Self::Alive
+                | Self::RestLengths
+                | Self::BreakingStrains
+                | Self::Drying
         )
     }
 }
 
 /// Every [`BufferKind`], with the layers (mud, springs, points) that read it and its name in
 /// warnings.
-pub(super) const BUFFERS: [(BufferKind, [bool; 3], &str); 8] = [
+pub(super) const BUFFERS: [(BufferKind, [bool; 3], &str); 10] = [
     (BufferKind::Positions, [true; 3], "point position"),
     (BufferKind::Alive, [true, true, false], "spring flag"),
     (BufferKind::RestLengths, [false, true, false], "rest length"),
@@ -154,6 +169,12 @@ pub(super) const BUFFERS: [(BufferKind, [bool; 3], &str); 8] = [
     ),
     (BufferKind::Ends, [false, true, false], "spring end"),
     (BufferKind::RimMarks, [true, false, false], "rim mark"),
+    (
+        BufferKind::Crossings,
+        [true, false, false],
+        "crack crossing",
+    ),
+    (BufferKind::Drying, [true, false, false], "drying"),
 ];
 
 /// Whether a drawn layer reads buffer `i` of [`BUFFERS`].
@@ -189,6 +210,8 @@ impl LayerSizes {
             BufferKind::Triangles => 4 * mesh::TABLE_WORDS * triangles,
             BufferKind::Ends => 8 * springs,
             BufferKind::RimMarks => points.next_multiple_of(4),
+            BufferKind::Crossings => springs.next_multiple_of(4),
+            BufferKind::Drying => DRYING_BYTES,
         });
         Self {
             vertex_bytes: [

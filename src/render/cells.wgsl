@@ -1,9 +1,10 @@
 // bevy_mudcrack: the mud layer through Bevy's PBR (an extension of StandardMaterial).
 //
 // The vertex stage places the mud's triangles from the point positions in a storage buffer
-// (culling those of broken triangles), the side walls under the cells' open edges and the
-// crack floor at the initial positions, for every pass: the main pass, the prepass (depth,
-// normals, motion vectors, deferred) and the shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base color and
+// (a triangle with broken springs as the pieces its corners keep, their cut edges at the
+// cracks' crossings, sinking as the cracks open) and the crack floor at the initial positions,
+// for every pass: the main pass, the prepass (depth, normals, motion vectors, deferred) and the
+// shadow maps. The main pass's fragment stage takes the StandardMaterial's inputs (base color and
 // texture, roughness, normal map, ...) and varies them the way mud varies before Bevy lights
 // it. UVs are the initial local coordinates (x, -y) in the surface's units (scale them with
 // `StandardMaterial::uv_transform`); the tangent is local +X.
@@ -14,7 +15,7 @@
     pbr_fragment::pbr_input_from_standard_material,
     pbr_functions::alpha_discard,
 }
-#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, KIND_WALL, culled, brightness, corner_bary, rim_shade}
+#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, edge_shade}
 #import bevy_mudcrack::lattice::{look, place_mud}
 
 #ifdef PREPASS_PIPELINE
@@ -46,9 +47,8 @@ struct CellOutput {
 #ifdef VISIBILITY_RANGE_DITHER
     @location(7) @interpolate(flat) visibility_range_dither: i32,
 #endif
-    @location(10) bary: vec3<f32>,
-    // 1 for each edge (opposite corner i) that borders an open crack.
-    @location(11) open: vec3<f32>,
+    // 1 at a piece's cut edge, 0 at the lattice's points.
+    @location(10) edge: f32,
     @location(12) @interpolate(flat) kind: u32,
     @location(13) value: f32,
 }
@@ -128,8 +128,7 @@ fn vertex(v: Vertex) -> CellOutput {
 #ifdef VISIBILITY_RANGE_DITHER
     out.visibility_range_dither = mesh_functions::get_visibility_range_dither_level(v.instance_index, world_from_local[3]);
 #endif
-    out.bary = corner_bary(placed.corner.corner);
-    out.open = placed.open;
+    out.edge = placed.edge;
     out.kind = placed.corner.kind;
     out.value = brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle);
     return out;
@@ -164,10 +163,9 @@ fn fragment(in: CellOutput, @builtin(front_facing) is_front: bool) -> FragmentOu
         pbr_input.material.perceptual_roughness = 1.0;
         pbr_input.N = normalize(pbr_input.world_normal);
     } else {
-        // Darken the rims of cells next to an open crack (the edge curls and shades itself);
-        // a side wall is shaded by its own normal.
-        let rim = select(rim_shade(in.bary, in.open, look.extra.y), 1.0, in.kind == KIND_WALL);
-        let shade = in.value * rim;
+        // Darken the pieces towards their cut edges (a crack's rim, or a hairline where a
+        // spring broke and did not open); a sloping edge is shaded by its own normal too.
+        let shade = in.value * edge_shade(in.edge, look.extra.y);
         pbr_input.material.base_color = vec4<f32>(base.rgb * shade, base.a);
     }
     pbr_input.material.base_color = alpha_discard(pbr_input.material, pbr_input.material.base_color);

@@ -3,7 +3,7 @@
 // surface's local space.
 #define_import_path bevy_mudcrack::lattice
 
-#import bevy_mudcrack::look::{MudUniform, KIND_MUD, KIND_FLOOR, KIND_WALL, NONE, MARK_RIM, MARK_CRACK, byte_of}
+#import bevy_mudcrack::look::{MudUniform, KIND_MUD, KIND_FLOOR, NONE, MARK_RIM, byte_of}
 
 @group(#{MATERIAL_BIND_GROUP}) @binding(100) var<uniform> look: MudUniform;
 @group(#{MATERIAL_BIND_GROUP}) @binding(101) var<storage, read> positions: array<vec2<f32>>;
@@ -15,20 +15,19 @@
 @group(#{MATERIAL_BIND_GROUP}) @binding(105) var<storage, read> ends: array<vec2<u32>>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(106) var<storage, read> rest_lengths: array<f32>;
 @group(#{MATERIAL_BIND_GROUP}) @binding(107) var<storage, read> breaking_strains: array<f32>;
-// One byte per point: MARK_RIM and MARK_CRACK, written by rims.wgsl when the flags change.
+// One byte per point: MARK_RIM, written by rims.wgsl when the flags change.
 @group(#{MATERIAL_BIND_GROUP}) @binding(108) var<storage, read> marks: array<u32>;
+// One byte per spring: where its crack crosses it, in 1/255ths of the way from its
+// lower-numbered point (src/crack_edges/crossings.rs).
+@group(#{MATERIAL_BIND_GROUP}) @binding(109) var<storage, read> crossings: array<u32>;
+// x: the mud's length per unit of initial length (src/crack_edges/mod.rs, `material_length`).
+@group(#{MATERIAL_BIND_GROUP}) @binding(110) var<storage, read> drying: array<vec4<f32>>;
 
 fn spring_alive(s: u32) -> bool {
     return byte_of(alive[s >> 2u], s) != 0u;
 }
 
-// A triangle is drawn while its three springs live.
-fn triangle_alive(t: u32) -> bool {
-    let at = 6u * t + 3u;
-    return spring_alive(triangles[at]) && spring_alive(triangles[at + 1u]) && spring_alive(triangles[at + 2u]);
-}
-
-// Point `p`'s byte of marks (MARK_RIM, MARK_CRACK).
+// Point `p`'s byte of marks (MARK_RIM).
 fn marks_of(p: u32) -> u32 {
     return byte_of(marks[p >> 2u], p);
 }
@@ -40,8 +39,8 @@ fn mud_point(p: u32, mark: u32) -> vec3<f32> {
     return vec3<f32>(positions[p], look.sizes.x + look.extra.w * rim);
 }
 
-// What a mud-mesh vertex names: its point (the floor's and the cells'), its triangle (NONE on
-// the floor), its corner (0 to 2 of a triangle, 0 to 5 of a wall) and kind.
+// What a mud-mesh vertex names: its point (the floor's; a piece's corner once placed), its
+// triangle (NONE on the floor), its slot (0 to 8: piece slot / 3, vertex slot % 3) and kind.
 struct Corner {
     point: u32,
     triangle: u32,
@@ -52,62 +51,125 @@ struct Corner {
 fn corner_of(id: u32) -> Corner {
     var c: Corner;
     let code = id & 15u;
-    if code == 3u {
+    if code == 15u {
         c.kind = KIND_FLOOR;
         c.corner = 0u;
         c.point = id >> 4u;
         c.triangle = NONE;
-    } else if code >= 4u {
-        c.kind = KIND_WALL;
-        c.corner = code - 4u;
-        c.triangle = id >> 4u;
-        // Set by `place_mud` once it knows the wall's edge.
-        c.point = NONE;
     } else {
         c.kind = KIND_MUD;
         c.corner = code;
         c.triangle = id >> 4u;
-        c.point = triangles[6u * c.triangle + c.corner];
+        c.point = NONE;
     }
     return c;
 }
 
-// Where a mud-mesh vertex is, in the surface's local space, and whether its triangle is drawn.
+// Where a mud-mesh vertex is, in the surface's local space, and whether its piece is drawn.
 struct Placed {
     corner: Corner,
-    // The point's initial position (the floor's place, the UVs, the look's noise).
+    // Where the vertex's mud lay at first (the floor's place, the UVs, the look's noise).
     initial: vec2<f32>,
     local: vec3<f32>,
     alive: bool,
-    // 1 for each edge (opposite corner i) that borders a crack (see `open_edges`): a cell rim.
-    open: vec3<f32>,
-    // The triangle's normal in local space (+Z for the floor and flat cells).
+    // 1 at a piece's edge on a crack, 0 at the lattice's points (the rim's shading).
+    edge: f32,
+    // The piece's normal in local space (+Z for the floor and flat pieces).
     normal: vec3<f32>,
 }
 
-// The open edges of a triangle whose corners have marks `m` (1 opposite corner i where the
-// edge borders a crack: both its ends are corners of a broken triangle).
-fn open_edges(m: vec3<u32>) -> vec3<f32> {
-    let crack = (m & vec3<u32>(MARK_CRACK)) != vec3<u32>(0u);
-    return select(vec3<f32>(0.0), vec3<f32>(1.0), crack.yzx & crack.zxy);
+// A piece vertex (src/crack_edges/pieces.rs, `PieceVertex`): corner i is i; the edge point of
+// corner `here` on its broken spring to corner `there` is 3 + 3·here + there.
+fn edge_code(here: u32, there: u32) -> u32 {
+    return 3u + 3u * here + there;
 }
 
-// Corner `k` (0 to 5: two triangles) of the quad under the cell edge from `a` to `b`, whose
-// ends are on top and drop to the floor: (a top, b top, b floor), (a top, b floor, a floor).
-fn wall_corner(a: vec3<f32>, b: vec3<f32>, k: u32) -> vec3<f32> {
-    let at_b = k == 1u || k == 2u || k == 4u;
-    let down = k == 2u || k == 4u || k == 5u;
-    let p = select(a, b, at_b);
-    return select(p, vec3<f32>(p.xy, 0.0), down);
+// The vertices of piece `p` (0 to 2) of a triangle whose springs opposite its corners are
+// `dead`, or NONE when it has fewer pieces (`piece_slots` in src/crack_edges/pieces.rs).
+fn piece_codes(dead: vec3<bool>, p: u32) -> vec3<u32> {
+    let n = u32(dead.x) + u32(dead.y) + u32(dead.z);
+    let none = vec3<u32>(NONE);
+    if n == 0u {
+        return select(none, vec3<u32>(0u, 1u, 2u), p == 0u);
+    }
+    if n == 3u {
+        let i = p;
+        return vec3<u32>(i, edge_code(i, (i + 1u) % 3u), edge_code(i, (i + 2u) % 3u));
+    }
+    if n == 1u {
+        // The spring opposite k broke; its ends are i and j.
+        let k = select(select(2u, 1u, dead.y), 0u, dead.x);
+        let i = (k + 1u) % 3u;
+        let j = (k + 2u) % 3u;
+        if p == 0u {
+            return vec3<u32>(k, i, edge_code(i, j));
+        }
+        return select(none, vec3<u32>(k, edge_code(j, i), j), p == 1u);
+    }
+    // Two broke: the spring opposite k lives, i and j stay joined, k is cut off.
+    let k = select(select(2u, 1u, !dead.y), 0u, !dead.x);
+    let i = (k + 1u) % 3u;
+    let j = (k + 2u) % 3u;
+    if p == 0u {
+        return vec3<u32>(i, j, edge_code(j, k));
+    }
+    if p == 1u {
+        return vec3<u32>(i, edge_code(j, k), edge_code(i, k));
+    }
+    return vec3<u32>(k, edge_code(k, i), edge_code(k, j));
 }
 
-// A mud triangle's corner one thickness above the floor at the point's current position (raised
-// by the curl on a rim), a corner of the side wall under the triangle's first open edge, or a
-// floor vertex at its initial position.
+// A triangle's corners, as the pieces' vertices are placed from them.
+struct Tri {
+    ids: vec3<u32>,
+    // The springs opposite each corner.
+    springs: vec3<u32>,
+    // Current places (curl included) and initial positions.
+    top: array<vec3<f32>, 3>,
+    initial: array<vec2<f32>, 3>,
+}
+
+// A piece vertex's place in local space, its initial position, and 1 on an edge (0 at a corner).
+struct Spot {
+    local: vec3<f32>,
+    initial: vec2<f32>,
+    edge: f32,
+}
+
+// Where piece vertex `code` lies (`TriangleCracks::place` in src/crack_edges/pieces.rs): a
+// corner, or on the broken spring from corner `here` to `there`, at `here`'s share of the mud
+// the spring still holds, laid as the spring lay at first and scaled by the mud's length (a
+// shrunk plate keeps the straight edge of its crossings). Pieces are flat: a sloping edge would
+// show the lattice's zigzag between its corners and the smooth cut.
+fn place_code(tri: Tri, code: u32) -> Spot {
+    var out: Spot;
+    if code < 3u {
+        out.local = tri.top[code];
+        out.initial = tri.initial[code];
+        out.edge = 0.0;
+        return out;
+    }
+    let here = (code - 3u) / 3u;
+    let there = (code - 3u) % 3u;
+    let s = tri.springs[3u - here - there];
+    let p = tri.top[here];
+    let len = length(tri.top[there].xy - p.xy);
+    let initial = tri.initial[there] - tri.initial[here];
+    let material = min(drying[0].x, len / max(length(initial), 1e-12));
+    let byte = f32(byte_of(crossings[s >> 2u], s)) / 255.0;
+    let t = select(1.0 - byte, byte, tri.ids[here] < tri.ids[there]);
+    out.local = vec3<f32>(p.xy + initial * (t * material), p.z);
+    out.initial = mix(tri.initial[here], tri.initial[there], t);
+    out.edge = 1.0;
+    return out;
+}
+
+// A mud vertex: a vertex of one of its triangle's pieces (one thickness above the floor, raised
+// by the curl on a rim), or a floor vertex at its initial position.
 fn place_mud(id: u32) -> Placed {
     var out: Placed;
     out.corner = corner_of(id);
-    out.open = vec3<f32>(0.0);
+    out.edge = 0.0;
     out.alive = true;
     out.normal = vec3<f32>(0.0, 0.0, 1.0);
     out.local = vec3<f32>(0.0);
@@ -117,44 +179,40 @@ fn place_mud(id: u32) -> Placed {
         return out;
     }
     let t = out.corner.triangle;
-    let ids = vec3<u32>(triangles[6u * t], triangles[6u * t + 1u], triangles[6u * t + 2u]);
-    let m = vec3<u32>(marks_of(ids.x), marks_of(ids.y), marks_of(ids.z));
-    out.open = open_edges(m);
-    // Most triangles have no open edge: their walls are collapsed after these reads.
-    out.alive = triangle_alive(t) && (out.corner.kind != KIND_WALL || any(out.open != vec3<f32>(0.0)));
-    if !out.alive {
-        // Collapsed by the caller: nothing else is needed.
+    var tri: Tri;
+    tri.ids = vec3<u32>(triangles[6u * t], triangles[6u * t + 1u], triangles[6u * t + 2u]);
+    tri.springs = vec3<u32>(triangles[6u * t + 3u], triangles[6u * t + 4u], triangles[6u * t + 5u]);
+    let dead = vec3<bool>(!spring_alive(tri.springs.x), !spring_alive(tri.springs.y), !spring_alive(tri.springs.z));
+    let codes = piece_codes(dead, out.corner.corner / 3u);
+    // Most triangles are whole: their six other slots are collapsed after these reads.
+    if codes.x == NONE {
+        out.alive = false;
         out.initial = vec2<f32>(0.0);
         return out;
     }
-    let a = mud_point(ids.x, m.x);
-    let b = mud_point(ids.y, m.y);
-    let c = mud_point(ids.z, m.z);
-    if out.corner.kind == KIND_WALL {
-        // The first open edge (opposite corner i), from its corner p to q, facing away from i.
-        let i = select(select(2u, 1u, out.open.y != 0.0), 0u, out.open.x != 0.0);
-        let corners = array<vec3<f32>, 3>(a, b, c);
-        let k = out.corner.corner;
-        let at_q = k == 1u || k == 2u || k == 4u;
-        let p = corners[(i + 1u) % 3u];
-        let q = corners[(i + 2u) % 3u];
-        let edge = q.xy - p.xy;
-        var n = vec3<f32>(edge.y, -edge.x, 0.0) / max(length(edge), 1e-12);
-        if dot(n.xy, corners[i].xy - p.xy) > 0.0 {
-            n = -n;
-        }
-        out.local = wall_corner(p, q, k);
-        out.normal = n;
-        out.corner.point = ids[select(i + 1u, i + 2u, at_q) % 3u];
-        out.initial = initial_positions[out.corner.point];
-        return out;
+    for (var i = 0u; i < 3u; i++) {
+        tri.top[i] = mud_point(tri.ids[i], marks_of(tri.ids[i]));
+        tri.initial[i] = initial_positions[tri.ids[i]];
     }
-    // Curled rims tilt the triangle: its normal from its three placed corners, facing up.
-    out.initial = initial_positions[out.corner.point];
-    let k = out.corner.corner;
-    out.local = select(select(c, b, k == 1u), a, k == 0u);
-    let n = cross(b - a, c - a);
-    out.normal = normalize(select(n, -n, n.z < 0.0));
+    let a = place_code(tri, codes.x);
+    let b = place_code(tri, codes.y);
+    let c = place_code(tri, codes.z);
+    let v = out.corner.corner % 3u;
+    var me = c;
+    if v == 0u {
+        me = a;
+    } else if v == 1u {
+        me = b;
+    }
+    let code = codes[v];
+    out.corner.point = tri.ids[select((code - 3u) / 3u, code, code < 3u)];
+    out.local = me.local;
+    out.initial = me.initial;
+    out.edge = me.edge;
+    // Curled rims tilt the piece: its normal from its three placed corners, facing up
+    // (straight up for a piece with no area).
+    let n = cross(b.local - a.local, c.local - a.local);
+    out.normal = select(normalize(select(n, -n, n.z < 0.0)), vec3<f32>(0.0, 0.0, 1.0), dot(n, n) < 1e-30);
     return out;
 }
 

@@ -336,6 +336,10 @@ pub(super) fn sync_layers(
     }
 }
 
+/// The [`BufferKind::Drying`] buffer of a surface that has not shrunk: the mud as long as its
+/// springs at first.
+const DRYING_AT_FIRST: [f32; 4] = [1.0, 0.0, 0.0, 0.0];
+
 /// Buffer `kind` of a layer as it starts: the lattice's positions and tables, every spring alive
 /// (the first upload writes the simulation's state).
 pub(super) fn initial_buffer(kind: BufferKind, lattice: &Lattice) -> ShaderBuffer {
@@ -351,6 +355,8 @@ pub(super) fn initial_buffer(kind: BufferKind, lattice: &Lattice) -> ShaderBuffe
         }
         BufferKind::Ends => gpu_buffer(bytemuck::cast_slice(lattice.springs()).to_vec()),
         BufferKind::RimMarks => gpu_buffer(vec![0; lattice.point_count().next_multiple_of(4)]),
+        BufferKind::Crossings => gpu_buffer(vec![128; springs.next_multiple_of(4)]),
+        BufferKind::Drying => gpu_buffer(bytemuck::cast_slice(&DRYING_AT_FIRST).to_vec()),
     }
 }
 

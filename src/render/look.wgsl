@@ -12,8 +12,8 @@ struct MudUniform {
 }
 
 // Each vertex of a layer's mesh is one packed u32 (see src/render/mesh.rs, `MudVertex`):
-//   mud:     triangle << 4 | corner (0 to 2), point << 4 | 3 for the crack floor, or
-//            triangle << 4 | 4 + corner (0 to 5) for the side wall under a cell's rim
+//   mud:     triangle << 4 | slot (0 to 8: vertex slot % 3 of the triangle's piece slot / 3),
+//            or point << 4 | 15 for the crack floor
 //   springs: spring << 3 | corner (0 to 5)
 //   points:  point << 4 | fixed << 3 | corner (0 to 5)
 // Everything else comes from the storage buffers.
@@ -33,12 +33,9 @@ struct Vertex {
 
 const KIND_MUD: u32 = 0u;
 const KIND_FLOOR: u32 = 3u;
-const KIND_WALL: u32 = 4u;
 
-// A point's marks (one byte per point, see rims.wgsl): one of its springs broke, and it is a
-// corner of a broken triangle.
+// A point's mark (one byte per point, see rims.wgsl): one of its springs broke.
 const MARK_RIM: u32 = 1u;
-const MARK_CRACK: u32 = 2u;
 const NONE: u32 = 0xffffffffu;
 
 // Byte `i` of a storage array of u32 words holding one byte per element (the spring flags).
@@ -89,25 +86,14 @@ fn brightness(look: MudUniform, kind: u32, p: vec2<f32>, triangle: u32) -> f32 {
         return 0.75 + 0.5 * big * look.sizes.w + 0.2 * (fine - 0.5);
     }
     let tri = hash11(triangle);
-    let cell = 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.3 * (tri - 0.5));
-    // A side wall is the cell's broken face: a little darker than its top.
-    return select(cell, 0.8 * cell, kind == KIND_WALL);
+    return 1.0 + look.sizes.w * (0.9 * (big - 0.5) + 0.3 * (fine - 0.5) + 0.08 * (tri - 0.5));
 }
 
-// Barycentric coordinate of corner `corner` (the mud and floor triangles).
-fn corner_bary(corner: u32) -> vec3<f32> {
-    if corner == 0u { return vec3<f32>(1.0, 0.0, 0.0); }
-    if corner == 1u { return vec3<f32>(0.0, 1.0, 0.0); }
-    return vec3<f32>(0.0, 0.0, 1.0);
-}
-
-// How much a cell's color is kept near its rims (1 inside, down to 1 - darkening at an edge
-// whose neighbour broke): `bary` is the fragment's barycentric coordinates, `open` the open
-// edges (opposite each corner).
-fn rim_shade(bary: vec3<f32>, open: vec3<f32>, darkening: f32) -> f32 {
-    let rim_dist = 1.0 - smoothstep(vec3<f32>(0.0), vec3<f32>(0.45), bary);
-    let rim = max(max(rim_dist.x * open.x, rim_dist.y * open.y), rim_dist.z * open.z);
-    return 1.0 - darkening * rim;
+// How much a piece's color is kept near a crack (1 inside, down to 1 - darkening at its cut
+// edge): `edge` is 1 at the piece's edge points and 0 at the lattice's points, interpolated.
+// A broken spring that has not opened shows as a dark hairline this way.
+fn edge_shade(edge: f32, darkening: f32) -> f32 {
+    return 1.0 - darkening * smoothstep(0.4, 1.0, edge);
 }
 
 // A spring's color by its strain ratio: blue (slack) -> green -> yellow -> red (about to break).

@@ -57,6 +57,10 @@ macro_rules! layer_material_struct {
             pub(crate) breaking_strains: Handle<ShaderBuffer>,
             #[storage(108, read_only)]
             pub(crate) marks: Handle<ShaderBuffer>,
+            #[storage(109, read_only)]
+            pub(crate) crossings: Handle<ShaderBuffer>,
+            #[storage(110, read_only)]
+            pub(crate) drying: Handle<ShaderBuffer>,
         }
     };
 }
@@ -82,7 +86,7 @@ pub type MudCellsMaterial = ExtendedMaterial<StandardMaterial, MudCells>;
 layer_material_struct!(
     /// The mud layer's part of [`MudCellsMaterial`]: the look and the storage buffers its vertex
     /// stage reads (point positions, spring flags, initial positions, the triangle table, the
-    /// rim marks). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
+    /// rim marks, the cracks' crossings and the drying). Made by [`MudRenderPlugin`](super::MudRenderPlugin), one per
     /// surface.
     MudCells
 );

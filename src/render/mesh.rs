@@ -10,21 +10,18 @@ use bevy::render::render_resource::VertexFormat;
 
 use crate::model::Lattice;
 
-/// No element (a triangle side without a spring, which a lattice should not have).
-pub(crate) const NONE: u32 = u32::MAX;
-/// The corner code of a crack-floor vertex in the mud mesh.
-const FLOOR_CORNER: u32 = 3;
-/// The corner code of a cell side wall's first vertex in the mud mesh (six codes follow).
-const WALL_CORNER: u32 = 4;
+/// The slot code of a crack-floor vertex in the mud mesh.
+const FLOOR_CORNER: u32 = 15;
+/// Vertices of the mud mesh per triangle: three pieces of three (see `crack_edges::pieces`).
+pub(crate) const PIECE_SLOTS: u32 = 9;
 /// `u32`s per triangle in [`triangle_table`].
 pub(crate) const TABLE_WORDS: u64 = 6;
 
 /// Bytes of one vertex of every layer's mesh: one `u32`.
 pub(crate) const VERTEX_BYTES: u64 = 4;
 
-/// Mud vertex: `triangle << 4 | corner` (corner 0 to 2), `point << 4 | 3` for the crack floor,
-/// or `triangle << 4 | 4 + corner` (corner 0 to 5) for the side wall under a cell's rim. See
-/// `lattice.wgsl`.
+/// Mud vertex: `triangle << 4 | slot` (slot 0 to 8: vertex `slot % 3` of the triangle's piece
+/// `slot / 3`), or `point << 4 | 15` for the crack floor. See `lattice.wgsl`.
 pub(crate) const ATTRIBUTE_MUD_VERTEX: MeshVertexAttribute =
     MeshVertexAttribute::new("MudcrackMudVertex", 2_718_281_828, VertexFormat::Uint32);
 /// Spring-quad vertex: `spring << 3 | corner` (corner 0 to 5). See `mud.wgsl`.
@@ -36,13 +33,12 @@ pub(crate) const ATTRIBUTE_POINT_VERTEX: MeshVertexAttribute =
 
 /// What one vertex of a layer draws, packed into its `u32`.
 pub(crate) enum MudVertex {
-    /// Corner `corner` (0 to 2) of mud triangle `triangle`.
-    Mud { triangle: u32, corner: u32 },
+    /// Slot `slot` (0 to 8) of mud triangle `triangle`: vertex `slot % 3` of the piece
+    /// `slot / 3` of it that its broken springs leave (see `crack_edges::pieces`); an unbroken
+    /// triangle is its first piece.
+    Mud { triangle: u32, slot: u32 },
     /// A crack-floor vertex at point `point`'s initial position.
     Floor { point: u32 },
-    /// Corner `corner` (0 to 5) of the side wall under triangle `triangle`'s open edge (a quad
-    /// from the cell's top down to the floor).
-    Wall { triangle: u32, corner: u32 },
     /// Corner `corner` (0 to 5) of spring `spring`'s quad.
     Spring { spring: u32, corner: u32 },
     /// Corner `corner` (0 to 5) of point `point`'s quad.
@@ -57,9 +53,8 @@ impl MudVertex {
     /// The packed `u32`.
     pub(crate) fn pack(self) -> u32 {
         match self {
-            Self::Mud { triangle, corner } => (triangle << 4) | corner,
+            Self::Mud { triangle, slot } => (triangle << 4) | slot,
             Self::Floor { point } => (point << 4) | FLOOR_CORNER,
-            Self::Wall { triangle, corner } => (triangle << 4) | (WALL_CORNER + corner),
             Self::Spring { spring, corner } => (spring << 3) | corner,
             Self::Point {
                 point,
@@ -116,27 +111,20 @@ fn build(attribute: MeshVertexAttribute, vertices: Vec<u32>) -> Mesh {
 /// stage reads it (a triangle is drawn while its three springs live), and so does the pass that
 /// marks the points on a crack's rim (see `rims.wgsl`).
 pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
-    let ends = lattice.springs();
     let mut table = Vec::with_capacity(TABLE_WORDS as usize * lattice.triangles().len());
-    for (corners, springs) in lattice.triangles().iter().zip(lattice.triangle_springs()) {
+    for (t, corners) in lattice.triangles().iter().enumerate() {
         // The spring opposite corner i is the one not touching it.
-        let opposite = corners.map(|corner| {
-            springs
-                .iter()
-                .copied()
-                .find(|&s| !ends[s as usize].contains(&corner))
-                .unwrap_or(NONE)
-        });
+        let opposite = crate::crack_edges::outline::opposite_springs(lattice, t);
         table.extend(corners.iter().chain(&opposite));
     }
     table
 }
 
-/// Every triangle of the mud (moves, vanishes when a spring of the triangle breaks), then a side
-/// wall per triangle (drawn under the first of its edges that borders a crack, from the cell's
-/// top down to the floor), then the crack floor (static, at the initial positions). The mud comes
-/// first so that the depth test rejects the floor under it before it is shaded (a software
-/// rasteriser pays per shaded pixel).
+/// Every triangle's first piece (the whole triangle while its springs live), then the two
+/// other pieces of every triangle (drawn once springs of the triangle broke, collapsed until
+/// then), then the crack floor (static, at the initial positions). The mud comes first so that
+/// the depth test rejects the floor under it before it is shaded (a software rasteriser pays per
+/// shaded pixel).
 ///
 /// On a grid lattice the floor is two triangles per band between neighbouring rows (the band is
 /// exactly the union of its triangles), elsewhere a copy of every triangle: a software
@@ -146,12 +134,15 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     let mut vertices = Vec::with_capacity(mud_vertex_count(lattice));
     let drawn =
         || (tris.iter().enumerate()).filter(|(_, corners)| !crosses_wrap(lattice, &corners[..]));
-    // Every drawn triangle's cell corners, then every drawn triangle's wall corners.
-    let cell: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Mud { triangle, corner };
-    let wall: fn(u32, u32) -> MudVertex = |triangle, corner| MudVertex::Wall { triangle, corner };
-    for (corners, vertex) in [(3, cell), (6, wall)] {
+    // Every drawn triangle's first piece, then every drawn triangle's other two.
+    for slots in [0..3, 3..PIECE_SLOTS] {
         for (t, _) in drawn() {
-            vertices.extend((0..corners).map(|corner| vertex(t as u32, corner).pack()));
+            let triangle = t as u32;
+            vertices.extend(
+                slots
+                    .clone()
+                    .map(|slot| MudVertex::Mud { triangle, slot }.pack()),
+            );
         }
     }
     let floor = |point: u32| MudVertex::Floor { point }.pack();
@@ -170,14 +161,14 @@ pub(crate) fn mud_mesh(lattice: &Lattice) -> Mesh {
     build(ATTRIBUTE_MUD_VERTEX, vertices)
 }
 
-/// Vertices of [`mud_mesh`]: three per triangle, six per triangle's wall, and the floor's (six per
-/// band between rows on a grid, else three per triangle).
+/// Vertices of [`mud_mesh`]: nine per triangle (three pieces), and the floor's (six per band
+/// between rows on a grid, else three per triangle).
 pub(crate) fn mud_vertex_count(lattice: &Lattice) -> usize {
     let tris = (lattice.triangles().iter())
         .filter(|t| !crosses_wrap(lattice, &t[..]))
         .count();
     let floor = banded_grid(lattice).map_or(3 * tris, |(_, h)| 6 * (h - 1));
-    9 * tris + floor
+    PIECE_SLOTS as usize * tris + floor
 }
 
 /// `(width, height)` of a grid lattice laid out row by row (point `r·w + c`, every row at one
@@ -272,7 +263,7 @@ mod tests {
     }
 
     #[test]
-    fn mud_vertices_name_each_triangle_corner_then_the_walls_then_the_floor() {
+    fn mud_vertices_name_each_triangle_first_piece_then_the_other_pieces_then_the_floor() {
         let lattice = Lattice::grid(6, 5).spacing(0.5).build().unwrap();
         let mesh = mud_mesh(&lattice);
         let v = ids(&mesh, ATTRIBUTE_MUD_VERTEX);
@@ -285,7 +276,7 @@ mod tests {
         }
         for (i, &id) in v[3 * tris..9 * tris].iter().enumerate() {
             assert_eq!(id >> 4, (i / 6) as u32);
-            assert_eq!(id & 15, WALL_CORNER + (i % 6) as u32);
+            assert_eq!(id & 15, 3 + (i % 6) as u32);
         }
         let floor: Vec<u32> = v[9 * tris..].iter().map(|id| id >> 4).collect();
         assert!(v[9 * tris..].iter().all(|id| id & 15 == FLOOR_CORNER));
@@ -317,7 +308,7 @@ mod tests {
                 );
             }
         }
-        // Custom: a wall under the triangle, and the floor copies the triangle.
+        // Custom: three pieces of the triangle, and the floor copies the triangle.
         assert_eq!(mud_vertex_count(&custom), 12);
         // Grid: the floor is six vertices per band between rows.
         assert_eq!(mud_vertex_count(&grid), 9 * 2 * 6 * 4 + 6 * 4);

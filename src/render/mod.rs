@@ -47,6 +47,7 @@
 mod bounds;
 mod buffers;
 mod draw2d;
+mod edges;
 mod growth;
 mod layers;
 mod material;
@@ -144,6 +145,7 @@ fn add_main_world_systems(app: &mut App) {
                     rebuild_changed_surfaces,
                     attach_render_state,
                     sync_layers,
+                    edges::update_crack_edges,
                     (sync_style, warn_about_non_finite_styles),
                     sync_render_layers,
                     update_bounds,

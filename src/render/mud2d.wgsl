@@ -3,7 +3,7 @@
 // (lattice.wgsl); the layer is told by a shader definition from the mesh's attribute.
 
 #import bevy_sprite::mesh2d_functions
-#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, KIND_WALL, culled, brightness, corner_bary, rim_shade, strain_color, point_color}
+#import bevy_mudcrack::look::{Vertex, KIND_FLOOR, culled, brightness, edge_shade, strain_color, point_color}
 #import bevy_mudcrack::lattice::{look, place_mud, place_marker, MARKER_KIND}
 
 struct VertexOutput {
@@ -11,8 +11,8 @@ struct VertexOutput {
     @location(0) @interpolate(flat) kind: u32,
     // Brightness (mud), strain ratio (springs) or fixed flag (points).
     @location(1) value: f32,
-    @location(2) bary: vec3<f32>,
-    @location(3) open: vec3<f32>,
+    // 1 at a piece's cut edge, 0 at the lattice's points.
+    @location(2) edge: f32,
 }
 
 @vertex
@@ -20,17 +20,14 @@ fn vertex(v: Vertex) -> VertexOutput {
     var out: VertexOutput;
     var local: vec3<f32>;
     var alive: bool;
-    out.bary = vec3<f32>(0.0);
-    out.open = vec3<f32>(0.0);
+    out.edge = 0.0;
 #ifdef MUD_LAYER
     let placed = place_mud(v.id);
     local = placed.local;
-    // Seen from above, a cell's side wall covers nothing.
-    alive = placed.alive && placed.corner.kind != KIND_WALL;
+    alive = placed.alive;
     out.kind = placed.corner.kind;
     out.value = brightness(look, placed.corner.kind, placed.initial, placed.corner.triangle);
-    out.bary = corner_bary(placed.corner.corner);
-    out.open = placed.open;
+    out.edge = placed.edge;
 #else
     let marker = place_marker(v.id);
     out.kind = MARKER_KIND;
@@ -57,6 +54,6 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     if in.kind == KIND_FLOOR {
         return vec4<f32>(look.floor_color.rgb * in.value, 1.0);
     }
-    let shade = in.value * rim_shade(in.bary, in.open, look.extra.y);
+    let shade = in.value * edge_shade(in.edge, look.extra.y);
     return vec4<f32>(look.mud_color.rgb * shade, look.mud_color.a);
 }

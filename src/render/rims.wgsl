@@ -4,11 +4,10 @@
 //
 // One invocation per triangle of the table (corners, then the spring opposite each corner; see
 // src/render/mesh.rs, `triangle_table`). A triangle with a broken spring marks both ends of that
-// spring RIM (the cell's rim curls up there) and all three of its corners CRACK (an edge of a
-// cell between two CRACK corners borders the crack: its side wall is drawn and its rim
-// darkened). The marks are one byte per point, cleared before the pass.
+// spring RIM (the plate's rim curls up there). The marks are one byte per point, cleared before
+// the pass.
 
-#import bevy_mudcrack::look::{byte_of, MARK_RIM, MARK_CRACK}
+#import bevy_mudcrack::look::{byte_of, MARK_RIM}
 
 @group(0) @binding(0) var<storage, read> triangles: array<u32>;
 @group(0) @binding(1) var<storage, read> alive: array<u32>;
@@ -29,19 +28,12 @@ fn mark_rims(
     if t >= arrayLength(&triangles) / 6u {
         return;
     }
-    var broken = false;
     for (var i = 0u; i < 3u; i++) {
         let s = triangles[6u * t + 3u + i];
         if byte_of(alive[s >> 2u], s) == 0u {
-            broken = true;
             // The spring opposite corner i joins the other two corners.
             mark(triangles[6u * t + (i + 1u) % 3u], MARK_RIM);
             mark(triangles[6u * t + (i + 2u) % 3u], MARK_RIM);
-        }
-    }
-    if broken {
-        for (var i = 0u; i < 3u; i++) {
-            mark(triangles[6u * t + i], MARK_CRACK);
         }
     }
 }

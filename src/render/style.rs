@@ -45,7 +45,8 @@ pub struct MudStyle {
     pub floor_color: Color,
     /// How much brightness varies across the mud (blotches, grain, per triangle); 0 = flat.
     pub variation: f32,
-    /// How much cell rims next to an open crack are darkened, 0 to 1.
+    /// How much the mud darkens towards a crack's edge, 0 to 1 (it also draws a broken spring
+    /// that has not opened as a hairline).
     pub rim_darkening: f32,
     /// Height of the mud above the crack floor, in lattice spacings.
     pub thickness: f32,
@@ -55,9 +56,10 @@ pub struct MudStyle {
     pub point_size: f32,
     /// Perceptual roughness of the mud, 0 to 1.
     pub roughness: f32,
-    /// How far cell rims curl up as they dry, in lattice spacings above the cell (0: flat
-    /// cells). A point of the mud rises by it once one of its springs broke; the mud's
-    /// normals follow the tilted triangles, so a low sun draws the rims.
+    /// How far cell rims curl up as they dry, in lattice spacings above the cell (0, the
+    /// default: flat cells). A point of the mud rises by it once one of its springs broke; the
+    /// mud's normals follow the tilted triangles, so a low sun draws the rims (and, up close,
+    /// the lattice's triangles between the raised points and the smooth cut edge).
     pub curl: f32,
 }
 
@@ -72,7 +74,7 @@ impl Default for MudStyle {
             line_width: 0.12,
             point_size: 0.22,
             roughness: 0.92,
-            curl: 0.35,
+            curl: 0.0,
         }
     }
 }

@@ -295,8 +295,9 @@ fn layers_that_are_off_allocate_no_mesh_and_no_buffer() {
 }
 
 /// The sizes of the buffers a surface of `lattice` with only the mud layer holds, sorted:
-/// the empty one, spring flags (a byte each), positions and initial positions, the triangle
-/// table and the rim marks (a byte a point).
+/// the empty one, the drying (16 bytes), spring flags and crack crossings (a byte a spring
+/// each), positions and initial positions, the triangle table and the rim marks (a byte a
+/// point).
 fn mud_layer_buffer_bytes(lattice: &Lattice) -> Vec<u64> {
     let (points, springs, tris) = (
         lattice.point_count() as u64,
@@ -305,6 +306,8 @@ fn mud_layer_buffer_bytes(lattice: &Lattice) -> Vec<u64> {
     );
     let mut bytes = vec![
         EMPTY_BUFFER_BYTES,
+        16,
+        springs.next_multiple_of(4),
         springs.next_multiple_of(4),
         8 * points,
         8 * points,
@@ -516,43 +519,46 @@ fn a_layer_naming_more_elements_than_its_vertices_hold_is_not_drawn() {
 }
 
 #[test]
-fn a_million_points_take_47_bytes_per_spring_with_the_mud_and_44_with_the_springs() {
+fn a_million_points_take_48_bytes_per_spring_with_the_mud_and_44_with_the_springs() {
     let lattice = grid(1000, 1000);
     let springs = lattice.spring_count() as u64;
     assert_eq!(springs, 2_996_001);
     let sizes = LayerSizes::of(&lattice);
-    // Mud: its mesh (17 970 012 vertices of 4 bytes: three a triangle, six for its side
-    // wall, 5 994 for the floor), positions and initial positions, a byte per spring, the
-    // triangle table (24 bytes for each of 1 996 002 triangles), a byte per point of rim
-    // marks, and the empty buffer four times (for the springs layer's three and as itself).
+    // Mud: its mesh (17 970 012 vertices of 4 bytes: nine a triangle for its three pieces,
+    // 5 994 for the floor), positions and initial positions, a byte per spring of flags and
+    // one of crack crossings, the triangle table (24 bytes for each of 1 996 002 triangles), a
+    // byte per point of rim marks, the drying (16 bytes) and the empty buffer four times (for
+    // the springs layer's three and as itself).
     let mud_only = sizes.gpu_bytes([true, false, false]);
     let mud_mesh = 4 * (9 * 1_996_002 + 5_994);
     assert_eq!(
         mud_only,
-        mud_mesh + 2 * 8_000_000 + 2_996_004 + 47_904_048 + 1_000_000 + 4 * 16
+        mud_mesh + 2 * 8_000_000 + 2 * 2_996_004 + 47_904_048 + 1_000_000 + 16 + 4 * 16
     );
-    assert_eq!(mud_only, 139_780_164);
-    // 46.7 bytes per spring (docs/rendering.md gives the earlier layouts' figures).
-    assert_eq!(mud_only / springs, 46);
+    assert_eq!(mud_only, 142_776_184);
+    // 47.7 bytes per spring, within 48 (docs/rendering.md gives the earlier layouts' figures).
+    assert_eq!(mud_only / springs, 47);
+    assert!(mud_only < 48 * springs);
     // The springs layer alone: its mesh (6 vertices a spring), positions, flags, rest
-    // lengths, breaking strains, ends.
+    // lengths, breaking strains, ends, and the empty buffer for the mud's five and as itself.
     let springs_only = sizes.gpu_bytes([false, true, false]);
     assert_eq!(
         springs_only,
-        24 * springs + 8_000_000 + 2_996_004 + 16 * springs + 4 * 16
+        24 * springs + 8_000_000 + 2_996_004 + 16 * springs + 6 * 16
     );
     assert_eq!(springs_only / springs, 43);
-    // Uploaded in a frame: positions and flags (3.7 bytes per spring), and with the springs
-    // layer rest lengths and breaking strains too.
+    // Uploaded in a frame: positions, flags and the drying (3.7 bytes per spring; the
+    // crossings, a byte a spring, only in frames springs broke), and with the springs layer
+    // rest lengths and breaking strains too.
     let mud_uploads = sizes.upload_bytes([true, false, false]);
-    assert_eq!(mud_uploads, 8_000_000 + 2_996_004);
+    assert_eq!(mud_uploads, 8_000_000 + 2_996_004 + 16);
     assert_eq!(
         sizes.upload_bytes([true, true, false]),
         mud_uploads + 8 * springs
     );
     // Every layer.
     let every = sizes.gpu_bytes([true; 3]);
-    assert_eq!(every - 16, 283_620_140);
+    assert_eq!(every - 16, 283_620_140 + 2_996_004 + 16);
     assert_eq!((every - 16) / springs, 94);
 }
 

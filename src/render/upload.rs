@@ -9,6 +9,7 @@ use bevy::render::renderer::RenderQueue;
 use bevy::render::storage::GpuShaderBuffer;
 
 use super::buffers::{BUFFERS, BufferKind, buffer_needed};
+use super::edges::{CrackEdges, drying};
 use super::state::MudRenderState;
 use super::{rims, sight};
 use crate::model::health::check_shapes;
@@ -20,6 +21,7 @@ pub(super) type UploadQuery<'a> = (
     Ref<'a, MudRenderState>,
     Ref<'a, SurfacePoints>,
     Ref<'a, SurfaceSprings>,
+    Option<Ref<'a, CrackEdges>>,
 );
 
 /// Whether a surface's arrays fit its lattice and its render state was built for that
@@ -56,7 +58,7 @@ pub(super) fn upload_surfaces(
         still_uploaded,
     } = &mut *scratch;
     still_uploaded.clear();
-    for (entity, surface, state, points, springs) in &surfaces {
+    for (entity, surface, state, points, springs, edges) in &surfaces {
         let drawn = state.drawn_flags();
         // Arrays that no longer fit the lattice (a component replaced from outside; the
         // simulation stops such a surface) or a lattice not rebuilt yet: draw nothing new
@@ -68,13 +70,17 @@ pub(super) fn upload_surfaces(
         if !sight::any_layer_seen(&state, &views) {
             continue;
         }
-        let changed = points.is_changed() || springs.is_changed() || state.is_changed();
+        let changed = points.is_changed()
+            || springs.is_changed()
+            || state.is_changed()
+            || edges.as_ref().is_some_and(Ref::is_changed);
         if uploaded.contains(&entity) && !changed {
             still_uploaded.insert(entity);
             continue;
         }
         // Until every buffer in use exists on the GPU, a surface is written again every frame.
         let mut written = true;
+        let drying = drying(surface, &springs);
         for (i, &(kind, _, _)) in BUFFERS.iter().enumerate() {
             if !kind.is_per_frame() || !buffer_needed(i, drawn) {
                 continue;
@@ -84,7 +90,9 @@ pub(super) fn upload_surfaces(
                 BufferKind::Alive => bytemuck::cast_slice(&springs.alive),
                 BufferKind::RestLengths => bytemuck::cast_slice(&springs.rest_lengths),
                 BufferKind::BreakingStrains => bytemuck::cast_slice(&springs.breaking_strain),
-                BufferKind::InitialPositions
+                BufferKind::Drying => bytemuck::cast_slice(&drying),
+                BufferKind::Crossings
+                | BufferKind::InitialPositions
                 | BufferKind::Triangles
                 | BufferKind::Ends
                 | BufferKind::RimMarks => continue,
@@ -92,6 +100,17 @@ pub(super) fn upload_surfaces(
             written &= match gpu.get(state.buffers.get(kind)) {
                 Some(buffer) => write_padded(&queue, &buffer.buffer, bytes),
                 None => bytes.is_empty(),
+            };
+        }
+        // The crossings change only in frames springs broke (placed in the main world's next
+        // frame on a new surface).
+        if let Some(edges) = &edges
+            && drawn[0]
+            && (edges.is_changed() || !uploaded.contains(&entity) || state.is_changed())
+        {
+            written &= match gpu.get(state.buffers.get(BufferKind::Crossings)) {
+                Some(buffer) => write_padded(&queue, &buffer.buffer, edges.crossings.bytes()),
+                None => edges.crossings.bytes().is_empty(),
             };
         }
         if written {

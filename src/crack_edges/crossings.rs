@@ -1,0 +1,262 @@
+//! Where a crack crosses each broken spring.
+//!
+//! The crack through a triangle enters by one broken spring and leaves by another. Crossing
+//! every spring at its middle would draw a plate edge as a zigzag of half-spacing steps along
+//! the lattice's three directions. Instead each crossing is moved along its spring towards the
+//! middle of its two neighbours along the crack, a few times over (Laplace smoothing held to the
+//! springs), in the initial positions: a straight crack gets a straight edge, a curved one a
+//! smooth curve. The crossings depend only on which springs are broken and on the lattice, so
+//! the live layers and the bake draw the same edges, and they change only when springs break.
+
+use bevy::math::Vec2;
+
+use crate::model::Lattice;
+
+/// No triangle (a spring on the lattice's border has one).
+const NONE: u32 = u32::MAX;
+/// Smoothing passes: each one halves a zigzag of the lattice's period several times over.
+const PASSES: usize = 8;
+/// How near its ends a crossing may move, as a fraction of the spring: a plate keeps a sliver
+/// of every broken spring at its points.
+const END_MARGIN: f32 = 0.1;
+
+/// Where each broken spring is crossed by its crack, as a fraction of the way from its
+/// lower-numbered point to the other (what the mud layer reads, one byte a spring).
+#[derive(Debug, Clone)]
+pub struct CrackCrossings {
+    /// The (up to) two triangles of each spring.
+    spring_triangles: Vec<[u32; 2]>,
+    /// Per spring, the crossing in 1/255ths from the lower-numbered point (128 while it lives).
+    bytes: Vec<u8>,
+    /// Broken springs when [`Self::update`] last placed the crossings.
+    broken_seen: Option<usize>,
+    /// Scratch: the broken springs, their neighbours along the crack, two rounds of fractions.
+    broken: Vec<u32>,
+    neighbours: Vec<[Neighbour; 2]>,
+    fractions: [Vec<f32>; 2],
+}
+
+/// What pulls a crossing: the crossing of another broken spring (its index in the broken list),
+/// a fixed place (the middle of a triangle whose three springs broke, where cracks meet), or
+/// nothing (a crack's tip, or the lattice's border).
+#[derive(Debug, Clone, Copy)]
+enum Neighbour {
+    Crossing(u32),
+    Fixed(Vec2),
+    Nothing,
+}
+
+impl CrackCrossings {
+    /// Crossings for `lattice` (every spring alive: all at the middle).
+    pub fn new(lattice: &Lattice) -> Self {
+        let mut spring_triangles = vec![[NONE; 2]; lattice.spring_count()];
+        for (t, springs) in lattice.triangle_springs().iter().enumerate() {
+            for &s in springs {
+                let slot = &mut spring_triangles[s as usize];
+                if slot[0] == NONE {
+                    slot[0] = t as u32;
+                } else {
+                    slot[1] = t as u32;
+                }
+            }
+        }
+        Self {
+            spring_triangles,
+            bytes: vec![128; lattice.spring_count()],
+            broken_seen: None,
+            broken: Vec::new(),
+            neighbours: Vec::new(),
+            fractions: [Vec::new(), Vec::new()],
+        }
+    }
+
+    /// One byte per spring: the crossing in 1/255ths of the way from the spring's
+    /// lower-numbered point.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    /// Spring `s`'s crossing as a fraction of the way from its point `from` (one of its ends).
+    pub fn fraction_from(&self, lattice: &Lattice, s: usize, from: u32) -> f32 {
+        let t = f32::from(self.bytes[s]) / 255.0;
+        let [a, b] = lattice.springs()[s];
+        if from == a.min(b) { t } else { 1.0 - t }
+    }
+
+    /// Places the crossings for the springs `alive` says are broken, if their number changed
+    /// since the last call (springs only ever break). Returns whether the crossings changed.
+    /// `alive` must have one flag per spring of the lattice this was made for.
+    pub fn update(&mut self, lattice: &Lattice, alive: &[bool]) -> bool {
+        let broken = alive.iter().filter(|&&a| !a).count();
+        self.update_with_count(lattice, alive, broken)
+    }
+
+    /// [`Self::update`] with the count of broken springs known (a surface keeps it), so that a
+    /// frame in which none broke costs nothing.
+    pub fn update_with_count(&mut self, lattice: &Lattice, alive: &[bool], broken: usize) -> bool {
+        if alive.len() != self.bytes.len() || lattice.spring_count() != alive.len() {
+            return false;
+        }
+        if self.broken_seen == Some(broken) {
+            return false;
+        }
+        self.broken_seen = Some(broken);
+        self.place(lattice, alive);
+        true
+    }
+
+    fn place(&mut self, lattice: &Lattice, alive: &[bool]) {
+        let springs = lattice.springs();
+        let x0 = lattice.positions();
+        let tri_springs = lattice.triangle_springs();
+        self.broken.clear();
+        self.broken
+            .extend((0..alive.len() as u32).filter(|&s| !alive[s as usize]));
+        // Index of each broken spring in `broken`, through the bytes (reset below).
+        let index_of = |s: u32, broken: &[u32]| broken.binary_search(&s).ok().map(|i| i as u32);
+        self.neighbours.clear();
+        for &s in &self.broken {
+            let [a, b] = springs[s as usize];
+            let lo = x0[a.min(b) as usize];
+            let pull = self.spring_triangles[s as usize].map(|t| {
+                if t == NONE {
+                    return Neighbour::Nothing;
+                }
+                let others = tri_springs[t as usize];
+                let dead = others.iter().filter(|&&u| !alive[u as usize]).count();
+                match dead {
+                    2 => {
+                        // The triangle's other broken spring.
+                        let u = (others.iter().copied())
+                            .find(|&u| u != s && !alive[u as usize])
+                            .unwrap_or(s);
+                        index_of(u, &self.broken).map_or(Neighbour::Nothing, Neighbour::Crossing)
+                    }
+                    3 => {
+                        let corners = lattice.triangles()[t as usize];
+                        let centre = corners
+                            .iter()
+                            .map(|&c| lattice.separation(lo, x0[c as usize]))
+                            .sum::<Vec2>()
+                            / 3.0;
+                        Neighbour::Fixed(lo + centre)
+                    }
+                    _ => Neighbour::Nothing,
+                }
+            });
+            self.neighbours.push(pull);
+        }
+        let n = self.broken.len();
+        for f in &mut self.fractions {
+            f.clear();
+            f.resize(n, 0.5);
+        }
+        for pass in 0..PASSES {
+            let [from, to] = &mut self.fractions;
+            let (from, to) = if pass % 2 == 0 {
+                (&*from, to)
+            } else {
+                (&*to, from)
+            };
+            for i in 0..n {
+                let s = self.broken[i] as usize;
+                let [a, b] = springs[s];
+                let lo = x0[a.min(b) as usize];
+                let along = lattice.separation(lo, x0[a.max(b) as usize]);
+                // Each neighbour's place, relative to this spring's lower-numbered point.
+                let place = |pull: Neighbour| match pull {
+                    Neighbour::Crossing(j) => {
+                        let u = self.broken[j as usize] as usize;
+                        let [c, d] = springs[u];
+                        let u_lo = x0[c.min(d) as usize];
+                        let u_along = lattice.separation(u_lo, x0[c.max(d) as usize]);
+                        Some(lattice.separation(lo, u_lo) + from[j as usize] * u_along)
+                    }
+                    Neighbour::Fixed(p) => Some(lattice.separation(lo, p)),
+                    Neighbour::Nothing => None,
+                };
+                let [first, second] = self.neighbours[i].map(place);
+                to[i] = match (first, second) {
+                    (Some(p), Some(q)) => {
+                        let target = 0.5 * (p + q);
+                        let t = target.dot(along) / along.length_squared().max(f32::MIN_POSITIVE);
+                        t.clamp(END_MARGIN, 1.0 - END_MARGIN)
+                    }
+                    // A tip or the border: it stays where it is.
+                    _ => from[i],
+                };
+            }
+        }
+        let last = &self.fractions[PASSES % 2];
+        self.bytes.fill(128);
+        for (i, &s) in self.broken.iter().enumerate() {
+            self.bytes[s as usize] = (last[i] * 255.0).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// Kills every spring the line through `p` along `dir` crosses, so a crack follows it.
+    pub(crate) fn crack_along(lattice: &Lattice, p: Vec2, dir: Vec2) -> Vec<bool> {
+        let x0 = lattice.positions();
+        let n = Vec2::new(-dir.y, dir.x).normalize();
+        lattice
+            .springs()
+            .iter()
+            .map(|&[a, b]| {
+                let (pa, pb) = (x0[a as usize], x0[b as usize]);
+                // Broken when its ends lie on both sides of the line.
+                (pa - p).dot(n) * (pb - p).dot(n) >= 0.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_straight_crack_across_the_lattice_is_crossed_on_a_straight_line() {
+        let lattice = Lattice::grid(30, 30).build().unwrap();
+        // A crack at 90° to the rows, halfway between the lattice's 60° and 120° directions:
+        // crossed at the middles, its edge would zigzag by a quarter spacing.
+        let p = Vec2::new(12.3, 0.0);
+        let alive = crack_along(&lattice, p, Vec2::Y);
+        let mut crossings = CrackCrossings::new(&lattice);
+        assert!(crossings.update(&lattice, &alive));
+        assert!(!crossings.update(&lattice, &alive), "no change, no work");
+        let x0 = lattice.positions();
+        let mut worst_mid = 0.0f32;
+        let mut worst = 0.0f32;
+        for (s, &[a, b]) in lattice.springs().iter().enumerate() {
+            let (pa, pb) = (x0[a as usize], x0[b as usize]);
+            // Away from the top and bottom borders, where the crack has no neighbour.
+            if alive[s] || pa.y.min(pb.y) < 4.0 || pa.y.max(pb.y) > 21.0 {
+                continue;
+            }
+            let t = crossings.fraction_from(&lattice, s, a);
+            worst = worst.max((pa.lerp(pb, t).x - p.x).abs());
+            worst_mid = worst_mid.max((pa.lerp(pb, 0.5).x - p.x).abs());
+        }
+        assert!(worst_mid > 0.2, "the middles zigzag: {worst_mid}");
+        assert!(worst < 0.06, "off the line by {worst} spacings");
+    }
+
+    #[test]
+    fn crossings_are_the_same_whatever_was_broken_first() {
+        let lattice = Lattice::grid(20, 20).build().unwrap();
+        let alive = crack_along(&lattice, Vec2::new(7.7, 1.0), Vec2::new(1.0, 0.6));
+        let mut once = CrackCrossings::new(&lattice);
+        once.update(&lattice, &alive);
+        // The same springs broken over two updates.
+        let mut half = alive.clone();
+        let first_broken = half.iter().position(|a| !a).unwrap();
+        half.iter_mut()
+            .skip(first_broken + 5)
+            .for_each(|a| *a = true);
+        let mut twice = CrackCrossings::new(&lattice);
+        assert!(twice.update(&lattice, &half));
+        assert!(twice.update(&lattice, &alive));
+        assert_eq!(once.bytes(), twice.bytes());
+        assert!(once.bytes().iter().any(|&b| b != 128));
+    }
+}
