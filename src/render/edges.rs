@@ -24,19 +24,19 @@ impl CrackEdges {
     }
 }
 
+/// A surface whose crossings [`update_crack_edges`] keeps.
+type EdgesQuery<'a> = (
+    Entity,
+    &'a MudSurface,
+    &'a MudRenderState,
+    Ref<'a, SurfaceSprings>,
+    Option<&'a mut CrackEdges>,
+);
+
 /// Keeps [`CrackEdges`] on every surface whose mud layer is drawn: made for its lattice, and
 /// placed again when its count of broken springs changed (no work in other frames; a surface
 /// whose mud is not drawn has none).
-pub(super) fn update_crack_edges(
-    mut commands: Commands,
-    mut surfaces: Query<(
-        Entity,
-        &MudSurface,
-        &MudRenderState,
-        Ref<SurfaceSprings>,
-        Option<&mut CrackEdges>,
-    )>,
-) {
+pub(super) fn update_crack_edges(mut commands: Commands, mut surfaces: Query<EdgesQuery>) {
     for (entity, surface, state, springs, edges) in &mut surfaces {
         let lattice = surface.lattice();
         if !state.drawn_flags()[0] || springs.alive.len() != lattice.spring_count() {

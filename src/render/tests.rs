@@ -559,7 +559,7 @@ fn a_million_points_take_48_bytes_per_spring_with_the_mud_and_44_with_the_spring
     // Every layer.
     let every = sizes.gpu_bytes([true; 3]);
     assert_eq!(every - 16, 283_620_140 + 2_996_004 + 16);
-    assert_eq!((every - 16) / springs, 94);
+    assert_eq!((every - 16) / springs, 95);
 }
 
 #[test]
@@ -593,4 +593,54 @@ fn arrays_shorter_than_the_lattice_are_not_uploaded() {
     assert!(!fits_render_state(surface, s, &short_points, &springs));
     let short_springs = SurfaceSprings::default();
     assert!(!fits_render_state(surface, s, &points, &short_springs));
+}
+
+#[test]
+fn a_drawn_surface_keeps_its_crack_crossings_and_places_them_again_when_springs_break() {
+    use super::edges::CrackEdges;
+    use crate::plugin::SurfaceSprings;
+    let mut app = render_app();
+    let lattice = grid(24, 24);
+    let e = spawn(&mut app, lattice.clone(), MudLayers::default());
+    let bytes = |app: &App| {
+        (app.world().get::<CrackEdges>(e))
+            .expect("a drawn mud layer has crossings")
+            .crossings
+            .bytes()
+            .to_vec()
+    };
+    assert!(bytes(&app).iter().all(|&b| b == 128));
+    // A crack across the rows, between the lattice's directions: its crossings move off the
+    // springs' middles onto its line.
+    let x0 = lattice.positions();
+    let line = 1.13;
+    let crossed: Vec<usize> = (lattice.springs().iter().enumerate())
+        .filter(|(_, [a, b])| (x0[*a as usize].x - line) * (x0[*b as usize].x - line) < 0.0)
+        .map(|(s, _)| s)
+        .collect();
+    let mut springs = app.world_mut().get_mut::<SurfaceSprings>(e).unwrap();
+    for &s in &crossed {
+        springs.kill(s).unwrap();
+    }
+    app.update();
+    let placed = bytes(&app);
+    assert!(crossed.iter().filter(|&&s| placed[s] != 128).count() > crossed.len() / 4);
+    // Nothing broke since: nothing is placed again.
+    let tick = app
+        .world()
+        .entity(e)
+        .get_ref::<CrackEdges>()
+        .unwrap()
+        .last_changed();
+    app.update();
+    let again = app
+        .world()
+        .entity(e)
+        .get_ref::<CrackEdges>()
+        .unwrap()
+        .last_changed();
+    assert_eq!(tick, again);
+    // The mud layer switched off: no crossings kept.
+    set_layers(&mut app, e, NO_LAYERS);
+    assert!(app.world().get::<CrackEdges>(e).is_none());
 }
