@@ -13,7 +13,7 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use bevy_mudcrack::bake::surface_material;
+use bevy_mudcrack::bake::{BakeSettings, surface_material};
 use bevy_mudcrack::crack_edges::{EdgeDrawing, edge_turns};
 use bevy_mudcrack::headless::{headless_app_with_threads, run_fixed_steps};
 use bevy_mudcrack::model::Kernel;
@@ -171,8 +171,9 @@ struct Cli {
     #[arg(long)]
     stats: bool,
     /// Add the turning angles along the final pattern's plate edges as an `edge_turns` object:
-    /// drawn as whole triangles (`triangles`, before 0.6) and as the pieces the mud layer draws
-    /// (`pieces`), see `crack_edges::edge_turns`.
+    /// drawn as whole triangles (`triangles`, before 0.6), as the pieces the mud layer draws at
+    /// smooth crossings (`pieces`) and with the default edge roughness (`pieces_rough`), see
+    /// `crack_edges::edge_turns`.
     #[arg(long)]
     edge_turns: bool,
 }
@@ -509,7 +510,10 @@ fn main() -> ExitCode {
         };
         json["edge_turns"] = serde_json::json!({
             "triangles": turns(EdgeDrawing::Triangles),
-            "pieces": turns(EdgeDrawing::Pieces),
+            "pieces": turns(EdgeDrawing::Pieces { roughness: 0.0 }),
+            "pieces_rough": turns(EdgeDrawing::Pieces {
+                roughness: BakeSettings::default().edge_roughness,
+            }),
         });
     }
     // Divergence status: the plugin stops a surface whose state diverged (or whose step was

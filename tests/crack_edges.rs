@@ -35,7 +35,10 @@ fn a_dried_mud_surface_has_smoother_plate_edges_as_pieces_than_as_triangles() {
             1.0,
         )
     };
-    let (triangles, pieces) = (turns(EdgeDrawing::Triangles), turns(EdgeDrawing::Pieces));
+    let (triangles, pieces) = (
+        turns(EdgeDrawing::Triangles),
+        turns(EdgeDrawing::Pieces { roughness: 0.0 }),
+    );
     assert!(
         triangles.nodes > 100 && pieces.nodes > 100,
         "{triangles:?} {pieces:?}"

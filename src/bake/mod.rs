@@ -247,6 +247,7 @@ pub fn bake(input: &BakeInput, settings: &BakeSettings) -> Result<CrackMaps, Bak
         }
     }
     let mut crossings = CrackCrossings::new(lattice);
+    crossings.set_roughness(settings.edge_roughness);
     crossings.update(lattice, input.alive);
     let triangles = coverage::Triangles {
         cell: &cell,

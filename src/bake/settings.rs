@@ -48,6 +48,10 @@ pub struct BakeSettings {
     pub curl: f32,
     /// Distance over which the rim's curl falls off by a factor e, > 0.
     pub curl_width: f32,
+    /// How far plate edges wiggle, as a fraction of a spring, 0 to
+    /// [`MAX_ROUGHNESS`](crate::crack_edges::crossings::MAX_ROUGHNESS) (default 0.15, as
+    /// `MudStyle::edge_roughness`): the same value draws the same edges as the live mud layer.
+    pub edge_roughness: f32,
     /// Samples per pixel side for the coverage (1..=4: up to 4×4 samples per pixel).
     pub supersampling: u32,
     /// Most copies of one triangle a tileable bake draws, ≥ 1 (default
@@ -98,6 +102,14 @@ impl BakeSettings {
                 name: "curl_width",
                 value: self.curl_width,
                 allowed: "finite and > 0",
+            });
+        }
+        let rough = crate::crack_edges::crossings::MAX_ROUGHNESS;
+        if !(self.edge_roughness.is_finite() && (0.0..=rough).contains(&self.edge_roughness)) {
+            return Err(BakeError::BadSetting {
+                name: "edge_roughness",
+                value: self.edge_roughness,
+                allowed: "in 0 to 0.4",
             });
         }
         if let Some(region) = self.region {
@@ -218,6 +230,7 @@ impl Default for BakeSettings {
             cell_height: 1.0,
             curl: 0.25,
             curl_width: 1.0,
+            edge_roughness: 0.15,
             supersampling: 4,
             max_copies: DEFAULT_MAX_COPIES,
             max_bytes: None,

@@ -19,6 +19,12 @@ const PASSES: usize = 8;
 /// How near its ends a crossing may move, as a fraction of the spring: a plate keeps a sliver
 /// of every broken spring at its points.
 const END_MARGIN: f32 = 0.1;
+/// The largest roughness, as a fraction of a spring: more would push crossings against the
+/// end margin everywhere.
+pub const MAX_ROUGHNESS: f32 = 0.4;
+/// The roughness noise's feature size, in lattice spacings: wiggles a little over a spacing
+/// long, the finest the edge points (about half a spacing apart) can follow.
+const ROUGHNESS_SCALE: f32 = 1.5;
 
 /// Where each broken spring is crossed by its crack, as a fraction of the way from its
 /// lower-numbered point to the other (what the mud layer reads, one byte a spring).
@@ -30,6 +36,9 @@ pub struct CrackCrossings {
     bytes: Vec<u8>,
     /// Broken springs when [`Self::update`] last placed the crossings.
     broken_seen: Option<usize>,
+    /// How far crossings are moved along their springs by a seeded noise, as a fraction of the
+    /// spring (0: not at all).
+    roughness: f32,
     /// Scratch: the broken springs, their neighbours along the crack, two rounds of fractions.
     broken: Vec<u32>,
     neighbours: Vec<[Neighbour; 2]>,
@@ -64,10 +73,34 @@ impl CrackCrossings {
             spring_triangles,
             bytes: vec![128; lattice.spring_count()],
             broken_seen: None,
+            roughness: 0.0,
             broken: Vec::new(),
             neighbours: Vec::new(),
             fractions: [Vec::new(), Vec::new()],
         }
+    }
+
+    /// Moves every crossing along its spring by up to `roughness` of the spring's length
+    /// (clamped to `0..=`[`MAX_ROUGHNESS`]; NaN counts as 0), by a smooth noise over the
+    /// lattice's initial plane, a little over a spacing across: plate edges wiggle below the
+    /// lattice's scale instead of running as smooth polylines. The noise is fixed (no seed), so
+    /// the live layers and the bake cut the same edges for the same value. The next
+    /// [`Self::update`] places the crossings again.
+    pub fn set_roughness(&mut self, roughness: f32) {
+        let roughness = if roughness.is_nan() {
+            0.0
+        } else {
+            roughness.clamp(0.0, MAX_ROUGHNESS)
+        };
+        if roughness != self.roughness {
+            self.roughness = roughness;
+            self.broken_seen = None;
+        }
+    }
+
+    /// The roughness the crossings are placed with ([`Self::set_roughness`]).
+    pub fn roughness(&self) -> f32 {
+        self.roughness
     }
 
     /// One byte per spring: the crossing in 1/255ths of the way from the spring's
@@ -188,11 +221,49 @@ impl CrackCrossings {
             }
         }
         let last = &self.fractions[PASSES % 2];
+        let unit = lattice.initial_lengths().first().copied().unwrap_or(1.0);
+        let unit = if unit.is_finite() && unit > 0.0 {
+            unit
+        } else {
+            1.0
+        };
         self.bytes.fill(128);
         for (i, &s) in self.broken.iter().enumerate() {
-            self.bytes[s as usize] = (last[i] * 255.0).round().clamp(0.0, 255.0) as u8;
+            let mut t = last[i];
+            if self.roughness > 0.0 {
+                let [a, b] = springs[s as usize];
+                let lo = x0[a.min(b) as usize];
+                let at = lo + t * lattice.separation(lo, x0[a.max(b) as usize]);
+                let wiggle = value_noise(at / (unit * ROUGHNESS_SCALE));
+                t = (t + self.roughness * wiggle).clamp(END_MARGIN, 1.0 - END_MARGIN);
+            }
+            self.bytes[s as usize] = (t * 255.0).round().clamp(0.0, 255.0) as u8;
         }
     }
+}
+
+/// A smooth noise in −1..=1 over the plane (value noise on the integer grid, smoothstep
+/// between its corners), the same on every machine: integer hashing and a few `f32` products.
+fn value_noise(p: Vec2) -> f32 {
+    let cell = p.floor();
+    let f = p - cell;
+    let u = f * f * (Vec2::splat(3.0) - 2.0 * f);
+    // `as` saturates far out; the noise only needs to be the same for the same point.
+    let (x, y) = (cell.x as i64, cell.y as i64);
+    let corner = |dx: i64, dy: i64| hash(x.wrapping_add(dx), y.wrapping_add(dy));
+    let bottom = corner(0, 0) + (corner(1, 0) - corner(0, 0)) * u.x;
+    let top = corner(0, 1) + (corner(1, 1) - corner(0, 1)) * u.x;
+    bottom + (top - bottom) * u.y
+}
+
+/// A value in −1..=1 for a grid corner (SplitMix64's finaliser).
+fn hash(x: i64, y: i64) -> f32 {
+    let mut z = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
 }
 
 #[cfg(test)]
@@ -239,6 +310,37 @@ pub(crate) mod tests {
         }
         assert!(worst_mid > 0.2, "the middles zigzag: {worst_mid}");
         assert!(worst < 0.06, "off the line by {worst} spacings");
+    }
+
+    #[test]
+    fn roughness_moves_crossings_off_the_smooth_line_by_at_most_its_share() {
+        let lattice = Lattice::grid(30, 30).build().unwrap();
+        let alive = crack_along(&lattice, Vec2::new(12.3, 0.0), Vec2::Y);
+        let mut smooth = CrackCrossings::new(&lattice);
+        smooth.update(&lattice, &alive);
+        let mut rough = CrackCrossings::new(&lattice);
+        rough.set_roughness(0.2);
+        assert!(rough.update(&lattice, &alive));
+        let moved: Vec<f32> = (0..alive.len())
+            .filter(|&s| !alive[s])
+            .map(|s| (f32::from(rough.bytes()[s]) - f32::from(smooth.bytes()[s])) / 255.0)
+            .collect();
+        assert!(
+            moved.iter().all(|d| d.abs() <= 0.2 + 1.0 / 255.0),
+            "{moved:?}"
+        );
+        assert!(moved.iter().filter(|d| d.abs() > 0.02).count() > moved.len() / 2);
+        // A new roughness places them again; the same one does not.
+        rough.set_roughness(0.2);
+        assert!(!rough.update(&lattice, &alive));
+        rough.set_roughness(0.0);
+        assert!(rough.update(&lattice, &alive));
+        assert_eq!(rough.bytes(), smooth.bytes());
+        rough.set_roughness(f32::NAN);
+        assert_eq!(rough.roughness(), 0.0);
+        for p in [Vec2::ZERO, Vec2::new(0.3, 7.9), Vec2::splat(-1e9)] {
+            assert!((-1.0..=1.0).contains(&value_noise(p)));
+        }
     }
 
     #[test]

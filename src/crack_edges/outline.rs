@@ -13,12 +13,16 @@ use super::pieces::{PieceVertex, TriangleCracks, cut_edges};
 use crate::model::Lattice;
 
 /// Which drawing of the plate edges to measure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EdgeDrawing {
     /// Every triangle with a broken spring left out, as the mud layer drew cracks before 0.6.
     Triangles,
-    /// Triangles cut into the pieces their corners keep ([`super::pieces`]).
-    Pieces,
+    /// Triangles cut into the pieces their corners keep ([`super::pieces`]), at crossings moved
+    /// by `roughness` ([`CrackCrossings::set_roughness`]; 0 for the smooth crossings).
+    Pieces {
+        /// The edge roughness, as a fraction of a spring.
+        roughness: f32,
+    },
 }
 
 /// The turning angles along a surface's plate edges.
@@ -94,8 +98,9 @@ pub fn edge_turns(
                 }
             }
         }
-        EdgeDrawing::Pieces => {
+        EdgeDrawing::Pieces { roughness } => {
             let mut crossings = CrackCrossings::new(lattice);
+            crossings.set_roughness(roughness);
             crossings.update(lattice, alive);
             let x0 = lattice.positions();
             for (t, corners) in lattice.triangles().iter().enumerate() {
@@ -224,7 +229,14 @@ mod tests {
         let alive = crack_along(&lattice, Vec2::new(17.3, 0.0), Vec2::Y);
         let x = opened(&lattice, 17.3, 0.15);
         let old = edge_turns(&lattice, &x, &alive, EdgeDrawing::Triangles, 1.0, 1.0);
-        let new = edge_turns(&lattice, &x, &alive, EdgeDrawing::Pieces, 1.0, 1.0);
+        let new = edge_turns(
+            &lattice,
+            &x,
+            &alive,
+            EdgeDrawing::Pieces { roughness: 0.0 },
+            1.0,
+            1.0,
+        );
         // Whole triangles: a staircase, every node a 60° step or more.
         assert!(old.sharp_share > 0.9, "{old:?}");
         assert!(new.sharp_share < 0.1, "{new:?}");
@@ -241,7 +253,14 @@ mod tests {
         let lattice = Lattice::grid(30, 30).build().unwrap();
         let alive = crack_along(&lattice, Vec2::new(11.3, 0.0), Vec2::Y);
         let x = lattice.positions();
-        let hairline = edge_turns(&lattice, x, &alive, EdgeDrawing::Pieces, 1.0, 1.0);
+        let hairline = edge_turns(
+            &lattice,
+            x,
+            &alive,
+            EdgeDrawing::Pieces { roughness: 0.0 },
+            1.0,
+            1.0,
+        );
         assert_eq!((hairline.nodes, hairline.length), (0, 0.0));
         // Drawn as whole triangles it is a hole all the same.
         let hole = edge_turns(&lattice, x, &alive, EdgeDrawing::Triangles, 1.0, 1.0);
@@ -256,7 +275,10 @@ mod tests {
         let x: Vec<Vec2> = (lattice.positions().iter())
             .map(|&p| p + Vec2::Y * if p.y < 12.1 { -0.15 } else { 0.15 })
             .collect();
-        for drawing in [EdgeDrawing::Triangles, EdgeDrawing::Pieces] {
+        for drawing in [
+            EdgeDrawing::Triangles,
+            EdgeDrawing::Pieces { roughness: 0.0 },
+        ] {
             let turns = edge_turns(&lattice, &x, &alive, drawing, 1.0, 1.0);
             assert!(turns.nodes > 20, "{turns:?}");
             assert!(turns.mean_degrees < 1.0, "{drawing:?}: {turns:?}");

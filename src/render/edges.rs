@@ -6,6 +6,7 @@ use std::sync::{Arc, Weak};
 use bevy::ecs::prelude::*;
 
 use super::state::MudRenderState;
+use super::style::MudStyle;
 use crate::bake::surface_material;
 use crate::crack_edges::CrackCrossings;
 use crate::model::Lattice;
@@ -30,14 +31,16 @@ type EdgesQuery<'a> = (
     &'a MudSurface,
     &'a MudRenderState,
     Ref<'a, SurfaceSprings>,
+    Option<&'a MudStyle>,
     Option<&'a mut CrackEdges>,
 );
 
 /// Keeps [`CrackEdges`] on every surface whose mud layer is drawn: made for its lattice, and
-/// placed again when its count of broken springs changed (no work in other frames; a surface
-/// whose mud is not drawn has none).
+/// placed again when its count of broken springs or its style's edge roughness changed (no work
+/// in other frames; a surface whose mud is not drawn has none).
 pub(super) fn update_crack_edges(mut commands: Commands, mut surfaces: Query<EdgesQuery>) {
-    for (entity, surface, state, springs, edges) in &mut surfaces {
+    for (entity, surface, state, springs, style, edges) in &mut surfaces {
+        let roughness = style.copied().unwrap_or_default().finite().edge_roughness;
         let lattice = surface.lattice();
         if !state.drawn_flags()[0] || springs.alive.len() != lattice.spring_count() {
             if edges.is_some() {
@@ -47,7 +50,10 @@ pub(super) fn update_crack_edges(mut commands: Commands, mut surfaces: Query<Edg
         }
         match edges {
             Some(mut edges) if edges.is_for(lattice) => {
-                if springs.is_changed()
+                let crossings = &mut edges.bypass_change_detection().crossings;
+                let rougher = crossings.roughness() != roughness;
+                crossings.set_roughness(roughness);
+                if (springs.is_changed() || rougher)
                     && edges.bypass_change_detection().crossings.update_with_count(
                         lattice,
                         &springs.alive,
@@ -59,6 +65,7 @@ pub(super) fn update_crack_edges(mut commands: Commands, mut surfaces: Query<Edg
             }
             _ => {
                 let mut crossings = CrackCrossings::new(lattice);
+                crossings.set_roughness(roughness);
                 crossings.update_with_count(lattice, &springs.alive, springs.broken);
                 commands.entity(entity).try_insert(CrackEdges {
                     crossings,

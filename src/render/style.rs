@@ -61,6 +61,12 @@ pub struct MudStyle {
     /// mud's normals follow the tilted triangles, so a low sun draws the rims (and, up close,
     /// the lattice's triangles between the raised points and the smooth cut edge).
     pub curl: f32,
+    /// How far plate edges wiggle, as a fraction of a spring (0 to
+    /// [`MAX_ROUGHNESS`](crate::crack_edges::crossings::MAX_ROUGHNESS), 0.15 by default; 0: as
+    /// smooth as the crack's crossings): each crossing moves along its spring by a fixed smooth
+    /// noise a little over a spacing across, so plates do not read as polygons. The bake draws
+    /// the same edges with the same value in `BakeSettings::edge_roughness`.
+    pub edge_roughness: f32,
 }
 
 impl Default for MudStyle {
@@ -75,6 +81,7 @@ impl Default for MudStyle {
             point_size: 0.22,
             roughness: 0.92,
             curl: 0.0,
+            edge_roughness: 0.15,
         }
     }
 }
@@ -106,7 +113,7 @@ impl MudStyle {
     }
 
     /// Every number of the style with its field name (the colors are not among them).
-    pub(super) fn numbers_mut(&mut self) -> [(&'static str, &mut f32); 7] {
+    pub(super) fn numbers_mut(&mut self) -> [(&'static str, &mut f32); 8] {
         [
             ("variation", &mut self.variation),
             ("rim_darkening", &mut self.rim_darkening),
@@ -115,6 +122,7 @@ impl MudStyle {
             ("point_size", &mut self.point_size),
             ("roughness", &mut self.roughness),
             ("curl", &mut self.curl),
+            ("edge_roughness", &mut self.edge_roughness),
         ]
     }
 }
