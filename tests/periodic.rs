@@ -359,7 +359,12 @@ fn a_dried_torus_bakes_to_maps_without_a_seam() {
         seam.wrap_columns > 0.0 || seam.wrap_rows > 0.0,
         "cracks cross the edges"
     );
-    assert_mask_matches_broken_area(&maps);
+    // The pieces leave only the gaps: less than the broken triangles, which the whole-triangle
+    // drawing matches.
+    assert!(maps.crack_area() < 0.95 * maps.broken_area);
+    let whole = bake(&input.with_material(0.0), &BakeSettings::square(128)).unwrap();
+    assert!(whole.seam().unwrap().is_seamless());
+    assert_mask_matches_broken_area(&whole);
 }
 
 #[test]
