@@ -2,6 +2,7 @@
 """Picture test for the drying_mud examples (3D and 2D): does the screenshot show dried mud AND open cracks?
 
 Usage: check_screenshot.py SHOT.png [--light] [--exclude X0,Y0,X1,Y1]...
+       check_screenshot.py SHOT.png --close-up X0,Y0,X1,Y1
 
 The example writes SHOT.png.json beside the screenshot with the four window-pixel corners of each
 mud patch. Inside each patch (its quad shrunk by 10% towards its centre, so the fixed rim and the
@@ -22,6 +23,13 @@ about half cell and half crack, so these are the cells, however they are lit). I
 shadow <= MAX_SHADOW_RATIO x sunlit and near >= MIN_LANTERN_RATIO x far: the mud takes the
 scene's shadows and point lights. With --light the probes must be there. Standard library only: the PNG
 is decoded with zlib (8-bit RGB or RGBA, not interlaced, as Bevy's screenshots are).
+
+With --close-up (drying_mud --view close-up: the large patch fills the window) the rectangle
+given is checked instead of the patches: it must show mud and crack in the shares above, and its
+plate edges must be smooth. Smoothness is measured on the crack mask (halved in each direction):
+the pixels a morphological opening and a closing with a 9x9 square change, per pixel of the
+mask's boundary, in full-size pixels: the teeth of an edge that steps along the lattice, each
+about a tenth of a spacing deep or more. It must be at most MAX_TEETH.
 """
 
 import json
@@ -49,6 +57,69 @@ MIN_CRACK = 0.05
 # mud is brighter flat). Unlit or shadowless mud gives 1.0 for both.
 MAX_SHADOW_RATIO = 0.7
 MIN_LANTERN_RATIO = 1.15
+# The close-up's teeth per boundary pixel (see the docstring), measured on drying_mud --frames 20
+# --sim-fps 1 --view close-up --inset none over x 365..1280: 0.80 when cracked triangles were
+# left out whole (staircase edges), 0.05 with the pieces' smooth edges and 0.07 with the default
+# edge roughness.
+MAX_TEETH = 0.3
+
+
+def edge_teeth(rows, bpp, rect):
+    """Teeth per boundary pixel of the crack mask in `rect` (x0, y0, x1, y1), and the mask's
+    share of the rectangle."""
+    x0, y0, x1, y1 = (int(v) for v in rect)
+    w, h, r = (x1 - x0) // 2, (y1 - y0) // 2, 4
+
+    def crack(x, y):
+        p = rows[y][x * bpp : x * bpp + 3]
+        return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2] <= CRACK_LUMA
+
+    m = [
+        [sum(crack(x0 + 2 * i + a, y0 + 2 * j + b) for a in (0, 1) for b in (0, 1)) >= 2 for i in range(w)]
+        for j in range(h)
+    ]
+
+    def square(g, f):
+        rows_done = [[f(row[max(0, i - r) : i + r + 1]) for i in range(w)] for row in g]
+        cols = [[rows_done[j][i] for j in range(h)] for i in range(w)]
+        return [[f(cols[i][max(0, j - r) : j + r + 1]) for i in range(w)] for j in range(h)]
+
+    opening = square(square(m, min), max)
+    closing = square(square(m, max), min)
+    teeth = sum(
+        (m[j][i] and not opening[j][i]) + (closing[j][i] and not m[j][i]) for j in range(h) for i in range(w)
+    )
+    boundary = sum(
+        1
+        for j in range(1, h - 1)
+        for i in range(1, w - 1)
+        if m[j][i] and not (m[j - 1][i] and m[j + 1][i] and m[j][i - 1] and m[j][i + 1])
+    )
+    share = sum(map(sum, m)) / (w * h)
+    return 2 * teeth / max(boundary, 1), share
+
+
+def check_close_up(rows, bpp, width, height, rect):
+    x0, y0, x1, y1 = rect
+    total = mud = crack = 0
+    for y in range(int(y0), int(y1)):
+        for x in range(int(x0), int(x1)):
+            p = rows[y][x * bpp : x * bpp + 3]
+            luma = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]
+            total += 1
+            if luma <= CRACK_LUMA:
+                crack += 1
+            elif luma >= MUD_LUMA and p[0] > p[2] + 20 and p[0] >= p[1]:
+                mud += 1
+    m, c = mud / total, crack / total
+    teeth, _ = edge_teeth(rows, bpp, rect)
+    good = m >= MIN_MUD and c >= MIN_CRACK and teeth <= MAX_TEETH
+    print(
+        f"close-up: {total} pixels, mud {100 * m:.1f}% (min {100 * MIN_MUD:.0f}%), crack "
+        f"{100 * c:.1f}% (min {100 * MIN_CRACK:.0f}%), edge teeth {teeth:.3f} per boundary pixel "
+        f"(at most {MAX_TEETH}): {'ok' if good else 'FAIL'}"
+    )
+    return good
 
 
 def read_png(path):
@@ -167,11 +238,13 @@ def check_light(rows, bpp, width, height, probes, required):
 
 
 def main(argv):
-    path, excludes, light = None, [], False
+    path, excludes, light, close_up = None, [], False, None
     args = iter(argv[1:])
     for a in args:
         if a == "--light":
             light = True
+        elif a == "--close-up":
+            close_up = [float(v) for v in next(args).split(",")]
         elif a == "--exclude":
             excludes.append([float(v) for v in next(args).split(",")])
         else:
@@ -180,6 +253,11 @@ def main(argv):
         print(__doc__)
         return 2
     width, height, bpp, rows = read_png(path)
+    if close_up is not None:
+        print(f"{path}: {width}x{height}")
+        ok = check_close_up(rows, bpp, width, height, close_up)
+        print("picture check:", "passed" if ok else "FAILED")
+        return 0 if ok else 1
     with open(path + ".json") as f:
         sidecar = json.load(f)
     patches = sidecar["patches"]
