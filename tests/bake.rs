@@ -546,6 +546,22 @@ fn bad_settings_and_inputs_are_refused_by_name() {
         "{e:?}"
     );
     assert!(e.to_string().starts_with("curl = NaN is invalid"), "{e}");
+    for roughness in [f32::NAN, -0.1, 0.5] {
+        let e = err(BakeSettings {
+            edge_roughness: roughness,
+            ..ok.clone()
+        });
+        assert!(
+            matches!(
+                e,
+                BakeError::BadSetting {
+                    name: "edge_roughness",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+    }
     let e = err(BakeSettings {
         cell_height: -1.0,
         ..ok.clone()
@@ -611,6 +627,11 @@ fn bad_settings_and_inputs_are_refused_by_name() {
     )
     .unwrap_err();
     assert_eq!(e, BakeError::NonFinitePosition { point: 7 });
+    for material in [f32::NAN, -0.5, f32::INFINITY] {
+        let e = bake(&input.with_material(material), &ok).unwrap_err();
+        assert!(matches!(e, BakeError::BadMaterial(_)), "{e:?}");
+        assert!(e.to_string().contains("mud's length"), "{e}");
+    }
     let mut bad_times = times.clone();
     bad_times[2] = -1.0;
     let e = bake(
