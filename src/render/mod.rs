@@ -1,15 +1,17 @@
 //! Drawing surfaces (feature `render`, on by default).
 //!
 //! [`MudRenderPlugin`] gives every [`MudSurface`] entity three child entities, one per layer
-//! ([`MudLayers`]): the **mud** (the lattice's triangles, each drawn while its three springs
-//! live, over a dark crack floor), the **springs** (each live spring as a thin quad colored by
+//! ([`MudLayers`]): the **mud** (the lattice's triangles over a dark crack floor, a triangle with
+//! broken springs cut into the pieces its corners keep so that a crack is as wide as it opened,
+//! see [`crate::crack_edges`]), the **springs** (each live spring as a thin quad colored by
 //! ε/ε_T) and the **points**. Each layer is one mesh and one draw; a mesh vertex is one `u32`
 //! naming its element and corner, and the vertex shader reads the point positions and the
 //! springs' flags (and for the springs layer rest lengths and breaking strains) from storage
 //! buffers that are copied as they are from the simulation's arrays once per frame, during
-//! extraction, into buffers that live on the GPU; it derives which triangles are whole and each
-//! spring's strain itself. No entity or transform per spring, no work per spring on the CPU,
-//! and nothing is allocated per frame. Only the
+//! extraction, into buffers that live on the GPU; it derives which pieces each triangle keeps and
+//! each spring's strain itself. No entity or transform per spring, no work per spring on the CPU
+//! except in frames springs broke (the cracks' crossings are placed again: a pass over the spring
+//! flags and a few over the broken springs), and nothing is allocated per frame. Only the
 //! layers that are on have a mesh and buffers (see [`MudRenderState`]).
 //!
 //! The surface is drawn in its entity's **local XY plane** with +Z as the mud's upper side,
