@@ -22,9 +22,9 @@ const BYTES_PER_PIXEL: u64 = 13 + 8 + 21 + 11;
 /// and ids.
 const BYTES_PER_TRIANGLE: u64 = 1 + 4 + 4 + 4 + 4;
 /// Bytes per spring: the two triangles on its sides (8), and the crack crossings' (8 for the
-/// triangles again, its crossing byte, and at most 36 of scratch were it broken), with the points'
+/// triangles again, its crossing byte, and at most 52 of scratch were it broken), with the points'
 /// cell ids (4 bytes a point, fewer points than springs).
-const BYTES_PER_SPRING: u64 = 8 + 8 + 1 + 36 + 4;
+const BYTES_PER_SPRING: u64 = 8 + 8 + 1 + 52 + 4;
 /// Bytes per pixel column: the distance transform's line scratch (three copies of a row of
 /// four 8-byte values when wrapping) and its column sweep.
 const BYTES_PER_COLUMN: u64 = 3 * 4 * 8 + 8;

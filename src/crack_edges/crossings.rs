@@ -39,18 +39,22 @@ pub struct CrackCrossings {
     /// How far crossings are moved along their springs by a seeded noise, as a fraction of the
     /// spring (0: not at all).
     roughness: f32,
-    /// Scratch: the broken springs, their neighbours along the crack, two rounds of fractions.
+    /// Scratch: the broken springs, each one's vector from its lower-numbered point to the other,
+    /// their neighbours along the crack, two rounds of fractions.
     broken: Vec<u32>,
+    along: Vec<Vec2>,
     neighbours: Vec<[Neighbour; 2]>,
     fractions: [Vec<f32>; 2],
 }
 
-/// What pulls a crossing: the crossing of another broken spring (its index in the broken list),
-/// a fixed place (the middle of a triangle whose three springs broke, where cracks meet), or
-/// nothing (a crack's tip, or the lattice's border).
+/// What pulls a crossing, relative to its spring's lower-numbered point: the crossing of another
+/// broken spring (its index in the broken list, and the vector to that spring's lower-numbered
+/// point), a fixed place (the middle of a triangle whose three springs broke, where cracks
+/// meet), or nothing (a crack's tip, or the lattice's border). Made once per placement, so the
+/// smoothing passes read only these compact arrays.
 #[derive(Debug, Clone, Copy)]
 enum Neighbour {
-    Crossing(u32),
+    Crossing(u32, Vec2),
     Fixed(Vec2),
     Nothing,
 }
@@ -75,6 +79,7 @@ impl CrackCrossings {
             broken_seen: None,
             roughness: 0.0,
             broken: Vec::new(),
+            along: Vec::new(),
             neighbours: Vec::new(),
             fractions: [Vec::new(), Vec::new()],
         }
@@ -148,9 +153,12 @@ impl CrackCrossings {
         // Index of each broken spring in `broken`, through the bytes (reset below).
         let index_of = |s: u32, broken: &[u32]| broken.binary_search(&s).ok().map(|i| i as u32);
         self.neighbours.clear();
+        self.along.clear();
         for &s in &self.broken {
             let [a, b] = springs[s as usize];
             let lo = x0[a.min(b) as usize];
+            self.along
+                .push(lattice.separation(lo, x0[a.max(b) as usize]));
             let pull = self.spring_triangles[s as usize].map(|t| {
                 if t == NONE {
                     return Neighbour::Nothing;
@@ -163,7 +171,10 @@ impl CrackCrossings {
                         let u = (others.iter().copied())
                             .find(|&u| u != s && !alive[u as usize])
                             .unwrap_or(s);
-                        index_of(u, &self.broken).map_or(Neighbour::Nothing, Neighbour::Crossing)
+                        let [c, d] = springs[u as usize];
+                        let to_u = lattice.separation(lo, x0[c.min(d) as usize]);
+                        index_of(u, &self.broken)
+                            .map_or(Neighbour::Nothing, |j| Neighbour::Crossing(j, to_u))
                     }
                     3 => {
                         let corners = lattice.triangles()[t as usize];
@@ -172,7 +183,7 @@ impl CrackCrossings {
                             .map(|&c| lattice.separation(lo, x0[c as usize]))
                             .sum::<Vec2>()
                             / 3.0;
-                        Neighbour::Fixed(lo + centre)
+                        Neighbour::Fixed(lattice.separation(lo, lo + centre))
                     }
                     _ => Neighbour::Nothing,
                 }
@@ -192,20 +203,13 @@ impl CrackCrossings {
                 (&*to, from)
             };
             for i in 0..n {
-                let s = self.broken[i] as usize;
-                let [a, b] = springs[s];
-                let lo = x0[a.min(b) as usize];
-                let along = lattice.separation(lo, x0[a.max(b) as usize]);
+                let along = self.along[i];
                 // Each neighbour's place, relative to this spring's lower-numbered point.
                 let place = |pull: Neighbour| match pull {
-                    Neighbour::Crossing(j) => {
-                        let u = self.broken[j as usize] as usize;
-                        let [c, d] = springs[u];
-                        let u_lo = x0[c.min(d) as usize];
-                        let u_along = lattice.separation(u_lo, x0[c.max(d) as usize]);
-                        Some(lattice.separation(lo, u_lo) + from[j as usize] * u_along)
+                    Neighbour::Crossing(j, to_u) => {
+                        Some(to_u + from[j as usize] * self.along[j as usize])
                     }
-                    Neighbour::Fixed(p) => Some(lattice.separation(lo, p)),
+                    Neighbour::Fixed(p) => Some(p),
                     Neighbour::Nothing => None,
                 };
                 let [first, second] = self.neighbours[i].map(place);
