@@ -20,16 +20,7 @@ pub(crate) fn triangle_cells(
 ) -> Result<(Vec<u32>, u32), BakeError> {
     let triangles = lattice.triangle_springs();
     let mut sides = filled(lattice.spring_count(), [NONE; 2], "spring sides")?;
-    for (t, springs) in triangles.iter().enumerate() {
-        for &s in springs {
-            let slot = &mut sides[s as usize];
-            if slot[0] == NONE {
-                slot[0] = t as u32;
-            } else if slot[1] == NONE {
-                slot[1] = t as u32;
-            }
-        }
-    }
+    lattice.fill_spring_triangles(&mut sides);
     let forest = filled(triangles.len(), 0u32, "cell forest")?;
     let mut sets = UnionFind::over(forest, triangles.len());
     for &[a, b] in &sides {

@@ -8,7 +8,7 @@ use bevy::math::{Rect, Vec2};
 use super::error::{BakeError, filled};
 use super::input::BakeInput;
 use super::raster::{Grid, area, for_each_copy, for_each_span};
-use crate::crack_edges::outline::triangle_cracks;
+use crate::crack_edges::pieces::{opposite_springs, triangle_cracks};
 use crate::crack_edges::{CrackCrossings, PieceVertex, piece_slots};
 
 /// The rasterized triangles of one bake, one entry per pixel (row-major, row 0 at the top).
@@ -139,16 +139,17 @@ pub(crate) fn rasterize(
             continue;
         }
         // A broken triangle: crack under it, and the pieces its corners keep on top.
+        let opposite = opposite_springs(lattice, t);
         let cracks = triangle_cracks(
             lattice,
             triangles.crossings,
             input.positions,
             lattice.positions(),
             t,
+            opposite,
             input.material,
         );
         draw(cracks.corners, 0, time, true)?;
-        let opposite = crate::crack_edges::outline::opposite_springs(lattice, t);
         let (slots, n) = piece_slots(opposite.map(|s| !input.alive[s as usize]));
         for piece in &slots[..n] {
             let corner = piece.iter().find_map(|v| match *v {

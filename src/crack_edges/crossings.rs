@@ -63,16 +63,7 @@ impl CrackCrossings {
     /// Crossings for `lattice` (every spring alive: all at the middle).
     pub fn new(lattice: &Lattice) -> Self {
         let mut spring_triangles = vec![[NONE; 2]; lattice.spring_count()];
-        for (t, springs) in lattice.triangle_springs().iter().enumerate() {
-            for &s in springs {
-                let slot = &mut spring_triangles[s as usize];
-                if slot[0] == NONE {
-                    slot[0] = t as u32;
-                } else {
-                    slot[1] = t as u32;
-                }
-            }
-        }
+        lattice.fill_spring_triangles(&mut spring_triangles);
         Self {
             spring_triangles,
             bytes: vec![128; lattice.spring_count()],

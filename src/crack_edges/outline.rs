@@ -9,7 +9,7 @@
 use bevy::math::Vec2;
 
 use super::CrackCrossings;
-use super::pieces::{PieceVertex, TriangleCracks, cut_edges};
+use super::pieces::{PieceVertex, cut_edges, opposite_springs, triangle_cracks};
 use crate::model::Lattice;
 
 /// Which drawing of the plate edges to measure.
@@ -80,13 +80,7 @@ pub fn edge_turns(
     match drawing {
         EdgeDrawing::Triangles => {
             let mut sides = vec![[u32::MAX; 2]; springs.len()];
-            for (t, ts) in tri_springs.iter().enumerate() {
-                for &s in ts {
-                    let slot = &mut sides[s as usize];
-                    let i = usize::from(slot[0] != u32::MAX);
-                    slot[i] = t as u32;
-                }
-            }
+            lattice.fill_spring_triangles(&mut sides);
             for (s, &[a, b]) in springs.iter().enumerate() {
                 let [t, u] = sides[s];
                 if t == u32::MAX || u == u32::MAX {
@@ -107,8 +101,9 @@ pub fn edge_turns(
                 if triangle_alive(t) {
                     continue;
                 }
-                let cracks = triangle_cracks(lattice, &crossings, positions, x0, t, material);
                 let opposite = opposite_springs(lattice, t);
+                let cracks =
+                    triangle_cracks(lattice, &crossings, positions, x0, t, opposite, material);
                 let broken = opposite.map(|s| !alive[s as usize]);
                 let node = |v: PieceVertex| match v {
                     PieceVertex::Corner(i) => point_node(corners[i as usize]),
@@ -163,50 +158,6 @@ pub fn edge_turns(
         length,
         degrees_per_spacing: if length > 0.0 { sum / length } else { 0.0 },
         histogram,
-    }
-}
-
-/// The springs opposite each corner of triangle `t` (the one not touching it).
-pub(crate) fn opposite_springs(lattice: &Lattice, t: usize) -> [u32; 3] {
-    let ends = lattice.springs();
-    let springs = lattice.triangle_springs()[t];
-    lattice.triangles()[t].map(|corner| {
-        (springs.iter().copied())
-            .find(|&s| !ends[s as usize].contains(&corner))
-            .unwrap_or(springs[0])
-    })
-}
-
-/// Triangle `t`'s corners (one periodic copy, around its first corner), crossings and mud
-/// length, for [`TriangleCracks::place`].
-pub(crate) fn triangle_cracks(
-    lattice: &Lattice,
-    crossings: &CrackCrossings,
-    positions: &[Vec2],
-    x0: &[Vec2],
-    t: usize,
-    material: f32,
-) -> TriangleCracks {
-    let ids = lattice.triangles()[t];
-    let copy = |p: &[Vec2]| {
-        let first = p[ids[0] as usize];
-        ids.map(|i| first + lattice.separation(first, p[i as usize]))
-    };
-    let opposite = opposite_springs(lattice, t);
-    let mut crossing = [[0.5f32; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            if i != j {
-                let s = opposite[3 - i - j] as usize;
-                crossing[i][j] = crossings.fraction_from(lattice, s, ids[i]);
-            }
-        }
-    }
-    TriangleCracks {
-        corners: copy(positions),
-        initial: copy(x0),
-        crossing,
-        material,
     }
 }
 

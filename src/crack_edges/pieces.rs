@@ -16,6 +16,9 @@
 
 use bevy::math::Vec2;
 
+use super::CrackCrossings;
+use crate::model::Lattice;
+
 /// A vertex of a piece: corner `i` of the triangle, or the edge point on the spring from corner
 /// `from` to corner `to` at `from`'s side of the gap.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,6 +151,50 @@ impl TriangleCracks {
                 self.initial[i].lerp(self.initial[j], self.crossing[i][j])
             }
         }
+    }
+}
+
+/// The springs opposite each corner of triangle `t` (the one not touching it).
+pub(crate) fn opposite_springs(lattice: &Lattice, t: usize) -> [u32; 3] {
+    let ends = lattice.springs();
+    let springs = lattice.triangle_springs()[t];
+    lattice.triangles()[t].map(|corner| {
+        (springs.iter().copied())
+            .find(|&s| !ends[s as usize].contains(&corner))
+            .unwrap_or(springs[0])
+    })
+}
+
+/// Triangle `t`'s corners (one periodic copy, around its first corner), crossings and mud
+/// length, for [`TriangleCracks::place`]; `opposite` is its [`opposite_springs`].
+pub(crate) fn triangle_cracks(
+    lattice: &Lattice,
+    crossings: &CrackCrossings,
+    positions: &[Vec2],
+    x0: &[Vec2],
+    t: usize,
+    opposite: [u32; 3],
+    material: f32,
+) -> TriangleCracks {
+    let ids = lattice.triangles()[t];
+    let copy = |p: &[Vec2]| {
+        let first = p[ids[0] as usize];
+        ids.map(|i| first + lattice.separation(first, p[i as usize]))
+    };
+    let mut crossing = [[0.5f32; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            if i != j {
+                let s = opposite[3 - i - j] as usize;
+                crossing[i][j] = crossings.fraction_from(lattice, s, ids[i]);
+            }
+        }
+    }
+    TriangleCracks {
+        corners: copy(positions),
+        initial: copy(x0),
+        crossing,
+        material,
     }
 }
 

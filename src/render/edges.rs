@@ -54,11 +54,7 @@ pub(super) fn update_crack_edges(mut commands: Commands, mut surfaces: Query<Edg
                 let rougher = crossings.roughness() != roughness;
                 crossings.set_roughness(roughness);
                 if (springs.is_changed() || rougher)
-                    && edges.bypass_change_detection().crossings.update_with_count(
-                        lattice,
-                        &springs.alive,
-                        springs.broken,
-                    )
+                    && crossings.update_with_count(lattice, &springs.alive, springs.broken)
                 {
                     edges.set_changed();
                 }

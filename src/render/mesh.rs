@@ -114,7 +114,7 @@ pub(crate) fn triangle_table(lattice: &Lattice) -> Vec<u32> {
     let mut table = Vec::with_capacity(TABLE_WORDS as usize * lattice.triangles().len());
     for (t, corners) in lattice.triangles().iter().enumerate() {
         // The spring opposite corner i is the one not touching it.
-        let opposite = crate::crack_edges::outline::opposite_springs(lattice, t);
+        let opposite = crate::crack_edges::pieces::opposite_springs(lattice, t);
         table.extend(corners.iter().chain(&opposite));
     }
     table

@@ -40,17 +40,8 @@ impl<'a> Topology<'a> {
             return Err(AnalysisError::NoTriangles);
         }
         let mut spring_triangles = vec![[NONE; 2]; lattice.spring_count()];
-        for (t, springs) in lattice.triangle_springs().iter().enumerate() {
-            for &s in springs {
-                let slot = &mut spring_triangles[s as usize];
-                if slot[0] == NONE {
-                    slot[0] = t as u32;
-                } else if slot[1] == NONE {
-                    slot[1] = t as u32;
-                } else {
-                    return Err(AnalysisError::NonManifold { spring: s as usize });
-                }
-            }
+        if let Some(s) = lattice.fill_spring_triangles(&mut spring_triangles) {
+            return Err(AnalysisError::NonManifold { spring: s as usize });
         }
         let points = lattice.point_count();
         let mut point_start = vec![0u32; points + 1];

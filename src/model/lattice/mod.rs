@@ -385,6 +385,28 @@ impl Lattice {
         &self.triangle_springs
     }
 
+    /// Fills `sides` (one entry per spring, every entry `[u32::MAX; 2]` on entry) with the
+    /// (up to) two triangles on each side of each spring, in triangle order; `u32::MAX` where a
+    /// spring has no triangle on that side (the lattice's border). A spring of a custom mesh
+    /// shared by more than two triangles keeps the first two: the first such spring comes back.
+    /// The caller allocates `sides`, fallibly where it must.
+    pub(crate) fn fill_spring_triangles(&self, sides: &mut [[u32; 2]]) -> Option<u32> {
+        let mut shared_by_more = None;
+        for (t, springs) in self.triangle_springs.iter().enumerate() {
+            for &s in springs {
+                let slot = &mut sides[s as usize];
+                if slot[0] == u32::MAX {
+                    slot[0] = t as u32;
+                } else if slot[1] == u32::MAX {
+                    slot[1] = t as u32;
+                } else if shared_by_more.is_none() {
+                    shared_by_more = Some(s);
+                }
+            }
+        }
+        shared_by_more
+    }
+
     /// `(width, height)` when the lattice was built as a grid.
     pub fn grid_size(&self) -> Option<(usize, usize)> {
         self.grid
